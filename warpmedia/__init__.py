@@ -1,0 +1,5 @@
+"""warpmedia: product distance sampling for single scattering in participating media."""
+
+__version__ = "0.1.0"
+
+from . import sampling  # noqa: E402,F401

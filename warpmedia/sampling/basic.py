@@ -1,0 +1,272 @@
+"""The closed-form techniques: uniform, transmittance, equi-angular (plain and clamped) and point-normal.
+
+Each technique NAME has ``sample_NAME(ray, light, medium, u) -> DistanceSample``
+and ``pdf_NAME(ray, light, medium, t) -> float32``. The ``*_on`` helpers work on
+any sub-range ``[s0, s1]`` of a frame, so that the composed techniques reuse them.
+"""
+
+import warp as wp
+
+from .frame import F64_INF, SegmentFrame, dist_to_light, make_frame, to_frame_s, to_ray_t
+from .types import DistanceSample, LightPoint, MediumParams, RaySegment
+
+
+@wp.func
+def no_sample(ray: RaySegment) -> DistanceSample:
+    """The answer of a technique that finds nothing lit: pdf 0."""
+    return DistanceSample(t=ray.tmin, pdf=wp.float32(0.0))
+
+
+@wp.func
+def inside(s: wp.float64, s0: wp.float64, s1: wp.float64) -> wp.bool:
+    return s >= s0 and s <= s1
+
+
+# ---------------------------------------------------------------------------
+# Equi-angular [Kulla & Fajardo 2012]: uniform in theta on [s0, s1].
+# ---------------------------------------------------------------------------
+
+
+@wp.func
+def angle_span(dist: wp.float64, s0: wp.float64, s1: wp.float64) -> wp.float64:
+    """theta(s1) - theta(s0) without cancellation: one atan2 of exact differences."""
+    if s1 >= F64_INF:
+        return wp.atan2(dist, s0)
+    return wp.atan2((s1 - s0) * dist, dist * dist + s0 * s1)
+
+
+@wp.func
+def equiangular_invert(dist: wp.float64, s0: wp.float64, s1: wp.float64, span: wp.float64, v: wp.float64) -> wp.float64:
+    """s with theta(s) = theta(s0) + v * span, by tan(theta0 + alpha) written around s0.
+
+    s - s0 = tau (D^2 + s0^2) / (D - s0 tau) with tau = tan(alpha). The signs of tau
+    and of the denominator agree unless theta crossed pi/2 in rounding, which
+    means the far end.
+    """
+    tau = wp.tan(v * span)
+    den = dist - s0 * tau
+    s = s1
+    if (tau >= wp.float64(0.0) and den > wp.float64(0.0)) or (tau < wp.float64(0.0) and den < wp.float64(0.0)):
+        s = wp.min(s0 + tau * (dist * dist + s0 * s0) / den, s1)
+    return s
+
+
+@wp.func
+def equiangular_density(dist: wp.float64, span: wp.float64, s: wp.float64) -> wp.float64:
+    return dist / ((dist * dist + s * s) * span)
+
+
+@wp.func
+def equiangular_on(fr: SegmentFrame, ray: RaySegment, s0: wp.float64, s1: wp.float64, u: wp.float32) -> DistanceSample:
+    span = angle_span(fr.dist, s0, s1)
+    if not (span > wp.float64(0.0)):
+        return no_sample(ray)
+    s = equiangular_invert(fr.dist, s0, s1, span, wp.float64(u))
+    t = to_ray_t(fr, s, ray)
+    pdf = wp.float32(equiangular_density(fr.dist, span, to_frame_s(fr, t)))
+    if s >= F64_INF:
+        pdf = wp.float32(0.0)  # the point at infinity, where nothing scatters
+    return DistanceSample(t=t, pdf=pdf)
+
+
+@wp.func
+def equiangular_pdf_on(fr: SegmentFrame, s0: wp.float64, s1: wp.float64, t: wp.float32) -> wp.float32:
+    s = to_frame_s(fr, t)
+    span = angle_span(fr.dist, s0, s1)
+    if not (span > wp.float64(0.0)) or not inside(s, s0, s1) or s >= F64_INF:
+        return wp.float32(0.0)
+    return wp.float32(equiangular_density(fr.dist, span, s))
+
+
+@wp.func
+def sample_equiangular(ray: RaySegment, light: LightPoint, medium: MediumParams, u: wp.float32) -> DistanceSample:
+    """Equi-angular sampling [KF12]: uniform in theta over the whole segment."""
+    fr = make_frame(ray, light, medium)
+    return equiangular_on(fr, ray, fr.s_min, fr.s_max, u)
+
+
+@wp.func
+def pdf_equiangular(ray: RaySegment, light: LightPoint, medium: MediumParams, t: wp.float32) -> wp.float32:
+    fr = make_frame(ray, light, medium)
+    return equiangular_pdf_on(fr, fr.s_min, fr.s_max, t)
+
+
+@wp.func
+def sample_equiangular_clamped(ray: RaySegment, light: LightPoint, medium: MediumParams, u: wp.float32) -> DistanceSample:
+    """Equi-angular sampling restricted to the lit part of the segment (where N > 0)."""
+    fr = make_frame(ray, light, medium)
+    if fr.lit == 0:
+        return no_sample(ray)
+    return equiangular_on(fr, ray, fr.s_lo, fr.s_hi, u)
+
+
+@wp.func
+def pdf_equiangular_clamped(ray: RaySegment, light: LightPoint, medium: MediumParams, t: wp.float32) -> wp.float32:
+    fr = make_frame(ray, light, medium)
+    if fr.lit == 0:
+        return wp.float32(0.0)
+    return equiangular_pdf_on(fr, fr.s_lo, fr.s_hi, t)
+
+
+# ---------------------------------------------------------------------------
+# Uniform in t. An open segment has no uniform density: there it falls back to
+# equi-angular, which is proper on an infinite ray.
+# ---------------------------------------------------------------------------
+
+
+@wp.func
+def sample_uniform(ray: RaySegment, light: LightPoint, medium: MediumParams, u: wp.float32) -> DistanceSample:
+    """Uniform in t on [tmin, tmax]; equi-angular when tmax is +inf."""
+    fr = make_frame(ray, light, medium)
+    if fr.s_max >= F64_INF:
+        return equiangular_on(fr, ray, fr.s_min, fr.s_max, u)
+    length = fr.s_max - fr.s_min
+    if not (length > wp.float64(0.0)):
+        return no_sample(ray)
+    t = to_ray_t(fr, fr.s_min + wp.float64(u) * length, ray)
+    return DistanceSample(t=t, pdf=wp.float32(wp.float64(1.0) / length))
+
+
+@wp.func
+def pdf_uniform(ray: RaySegment, light: LightPoint, medium: MediumParams, t: wp.float32) -> wp.float32:
+    fr = make_frame(ray, light, medium)
+    if fr.s_max >= F64_INF:
+        return equiangular_pdf_on(fr, fr.s_min, fr.s_max, t)
+    length = fr.s_max - fr.s_min
+    s = to_frame_s(fr, t)
+    if not (length > wp.float64(0.0)) or not inside(s, fr.s_min, fr.s_max):
+        return wp.float32(0.0)
+    return wp.float32(wp.float64(1.0) / length)
+
+
+# ---------------------------------------------------------------------------
+# Transmittance: exp(-sigma_t (t - tmin)), truncated to the segment.
+# ---------------------------------------------------------------------------
+
+# Below this optical depth the truncated exponential equals the uniform density
+# to 1e-12 relative, far below float32 resolution.
+MIN_OPTICAL_DEPTH = wp.constant(wp.float64(1.0e-12))
+
+
+@wp.func
+def transmittance_mass(fr: SegmentFrame) -> wp.float64:
+    """1 - exp(-sigma_t L): the probability mass of the untruncated exponential on the segment."""
+    if fr.s_max >= F64_INF:
+        return wp.float64(1.0)
+    return wp.float64(1.0) - wp.exp(-fr.sigma_t * (fr.s_max - fr.s_min))
+
+
+@wp.func
+def transmittance_is_uniform(fr: SegmentFrame) -> wp.bool:
+    if fr.sigma_t <= wp.float64(0.0):
+        return True
+    return fr.sigma_t * (fr.s_max - fr.s_min) < MIN_OPTICAL_DEPTH
+
+
+@wp.func
+def sample_transmittance(ray: RaySegment, light: LightPoint, medium: MediumParams, u: wp.float32) -> DistanceSample:
+    """Free-flight sampling, proportional to exp(-sigma_t (t - tmin)) on the segment.
+
+    With sigma_t = 0 this is the uniform technique (equi-angular on an open segment).
+    """
+    fr = make_frame(ray, light, medium)
+    if transmittance_is_uniform(fr):
+        return sample_uniform(ray, light, medium, u)
+    mass = transmittance_mass(fr)
+    depth = -wp.log(wp.float64(1.0) - wp.float64(u) * mass) / fr.sigma_t
+    t = to_ray_t(fr, fr.s_min + depth, ray)
+    pdf = fr.sigma_t * wp.exp(-fr.sigma_t * (wp.float64(t) - fr.tmin)) / mass
+    return DistanceSample(t=t, pdf=wp.float32(pdf))
+
+
+@wp.func
+def pdf_transmittance(ray: RaySegment, light: LightPoint, medium: MediumParams, t: wp.float32) -> wp.float32:
+    fr = make_frame(ray, light, medium)
+    if transmittance_is_uniform(fr):
+        return pdf_uniform(ray, light, medium, t)
+    s = to_frame_s(fr, t)
+    if not inside(s, fr.s_min, fr.s_max):
+        return wp.float32(0.0)
+    return wp.float32(fr.sigma_t * wp.exp(-fr.sigma_t * (wp.float64(t) - fr.tmin)) / transmittance_mass(fr))
+
+
+# ---------------------------------------------------------------------------
+# Point-normal N: density proportional to N(theta) = a cos + b sin on the lit range.
+#
+# In s the density N D / r^2 has the primitive F(s) = (a s - b D) / r, which is
+# R sin(theta - phi). Inverting it needs no trigonometry: with Y = F / R and
+# C = sqrt(1 - Y^2), tan(theta) = (b C + a Y) / (a C - b Y).
+# ---------------------------------------------------------------------------
+
+
+@wp.func
+def normal_primitive(fr: SegmentFrame, s: wp.float64) -> wp.float64:
+    """F(s) = (a s - b D) / r, a primitive of N(theta) in theta (-> a as s -> inf)."""
+    if s >= F64_INF:
+        return fr.a
+    return (fr.a * s - fr.b * fr.dist) / dist_to_light(fr, s)
+
+
+@wp.func
+def normal_invert(fr: SegmentFrame, s0: wp.float64, s1: wp.float64, f_target: wp.float64) -> wp.float64:
+    """The s in [s0, s1] where the primitive F reaches f_target."""
+    radius = wp.sqrt(fr.a * fr.a + fr.b * fr.b)
+    y = wp.clamp(f_target / radius, wp.float64(-1.0), wp.float64(1.0))
+    c = wp.sqrt(wp.max((wp.float64(1.0) - y) * (wp.float64(1.0) + y), wp.float64(0.0)))
+    den = fr.a * c - fr.b * y
+    s = s1
+    if den > wp.float64(0.0):
+        s = fr.dist * (fr.b * c + fr.a * y) / den
+    return wp.clamp(s, s0, s1)
+
+
+@wp.func
+def normal_density(fr: SegmentFrame, norm: wp.float64, s: wp.float64) -> wp.float64:
+    """N(theta) / norm, in t-measure: (a D + b s) D / (r^3 norm), zero where the light faces away."""
+    r = dist_to_light(fr, s)
+    return wp.max(fr.a * fr.dist + fr.b * s, wp.float64(0.0)) * fr.dist / (r * r * r * norm)
+
+
+@wp.func
+def point_normal_on(fr: SegmentFrame, ray: RaySegment, s0: wp.float64, s1: wp.float64, u: wp.float32) -> DistanceSample:
+    """Point-normal sampling on the lit sub-range [s0, s1] (equi-angular for a point emitter)."""
+    if fr.isotropic != 0:
+        return equiangular_on(fr, ray, s0, s1, u)
+    f0 = normal_primitive(fr, s0)
+    norm = normal_primitive(fr, s1) - f0
+    if not (norm > wp.float64(0.0)):
+        return no_sample(ray)
+    s = normal_invert(fr, s0, s1, f0 + wp.float64(u) * norm)
+    t = to_ray_t(fr, s, ray)
+    pdf = wp.float32(normal_density(fr, norm, to_frame_s(fr, t)))
+    if s >= F64_INF:
+        pdf = wp.float32(0.0)
+    return DistanceSample(t=t, pdf=pdf)
+
+
+@wp.func
+def point_normal_pdf_on(fr: SegmentFrame, s0: wp.float64, s1: wp.float64, t: wp.float32) -> wp.float32:
+    if fr.isotropic != 0:
+        return equiangular_pdf_on(fr, s0, s1, t)
+    s = to_frame_s(fr, t)
+    norm = normal_primitive(fr, s1) - normal_primitive(fr, s0)
+    if not (norm > wp.float64(0.0)) or not inside(s, s0, s1) or s >= F64_INF:
+        return wp.float32(0.0)
+    return wp.float32(normal_density(fr, norm, s))
+
+
+@wp.func
+def sample_point_normal(ray: RaySegment, light: LightPoint, medium: MediumParams, u: wp.float32) -> DistanceSample:
+    """Point-normal sampling N: proportional to the light cosine times 1/r^2, in closed form."""
+    fr = make_frame(ray, light, medium)
+    if fr.lit == 0:
+        return no_sample(ray)
+    return point_normal_on(fr, ray, fr.s_lo, fr.s_hi, u)
+
+
+@wp.func
+def pdf_point_normal(ray: RaySegment, light: LightPoint, medium: MediumParams, t: wp.float32) -> wp.float32:
+    fr = make_frame(ray, light, medium)
+    if fr.lit == 0:
+        return wp.float32(0.0)
+    return point_normal_pdf_on(fr, fr.s_lo, fr.s_hi, t)

@@ -1,0 +1,130 @@
+"""The oracle: a piecewise-linear table of the full product rho . T . N over the lit range.
+
+``tabulated_product`` evaluates the exact integrand at ``TABLE_BINS + 1`` nodes
+evenly spaced in theta, interpolates linearly between them and samples that
+density through its CDF. It is an evaluation oracle, not a production sampler:
+it costs about ``TABLE_BINS`` integrand evaluations per sample and per pdf. Its
+variance shows what a sampler of the full product can reach.
+
+Nodes are floored at ``TABLE_FLOOR`` times the largest node, so that the table
+is positive wherever the integrand is, even where T underflows.
+"""
+
+import warp as wp
+
+from .basic import no_sample
+from .frame import F64_INF, SegmentFrame, make_frame, phase_rel, to_frame_s, to_ray_t, transmittance_rel
+from .types import DistanceSample, LightPoint, MediumParams, RaySegment
+
+TABLE_BINS = 64
+TABLE_BINS_F64 = wp.constant(wp.float64(TABLE_BINS))
+TABLE_FLOOR = wp.constant(wp.float64(1.0e-4))
+
+table_nodes = wp.types.vector(length=65, dtype=wp.float64)
+
+
+@wp.func
+def integrand_theta(fr: SegmentFrame, theta: wp.float64) -> wp.float64:
+    """rho . T . N at theta, up to a constant, in theta-measure (G dt = N / D dtheta)."""
+    cos_t = wp.cos(theta)
+    sin_t = wp.sin(theta)
+    s = F64_INF
+    if cos_t > wp.float64(0.0):
+        s = fr.dist * sin_t / cos_t
+    cosine = wp.float64(1.0)
+    if fr.isotropic == 0:
+        cosine = wp.max(fr.a * cos_t + fr.b * sin_t, wp.float64(0.0))
+    return cosine * phase_rel(fr, s) * transmittance_rel(fr, s, fr.s_lo)
+
+
+@wp.struct
+class ProductTable:
+    nodes: table_nodes
+    theta_lo: wp.float64
+    step: wp.float64
+    total: wp.float64  # integral of the interpolated table in theta
+
+
+@wp.func
+def build_table(fr: SegmentFrame) -> ProductTable:
+    tab = ProductTable()
+    tab.theta_lo = wp.atan2(fr.s_lo, fr.dist)
+    theta_hi = wp.atan2(fr.s_hi, fr.dist)
+    tab.step = (theta_hi - tab.theta_lo) / TABLE_BINS_F64
+    largest = wp.float64(0.0)
+    for j in range(TABLE_BINS + 1):
+        value = integrand_theta(fr, tab.theta_lo + wp.float64(j) * tab.step)
+        tab.nodes[j] = value
+        largest = wp.max(largest, value)
+    floor = TABLE_FLOOR * largest
+    total = wp.float64(0.0)
+    for j in range(TABLE_BINS + 1):
+        tab.nodes[j] = wp.max(tab.nodes[j], floor)
+        if j > 0:
+            total += wp.float64(0.5) * (tab.nodes[j - 1] + tab.nodes[j])
+    tab.total = total * tab.step
+    return tab
+
+
+@wp.func
+def table_density(fr: SegmentFrame, tab: ProductTable, s: wp.float64) -> wp.float64:
+    """The table's density at s, in t-measure."""
+    if s < fr.s_lo or s > fr.s_hi or s >= F64_INF:
+        return wp.float64(0.0)
+    x = (wp.atan2(s, fr.dist) - tab.theta_lo) / tab.step
+    j = wp.clamp(wp.int32(wp.floor(x)), 0, TABLE_BINS - 1)
+    frac = wp.clamp(x - wp.float64(j), wp.float64(0.0), wp.float64(1.0))
+    value = tab.nodes[j] + frac * (tab.nodes[j + 1] - tab.nodes[j])
+    return value / tab.total * fr.dist / (fr.dist * fr.dist + s * s)
+
+
+@wp.func
+def table_invert(fr: SegmentFrame, tab: ProductTable, u: wp.float64) -> wp.float64:
+    target = u * tab.total / tab.step  # in units of node value x bin
+    cumulative = wp.float64(0.0)
+    j = TABLE_BINS - 1
+    mass = wp.float64(0.0)
+    for i in range(TABLE_BINS):
+        mass = wp.float64(0.5) * (tab.nodes[i] + tab.nodes[i + 1])
+        if cumulative + mass >= target:
+            j = i
+            break
+        cumulative += mass
+    if j == TABLE_BINS - 1:
+        mass = wp.float64(0.5) * (tab.nodes[j] + tab.nodes[j + 1])
+    # inside bin j the density is linear, f0 + (f1 - f0) x: solve its CDF by the stable root
+    f0 = tab.nodes[j]
+    slope = tab.nodes[j + 1] - f0
+    area = wp.clamp(target - cumulative, wp.float64(0.0), mass)
+    x = wp.float64(2.0) * area / (f0 + wp.sqrt(wp.max(f0 * f0 + wp.float64(2.0) * slope * area, wp.float64(0.0))))
+    theta = tab.theta_lo + (wp.float64(j) + wp.clamp(x, wp.float64(0.0), wp.float64(1.0))) * tab.step
+    cos_t = wp.cos(theta)
+    s = fr.s_hi
+    if cos_t > wp.float64(0.0):
+        s = fr.dist * wp.sin(theta) / cos_t
+    return wp.clamp(s, fr.s_lo, fr.s_hi)
+
+
+@wp.func
+def sample_tabulated_product(ray: RaySegment, light: LightPoint, medium: MediumParams, u: wp.float32) -> DistanceSample:
+    """The oracle: a 64-bin piecewise-linear fit of rho . T . N in theta, sampled by its CDF."""
+    fr = make_frame(ray, light, medium)
+    if fr.lit == 0:
+        return no_sample(ray)
+    tab = build_table(fr)
+    if not (tab.total > wp.float64(0.0)):
+        return no_sample(ray)
+    s = table_invert(fr, tab, wp.float64(u))
+    t = to_ray_t(fr, s, ray)
+    return DistanceSample(t=t, pdf=wp.float32(table_density(fr, tab, to_frame_s(fr, t))))
+
+
+@wp.func
+def pdf_tabulated_product(ray: RaySegment, light: LightPoint, medium: MediumParams, t: wp.float32) -> wp.float32:
+    fr = make_frame(ray, light, medium)
+    if fr.lit == 0:
+        return wp.float32(0.0)
+    tab = build_table(fr)
+    if not (tab.total > wp.float64(0.0)):
+        return wp.float32(0.0)
+    return wp.float32(table_density(fr, tab, to_frame_s(fr, t)))

@@ -1,0 +1,444 @@
+"""Taylor products T_T . N and T_rho . N (Villeneuve et al. 2021, sec. "Approximated product sampling").
+
+A factor F(theta) of the integrand, the transmittance T or the phase function rho,
+is replaced near theta = 0 (the point of the ray closest to the light) by its
+Taylor polynomial P of order 6, and the technique samples P . N there. Beyond an
+empirical cut-off theta_c the polynomial is poor, so the lit range splits into
+two pieces::
+
+    [theta_lo, theta_b]   density P(theta) N(theta)    theta_b = min(theta_hi, theta_c)
+    [theta_b, theta_hi]   density N(theta)            (plain point-normal)
+
+A piece is chosen in proportion to an estimate of the integrand's mass on it:
+the exact integral of P . N on the first, and the integral of N times the mean
+of F at its two ends on the second. The returned pdf is the exact density of
+this two-piece mixture.
+
+Choices left open by the paper, and what they are here:
+
+- **Order 6**, as in the reference code. ``TAYLOR_ORDER`` cuts it down for
+  experiments (the higher coefficients are zeroed).
+- **Cut-offs**: the paper's fits, theta_c = exp(0.210824 - 0.15974 k) with
+  k = sigma_t D for T, and a quartic in g for rho. Both polynomials are positive
+  on [-pi/2, theta_c] for every k >= 0 and every |g| < 1 (``tests/test_taylor.py``
+  checks this on a dense grid), so P . N is a density there without clamping.
+- **Inversion**: the CDF of P . N is C1 cos + C2 sin in closed form; it is
+  inverted by Newton's method inside a bisection bracket, starting from the
+  exact point-normal inverse, and stops when the CDF is within
+  ``NEWTON_TOLERANCE`` (1e-9) of its target, far below float32 resolution.
+  Two or three steps are typical.
+
+Where the light is an isotropic point (n = 0), or for ``with_normal = 0``, the N
+factor is 1 and the pieces are P alone and equi-angular.
+"""
+
+import warp as wp
+
+from .basic import (
+    angle_span,
+    equiangular_density,
+    equiangular_invert,
+    normal_density,
+    normal_invert,
+    normal_primitive,
+    no_sample,
+)
+from .frame import (
+    F64_HALF_PI,
+    F64_INF,
+    SegmentFrame,
+    dist_to_light,
+    hg_beta,
+    make_frame,
+    phase_rel,
+    to_frame_s,
+    to_ray_t,
+    transmittance_rel,
+)
+from .types import DistanceSample, LightPoint, MediumParams, RaySegment
+
+vec7d = wp.types.vector(length=7, dtype=wp.float64)
+
+TAYLOR_ORDER = 6
+NEWTON_TOLERANCE = wp.constant(wp.float64(1.0e-9))
+NEWTON_MAX_STEPS = 40
+
+FACTOR_TRANSMITTANCE = 0
+FACTOR_PHASE = 1
+
+
+@wp.func
+def poly6(c: vec7d, x: wp.float64) -> wp.float64:
+    return c[0] + x * (c[1] + x * (c[2] + x * (c[3] + x * (c[4] + x * (c[5] + x * c[6])))))
+
+
+@wp.func
+def poly6_derivative(c: vec7d, x: wp.float64) -> wp.float64:
+    six = wp.float64(6.0)
+    five = wp.float64(5.0)
+    four = wp.float64(4.0)
+    three = wp.float64(3.0)
+    two = wp.float64(2.0)
+    return c[1] + x * (two * c[2] + x * (three * c[3] + x * (four * c[4] + x * (five * c[5] + x * six * c[6]))))
+
+
+@wp.func
+def truncate_order(c: vec7d) -> vec7d:
+    out = c
+    for j in range(7):
+        if j > TAYLOR_ORDER:
+            out[j] = wp.float64(0.0)
+    return out
+
+
+@wp.func
+def taylor_transmittance_coeffs(k: wp.float64) -> vec7d:
+    """Taylor coefficients of T(theta)/T(0) = exp(-k (tan theta + sec theta - 1)), k = sigma_t D.
+
+    From f' = -k tau' f with tau - 1 = theta + theta^2/2 + theta^3/3 + 5 theta^4/24
+    + 2 theta^5/15 + 61 theta^6/720 + ...: (j+1) c_{j+1} = -k sum_i (i+1) e_{i+1} c_{j-i}.
+    """
+    one = wp.float64(1.0)
+    c = vec7d()
+    c[0] = one
+    c[1] = -k
+    c[2] = -k / wp.float64(2.0) * (c[1] + one)
+    c[3] = -k / wp.float64(3.0) * (c[2] + c[1] + one)
+    c[4] = -k / wp.float64(4.0) * (c[3] + c[2] + c[1] + wp.float64(5.0 / 6.0))
+    c[5] = -k / wp.float64(5.0) * (c[4] + c[3] + c[2] + wp.float64(5.0 / 6.0) * c[1] + wp.float64(2.0 / 3.0))
+    c[6] = (
+        -k
+        / wp.float64(6.0)
+        * (c[5] + c[4] + c[3] + wp.float64(5.0 / 6.0) * c[2] + wp.float64(2.0 / 3.0) * c[1] + wp.float64(61.0 / 120.0))
+    )
+    return truncate_order(c)
+
+
+@wp.func
+def taylor_phase_coeffs(g: wp.float64) -> vec7d:
+    """Taylor coefficients of rho(theta)/rho(0) = (1 + beta sin theta)^(-3/2), beta = 2g/(1+g^2).
+
+    From q f' = -3/2 beta cos(theta) f with q = 1 + beta sin(theta), matched term by term.
+    """
+    beta = hg_beta(g)
+    sin_c = vec7d(
+        wp.float64(0.0),
+        wp.float64(1.0),
+        wp.float64(0.0),
+        wp.float64(-1.0 / 6.0),
+        wp.float64(0.0),
+        wp.float64(1.0 / 120.0),
+        wp.float64(0.0),
+    )
+    cos_c = vec7d(
+        wp.float64(1.0),
+        wp.float64(0.0),
+        wp.float64(-0.5),
+        wp.float64(0.0),
+        wp.float64(1.0 / 24.0),
+        wp.float64(0.0),
+        wp.float64(-1.0 / 720.0),
+    )
+    c = vec7d()
+    c[0] = wp.float64(1.0)
+    for j in range(6):
+        rhs = wp.float64(0.0)
+        for i in range(j + 1):
+            rhs += cos_c[i] * c[j - i]
+        rhs *= wp.float64(-1.5) * beta
+        for i in range(1, j + 1):
+            rhs -= beta * sin_c[i] * wp.float64(j - i + 1) * c[j - i + 1]
+        c[j + 1] = rhs / wp.float64(j + 1)
+    return truncate_order(c)
+
+
+@wp.func
+def cutoff_transmittance(k: wp.float64) -> wp.float64:
+    """The paper's empirical end of the useful range of the T polynomial."""
+    return wp.exp(wp.float64(0.210824) - wp.float64(0.15974) * k)
+
+
+@wp.func
+def cutoff_phase(g: wp.float64) -> wp.float64:
+    """The paper's empirical end of the useful range of the rho polynomial (> pi/2 for |g| < ~0.3)."""
+    return wp.float64(18.8217) + g * (
+        wp.float64(-93.8831) + g * (wp.float64(184.173) + g * (wp.float64(-160.212) + g * wp.float64(51.7683)))
+    )
+
+
+@wp.func
+def factor_rel(fr: SegmentFrame, kind: wp.int32, s: wp.float64) -> wp.float64:
+    """The exact factor that the polynomial stands for, scaled so that it is 1 at theta = 0."""
+    if kind == FACTOR_TRANSMITTANCE:
+        return transmittance_rel(fr, s, wp.float64(0.0))
+    return phase_rel(fr, s)
+
+
+@wp.struct
+class TaylorPieces:
+    """The two-piece density of a Taylor technique on one frame."""
+
+    poly: vec7d  # P(theta)
+    cdf: vec7d  # E_even of P when with_normal, else c_j / (j + 1)
+    with_normal: wp.int32
+    theta_lo: wp.float64
+    theta_hi: wp.float64
+    theta_b: wp.float64  # end of the polynomial piece
+    s_lo: wp.float64
+    s_b: wp.float64
+    s_hi: wp.float64
+    cdf_lo: wp.float64  # G(theta_lo)
+    mass_poly: wp.float64  # integral of P N over the polynomial piece
+    norm_tail: wp.float64  # integral of N over the tail
+    p_poly: wp.float64  # probability of choosing the polynomial piece
+
+
+@wp.func
+def poly_cdf(fr: SegmentFrame, tp: TaylorPieces, theta: wp.float64, cos_t: wp.float64, sin_t: wp.float64) -> wp.float64:
+    """G(theta), a primitive of P(theta) N(theta): C1 cos + C2 sin, C1 = a E_odd - b E_even, C2 = a E_even + b E_odd."""
+    if tp.with_normal == 0:
+        return theta * poly6(tp.cdf, theta)
+    even = poly6(tp.cdf, theta)
+    odd = poly6_derivative(tp.cdf, theta)
+    return (fr.a * odd - fr.b * even) * cos_t + (fr.a * even + fr.b * odd) * sin_t
+
+
+@wp.func
+def poly_times_normal(fr: SegmentFrame, tp: TaylorPieces, theta: wp.float64, cos_t: wp.float64, sin_t: wp.float64) -> wp.float64:
+    """P(theta) N(theta), the derivative of G."""
+    p = poly6(tp.poly, theta)
+    if tp.with_normal == 0:
+        return p
+    return p * (fr.a * cos_t + fr.b * sin_t)
+
+
+@wp.func
+def cdf_at_s(fr: SegmentFrame, tp: TaylorPieces, theta: wp.float64, s: wp.float64) -> wp.float64:
+    if s >= F64_INF:
+        return poly_cdf(fr, tp, theta, wp.float64(0.0), wp.float64(1.0))
+    r = dist_to_light(fr, s)
+    return poly_cdf(fr, tp, theta, fr.dist / r, s / r)
+
+
+@wp.func
+def tail_mass_fraction(fr: SegmentFrame, tp: TaylorPieces, s: wp.float64) -> wp.float64:
+    """The CDF of the tail piece at s."""
+    if tp.with_normal != 0:
+        return (normal_primitive(fr, s) - normal_primitive(fr, tp.s_b)) / tp.norm_tail
+    return angle_span(fr.dist, tp.s_b, s) / tp.norm_tail
+
+
+@wp.func
+def taylor_pieces(fr: SegmentFrame, coeffs: vec7d, theta_c: wp.float64, kind: wp.int32, with_normal: wp.int32) -> TaylorPieces:
+    """Split the lit range at theta_c and weigh the pieces. mass_poly + tail weight == 0 means unlit."""
+    zero = wp.float64(0.0)
+    half = wp.float64(0.5)
+    tp = TaylorPieces()
+    tp.poly = coeffs
+    tp.with_normal = with_normal
+    if with_normal != 0:
+        # E_even = P - P'' + P'''' - P^(6), by coefficient
+        e = vec7d()
+        e[0] = coeffs[0] - wp.float64(2.0) * coeffs[2] + wp.float64(24.0) * coeffs[4] - wp.float64(720.0) * coeffs[6]
+        e[1] = coeffs[1] - wp.float64(6.0) * coeffs[3] + wp.float64(120.0) * coeffs[5]
+        e[2] = coeffs[2] - wp.float64(12.0) * coeffs[4] + wp.float64(360.0) * coeffs[6]
+        e[3] = coeffs[3] - wp.float64(20.0) * coeffs[5]
+        e[4] = coeffs[4] - wp.float64(30.0) * coeffs[6]
+        e[5] = coeffs[5]
+        e[6] = coeffs[6]
+        tp.cdf = e
+    else:
+        e = vec7d()
+        for j in range(7):
+            e[j] = coeffs[j] / wp.float64(j + 1)
+        tp.cdf = e
+
+    tp.s_lo = fr.s_lo
+    tp.s_hi = fr.s_hi
+    tp.theta_lo = wp.atan2(fr.s_lo, fr.dist)
+    tp.theta_hi = wp.atan2(fr.s_hi, fr.dist)
+    tp.theta_b = wp.min(tp.theta_hi, theta_c)
+    tp.s_b = fr.s_hi
+    if theta_c < tp.theta_hi:
+        tp.s_b = fr.dist * wp.tan(theta_c)
+    tp.mass_poly = zero
+    tp.cdf_lo = cdf_at_s(fr, tp, tp.theta_lo, tp.s_lo)
+    if tp.theta_b > tp.theta_lo:
+        tp.mass_poly = wp.max(cdf_at_s(fr, tp, tp.theta_b, tp.s_b) - tp.cdf_lo, zero)
+    else:
+        tp.theta_b = tp.theta_lo
+        tp.s_b = tp.s_lo
+
+    tail_weight = zero
+    tp.norm_tail = zero
+    if tp.s_hi > tp.s_b:
+        if with_normal != 0:
+            tp.norm_tail = normal_primitive(fr, tp.s_hi) - normal_primitive(fr, tp.s_b)
+        else:
+            tp.norm_tail = angle_span(fr.dist, tp.s_b, tp.s_hi)
+        tp.norm_tail = wp.max(tp.norm_tail, zero)
+        tail_weight = tp.norm_tail * half * (factor_rel(fr, kind, tp.s_b) + factor_rel(fr, kind, tp.s_hi))
+    total = tp.mass_poly + tail_weight
+    tp.p_poly = zero
+    if total > zero:
+        tp.p_poly = tp.mass_poly / total
+        if tail_weight <= zero:
+            tp.p_poly = wp.float64(1.0)
+    return tp
+
+
+@wp.func
+def taylor_is_empty(tp: TaylorPieces) -> wp.bool:
+    return not (tp.mass_poly > wp.float64(0.0) or tp.norm_tail > wp.float64(0.0))
+
+
+@wp.func
+def invert_poly_piece(fr: SegmentFrame, tp: TaylorPieces, v: wp.float64) -> wp.vec2d:
+    """(s, theta) where the polynomial piece's CDF reaches v, by safeguarded Newton from the N inverse."""
+    target = tp.cdf_lo + v * tp.mass_poly
+    s = wp.float64(0.0)
+    if tp.with_normal != 0:
+        f0 = normal_primitive(fr, tp.s_lo)
+        s = normal_invert(fr, tp.s_lo, tp.s_b, f0 + v * (normal_primitive(fr, tp.s_b) - f0))
+    else:
+        s = equiangular_invert(fr.dist, tp.s_lo, tp.s_b, angle_span(fr.dist, tp.s_lo, tp.s_b), v)
+    theta = wp.clamp(wp.atan2(s, fr.dist), tp.theta_lo, tp.theta_b)
+    r = dist_to_light(fr, s)
+    cos_t = fr.dist / r
+    sin_t = s / r
+    if s >= F64_INF:
+        cos_t = wp.float64(0.0)
+        sin_t = wp.float64(1.0)
+    lo = tp.theta_lo
+    hi = tp.theta_b
+    tolerance = NEWTON_TOLERANCE * tp.mass_poly
+    for step in range(NEWTON_MAX_STEPS):
+        err = poly_cdf(fr, tp, theta, cos_t, sin_t) - target
+        if wp.abs(err) <= tolerance:
+            break
+        if err > wp.float64(0.0):
+            hi = theta
+        else:
+            lo = theta
+        slope = poly_times_normal(fr, tp, theta, cos_t, sin_t)
+        next_theta = theta - err / slope
+        if not (next_theta > lo and next_theta < hi):
+            next_theta = wp.float64(0.5) * (lo + hi)
+        if next_theta == theta:
+            break
+        theta = next_theta
+        cos_t = wp.cos(theta)
+        sin_t = wp.sin(theta)
+    s = fr.dist * sin_t / cos_t
+    if not (cos_t > wp.float64(0.0)):
+        s = tp.s_b
+    return wp.vec2d(wp.clamp(s, tp.s_lo, tp.s_b), theta)
+
+
+@wp.func
+def taylor_invert(fr: SegmentFrame, tp: TaylorPieces, v: wp.float64) -> wp.vec2d:
+    """(s, theta) at the two-piece CDF value v."""
+    if v < tp.p_poly:
+        return invert_poly_piece(fr, tp, wp.min(v / tp.p_poly, wp.float64(1.0)))
+    w = wp.min((v - tp.p_poly) / (wp.float64(1.0) - tp.p_poly), wp.float64(1.0))
+    s = wp.float64(0.0)
+    if tp.with_normal != 0:
+        f0 = normal_primitive(fr, tp.s_b)
+        s = normal_invert(fr, tp.s_b, tp.s_hi, f0 + w * tp.norm_tail)
+    else:
+        s = equiangular_invert(fr.dist, tp.s_b, tp.s_hi, tp.norm_tail, w)
+    return wp.vec2d(s, wp.atan2(s, fr.dist))
+
+
+@wp.func
+def taylor_density(fr: SegmentFrame, tp: TaylorPieces, s: wp.float64, theta: wp.float64) -> wp.float64:
+    """The two-piece density at s (theta = theta(s)), in t-measure."""
+    if s < tp.s_lo or s > tp.s_hi or s >= F64_INF:
+        return wp.float64(0.0)
+    if s <= tp.s_b and tp.p_poly > wp.float64(0.0):
+        r = dist_to_light(fr, s)
+        value = poly_times_normal(fr, tp, theta, fr.dist / r, s / r)
+        return tp.p_poly * wp.max(value, wp.float64(0.0)) / tp.mass_poly * fr.dist / (r * r)
+    if tp.with_normal != 0:
+        return (wp.float64(1.0) - tp.p_poly) * normal_density(fr, tp.norm_tail, s)
+    return (wp.float64(1.0) - tp.p_poly) * equiangular_density(fr.dist, tp.norm_tail, s)
+
+
+@wp.func
+def taylor_cdf(fr: SegmentFrame, tp: TaylorPieces, s: wp.float64, theta: wp.float64) -> wp.float64:
+    """The two-piece CDF at s: the primary-space coordinate of s for warp composition."""
+    if s <= tp.s_lo:
+        return wp.float64(0.0)
+    if s >= tp.s_hi:
+        return wp.float64(1.0)
+    if s <= tp.s_b and tp.p_poly > wp.float64(0.0):
+        return wp.clamp(tp.p_poly * (cdf_at_s(fr, tp, theta, s) - tp.cdf_lo) / tp.mass_poly, wp.float64(0.0), tp.p_poly)
+    return tp.p_poly + (wp.float64(1.0) - tp.p_poly) * wp.clamp(tail_mass_fraction(fr, tp, s), wp.float64(0.0), wp.float64(1.0))
+
+
+@wp.func
+def transmittance_pieces(fr: SegmentFrame, with_normal: wp.int32) -> TaylorPieces:
+    k = fr.sigma_t * fr.dist
+    return taylor_pieces(fr, taylor_transmittance_coeffs(k), cutoff_transmittance(k), FACTOR_TRANSMITTANCE, with_normal)
+
+
+@wp.func
+def phase_pieces(fr: SegmentFrame, with_normal: wp.int32) -> TaylorPieces:
+    return taylor_pieces(fr, taylor_phase_coeffs(fr.g), cutoff_phase(fr.g), FACTOR_PHASE, with_normal)
+
+
+@wp.func
+def uses_normal(fr: SegmentFrame) -> wp.int32:
+    return 1 - fr.isotropic
+
+
+@wp.func
+def sample_pieces(fr: SegmentFrame, tp: TaylorPieces, ray: RaySegment, u: wp.float32) -> DistanceSample:
+    if taylor_is_empty(tp):
+        return no_sample(ray)
+    st = taylor_invert(fr, tp, wp.float64(u))
+    t = to_ray_t(fr, st[0], ray)
+    pdf = taylor_density(fr, tp, to_frame_s(fr, t), st[1])
+    return DistanceSample(t=t, pdf=wp.float32(pdf))
+
+
+@wp.func
+def pieces_pdf(fr: SegmentFrame, tp: TaylorPieces, t: wp.float32) -> wp.float32:
+    if taylor_is_empty(tp):
+        return wp.float32(0.0)
+    s = to_frame_s(fr, t)
+    return wp.float32(taylor_density(fr, tp, s, wp.atan2(s, fr.dist)))
+
+
+@wp.func
+def sample_taylor_tr_normal(ray: RaySegment, light: LightPoint, medium: MediumParams, u: wp.float32) -> DistanceSample:
+    """T_T . N: the order-6 Taylor polynomial of the transmittance times the light cosine."""
+    fr = make_frame(ray, light, medium)
+    if fr.lit == 0:
+        return no_sample(ray)
+    return sample_pieces(fr, transmittance_pieces(fr, uses_normal(fr)), ray, u)
+
+
+@wp.func
+def pdf_taylor_tr_normal(ray: RaySegment, light: LightPoint, medium: MediumParams, t: wp.float32) -> wp.float32:
+    fr = make_frame(ray, light, medium)
+    if fr.lit == 0:
+        return wp.float32(0.0)
+    return pieces_pdf(fr, transmittance_pieces(fr, uses_normal(fr)), t)
+
+
+@wp.func
+def sample_taylor_phase_normal(ray: RaySegment, light: LightPoint, medium: MediumParams, u: wp.float32) -> DistanceSample:
+    """T_rho . N: the order-6 Taylor polynomial of the HG phase function times the light cosine."""
+    fr = make_frame(ray, light, medium)
+    if fr.lit == 0:
+        return no_sample(ray)
+    return sample_pieces(fr, phase_pieces(fr, uses_normal(fr)), ray, u)
+
+
+@wp.func
+def pdf_taylor_phase_normal(ray: RaySegment, light: LightPoint, medium: MediumParams, t: wp.float32) -> wp.float32:
+    fr = make_frame(ray, light, medium)
+    if fr.lit == 0:
+        return wp.float32(0.0)
+    return pieces_pdf(fr, phase_pieces(fr, uses_normal(fr)), t)

@@ -1,0 +1,63 @@
+"""The structs of the public Warp API.
+
+Every distance sampler takes a :class:`RaySegment`, a :class:`LightPoint` and a
+:class:`MediumParams`, plus one uniform number, and returns a
+:class:`DistanceSample`. All four are plain float32 structs so that they can be
+filled in any user kernel.
+"""
+
+import warp as wp
+
+
+@wp.struct
+class RaySegment:
+    """The part ``[tmin, tmax]`` of the ray ``origin + t * direction`` that lies in the medium.
+
+    ``direction`` must be unit length, so that ``t`` is a distance. ``tmax`` may be
+    ``+inf`` for a ray that leaves a global medium through open space.
+    """
+
+    origin: wp.vec3
+    direction: wp.vec3
+    tmin: wp.float32
+    tmax: wp.float32
+
+
+@wp.struct
+class LightPoint:
+    """A point on a light and the unit normal of the side that emits.
+
+    A zero normal marks an isotropic point emitter: the techniques with an ``N``
+    factor then drop the cosine and the whole ray is lit.
+    """
+
+    position: wp.vec3
+    normal: wp.vec3
+
+
+@wp.struct
+class MediumParams:
+    """A homogeneous medium: the scalar extinction the sampler uses, and the HG asymmetry g."""
+
+    sigma_t: wp.float32
+    g: wp.float32
+
+
+@wp.struct
+class DistanceSample:
+    """A sampled distance along the ray and its density in t-measure.
+
+    ``pdf == 0`` means "no sample": the technique found nothing lit on the segment.
+    """
+
+    t: wp.float32
+    pdf: wp.float32
+
+
+@wp.struct
+class AreaSample:
+    """A point sampled on a light's surface, with its density in area measure."""
+
+    position: wp.vec3
+    normal: wp.vec3
+    pdf: wp.float32
