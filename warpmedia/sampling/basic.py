@@ -7,7 +7,7 @@ any sub-range ``[s0, s1]`` of a frame, so that the composed techniques reuse the
 
 import warp as wp
 
-from .frame import F64_INF, SegmentFrame, dist_to_light, make_frame, to_frame_s, to_ray_t
+from .frame import F64_INF, SegmentFrame, dist_to_light, in_support, make_frame, support_point, to_ray_t
 from .types import DistanceSample, LightPoint, MediumParams, RaySegment
 
 
@@ -15,11 +15,6 @@ from .types import DistanceSample, LightPoint, MediumParams, RaySegment
 def no_sample(ray: RaySegment) -> DistanceSample:
     """The answer of a technique that finds nothing lit: pdf 0."""
     return DistanceSample(t=ray.tmin, pdf=wp.float32(0.0))
-
-
-@wp.func
-def inside(s: wp.float64, s0: wp.float64, s1: wp.float64) -> wp.bool:
-    return s >= s0 and s <= s1
 
 
 # ---------------------------------------------------------------------------
@@ -62,20 +57,18 @@ def equiangular_on(fr: SegmentFrame, ray: RaySegment, s0: wp.float64, s1: wp.flo
     if not (span > wp.float64(0.0)):
         return no_sample(ray)
     s = equiangular_invert(fr.dist, s0, s1, span, wp.float64(u))
-    t = to_ray_t(fr, s, ray)
-    pdf = wp.float32(equiangular_density(fr.dist, span, to_frame_s(fr, t)))
     if s >= F64_INF:
-        pdf = wp.float32(0.0)  # the point at infinity, where nothing scatters
-    return DistanceSample(t=t, pdf=pdf)
+        return no_sample(ray)  # the point at infinity, where nothing scatters
+    t = to_ray_t(fr, s, ray)
+    return DistanceSample(t=t, pdf=wp.float32(equiangular_density(fr.dist, span, support_point(fr, s0, s1, t))))
 
 
 @wp.func
 def equiangular_pdf_on(fr: SegmentFrame, s0: wp.float64, s1: wp.float64, t: wp.float32) -> wp.float32:
-    s = to_frame_s(fr, t)
     span = angle_span(fr.dist, s0, s1)
-    if not (span > wp.float64(0.0)) or not inside(s, s0, s1) or s >= F64_INF:
+    if not (span > wp.float64(0.0)) or not in_support(fr, s0, s1, t) or t >= wp.float32(wp.inf):
         return wp.float32(0.0)
-    return wp.float32(equiangular_density(fr.dist, span, s))
+    return wp.float32(equiangular_density(fr.dist, span, support_point(fr, s0, s1, t)))
 
 
 @wp.func
@@ -133,8 +126,7 @@ def pdf_uniform(ray: RaySegment, light: LightPoint, medium: MediumParams, t: wp.
     if fr.s_max >= F64_INF:
         return equiangular_pdf_on(fr, fr.s_min, fr.s_max, t)
     length = fr.s_max - fr.s_min
-    s = to_frame_s(fr, t)
-    if not (length > wp.float64(0.0)) or not inside(s, fr.s_min, fr.s_max):
+    if not (length > wp.float64(0.0)) or not in_support(fr, fr.s_min, fr.s_max, t):
         return wp.float32(0.0)
     return wp.float32(wp.float64(1.0) / length)
 
@@ -184,8 +176,7 @@ def pdf_transmittance(ray: RaySegment, light: LightPoint, medium: MediumParams, 
     fr = make_frame(ray, light, medium)
     if transmittance_is_uniform(fr):
         return pdf_uniform(ray, light, medium, t)
-    s = to_frame_s(fr, t)
-    if not inside(s, fr.s_min, fr.s_max):
+    if not in_support(fr, fr.s_min, fr.s_max, t):
         return wp.float32(0.0)
     return wp.float32(fr.sigma_t * wp.exp(-fr.sigma_t * (wp.float64(t) - fr.tmin)) / transmittance_mass(fr))
 
@@ -237,22 +228,20 @@ def point_normal_on(fr: SegmentFrame, ray: RaySegment, s0: wp.float64, s1: wp.fl
     if not (norm > wp.float64(0.0)):
         return no_sample(ray)
     s = normal_invert(fr, s0, s1, f0 + wp.float64(u) * norm)
-    t = to_ray_t(fr, s, ray)
-    pdf = wp.float32(normal_density(fr, norm, to_frame_s(fr, t)))
     if s >= F64_INF:
-        pdf = wp.float32(0.0)
-    return DistanceSample(t=t, pdf=pdf)
+        return no_sample(ray)
+    t = to_ray_t(fr, s, ray)
+    return DistanceSample(t=t, pdf=wp.float32(normal_density(fr, norm, support_point(fr, s0, s1, t))))
 
 
 @wp.func
 def point_normal_pdf_on(fr: SegmentFrame, s0: wp.float64, s1: wp.float64, t: wp.float32) -> wp.float32:
     if fr.isotropic != 0:
         return equiangular_pdf_on(fr, s0, s1, t)
-    s = to_frame_s(fr, t)
     norm = normal_primitive(fr, s1) - normal_primitive(fr, s0)
-    if not (norm > wp.float64(0.0)) or not inside(s, s0, s1) or s >= F64_INF:
+    if not (norm > wp.float64(0.0)) or not in_support(fr, s0, s1, t) or t >= wp.float32(wp.inf):
         return wp.float32(0.0)
-    return wp.float32(normal_density(fr, norm, s))
+    return wp.float32(normal_density(fr, norm, support_point(fr, s0, s1, t)))
 
 
 @wp.func

@@ -17,7 +17,7 @@ interpolation and is clamped at 0, which keeps w a density; when x_m is within
 import warp as wp
 
 from .basic import no_sample
-from .frame import SegmentFrame, make_frame, phase_rel, to_frame_s, to_ray_t, transmittance_rel
+from .frame import F64_INF, SegmentFrame, in_support, make_frame, phase_rel, support_point, to_ray_t, transmittance_rel
 from .taylor import (
     FACTOR_PHASE,
     FACTOR_TRANSMITTANCE,
@@ -108,40 +108,51 @@ def fit_warp(fr: SegmentFrame, tp: TaylorPieces, kind: wp.int32) -> wp.vec3d:
 
 
 @wp.func
+def composed_density_at(fr: SegmentFrame, tp: TaylorPieces, w: wp.vec3d, t: wp.float32) -> wp.float64:
+    """p_S(t) w(S^-1(t)) at a float32 t; samplers and pdf functions share it."""
+    if not in_support(fr, tp.s_lo, tp.s_hi, t):
+        return wp.float64(0.0)
+    s = support_point(fr, tp.s_lo, tp.s_hi, t)
+    theta = wp.atan2(s, fr.dist)
+    base = taylor_density(fr, tp, s, theta)
+    if base <= wp.float64(0.0):
+        return wp.float64(0.0)
+    return base * bernstein_density(w, taylor_cdf(fr, tp, s, theta))
+
+
+@wp.func
 def sample_composed(fr: SegmentFrame, tp: TaylorPieces, kind: wp.int32, ray: RaySegment, u: wp.float32) -> DistanceSample:
-    if fr.lit == 0 or taylor_is_empty(tp):
+    if taylor_is_empty(tp):
         return no_sample(ray)
     w = fit_warp(fr, tp, kind)
-    x = bernstein_invert(w, wp.float64(u))
-    st = taylor_invert(fr, tp, x)
+    st = taylor_invert(fr, tp, bernstein_invert(w, wp.float64(u)))
+    if st[0] >= F64_INF:
+        return no_sample(ray)
     t = to_ray_t(fr, st[0], ray)
-    pdf = taylor_density(fr, tp, to_frame_s(fr, t), st[1]) * bernstein_density(w, x)
-    return DistanceSample(t=t, pdf=wp.float32(pdf))
+    return DistanceSample(t=t, pdf=wp.float32(composed_density_at(fr, tp, w, t)))
 
 
 @wp.func
 def composed_pdf(fr: SegmentFrame, tp: TaylorPieces, kind: wp.int32, t: wp.float32) -> wp.float32:
-    if fr.lit == 0 or taylor_is_empty(tp):
+    if taylor_is_empty(tp):
         return wp.float32(0.0)
-    s = to_frame_s(fr, t)
-    theta = wp.atan2(s, fr.dist)
-    base = taylor_density(fr, tp, s, theta)
-    if base <= wp.float64(0.0):
-        return wp.float32(0.0)
-    w = fit_warp(fr, tp, kind)
-    return wp.float32(base * bernstein_density(w, taylor_cdf(fr, tp, s, theta)))
+    return wp.float32(composed_density_at(fr, tp, fit_warp(fr, tp, kind), t))
 
 
 @wp.func
 def sample_bezier_phase_taylor_tr_normal(ray: RaySegment, light: LightPoint, medium: MediumParams, u: wp.float32) -> DistanceSample:
     """B_rho(T_T . N): T_T . N, warped by a Bernstein fit of the phase function."""
     fr = make_frame(ray, light, medium)
+    if fr.lit == 0:
+        return no_sample(ray)
     return sample_composed(fr, transmittance_pieces(fr, uses_normal(fr)), FACTOR_PHASE, ray, u)
 
 
 @wp.func
 def pdf_bezier_phase_taylor_tr_normal(ray: RaySegment, light: LightPoint, medium: MediumParams, t: wp.float32) -> wp.float32:
     fr = make_frame(ray, light, medium)
+    if fr.lit == 0:
+        return wp.float32(0.0)
     return composed_pdf(fr, transmittance_pieces(fr, uses_normal(fr)), FACTOR_PHASE, t)
 
 
@@ -149,12 +160,16 @@ def pdf_bezier_phase_taylor_tr_normal(ray: RaySegment, light: LightPoint, medium
 def sample_bezier_tr_taylor_phase_normal(ray: RaySegment, light: LightPoint, medium: MediumParams, u: wp.float32) -> DistanceSample:
     """B_T(T_rho . N): T_rho . N, warped by a Bernstein fit of the transmittance (the paper's anisotropic choice)."""
     fr = make_frame(ray, light, medium)
+    if fr.lit == 0:
+        return no_sample(ray)
     return sample_composed(fr, phase_pieces(fr, uses_normal(fr)), FACTOR_TRANSMITTANCE, ray, u)
 
 
 @wp.func
 def pdf_bezier_tr_taylor_phase_normal(ray: RaySegment, light: LightPoint, medium: MediumParams, t: wp.float32) -> wp.float32:
     fr = make_frame(ray, light, medium)
+    if fr.lit == 0:
+        return wp.float32(0.0)
     return composed_pdf(fr, phase_pieces(fr, uses_normal(fr)), FACTOR_TRANSMITTANCE, t)
 
 
@@ -165,10 +180,14 @@ def sample_bezier_tr_taylor_phase(ray: RaySegment, light: LightPoint, medium: Me
     With an oriented light it still samples only the lit range.
     """
     fr = make_frame(ray, light, medium)
+    if fr.lit == 0:
+        return no_sample(ray)
     return sample_composed(fr, phase_pieces(fr, 0), FACTOR_TRANSMITTANCE, ray, u)
 
 
 @wp.func
 def pdf_bezier_tr_taylor_phase(ray: RaySegment, light: LightPoint, medium: MediumParams, t: wp.float32) -> wp.float32:
     fr = make_frame(ray, light, medium)
+    if fr.lit == 0:
+        return wp.float32(0.0)
     return composed_pdf(fr, phase_pieces(fr, 0), FACTOR_TRANSMITTANCE, t)

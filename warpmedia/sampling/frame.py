@@ -196,3 +196,23 @@ def to_ray_t(fr: SegmentFrame, s: wp.float64, ray: RaySegment) -> wp.float32:
 @wp.func
 def to_frame_s(fr: SegmentFrame, t: wp.float32) -> wp.float64:
     return wp.float64(t) - fr.delta
+
+
+@wp.func
+def in_support(fr: SegmentFrame, s0: wp.float64, s1: wp.float64, t: wp.float32) -> wp.bool:
+    """Whether t can come out of a sampler over [s0, s1]: its ends rounded to float32 as t is."""
+    if t < wp.float32(fr.delta + s0):
+        return False
+    if s1 < F64_INF:
+        return t <= wp.float32(fr.delta + s1)
+    return True
+
+
+@wp.func
+def support_point(fr: SegmentFrame, s0: wp.float64, s1: wp.float64, t: wp.float32) -> wp.float64:
+    """The s of a float32 t, kept inside [s0, s1] where rounding pushed it out.
+
+    Samplers and pdf functions both evaluate densities here, so that a sample
+    rounded onto the edge of its range gets the same pdf from either.
+    """
+    return wp.clamp(wp.float64(t) - fr.delta, s0, s1)

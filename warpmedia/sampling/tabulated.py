@@ -13,7 +13,7 @@ is positive wherever the integrand is, even where T underflows.
 import warp as wp
 
 from .basic import no_sample
-from .frame import F64_INF, SegmentFrame, make_frame, phase_rel, to_frame_s, to_ray_t, transmittance_rel
+from .frame import F64_INF, SegmentFrame, in_support, make_frame, phase_rel, support_point, to_ray_t, transmittance_rel
 from .types import DistanceSample, LightPoint, MediumParams, RaySegment
 
 TABLE_BINS = 64
@@ -115,8 +115,10 @@ def sample_tabulated_product(ray: RaySegment, light: LightPoint, medium: MediumP
     if not (tab.total > wp.float64(0.0)):
         return no_sample(ray)
     s = table_invert(fr, tab, wp.float64(u))
+    if s >= F64_INF:
+        return no_sample(ray)
     t = to_ray_t(fr, s, ray)
-    return DistanceSample(t=t, pdf=wp.float32(table_density(fr, tab, to_frame_s(fr, t))))
+    return DistanceSample(t=t, pdf=wp.float32(table_density(fr, tab, support_point(fr, fr.s_lo, fr.s_hi, t))))
 
 
 @wp.func
@@ -124,7 +126,9 @@ def pdf_tabulated_product(ray: RaySegment, light: LightPoint, medium: MediumPara
     fr = make_frame(ray, light, medium)
     if fr.lit == 0:
         return wp.float32(0.0)
+    if not in_support(fr, fr.s_lo, fr.s_hi, t):
+        return wp.float32(0.0)
     tab = build_table(fr)
     if not (tab.total > wp.float64(0.0)):
         return wp.float32(0.0)
-    return wp.float32(table_density(fr, tab, to_frame_s(fr, t)))
+    return wp.float32(table_density(fr, tab, support_point(fr, fr.s_lo, fr.s_hi, t)))

@@ -44,14 +44,14 @@ from .basic import (
     no_sample,
 )
 from .frame import (
-    F64_HALF_PI,
     F64_INF,
     SegmentFrame,
     dist_to_light,
     hg_beta,
+    in_support,
     make_frame,
     phase_rel,
-    to_frame_s,
+    support_point,
     to_ray_t,
     transmittance_rel,
 )
@@ -393,21 +393,30 @@ def uses_normal(fr: SegmentFrame) -> wp.int32:
 
 
 @wp.func
+def pieces_density_at(fr: SegmentFrame, tp: TaylorPieces, t: wp.float32) -> wp.float64:
+    """The two-piece density at a float32 t; samplers and pdf functions share it."""
+    if not in_support(fr, tp.s_lo, tp.s_hi, t):
+        return wp.float64(0.0)
+    s = support_point(fr, tp.s_lo, tp.s_hi, t)
+    return taylor_density(fr, tp, s, wp.atan2(s, fr.dist))
+
+
+@wp.func
 def sample_pieces(fr: SegmentFrame, tp: TaylorPieces, ray: RaySegment, u: wp.float32) -> DistanceSample:
     if taylor_is_empty(tp):
         return no_sample(ray)
     st = taylor_invert(fr, tp, wp.float64(u))
+    if st[0] >= F64_INF:
+        return no_sample(ray)
     t = to_ray_t(fr, st[0], ray)
-    pdf = taylor_density(fr, tp, to_frame_s(fr, t), st[1])
-    return DistanceSample(t=t, pdf=wp.float32(pdf))
+    return DistanceSample(t=t, pdf=wp.float32(pieces_density_at(fr, tp, t)))
 
 
 @wp.func
 def pieces_pdf(fr: SegmentFrame, tp: TaylorPieces, t: wp.float32) -> wp.float32:
     if taylor_is_empty(tp):
         return wp.float32(0.0)
-    s = to_frame_s(fr, t)
-    return wp.float32(taylor_density(fr, tp, s, wp.atan2(s, fr.dist)))
+    return wp.float32(pieces_density_at(fr, tp, t))
 
 
 @wp.func
