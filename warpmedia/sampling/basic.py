@@ -31,19 +31,23 @@ def angle_span(dist: wp.float64, s0: wp.float64, s1: wp.float64) -> wp.float64:
 
 
 @wp.func
-def equiangular_invert(dist: wp.float64, s0: wp.float64, s1: wp.float64, span: wp.float64, v: wp.float64) -> wp.float64:
-    """s with theta(s) = theta(s0) + v * span, by tan(theta0 + alpha) written around s0.
+def advance_angle(dist: wp.float64, s0: wp.float64, s1: wp.float64, half_tan: wp.float64) -> wp.float64:
+    """The s whose theta is theta(s0) + alpha, given tan(alpha / 2), without forming theta.
 
-    s - s0 = tau (D^2 + s0^2) / (D - s0 tau) with tau = tan(alpha). The signs of tau
-    and of the denominator agree unless theta crossed pi/2 in rounding, which
-    means the far end.
+    With tau = tan(alpha/2): s - s0 = 2 tau (D^2 + s0^2) / (D (1 - tau^2) - 2 s0 tau).
+    The angles of a ray stay below pi/2, where the denominator is positive; a
+    denominator at or below zero means the far end, s1.
     """
-    tau = wp.tan(v * span)
-    den = dist - s0 * tau
-    s = s1
-    if (tau >= wp.float64(0.0) and den > wp.float64(0.0)) or (tau < wp.float64(0.0) and den < wp.float64(0.0)):
-        s = wp.min(s0 + tau * (dist * dist + s0 * s0) / den, s1)
-    return s
+    den = dist * (wp.float64(1.0) - half_tan * half_tan) - wp.float64(2.0) * s0 * half_tan
+    if not (den > wp.float64(0.0)):
+        return s1
+    return wp.clamp(s0 + wp.float64(2.0) * half_tan * (dist * dist + s0 * s0) / den, s0, s1)
+
+
+@wp.func
+def equiangular_invert(dist: wp.float64, s0: wp.float64, s1: wp.float64, span: wp.float64, v: wp.float64) -> wp.float64:
+    """The s with theta(s) = theta(s0) + v * span."""
+    return advance_angle(dist, s0, s1, wp.tan(wp.float64(0.5) * v * span))
 
 
 @wp.func
@@ -184,31 +188,55 @@ def pdf_transmittance(ray: RaySegment, light: LightPoint, medium: MediumParams, 
 # ---------------------------------------------------------------------------
 # Point-normal N: density proportional to N(theta) = a cos + b sin on the lit range.
 #
-# In s the density N D / r^2 has the primitive F(s) = (a s - b D) / r, which is
-# R sin(theta - phi). Inverting it needs no trigonometry: with Y = F / R and
-# C = sqrt(1 - Y^2), tan(theta) = (b C + a Y) / (a C - b Y).
+# The mass of N between theta0 and theta0 + alpha is N0 sin(alpha) - F0 (1 - cos(alpha)),
+# with N0 = N(theta0) and F0 = a sin(theta0) - b cos(theta0). In tau = tan(alpha/2)
+# that is a quadratic, so the inverse is closed form and needs no trigonometry.
+# Everything is measured from the start of the range: far from the light
+# (D << |s|) every theta is close to -pi/2 and absolute angles lose their digits.
 # ---------------------------------------------------------------------------
 
 
 @wp.func
-def normal_primitive(fr: SegmentFrame, s: wp.float64) -> wp.float64:
-    """F(s) = (a s - b D) / r, a primitive of N(theta) in theta (-> a as s -> inf)."""
-    if s >= F64_INF:
-        return fr.a
-    return (fr.a * s - fr.b * fr.dist) / dist_to_light(fr, s)
+def sin_theta_diff(dist: wp.float64, s0: wp.float64, s1: wp.float64) -> wp.float64:
+    """sin(theta(s1)) - sin(theta(s0)), sin(theta) = s / r, without cancellation."""
+    r0 = wp.sqrt(dist * dist + s0 * s0)
+    if s1 >= F64_INF:
+        if s0 <= wp.float64(0.0):
+            return (r0 - s0) / r0
+        return dist * dist / (r0 * (r0 + s0))
+    r1 = wp.sqrt(dist * dist + s1 * s1)
+    if s0 <= wp.float64(0.0) and s1 >= wp.float64(0.0):
+        return (s1 * r0 - s0 * r1) / (r0 * r1)
+    return dist * dist * (s1 - s0) * (s1 + s0) / ((s1 * r0 + s0 * r1) * r0 * r1)
 
 
 @wp.func
-def normal_invert(fr: SegmentFrame, s0: wp.float64, s1: wp.float64, f_target: wp.float64) -> wp.float64:
-    """The s in [s0, s1] where the primitive F reaches f_target."""
-    radius = wp.sqrt(fr.a * fr.a + fr.b * fr.b)
-    y = wp.clamp(f_target / radius, wp.float64(-1.0), wp.float64(1.0))
-    c = wp.sqrt(wp.max((wp.float64(1.0) - y) * (wp.float64(1.0) + y), wp.float64(0.0)))
-    den = fr.a * c - fr.b * y
-    s = s1
-    if den > wp.float64(0.0):
-        s = fr.dist * (fr.b * c + fr.a * y) / den
-    return wp.clamp(s, s0, s1)
+def cos_theta_diff(dist: wp.float64, s0: wp.float64, s1: wp.float64) -> wp.float64:
+    """cos(theta(s1)) - cos(theta(s0)), cos(theta) = D / r, without cancellation."""
+    r0 = wp.sqrt(dist * dist + s0 * s0)
+    if s1 >= F64_INF:
+        return -dist / r0
+    r1 = wp.sqrt(dist * dist + s1 * s1)
+    return dist * (s0 - s1) * (s0 + s1) / ((r0 + r1) * r0 * r1)
+
+
+@wp.func
+def normal_mass(fr: SegmentFrame, s0: wp.float64, s1: wp.float64) -> wp.float64:
+    """The integral of N(theta) d theta over [s0, s1]: a (sin1 - sin0) - b (cos1 - cos0)."""
+    return fr.a * sin_theta_diff(fr.dist, s0, s1) - fr.b * cos_theta_diff(fr.dist, s0, s1)
+
+
+@wp.func
+def normal_invert(fr: SegmentFrame, s0: wp.float64, s1: wp.float64, mass: wp.float64) -> wp.float64:
+    """The s in [s0, s1] where the mass of N from s0 reaches ``mass``."""
+    r0 = dist_to_light(fr, s0)
+    n0 = (fr.a * fr.dist + fr.b * s0) / r0
+    f0 = (fr.a * s0 - fr.b * fr.dist) / r0
+    disc = wp.max(n0 * n0 - mass * (mass + wp.float64(2.0) * f0), wp.float64(0.0))
+    den = n0 + wp.sqrt(disc)
+    if not (den > wp.float64(0.0)):
+        return s1
+    return advance_angle(fr.dist, s0, s1, mass / den)
 
 
 @wp.func
@@ -223,11 +251,10 @@ def point_normal_on(fr: SegmentFrame, ray: RaySegment, s0: wp.float64, s1: wp.fl
     """Point-normal sampling on the lit sub-range [s0, s1] (equi-angular for a point emitter)."""
     if fr.isotropic != 0:
         return equiangular_on(fr, ray, s0, s1, u)
-    f0 = normal_primitive(fr, s0)
-    norm = normal_primitive(fr, s1) - f0
+    norm = normal_mass(fr, s0, s1)
     if not (norm > wp.float64(0.0)):
         return no_sample(ray)
-    s = normal_invert(fr, s0, s1, f0 + wp.float64(u) * norm)
+    s = normal_invert(fr, s0, s1, wp.float64(u) * norm)
     if s >= F64_INF:
         return no_sample(ray)
     t = to_ray_t(fr, s, ray)
@@ -238,7 +265,7 @@ def point_normal_on(fr: SegmentFrame, ray: RaySegment, s0: wp.float64, s1: wp.fl
 def point_normal_pdf_on(fr: SegmentFrame, s0: wp.float64, s1: wp.float64, t: wp.float32) -> wp.float32:
     if fr.isotropic != 0:
         return equiangular_pdf_on(fr, s0, s1, t)
-    norm = normal_primitive(fr, s1) - normal_primitive(fr, s0)
+    norm = normal_mass(fr, s0, s1)
     if not (norm > wp.float64(0.0)) or not in_support(fr, s0, s1, t) or t >= wp.float32(wp.inf):
         return wp.float32(0.0)
     return wp.float32(normal_density(fr, norm, support_point(fr, s0, s1, t)))

@@ -125,10 +125,10 @@ def sample_composed(fr: SegmentFrame, tp: TaylorPieces, kind: wp.int32, ray: Ray
     if taylor_is_empty(tp):
         return no_sample(ray)
     w = fit_warp(fr, tp, kind)
-    st = taylor_invert(fr, tp, bernstein_invert(w, wp.float64(u)))
-    if st[0] >= F64_INF:
+    s = taylor_invert(fr, tp, bernstein_invert(w, wp.float64(u)))
+    if s >= F64_INF:
         return no_sample(ray)
-    t = to_ray_t(fr, st[0], ray)
+    t = to_ray_t(fr, s, ray)
     return DistanceSample(t=t, pdf=wp.float32(composed_density_at(fr, tp, w, t)))
 
 

@@ -12,8 +12,8 @@ is positive wherever the integrand is, even where T underflows.
 
 import warp as wp
 
-from .basic import no_sample
-from .frame import F64_INF, SegmentFrame, in_support, make_frame, phase_rel, support_point, to_ray_t, transmittance_rel
+from .basic import advance_angle, angle_span, no_sample
+from .frame import F64_INF, SegmentFrame, dist_to_light, in_support, make_frame, phase_rel, support_point, to_ray_t, transmittance_rel
 from .types import DistanceSample, LightPoint, MediumParams, RaySegment
 
 TABLE_BINS = 64
@@ -24,23 +24,21 @@ table_nodes = wp.types.vector(length=65, dtype=wp.float64)
 
 
 @wp.func
-def integrand_theta(fr: SegmentFrame, theta: wp.float64) -> wp.float64:
-    """rho . T . N at theta, up to a constant, in theta-measure (G dt = N / D dtheta)."""
-    cos_t = wp.cos(theta)
-    sin_t = wp.sin(theta)
-    s = F64_INF
-    if cos_t > wp.float64(0.0):
-        s = fr.dist * sin_t / cos_t
+def integrand_at(fr: SegmentFrame, s: wp.float64) -> wp.float64:
+    """rho . T . N at s, up to a constant, in theta-measure (G dt = N / D dtheta)."""
+    if s >= F64_INF:
+        return wp.float64(0.0)
     cosine = wp.float64(1.0)
     if fr.isotropic == 0:
-        cosine = wp.max(fr.a * cos_t + fr.b * sin_t, wp.float64(0.0))
+        cosine = wp.max((fr.a * fr.dist + fr.b * s) / dist_to_light(fr, s), wp.float64(0.0))
     return cosine * phase_rel(fr, s) * transmittance_rel(fr, s, fr.s_lo)
 
 
 @wp.struct
 class ProductTable:
+    """Node values at angles j * step from the start of the lit range (angles measured from there)."""
+
     nodes: table_nodes
-    theta_lo: wp.float64
     step: wp.float64
     total: wp.float64  # integral of the interpolated table in theta
 
@@ -48,12 +46,11 @@ class ProductTable:
 @wp.func
 def build_table(fr: SegmentFrame) -> ProductTable:
     tab = ProductTable()
-    tab.theta_lo = wp.atan2(fr.s_lo, fr.dist)
-    theta_hi = wp.atan2(fr.s_hi, fr.dist)
-    tab.step = (theta_hi - tab.theta_lo) / TABLE_BINS_F64
+    tab.step = angle_span(fr.dist, fr.s_lo, fr.s_hi) / TABLE_BINS_F64
     largest = wp.float64(0.0)
     for j in range(TABLE_BINS + 1):
-        value = integrand_theta(fr, tab.theta_lo + wp.float64(j) * tab.step)
+        s = advance_angle(fr.dist, fr.s_lo, fr.s_hi, wp.tan(wp.float64(0.5) * wp.float64(j) * tab.step))
+        value = integrand_at(fr, s)
         tab.nodes[j] = value
         largest = wp.max(largest, value)
     floor = TABLE_FLOOR * largest
@@ -71,7 +68,7 @@ def table_density(fr: SegmentFrame, tab: ProductTable, s: wp.float64) -> wp.floa
     """The table's density at s, in t-measure."""
     if s < fr.s_lo or s > fr.s_hi or s >= F64_INF:
         return wp.float64(0.0)
-    x = (wp.atan2(s, fr.dist) - tab.theta_lo) / tab.step
+    x = angle_span(fr.dist, fr.s_lo, s) / tab.step
     j = wp.clamp(wp.int32(wp.floor(x)), 0, TABLE_BINS - 1)
     frac = wp.clamp(x - wp.float64(j), wp.float64(0.0), wp.float64(1.0))
     value = tab.nodes[j] + frac * (tab.nodes[j + 1] - tab.nodes[j])
@@ -97,12 +94,8 @@ def table_invert(fr: SegmentFrame, tab: ProductTable, u: wp.float64) -> wp.float
     slope = tab.nodes[j + 1] - f0
     area = wp.clamp(target - cumulative, wp.float64(0.0), mass)
     x = wp.float64(2.0) * area / (f0 + wp.sqrt(wp.max(f0 * f0 + wp.float64(2.0) * slope * area, wp.float64(0.0))))
-    theta = tab.theta_lo + (wp.float64(j) + wp.clamp(x, wp.float64(0.0), wp.float64(1.0))) * tab.step
-    cos_t = wp.cos(theta)
-    s = fr.s_hi
-    if cos_t > wp.float64(0.0):
-        s = fr.dist * wp.sin(theta) / cos_t
-    return wp.clamp(s, fr.s_lo, fr.s_hi)
+    alpha = (wp.float64(j) + wp.clamp(x, wp.float64(0.0), wp.float64(1.0))) * tab.step
+    return advance_angle(fr.dist, fr.s_lo, fr.s_hi, wp.tan(wp.float64(0.5) * alpha))
 
 
 @wp.func

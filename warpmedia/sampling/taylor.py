@@ -40,10 +40,11 @@ from .basic import (
     equiangular_invert,
     normal_density,
     normal_invert,
-    normal_primitive,
+    normal_mass,
     no_sample,
 )
 from .frame import (
+    F64_HALF_PI,
     F64_INF,
     SegmentFrame,
     dist_to_light,
@@ -62,6 +63,9 @@ vec7d = wp.types.vector(length=7, dtype=wp.float64)
 TAYLOR_ORDER = 6
 NEWTON_TOLERANCE = wp.constant(wp.float64(1.0e-9))
 NEWTON_MAX_STEPS = 40
+# Below this angular width of the lit range the polynomial is constant to 1e-6:
+# sample N alone, whose inverse stays exact where absolute angles lose digits.
+TAYLOR_MIN_SPAN = wp.constant(wp.float64(1.0e-6))
 
 FACTOR_TRANSMITTANCE = 0
 FACTOR_PHASE = 1
@@ -174,23 +178,60 @@ def factor_rel(fr: SegmentFrame, kind: wp.int32, s: wp.float64) -> wp.float64:
     return phase_rel(fr, s)
 
 
+@wp.func
+def base_norm(fr: SegmentFrame, with_normal: wp.int32, s0: wp.float64, s1: wp.float64) -> wp.float64:
+    """The integral over theta of N (or of 1 without the normal) on [s0, s1]."""
+    if s1 <= s0:
+        return wp.float64(0.0)
+    if with_normal != 0:
+        return wp.max(normal_mass(fr, s0, s1), wp.float64(0.0))
+    return angle_span(fr.dist, s0, s1)
+
+
+@wp.func
+def base_invert(fr: SegmentFrame, with_normal: wp.int32, s0: wp.float64, s1: wp.float64, norm: wp.float64, v: wp.float64) -> wp.float64:
+    """Point-normal (or equi-angular) inversion of v on [s0, s1]."""
+    if with_normal != 0:
+        return normal_invert(fr, s0, s1, v * norm)
+    return equiangular_invert(fr.dist, s0, s1, norm, v)
+
+
+@wp.func
+def base_density(fr: SegmentFrame, with_normal: wp.int32, norm: wp.float64, s: wp.float64) -> wp.float64:
+    if with_normal != 0:
+        return normal_density(fr, norm, s)
+    return equiangular_density(fr.dist, norm, s)
+
+
+@wp.func
+def base_cdf(fr: SegmentFrame, with_normal: wp.int32, s0: wp.float64, norm: wp.float64, s: wp.float64) -> wp.float64:
+    if with_normal != 0:
+        return normal_mass(fr, s0, s) / norm
+    return angle_span(fr.dist, s0, s) / norm
+
+
 @wp.struct
 class TaylorPieces:
-    """The two-piece density of a Taylor technique on one frame."""
+    """The density of a Taylor technique on one frame: N, then P . N, then N, along the lit range."""
 
     poly: vec7d  # P(theta)
     cdf: vec7d  # E_even of P when with_normal, else c_j / (j + 1)
     with_normal: wp.int32
     theta_lo: wp.float64
     theta_hi: wp.float64
-    theta_b: wp.float64  # end of the polynomial piece
+    # the polynomial piece is [s_a, s_b], theta in [theta_a, theta_b]
+    theta_a: wp.float64
+    theta_b: wp.float64
     s_lo: wp.float64
+    s_a: wp.float64
     s_b: wp.float64
     s_hi: wp.float64
-    cdf_lo: wp.float64  # G(theta_lo)
+    cdf_a: wp.float64  # G(theta_a)
     mass_poly: wp.float64  # integral of P N over the polynomial piece
-    norm_tail: wp.float64  # integral of N over the tail
-    p_poly: wp.float64  # probability of choosing the polynomial piece
+    norm_low: wp.float64  # integral of N over [s_lo, s_a]
+    norm_high: wp.float64  # integral of N over [s_b, s_hi]
+    p_low: wp.float64  # probability of the low tail
+    p_poly: wp.float64  # probability of the polynomial piece
 
 
 @wp.func
@@ -221,24 +262,25 @@ def cdf_at_s(fr: SegmentFrame, tp: TaylorPieces, theta: wp.float64, s: wp.float6
 
 
 @wp.func
-def tail_mass_fraction(fr: SegmentFrame, tp: TaylorPieces, s: wp.float64) -> wp.float64:
-    """The CDF of the tail piece at s."""
-    if tp.with_normal != 0:
-        return (normal_primitive(fr, s) - normal_primitive(fr, tp.s_b)) / tp.norm_tail
-    return angle_span(fr.dist, tp.s_b, s) / tp.norm_tail
+def tail_weight(fr: SegmentFrame, kind: wp.int32, norm: wp.float64, s0: wp.float64, s1: wp.float64) -> wp.float64:
+    """Estimated integrand mass of a tail: its integral of N times the mean of F at its ends."""
+    if norm <= wp.float64(0.0):
+        return wp.float64(0.0)
+    return norm * wp.float64(0.5) * (factor_rel(fr, kind, s0) + factor_rel(fr, kind, s1))
 
 
 @wp.func
-def taylor_pieces(fr: SegmentFrame, coeffs: vec7d, theta_c: wp.float64, kind: wp.int32, with_normal: wp.int32) -> TaylorPieces:
-    """Split the lit range at theta_c and weigh the pieces. mass_poly + tail weight == 0 means unlit."""
+def taylor_pieces(
+    fr: SegmentFrame, coeffs: vec7d, window_lo: wp.float64, window_hi: wp.float64, kind: wp.int32, with_normal: wp.int32
+) -> TaylorPieces:
+    """Cut the lit range at the polynomial's window [window_lo, window_hi] (in theta) and weigh the pieces."""
     zero = wp.float64(0.0)
-    half = wp.float64(0.5)
     tp = TaylorPieces()
     tp.poly = coeffs
     tp.with_normal = with_normal
+    e = vec7d()
     if with_normal != 0:
         # E_even = P - P'' + P'''' - P^(6), by coefficient
-        e = vec7d()
         e[0] = coeffs[0] - wp.float64(2.0) * coeffs[2] + wp.float64(24.0) * coeffs[4] - wp.float64(720.0) * coeffs[6]
         e[1] = coeffs[1] - wp.float64(6.0) * coeffs[3] + wp.float64(120.0) * coeffs[5]
         e[2] = coeffs[2] - wp.float64(12.0) * coeffs[4] + wp.float64(360.0) * coeffs[6]
@@ -246,70 +288,78 @@ def taylor_pieces(fr: SegmentFrame, coeffs: vec7d, theta_c: wp.float64, kind: wp
         e[4] = coeffs[4] - wp.float64(30.0) * coeffs[6]
         e[5] = coeffs[5]
         e[6] = coeffs[6]
-        tp.cdf = e
     else:
-        e = vec7d()
         for j in range(7):
             e[j] = coeffs[j] / wp.float64(j + 1)
-        tp.cdf = e
+    tp.cdf = e
 
     tp.s_lo = fr.s_lo
     tp.s_hi = fr.s_hi
     tp.theta_lo = wp.atan2(fr.s_lo, fr.dist)
     tp.theta_hi = wp.atan2(fr.s_hi, fr.dist)
-    tp.theta_b = wp.min(tp.theta_hi, theta_c)
-    tp.s_b = fr.s_hi
-    if theta_c < tp.theta_hi:
-        tp.s_b = fr.dist * wp.tan(theta_c)
-    tp.mass_poly = zero
-    tp.cdf_lo = cdf_at_s(fr, tp, tp.theta_lo, tp.s_lo)
-    if tp.theta_b > tp.theta_lo:
-        tp.mass_poly = wp.max(cdf_at_s(fr, tp, tp.theta_b, tp.s_b) - tp.cdf_lo, zero)
+    tp.theta_a = tp.theta_lo
+    tp.s_a = tp.s_lo
+    tp.theta_b = tp.theta_hi
+    tp.s_b = tp.s_hi
+    narrow = angle_span(fr.dist, fr.s_lo, fr.s_hi) < TAYLOR_MIN_SPAN
+    if narrow or window_lo >= tp.theta_hi or window_hi <= tp.theta_lo:
+        # no polynomial piece: the whole lit range is the low N piece
+        tp.theta_a = tp.theta_hi
+        tp.s_a = tp.s_hi
     else:
-        tp.theta_b = tp.theta_lo
-        tp.s_b = tp.s_lo
+        if window_lo > tp.theta_lo:
+            tp.theta_a = window_lo
+            tp.s_a = wp.clamp(fr.dist * wp.tan(window_lo), tp.s_lo, tp.s_hi)
+        if window_hi < tp.theta_hi:
+            tp.theta_b = window_hi
+            tp.s_b = wp.clamp(fr.dist * wp.tan(window_hi), tp.s_a, tp.s_hi)
 
-    tail_weight = zero
-    tp.norm_tail = zero
-    if tp.s_hi > tp.s_b:
-        if with_normal != 0:
-            tp.norm_tail = normal_primitive(fr, tp.s_hi) - normal_primitive(fr, tp.s_b)
-        else:
-            tp.norm_tail = angle_span(fr.dist, tp.s_b, tp.s_hi)
-        tp.norm_tail = wp.max(tp.norm_tail, zero)
-        tail_weight = tp.norm_tail * half * (factor_rel(fr, kind, tp.s_b) + factor_rel(fr, kind, tp.s_hi))
-    total = tp.mass_poly + tail_weight
+    tp.cdf_a = cdf_at_s(fr, tp, tp.theta_a, tp.s_a)
+    tp.mass_poly = zero
+    if tp.s_b > tp.s_a:
+        tp.mass_poly = wp.max(cdf_at_s(fr, tp, tp.theta_b, tp.s_b) - tp.cdf_a, zero)
+    tp.norm_low = base_norm(fr, with_normal, tp.s_lo, tp.s_a)
+    tp.norm_high = base_norm(fr, with_normal, tp.s_b, tp.s_hi)
+    w_low = tail_weight(fr, kind, tp.norm_low, tp.s_lo, tp.s_a)
+    w_high = tail_weight(fr, kind, tp.norm_high, tp.s_b, tp.s_hi)
+    total = w_low + tp.mass_poly + w_high
+    tp.p_low = zero
     tp.p_poly = zero
     if total > zero:
+        tp.p_low = w_low / total
         tp.p_poly = tp.mass_poly / total
-        if tail_weight <= zero:
-            tp.p_poly = wp.float64(1.0)
+    else:
+        # the factor underflowed at every end: sample N alone rather than nothing
+        tp.theta_a = tp.theta_hi
+        tp.s_a = tp.s_hi
+        tp.theta_b = tp.theta_hi
+        tp.s_b = tp.s_hi
+        tp.mass_poly = zero
+        tp.norm_low = base_norm(fr, with_normal, tp.s_lo, tp.s_hi)
+        tp.norm_high = zero
+        if tp.norm_low > zero:
+            tp.p_low = wp.float64(1.0)
     return tp
 
 
 @wp.func
 def taylor_is_empty(tp: TaylorPieces) -> wp.bool:
-    return not (tp.mass_poly > wp.float64(0.0) or tp.norm_tail > wp.float64(0.0))
+    return not (tp.p_low > wp.float64(0.0) or tp.p_poly > wp.float64(0.0) or tp.norm_high > wp.float64(0.0))
 
 
 @wp.func
-def invert_poly_piece(fr: SegmentFrame, tp: TaylorPieces, v: wp.float64) -> wp.vec2d:
-    """(s, theta) where the polynomial piece's CDF reaches v, by safeguarded Newton from the N inverse."""
-    target = tp.cdf_lo + v * tp.mass_poly
-    s = wp.float64(0.0)
-    if tp.with_normal != 0:
-        f0 = normal_primitive(fr, tp.s_lo)
-        s = normal_invert(fr, tp.s_lo, tp.s_b, f0 + v * (normal_primitive(fr, tp.s_b) - f0))
-    else:
-        s = equiangular_invert(fr.dist, tp.s_lo, tp.s_b, angle_span(fr.dist, tp.s_lo, tp.s_b), v)
-    theta = wp.clamp(wp.atan2(s, fr.dist), tp.theta_lo, tp.theta_b)
+def invert_poly_piece(fr: SegmentFrame, tp: TaylorPieces, v: wp.float64) -> wp.float64:
+    """The s where the polynomial piece's CDF reaches v, by safeguarded Newton from the N inverse."""
+    target = tp.cdf_a + v * tp.mass_poly
+    s = base_invert(fr, tp.with_normal, tp.s_a, tp.s_b, base_norm(fr, tp.with_normal, tp.s_a, tp.s_b), v)
+    theta = wp.clamp(wp.atan2(s, fr.dist), tp.theta_a, tp.theta_b)
     r = dist_to_light(fr, s)
     cos_t = fr.dist / r
     sin_t = s / r
     if s >= F64_INF:
         cos_t = wp.float64(0.0)
         sin_t = wp.float64(1.0)
-    lo = tp.theta_lo
+    lo = tp.theta_a
     hi = tp.theta_b
     tolerance = NEWTON_TOLERANCE * tp.mass_poly
     for step in range(NEWTON_MAX_STEPS):
@@ -329,62 +379,72 @@ def invert_poly_piece(fr: SegmentFrame, tp: TaylorPieces, v: wp.float64) -> wp.v
         theta = next_theta
         cos_t = wp.cos(theta)
         sin_t = wp.sin(theta)
-    s = fr.dist * sin_t / cos_t
-    if not (cos_t > wp.float64(0.0)):
-        s = tp.s_b
-    return wp.vec2d(wp.clamp(s, tp.s_lo, tp.s_b), theta)
+    s = tp.s_b
+    if cos_t > wp.float64(0.0):
+        s = fr.dist * sin_t / cos_t
+    return wp.clamp(s, tp.s_a, tp.s_b)
 
 
 @wp.func
-def taylor_invert(fr: SegmentFrame, tp: TaylorPieces, v: wp.float64) -> wp.vec2d:
-    """(s, theta) at the two-piece CDF value v."""
+def taylor_invert(fr: SegmentFrame, tp: TaylorPieces, v: wp.float64) -> wp.float64:
+    """The s at the three-piece CDF value v."""
+    one = wp.float64(1.0)
+    if v < tp.p_low:
+        return base_invert(fr, tp.with_normal, tp.s_lo, tp.s_a, tp.norm_low, wp.min(v / tp.p_low, one))
+    v = v - tp.p_low
     if v < tp.p_poly:
-        return invert_poly_piece(fr, tp, wp.min(v / tp.p_poly, wp.float64(1.0)))
-    w = wp.min((v - tp.p_poly) / (wp.float64(1.0) - tp.p_poly), wp.float64(1.0))
-    s = wp.float64(0.0)
-    if tp.with_normal != 0:
-        f0 = normal_primitive(fr, tp.s_b)
-        s = normal_invert(fr, tp.s_b, tp.s_hi, f0 + w * tp.norm_tail)
-    else:
-        s = equiangular_invert(fr.dist, tp.s_b, tp.s_hi, tp.norm_tail, w)
-    return wp.vec2d(s, wp.atan2(s, fr.dist))
+        return invert_poly_piece(fr, tp, wp.min(v / tp.p_poly, one))
+    p_high = one - tp.p_low - tp.p_poly
+    return base_invert(fr, tp.with_normal, tp.s_b, tp.s_hi, tp.norm_high, wp.clamp((v - tp.p_poly) / p_high, wp.float64(0.0), one))
 
 
 @wp.func
 def taylor_density(fr: SegmentFrame, tp: TaylorPieces, s: wp.float64, theta: wp.float64) -> wp.float64:
-    """The two-piece density at s (theta = theta(s)), in t-measure."""
+    """The three-piece density at s (theta = theta(s)), in t-measure."""
     if s < tp.s_lo or s > tp.s_hi or s >= F64_INF:
         return wp.float64(0.0)
+    if s < tp.s_a:
+        return tp.p_low * base_density(fr, tp.with_normal, tp.norm_low, s)
     if s <= tp.s_b and tp.p_poly > wp.float64(0.0):
         r = dist_to_light(fr, s)
         value = poly_times_normal(fr, tp, theta, fr.dist / r, s / r)
         return tp.p_poly * wp.max(value, wp.float64(0.0)) / tp.mass_poly * fr.dist / (r * r)
-    if tp.with_normal != 0:
-        return (wp.float64(1.0) - tp.p_poly) * normal_density(fr, tp.norm_tail, s)
-    return (wp.float64(1.0) - tp.p_poly) * equiangular_density(fr.dist, tp.norm_tail, s)
+    p_high = wp.float64(1.0) - tp.p_low - tp.p_poly
+    if p_high <= wp.float64(0.0):
+        return wp.float64(0.0)
+    return p_high * base_density(fr, tp.with_normal, tp.norm_high, s)
 
 
 @wp.func
 def taylor_cdf(fr: SegmentFrame, tp: TaylorPieces, s: wp.float64, theta: wp.float64) -> wp.float64:
-    """The two-piece CDF at s: the primary-space coordinate of s for warp composition."""
+    """The three-piece CDF at s: the primary-space coordinate of s for warp composition."""
+    zero = wp.float64(0.0)
+    one = wp.float64(1.0)
     if s <= tp.s_lo:
-        return wp.float64(0.0)
+        return zero
     if s >= tp.s_hi:
-        return wp.float64(1.0)
-    if s <= tp.s_b and tp.p_poly > wp.float64(0.0):
-        return wp.clamp(tp.p_poly * (cdf_at_s(fr, tp, theta, s) - tp.cdf_lo) / tp.mass_poly, wp.float64(0.0), tp.p_poly)
-    return tp.p_poly + (wp.float64(1.0) - tp.p_poly) * wp.clamp(tail_mass_fraction(fr, tp, s), wp.float64(0.0), wp.float64(1.0))
+        return one
+    if s < tp.s_a:
+        return tp.p_low * wp.clamp(base_cdf(fr, tp.with_normal, tp.s_lo, tp.norm_low, s), zero, one)
+    if s <= tp.s_b and tp.p_poly > zero:
+        return tp.p_low + tp.p_poly * wp.clamp((cdf_at_s(fr, tp, theta, s) - tp.cdf_a) / tp.mass_poly, zero, one)
+    p_high = one - tp.p_low - tp.p_poly
+    return tp.p_low + tp.p_poly + p_high * wp.clamp(base_cdf(fr, tp.with_normal, tp.s_b, tp.norm_high, s), zero, one)
 
 
 @wp.func
 def transmittance_pieces(fr: SegmentFrame, with_normal: wp.int32) -> TaylorPieces:
     k = fr.sigma_t * fr.dist
-    return taylor_pieces(fr, taylor_transmittance_coeffs(k), cutoff_transmittance(k), FACTOR_TRANSMITTANCE, with_normal)
+    return taylor_pieces(fr, taylor_transmittance_coeffs(k), -F64_HALF_PI, cutoff_transmittance(k), FACTOR_TRANSMITTANCE, with_normal)
 
 
 @wp.func
 def phase_pieces(fr: SegmentFrame, with_normal: wp.int32) -> TaylorPieces:
-    return taylor_pieces(fr, taylor_phase_coeffs(fr.g), cutoff_phase(fr.g), FACTOR_PHASE, with_normal)
+    """HG in theta mirrors under g -> -g, theta -> -theta: a back-scattering medium has its window on the other side."""
+    coeffs = taylor_phase_coeffs(fr.g)
+    if fr.g >= wp.float64(0.0):
+        return taylor_pieces(fr, coeffs, -F64_HALF_PI, cutoff_phase(fr.g), FACTOR_PHASE, with_normal)
+    return taylor_pieces(fr, coeffs, -cutoff_phase(-fr.g), F64_HALF_PI, FACTOR_PHASE, with_normal)
 
 
 @wp.func
@@ -405,10 +465,10 @@ def pieces_density_at(fr: SegmentFrame, tp: TaylorPieces, t: wp.float32) -> wp.f
 def sample_pieces(fr: SegmentFrame, tp: TaylorPieces, ray: RaySegment, u: wp.float32) -> DistanceSample:
     if taylor_is_empty(tp):
         return no_sample(ray)
-    st = taylor_invert(fr, tp, wp.float64(u))
-    if st[0] >= F64_INF:
+    s = taylor_invert(fr, tp, wp.float64(u))
+    if s >= F64_INF:
         return no_sample(ray)
-    t = to_ray_t(fr, st[0], ray)
+    t = to_ray_t(fr, s, ray)
     return DistanceSample(t=t, pdf=wp.float32(pieces_density_at(fr, tp, t)))
 
 
