@@ -67,6 +67,16 @@ NEWTON_MAX_STEPS = 40
 # sample N alone, whose inverse stays exact where absolute angles lose digits.
 TAYLOR_MIN_SPAN = wp.constant(wp.float64(1.0e-6))
 
+# Rational constants as float64 module constants: inside a kernel, wp.float64(5.0 / 6.0)
+# would divide in float32 first.
+FIVE_SIXTHS = wp.constant(wp.float64(5.0 / 6.0))
+TWO_THIRDS = wp.constant(wp.float64(2.0 / 3.0))
+SIXTY_ONE_120THS = wp.constant(wp.float64(61.0 / 120.0))
+ONE_SIXTH = wp.constant(wp.float64(1.0 / 6.0))
+ONE_24TH = wp.constant(wp.float64(1.0 / 24.0))
+ONE_120TH = wp.constant(wp.float64(1.0 / 120.0))
+ONE_720TH = wp.constant(wp.float64(1.0 / 720.0))
+
 FACTOR_TRANSMITTANCE = 0
 FACTOR_PHASE = 1
 
@@ -108,12 +118,12 @@ def taylor_transmittance_coeffs(k: wp.float64) -> vec7d:
     c[1] = -k
     c[2] = -k / wp.float64(2.0) * (c[1] + one)
     c[3] = -k / wp.float64(3.0) * (c[2] + c[1] + one)
-    c[4] = -k / wp.float64(4.0) * (c[3] + c[2] + c[1] + wp.float64(5.0 / 6.0))
-    c[5] = -k / wp.float64(5.0) * (c[4] + c[3] + c[2] + wp.float64(5.0 / 6.0) * c[1] + wp.float64(2.0 / 3.0))
+    c[4] = -k / wp.float64(4.0) * (c[3] + c[2] + c[1] + FIVE_SIXTHS)
+    c[5] = -k / wp.float64(5.0) * (c[4] + c[3] + c[2] + FIVE_SIXTHS * c[1] + TWO_THIRDS)
     c[6] = (
         -k
         / wp.float64(6.0)
-        * (c[5] + c[4] + c[3] + wp.float64(5.0 / 6.0) * c[2] + wp.float64(2.0 / 3.0) * c[1] + wp.float64(61.0 / 120.0))
+        * (c[5] + c[4] + c[3] + FIVE_SIXTHS * c[2] + TWO_THIRDS * c[1] + SIXTY_ONE_120THS)
     )
     return truncate_order(c)
 
@@ -129,9 +139,9 @@ def taylor_phase_coeffs(g: wp.float64) -> vec7d:
         wp.float64(0.0),
         wp.float64(1.0),
         wp.float64(0.0),
-        wp.float64(-1.0 / 6.0),
+        -ONE_SIXTH,
         wp.float64(0.0),
-        wp.float64(1.0 / 120.0),
+        ONE_120TH,
         wp.float64(0.0),
     )
     cos_c = vec7d(
@@ -139,9 +149,9 @@ def taylor_phase_coeffs(g: wp.float64) -> vec7d:
         wp.float64(0.0),
         wp.float64(-0.5),
         wp.float64(0.0),
-        wp.float64(1.0 / 24.0),
+        ONE_24TH,
         wp.float64(0.0),
-        wp.float64(-1.0 / 720.0),
+        -ONE_720TH,
     )
     c = vec7d()
     c[0] = wp.float64(1.0)
