@@ -155,11 +155,12 @@ def theta_breakpoints(cfg: Config):
     return delta, dist, np.array(sorted(points))
 
 
-def integrate_in_theta(cfg: Config, f_of_t, rtol=1e-10, noise=1e-12, extra_t=()):
+def integrate_in_theta(cfg: Config, f_of_t, rtol=1e-10, atol=0.0, noise=1e-12, extra_t=(), extra_theta=()):
     """The integral over [tmin, tmax] of f_of_t(t) dt, computed in theta."""
     delta, dist, points = theta_breakpoints(cfg)
     extra = [np.arctan2(t - delta, dist) for t in extra_t if cfg.tmin < t < cfg.tmax]
-    points = np.unique(np.concatenate([points, extra]))
+    inner = [th for th in extra_theta if points[0] < th < points[-1]]
+    points = np.unique(np.concatenate([points, extra, inner]))
     if points[-1] <= points[0]:
         return 0.0, 0.0
 
@@ -171,7 +172,7 @@ def integrate_in_theta(cfg: Config, f_of_t, rtol=1e-10, noise=1e-12, extra_t=())
             val = f_of_t(np.clip(t, cfg.tmin, cfg.tmax)) * jac
         return np.where(np.isfinite(val), val, 0.0)
 
-    return adaptive_quad(g, points, rtol=rtol, noise=noise)
+    return adaptive_quad(g, points, rtol=rtol, atol=atol, noise=noise)
 
 
 def reference_integral(cfg: Config):

@@ -213,15 +213,17 @@ def chi_square_pvalue(technique, cfg, n, seed, bins=40):
 
 
 def relative_variance_exact(technique, cfg):
-    """Var[f/p] / E[f/p]^2 by quadrature: (integral of f^2/p) / I^2 - 1. inf if p = 0 where f > 0."""
+    """Var[f/p] / E[f/p]^2 by quadrature of (f - I p)^2 / p, which has no cancellation. inf if p = 0 where f > 0."""
     pdf = pdf_of(technique, cfg)
+    ref = reference(cfg)
 
-    def second_moment(t):
+    def spread(t):
         f = integrand(cfg, t)
         p = pdf(t)
         with np.errstate(divide="ignore", invalid="ignore"):
-            return np.where(f > 0, f * f / p, 0.0)
+            return np.where((f > 0) | (p > 0), (f - ref * p) ** 2 / p, 0.0)
 
-    ref = reference(cfg)
-    m2 = integrate_in_theta(cfg, second_moment, rtol=1e-8, noise=1e-6)[0]
-    return m2 / ref**2 - 1.0
+    # float32 pdfs make (f - I p)^2 noisy where p follows f closely (relative noise 1e-4 at a
+    # relative variance of 1e-6): resolve the variance to 1e-9 absolute
+    total = integrate_in_theta(cfg, spread, rtol=1e-6, atol=1e-9 * ref**2, noise=1e-4, extra_theta=kinks_of(technique, cfg))[0]
+    return total / ref**2

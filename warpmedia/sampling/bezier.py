@@ -21,37 +21,38 @@ from .frame import F64_INF, SegmentFrame, in_support, make_frame, phase_rel, sup
 from .taylor import (
     FACTOR_PHASE,
     FACTOR_TRANSMITTANCE,
+    THETA_UNKNOWN,
     TaylorPieces,
     phase_pieces,
     taylor_cdf,
     taylor_density,
     taylor_invert,
     taylor_is_empty,
+    theta_after_rounding,
     transmittance_pieces,
     uses_normal,
 )
 from .types import DistanceSample, LightPoint, MediumParams, RaySegment
 
 FIT_EDGE = wp.constant(wp.float64(0.02))
+ONE_THIRD = wp.constant(wp.float64(1.0 / 3.0))
 BERNSTEIN_MAX_STEPS = 40
-BERNSTEIN_TOLERANCE = wp.constant(wp.float64(1.0e-10))
+BERNSTEIN_TOLERANCE = wp.constant(wp.float64(3.0e-8))
 
 
 @wp.func
 def bernstein_density(w: wp.vec3d, x: wp.float64) -> wp.float64:
-    """3 [(1-x)^2 w0 + 2x(1-x) w1 + x^2 w2] / (w0 + w1 + w2), a density on [0, 1]."""
+    """3 [(1-x)^2 w0 + 2x(1-x) w1 + x^2 w2], a density on [0, 1] for weights that sum to 1."""
     y = wp.float64(1.0) - x
-    total = w[0] + w[1] + w[2]
-    return wp.float64(3.0) * (y * y * w[0] + wp.float64(2.0) * x * y * w[1] + x * x * w[2]) / total
+    return wp.float64(3.0) * (y * y * w[0] + wp.float64(2.0) * x * y * w[1] + x * x * w[2])
 
 
 @wp.func
 def bernstein_cdf(w: wp.vec3d, x: wp.float64) -> wp.float64:
-    total = w[0] + w[1] + w[2]
     cubic = w[0] - wp.float64(2.0) * w[1] + w[2]
     quad = wp.float64(3.0) * (w[1] - w[0])
     lin = wp.float64(3.0) * w[0]
-    return x * (lin + x * (quad + x * cubic)) / total
+    return x * (lin + x * (quad + x * cubic))
 
 
 @wp.func
@@ -79,16 +80,17 @@ def bernstein_invert(w: wp.vec3d, u: wp.float64) -> wp.float64:
 
 @wp.func
 def bernstein_fit(f0: wp.float64, f_mid: wp.float64, f1: wp.float64, x_mid: wp.float64) -> wp.vec3d:
-    """Bernstein weights through (0, f0), (x_mid, f_mid), (1, f1), kept non-negative."""
+    """Bernstein weights through (0, f0), (x_mid, f_mid), (1, f1), kept non-negative and summing to 1."""
     zero = wp.float64(0.0)
     w1 = f_mid
     if x_mid > FIT_EDGE and x_mid < wp.float64(1.0) - FIT_EDGE:
         y = wp.float64(1.0) - x_mid
         w1 = (f_mid - y * y * f0 - x_mid * x_mid * f1) / (wp.float64(2.0) * x_mid * y)
     w = wp.vec3d(wp.max(f0, zero), wp.max(w1, zero), wp.max(f1, zero))
-    if not (w[0] + w[1] + w[2] > zero):
-        w = wp.vec3d(wp.float64(1.0), wp.float64(1.0), wp.float64(1.0))
-    return w
+    total = w[0] + w[1] + w[2]
+    if not (total > zero):
+        return wp.vec3d(ONE_THIRD, ONE_THIRD, ONE_THIRD)
+    return w / total
 
 
 @wp.func
@@ -108,12 +110,14 @@ def fit_warp(fr: SegmentFrame, tp: TaylorPieces, kind: wp.int32) -> wp.vec3d:
 
 
 @wp.func
-def composed_density_at(fr: SegmentFrame, tp: TaylorPieces, w: wp.vec3d, t: wp.float32) -> wp.float64:
-    """p_S(t) w(S^-1(t)) at a float32 t; samplers and pdf functions share it."""
+def composed_density_at(fr: SegmentFrame, tp: TaylorPieces, w: wp.vec3d, t: wp.float32, s_known: wp.float64, theta_known: wp.float64) -> wp.float64:
+    """p_S(t) w(S^-1(t)) at a float32 t; samplers and pdf functions share it (see pieces_density_at)."""
     if not in_support(fr, tp.s_lo, tp.s_hi, t):
         return wp.float64(0.0)
     s = support_point(fr, tp.s_lo, tp.s_hi, t)
-    theta = wp.atan2(s, fr.dist)
+    theta = theta_after_rounding(fr, s_known, theta_known, s)
+    if theta <= THETA_UNKNOWN and s <= tp.s_b and s >= tp.s_a:
+        theta = wp.atan2(s, fr.dist)
     base = taylor_density(fr, tp, s, theta)
     if base <= wp.float64(0.0):
         return wp.float64(0.0)
@@ -125,18 +129,18 @@ def sample_composed(fr: SegmentFrame, tp: TaylorPieces, kind: wp.int32, ray: Ray
     if taylor_is_empty(tp):
         return no_sample(ray)
     w = fit_warp(fr, tp, kind)
-    s = taylor_invert(fr, tp, bernstein_invert(w, wp.float64(u)))
-    if s >= F64_INF:
+    st = taylor_invert(fr, tp, bernstein_invert(w, wp.float64(u)))
+    if st[0] >= F64_INF:
         return no_sample(ray)
-    t = to_ray_t(fr, s, ray)
-    return DistanceSample(t=t, pdf=wp.float32(composed_density_at(fr, tp, w, t)))
+    t = to_ray_t(fr, st[0], ray)
+    return DistanceSample(t=t, pdf=wp.float32(composed_density_at(fr, tp, w, t, st[0], st[1])))
 
 
 @wp.func
 def composed_pdf(fr: SegmentFrame, tp: TaylorPieces, kind: wp.int32, t: wp.float32) -> wp.float32:
     if taylor_is_empty(tp):
         return wp.float32(0.0)
-    return wp.float32(composed_density_at(fr, tp, fit_warp(fr, tp, kind), t))
+    return wp.float32(composed_density_at(fr, tp, fit_warp(fr, tp, kind), t, wp.float64(0.0), THETA_UNKNOWN))
 
 
 @wp.func

@@ -23,10 +23,11 @@ Choices left open by the paper, and what they are here:
   on [-pi/2, theta_c] for every k >= 0 and every |g| < 1 (``tests/test_taylor.py``
   checks this on a dense grid), so P . N is a density there without clamping.
 - **Inversion**: the CDF of P . N is C1 cos + C2 sin in closed form; it is
-  inverted by Newton's method inside a bisection bracket, starting from the
-  exact point-normal inverse, and stops when the CDF is within
-  ``NEWTON_TOLERANCE`` (1e-9) of its target, far below float32 resolution.
-  Two or three steps are typical.
+  inverted by Halley's method (G' and G'' are at hand) inside a bisection
+  bracket, starting from the point linear in theta, and stops when the CDF is within
+  ``NEWTON_TOLERANCE`` (3e-8) of its target: half a float32 step of u, so
+  the inversion adds no more error than rounding u does. The reference
+  code's 10 bits leave a bias of about 7e-4 (benchmarks/results/sampling.md).
 
 Where the light is an isotropic point (n = 0), or for ``with_normal = 0``, the N
 factor is 1 and the pieces are P alone and equi-angular.
@@ -61,21 +62,20 @@ from .types import DistanceSample, LightPoint, MediumParams, RaySegment
 vec7d = wp.types.vector(length=7, dtype=wp.float64)
 
 TAYLOR_ORDER = 6
-NEWTON_TOLERANCE = wp.constant(wp.float64(1.0e-9))
+NEWTON_TOLERANCE = wp.constant(wp.float64(3.0e-8))
 NEWTON_MAX_STEPS = 40
 # Below this angular width of the lit range the polynomial is constant to 1e-6:
 # sample N alone, whose inverse stays exact where absolute angles lose digits.
 TAYLOR_MIN_SPAN = wp.constant(wp.float64(1.0e-6))
+# a theta below -pi/2: "not known yet, compute it from s"
+THETA_UNKNOWN = wp.constant(wp.float64(-10.0))
 
 # Rational constants as float64 module constants: inside a kernel, wp.float64(5.0 / 6.0)
 # would divide in float32 first.
 FIVE_SIXTHS = wp.constant(wp.float64(5.0 / 6.0))
 TWO_THIRDS = wp.constant(wp.float64(2.0 / 3.0))
 SIXTY_ONE_120THS = wp.constant(wp.float64(61.0 / 120.0))
-ONE_SIXTH = wp.constant(wp.float64(1.0 / 6.0))
-ONE_24TH = wp.constant(wp.float64(1.0 / 24.0))
-ONE_120TH = wp.constant(wp.float64(1.0 / 120.0))
-ONE_720TH = wp.constant(wp.float64(1.0 / 720.0))
+ONE_12TH = wp.constant(wp.float64(1.0 / 12.0))
 
 FACTOR_TRANSMITTANCE = 0
 FACTOR_PHASE = 1
@@ -132,37 +132,19 @@ def taylor_transmittance_coeffs(k: wp.float64) -> vec7d:
 def taylor_phase_coeffs(g: wp.float64) -> vec7d:
     """Taylor coefficients of rho(theta)/rho(0) = (1 + beta sin theta)^(-3/2), beta = 2g/(1+g^2).
 
-    From q f' = -3/2 beta cos(theta) f with q = 1 + beta sin(theta), matched term by term.
+    Polynomials in beta, from the series of (1 + beta sin theta)^(-3/2) (checked
+    against a Cauchy-integral expansion in tests/test_taylor.py).
     """
-    beta = hg_beta(g)
-    sin_c = vec7d(
-        wp.float64(0.0),
-        wp.float64(1.0),
-        wp.float64(0.0),
-        -ONE_SIXTH,
-        wp.float64(0.0),
-        ONE_120TH,
-        wp.float64(0.0),
-    )
-    cos_c = vec7d(
-        wp.float64(1.0),
-        wp.float64(0.0),
-        wp.float64(-0.5),
-        wp.float64(0.0),
-        ONE_24TH,
-        wp.float64(0.0),
-        -ONE_720TH,
-    )
+    b = hg_beta(g)
+    b2 = b * b
     c = vec7d()
     c[0] = wp.float64(1.0)
-    for j in range(6):
-        rhs = wp.float64(0.0)
-        for i in range(j + 1):
-            rhs += cos_c[i] * c[j - i]
-        rhs *= wp.float64(-1.5) * beta
-        for i in range(1, j + 1):
-            rhs -= beta * sin_c[i] * wp.float64(j - i + 1) * c[j - i + 1]
-        c[j + 1] = rhs / wp.float64(j + 1)
+    c[1] = wp.float64(-1.5) * b
+    c[2] = wp.float64(1.875) * b2
+    c[3] = b * (wp.float64(0.25) - wp.float64(2.1875) * b2)
+    c[4] = b2 * (wp.float64(-0.625) + wp.float64(2.4609375) * b2)
+    c[5] = b * (wp.float64(-0.0125) + b2 * (wp.float64(1.09375) - wp.float64(2.70703125) * b2))
+    c[6] = b2 * (ONE_12TH + b2 * (wp.float64(-1.640625) + wp.float64(2.9326171875) * b2))
     return truncate_order(c)
 
 
@@ -311,7 +293,7 @@ def taylor_pieces(
     tp.s_a = tp.s_lo
     tp.theta_b = tp.theta_hi
     tp.s_b = tp.s_hi
-    narrow = angle_span(fr.dist, fr.s_lo, fr.s_hi) < TAYLOR_MIN_SPAN
+    narrow = tp.theta_hi - tp.theta_lo < TAYLOR_MIN_SPAN
     if narrow or window_lo >= tp.theta_hi or window_hi <= tp.theta_lo:
         # no polynomial piece: the whole lit range is the low N piece
         tp.theta_a = tp.theta_hi
@@ -358,17 +340,12 @@ def taylor_is_empty(tp: TaylorPieces) -> wp.bool:
 
 
 @wp.func
-def invert_poly_piece(fr: SegmentFrame, tp: TaylorPieces, v: wp.float64) -> wp.float64:
-    """The s where the polynomial piece's CDF reaches v, by safeguarded Newton from the N inverse."""
+def invert_poly_piece(fr: SegmentFrame, tp: TaylorPieces, v: wp.float64) -> wp.vec2d:
+    """(s, theta) where the polynomial piece's CDF reaches v: Halley steps inside a bisection bracket."""
     target = tp.cdf_a + v * tp.mass_poly
-    s = base_invert(fr, tp.with_normal, tp.s_a, tp.s_b, base_norm(fr, tp.with_normal, tp.s_a, tp.s_b), v)
-    theta = wp.clamp(wp.atan2(s, fr.dist), tp.theta_a, tp.theta_b)
-    r = dist_to_light(fr, s)
-    cos_t = fr.dist / r
-    sin_t = s / r
-    if s >= F64_INF:
-        cos_t = wp.float64(0.0)
-        sin_t = wp.float64(1.0)
+    theta = tp.theta_a + v * (tp.theta_b - tp.theta_a)
+    cos_t = wp.cos(theta)
+    sin_t = wp.sin(theta)
     lo = tp.theta_a
     hi = tp.theta_b
     tolerance = NEWTON_TOLERANCE * tp.mass_poly
@@ -380,8 +357,17 @@ def invert_poly_piece(fr: SegmentFrame, tp: TaylorPieces, v: wp.float64) -> wp.f
             hi = theta
         else:
             lo = theta
-        slope = poly_times_normal(fr, tp, theta, cos_t, sin_t)
-        next_theta = theta - err / slope
+        # Halley's step: G' = P N and G'' = P' N + P N' are at hand, and it converges cubically
+        p = poly6(tp.poly, theta)
+        dp = poly6_derivative(tp.poly, theta)
+        n = wp.float64(1.0)
+        dn = wp.float64(0.0)
+        if tp.with_normal != 0:
+            n = fr.a * cos_t + fr.b * sin_t
+            dn = fr.b * cos_t - fr.a * sin_t
+        slope = p * n
+        curve = dp * n + p * dn
+        next_theta = theta - wp.float64(2.0) * err * slope / (wp.float64(2.0) * slope * slope - err * curve)
         if not (next_theta > lo and next_theta < hi):
             next_theta = wp.float64(0.5) * (lo + hi)
         if next_theta == theta:
@@ -392,32 +378,47 @@ def invert_poly_piece(fr: SegmentFrame, tp: TaylorPieces, v: wp.float64) -> wp.f
     s = tp.s_b
     if cos_t > wp.float64(0.0):
         s = fr.dist * sin_t / cos_t
-    return wp.clamp(s, tp.s_a, tp.s_b)
+    return wp.vec2d(wp.clamp(s, tp.s_a, tp.s_b), theta)
 
 
 @wp.func
-def taylor_invert(fr: SegmentFrame, tp: TaylorPieces, v: wp.float64) -> wp.float64:
-    """The s at the three-piece CDF value v."""
+def taylor_invert(fr: SegmentFrame, tp: TaylorPieces, v: wp.float64) -> wp.vec2d:
+    """(s, theta) at the three-piece CDF value v; theta is THETA_UNKNOWN outside the polynomial piece."""
     one = wp.float64(1.0)
     if v < tp.p_low:
-        return base_invert(fr, tp.with_normal, tp.s_lo, tp.s_a, tp.norm_low, wp.min(v / tp.p_low, one))
+        return wp.vec2d(base_invert(fr, tp.with_normal, tp.s_lo, tp.s_a, tp.norm_low, wp.min(v / tp.p_low, one)), THETA_UNKNOWN)
     v = v - tp.p_low
     if v < tp.p_poly:
         return invert_poly_piece(fr, tp, wp.min(v / tp.p_poly, one))
     p_high = one - tp.p_low - tp.p_poly
-    return base_invert(fr, tp.with_normal, tp.s_b, tp.s_hi, tp.norm_high, wp.clamp((v - tp.p_poly) / p_high, wp.float64(0.0), one))
+    s = base_invert(fr, tp.with_normal, tp.s_b, tp.s_hi, tp.norm_high, wp.clamp((v - tp.p_poly) / p_high, wp.float64(0.0), one))
+    return wp.vec2d(s, THETA_UNKNOWN)
+
+
+@wp.func
+def theta_after_rounding(fr: SegmentFrame, s: wp.float64, theta: wp.float64, s_rounded: wp.float64) -> wp.float64:
+    """theta(s_rounded) from a known theta(s): theta + atan of the exact difference, to first order when it is tiny."""
+    if theta <= THETA_UNKNOWN:
+        return THETA_UNKNOWN
+    x = (s_rounded - s) * fr.dist / (fr.dist * fr.dist + s * s_rounded)
+    if wp.abs(x) < wp.float64(1.0e-5):
+        return theta + x  # atan(x) = x - x^3/3: the cubic term is below 1e-15
+    return wp.atan2(s_rounded, fr.dist)
 
 
 @wp.func
 def taylor_density(fr: SegmentFrame, tp: TaylorPieces, s: wp.float64, theta: wp.float64) -> wp.float64:
-    """The three-piece density at s (theta = theta(s)), in t-measure."""
+    """The three-piece density at s, in t-measure. theta is theta(s), or THETA_UNKNOWN to compute it."""
     if s < tp.s_lo or s > tp.s_hi or s >= F64_INF:
         return wp.float64(0.0)
     if s < tp.s_a:
         return tp.p_low * base_density(fr, tp.with_normal, tp.norm_low, s)
     if s <= tp.s_b and tp.p_poly > wp.float64(0.0):
         r = dist_to_light(fr, s)
-        value = poly_times_normal(fr, tp, theta, fr.dist / r, s / r)
+        th = theta
+        if th <= THETA_UNKNOWN:
+            th = wp.atan2(s, fr.dist)
+        value = poly_times_normal(fr, tp, th, fr.dist / r, s / r)
         return tp.p_poly * wp.max(value, wp.float64(0.0)) / tp.mass_poly * fr.dist / (r * r)
     p_high = wp.float64(1.0) - tp.p_low - tp.p_poly
     if p_high <= wp.float64(0.0):
@@ -427,7 +428,7 @@ def taylor_density(fr: SegmentFrame, tp: TaylorPieces, s: wp.float64, theta: wp.
 
 @wp.func
 def taylor_cdf(fr: SegmentFrame, tp: TaylorPieces, s: wp.float64, theta: wp.float64) -> wp.float64:
-    """The three-piece CDF at s: the primary-space coordinate of s for warp composition."""
+    """The three-piece CDF at s (theta as for taylor_density): the primary-space coordinate of s."""
     zero = wp.float64(0.0)
     one = wp.float64(1.0)
     if s <= tp.s_lo:
@@ -437,7 +438,10 @@ def taylor_cdf(fr: SegmentFrame, tp: TaylorPieces, s: wp.float64, theta: wp.floa
     if s < tp.s_a:
         return tp.p_low * wp.clamp(base_cdf(fr, tp.with_normal, tp.s_lo, tp.norm_low, s), zero, one)
     if s <= tp.s_b and tp.p_poly > zero:
-        return tp.p_low + tp.p_poly * wp.clamp((cdf_at_s(fr, tp, theta, s) - tp.cdf_a) / tp.mass_poly, zero, one)
+        th = theta
+        if th <= THETA_UNKNOWN:
+            th = wp.atan2(s, fr.dist)
+        return tp.p_low + tp.p_poly * wp.clamp((cdf_at_s(fr, tp, th, s) - tp.cdf_a) / tp.mass_poly, zero, one)
     p_high = one - tp.p_low - tp.p_poly
     return tp.p_low + tp.p_poly + p_high * wp.clamp(base_cdf(fr, tp.with_normal, tp.s_b, tp.norm_high, s), zero, one)
 
@@ -463,30 +467,33 @@ def uses_normal(fr: SegmentFrame) -> wp.int32:
 
 
 @wp.func
-def pieces_density_at(fr: SegmentFrame, tp: TaylorPieces, t: wp.float32) -> wp.float64:
-    """The two-piece density at a float32 t; samplers and pdf functions share it."""
+def pieces_density_at(fr: SegmentFrame, tp: TaylorPieces, t: wp.float32, s_known: wp.float64, theta_known: wp.float64) -> wp.float64:
+    """The three-piece density at a float32 t; samplers and pdf functions share it.
+
+    A sampler passes the (s, theta) it produced before rounding t, which saves an atan2.
+    """
     if not in_support(fr, tp.s_lo, tp.s_hi, t):
         return wp.float64(0.0)
     s = support_point(fr, tp.s_lo, tp.s_hi, t)
-    return taylor_density(fr, tp, s, wp.atan2(s, fr.dist))
+    return taylor_density(fr, tp, s, theta_after_rounding(fr, s_known, theta_known, s))
 
 
 @wp.func
 def sample_pieces(fr: SegmentFrame, tp: TaylorPieces, ray: RaySegment, u: wp.float32) -> DistanceSample:
     if taylor_is_empty(tp):
         return no_sample(ray)
-    s = taylor_invert(fr, tp, wp.float64(u))
-    if s >= F64_INF:
+    st = taylor_invert(fr, tp, wp.float64(u))
+    if st[0] >= F64_INF:
         return no_sample(ray)
-    t = to_ray_t(fr, s, ray)
-    return DistanceSample(t=t, pdf=wp.float32(pieces_density_at(fr, tp, t)))
+    t = to_ray_t(fr, st[0], ray)
+    return DistanceSample(t=t, pdf=wp.float32(pieces_density_at(fr, tp, t, st[0], st[1])))
 
 
 @wp.func
 def pieces_pdf(fr: SegmentFrame, tp: TaylorPieces, t: wp.float32) -> wp.float32:
     if taylor_is_empty(tp):
         return wp.float32(0.0)
-    return wp.float32(pieces_density_at(fr, tp, t))
+    return wp.float32(pieces_density_at(fr, tp, t, wp.float64(0.0), THETA_UNKNOWN))
 
 
 @wp.func

@@ -1,0 +1,102 @@
+"""Measure the choices the paper leaves open: Taylor order, Newton tolerance, oracle table size.
+
+Each variant runs in its own process, because the choices are compile-time
+constants of the Warp modules. Prints one JSON object with a markdown table.
+"""
+
+import json
+import os
+import subprocess
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+VARIANTS = [
+    ("taylor order 6 (default)", {}),
+    ("taylor order 4", {"taylor.TAYLOR_ORDER": 4}),
+    ("newton tolerance 1e-9 (default)", {}),
+    ("newton tolerance 1e-3 (about 10 bits)", {"taylor.NEWTON_TOLERANCE": 1e-3}),
+    ("table 64 bins (default)", {}),
+    ("table 16 bins", {"tabulated.TABLE_BINS": 16}),
+    ("table 128 bins", {"tabulated.TABLE_BINS": 128}),
+]
+TECHNIQUES = {
+    "taylor": ("taylor_tr_normal", "taylor_phase_normal"),
+    "newton": ("taylor_tr_normal", "bezier_tr_taylor_phase_normal"),
+    "table": ("tabulated_product",),
+}
+
+
+def measure(patch):
+    sys.path.insert(0, os.path.join(HERE, "..", "tests"))
+    sys.path.insert(0, HERE)
+    import numpy as np
+    import warp as wp
+
+    wp.config.quiet = True
+    from warpmedia.sampling import tabulated, taylor
+
+    for key, value in patch.items():
+        module, name = key.split(".")
+        mod = {"taylor": taylor, "tabulated": tabulated}[module]
+        if name == "TABLE_BINS":
+            setattr(mod, name, value)
+            setattr(mod, "TABLE_BINS_F64", wp.constant(wp.float64(value)))
+        elif isinstance(value, float):
+            setattr(mod, name, wp.constant(wp.float64(value)))
+        else:
+            setattr(mod, name, value)
+    import warpmedia.sampling as ws
+    from configs import repeat_config
+    from reference import integrand
+    from sampler_battery import BATTERY
+    from samplerstats import reference, relative_variance_exact
+
+    out = {}
+    kinds = ("taylor_tr_normal", "taylor_phase_normal", "bezier_tr_taylor_phase_normal", "tabulated_product", "equiangular")
+    for name in kinds:
+        group = "anisotropic g=0.9" if "phase" in name else "isotropic"
+        configs = BATTERY[group]
+        rel = [relative_variance_exact(name, c) for c in configs]
+        # bias with stratified u (deterministic): what an inexact inversion leaves
+        n = 200_000
+        u = (np.arange(n) + 0.5) / n
+        biases = []
+        for c in configs:
+            t, p = ws.sample_distance(name, u=u, **repeat_config(c, n))
+            w = np.where(p > 0, integrand(c, t.astype(np.float64)) / np.where(p > 0, p, 1), 0)
+            biases.append(abs(w.mean() / reference(c) - 1))
+        kw = repeat_config(configs[0], 100_000)
+        uu = np.random.default_rng(0).random(100_000)
+        ws.sample_distance(name, u=uu, **kw)
+        t0 = time.perf_counter()
+        for _ in range(3):
+            ws.sample_distance(name, u=uu, **kw)
+        out[name] = {"relvar": float(np.median(rel)), "bias": float(np.max(biases)), "seconds": (time.perf_counter() - t0) / 3}
+    return out
+
+
+def main():
+    if len(sys.argv) > 1:
+        print(json.dumps(measure(json.loads(sys.argv[1]))))
+        return
+    rows = []
+    for label, patch in VARIANTS:
+        res = subprocess.run([sys.executable, __file__, json.dumps(patch)], check=True, capture_output=True, text=True)
+        rows.append((label, json.loads(res.stdout.strip().splitlines()[-1])))
+    lines = [
+        "| variant | technique | median relative variance | worst error of 200k stratified samples | cost x equiangular (host API) |",
+        "|---|---|---|---|---|",
+    ]
+    for label, res in rows:
+        family = label.split()[0]
+        for name in TECHNIQUES[family]:
+            r = res[name]
+            cost = r["seconds"] / res["equiangular"]["seconds"]
+            lines.append(f"| {label} | `{name}` | {r['relvar']:.4g} | {r['bias']:.1e} | {cost:.2f} |")
+    print(json.dumps({"rows": rows, "markdown": "\n".join(lines)}))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,122 @@
+"""Sampler benchmark: samples per second per technique, and relative variance against the oracle.
+
+Run with ``python -m pytest benchmarks/test_sampler_benchmark.py``. It writes
+``benchmarks/results/sampling.md``. Costs are ratios measured in one process,
+technique against equiangular, so that a shared machine's noise cancels.
+"""
+
+import json
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import warp as wp
+
+import warpmedia.sampling as ws
+from conftest import RESULTS
+from configs import config_arrays
+from sampler_battery import BATTERY
+from samplerstats import relative_variance_exact
+from warpmedia.sampling.host import sample_distance_kernel
+
+SAMPLES = 400_000
+
+
+@pytest.fixture(scope="module")
+def launch_inputs():
+    """Warp arrays of the whole battery repeated to SAMPLES rows, and uniform numbers."""
+    configs = [c for group in BATTERY.values() for c in group]
+    rows = np.arange(SAMPLES) % len(configs)
+    arrays = {k: v[rows] for k, v in config_arrays(configs).items()}
+    order = ("origin", "direction", "tmin", "tmax", "light_position", "light_normal", "sigma_t", "g")
+    wa = [wp.array(arrays[k].astype(np.float32), dtype=wp.vec3 if arrays[k].ndim == 2 else float) for k in order]
+    u = wp.array(np.random.default_rng(1).random(SAMPLES).astype(np.float32))
+    return wa, u, wp.zeros(SAMPLES, dtype=float), wp.zeros(SAMPLES, dtype=float)
+
+
+def run_technique(name, launch_inputs, count=SAMPLES):
+    wa, u, out_t, out_pdf = launch_inputs
+    wp.launch(sample_distance_kernel, dim=count, inputs=[ws.technique_id(name), *wa, u, out_t, out_pdf])
+    wp.synchronize()
+
+
+@pytest.mark.parametrize("technique", ws.TECHNIQUES)
+def test_throughput(benchmark, technique, launch_inputs):
+    count = SAMPLES // 10 if technique == "tabulated_product" else SAMPLES
+    run_technique(technique, launch_inputs, count)  # compile and warm up
+    benchmark.pedantic(run_technique, args=(technique, launch_inputs, count), rounds=5, iterations=1)
+    benchmark.extra_info["samples_per_second"] = count / benchmark.stats.stats.min
+
+
+def measure_costs(launch_inputs, repeats=7):
+    """Nanoseconds per sample of every technique, interleaved in one run, best of ``repeats``."""
+    best = {}
+    for name in ws.TECHNIQUES:
+        run_technique(name, launch_inputs, 1000)
+    for _ in range(repeats):
+        for name in ws.TECHNIQUES:
+            count = SAMPLES // 10 if name == "tabulated_product" else SAMPLES
+            t0 = time.perf_counter()
+            run_technique(name, launch_inputs, count)
+            dt = (time.perf_counter() - t0) / count * 1e9
+            best[name] = min(best.get(name, np.inf), dt)
+    return best
+
+
+def relative_variances():
+    table = {}
+    for group, configs in BATTERY.items():
+        rows = []
+        for cfg in configs:
+            rows.append({t: relative_variance_exact(t, cfg) for t in ws.TECHNIQUES})
+        table[group] = rows
+    return table
+
+
+CHOICES_SCRIPT = os.path.join(os.path.dirname(__file__), "sampler_choices.py")
+
+
+def test_sampler_report(launch_inputs):
+    costs = measure_costs(launch_inputs)
+    variances = relative_variances()
+    choices = json.loads(subprocess.run([sys.executable, CHOICES_SCRIPT], check=True, capture_output=True, text=True).stdout)
+    base = costs["equiangular"]
+    lines = [
+        "# Distance samplers: cost and variance",
+        "",
+        f"Measured on this machine ({os.cpu_count()} cores, 1 thread, float32 I/O, float64 internals) "
+        f"by `python -m pytest benchmarks/test_sampler_benchmark.py`, {time.strftime('%Y-%m-%d')}.",
+        "",
+        "Cost: ns per sample on the battery below, best of 7 interleaved runs of 400k samples;",
+        "relative variance: Var[f/p] / E[f/p]^2 by quadrature, as a ratio to `tabulated_product`'s,",
+        "median (and geometric mean) over 12 configurations per group.",
+        "",
+        "| technique | notation | ns/sample | x equiangular | " + " | ".join(f"{g}: median (geo-mean) x oracle" for g in variances) + " |",
+        "|---|---|---|---|" + "---|" * len(variances),
+    ]
+    summary = {}
+    for name in ws.TECHNIQUES:
+        cells = []
+        for group, rows in variances.items():
+            ratios = np.array([r[name] / r["tabulated_product"] for r in rows])
+            cells.append(f"{np.median(ratios):.3g} ({np.exp(np.mean(np.log(ratios))):.3g})")
+            summary.setdefault(group, {})[name] = float(np.median([r[name] for r in rows]))
+        info = ws.TECHNIQUE_INFO[name]
+        lines.append(f"| `{name}` | {info.notation} | {costs[name]:.0f} | {costs[name] / base:.2f} | " + " | ".join(cells) + " |")
+    lines += ["", "Median relative variance (absolute):", ""]
+    lines += ["| technique | " + " | ".join(summary) + " |", "|---|" + "---|" * len(summary)]
+    for name in ws.TECHNIQUES:
+        lines.append(f"| `{name}` | " + " | ".join(f"{summary[g][name]:.3g}" for g in summary) + " |")
+    lines += ["", "## The choices the paper leaves open", "", choices["markdown"], ""]
+    os.makedirs(RESULTS, exist_ok=True)
+    with open(os.path.join(RESULTS, "sampling.md"), "w") as f:
+        f.write("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+    # the issue's figures
+    assert costs["point_normal"] <= 1.3 * base
+    for name in ("taylor_tr_normal", "taylor_phase_normal", "bezier_phase_taylor_tr_normal", "bezier_tr_taylor_phase_normal", "bezier_tr_taylor_phase"):
+        assert costs[name] <= 4.0 * base, name
