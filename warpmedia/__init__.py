@@ -3,3 +3,17 @@
 __version__ = "0.1.0"
 
 from . import sampling  # noqa: E402,F401
+from .render import (  # noqa: E402,F401
+    Camera,
+    DiskLight,
+    DistantLight,
+    Medium,
+    Mesh,
+    PointLight,
+    RectLight,
+    Renderer,
+    Scene,
+    SphereLight,
+    rect_light,
+    render,
+)

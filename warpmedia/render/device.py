@@ -1,0 +1,516 @@
+"""Device-side scene data and the building blocks of the integrator, as Warp functions.
+
+Nothing here depends on the distance-sampling technique: the kernels in
+``kernels.py`` are generated per technique and call these functions.
+
+Random numbers: a uint32 state passed to a ``@wp.func`` does not advance in the
+caller, so functions that consume random numbers take the state and return the
+advanced one.
+"""
+
+import warp as wp
+
+import warpmedia.sampling as ws
+
+wp.set_module_options({"enable_backward": False})
+
+LIGHT_RECT = wp.constant(0)
+LIGHT_DISK = wp.constant(1)
+LIGHT_SPHERE = wp.constant(2)
+LIGHT_POINT = wp.constant(3)
+LIGHT_DISTANT = wp.constant(4)
+LIGHT_TRIANGLE = wp.constant(5)
+
+# how many medium boundaries a ray may cross before it is given up
+MAX_CROSSINGS = 64
+INV_PI = wp.constant(0.3183098861837907)
+TWO_PI = wp.constant(6.283185307179586)
+FLOAT_INF = wp.constant(float("inf"))
+
+
+@wp.struct
+class Light:
+    kind: wp.int32
+    position: wp.vec3  # centre (rect, disk, sphere), point, or a triangle's first vertex
+    axis_u: wp.vec3  # rect half-extent, or triangle edge 1
+    axis_v: wp.vec3  # rect half-extent, or triangle edge 2
+    normal: wp.vec3  # emitting side; for a distant light, the direction the light travels
+    radius: wp.float32  # disk and sphere radius
+    cos_half_angle: wp.float32  # distant light: cone of directions (1 for a delta light)
+    radiance: wp.vec3  # Le; intensity (W/sr) for a point light; radiance or irradiance for a distant light
+    area: wp.float32
+
+
+@wp.struct
+class MediumData:
+    sigma_t: wp.vec3
+    sigma_s: wp.vec3
+    g: wp.float32
+    sampler_sigma_t: wp.float32  # the scalar extinction the distance samplers see
+
+
+@wp.struct
+class CameraData:
+    origin: wp.vec3
+    right: wp.vec3  # world images of the camera's +X, +Y and +Z axes (not normalised)
+    up: wp.vec3
+    back: wp.vec3
+    focal_length: wp.float32
+    h_aperture: wp.float32
+    v_aperture: wp.float32
+    h_offset: wp.float32
+    v_offset: wp.float32
+    near: wp.float32
+    far: wp.float32
+
+
+@wp.struct
+class SceneData:
+    mesh: wp.uint64
+    has_triangles: wp.int32
+    has_opaque: wp.int32
+    has_boundaries: wp.int32
+    opaque_root: wp.int32
+    boundary_root: wp.int32
+    tri_material: wp.array(dtype=wp.int32)
+    mat_albedo: wp.array(dtype=wp.vec3)
+    mat_emission: wp.array(dtype=wp.vec3)
+    mat_medium: wp.array(dtype=wp.int32)  # -1: opaque surface; else the medium inside this boundary
+    media: wp.array(dtype=MediumData)
+    global_medium: wp.int32  # -1: vacuum outside bounded media
+    camera_medium: wp.int32
+    lights: wp.array(dtype=Light)
+    light_cdf: wp.array(dtype=wp.float32)
+    light_count: wp.int32
+    epsilon: wp.float32  # ray offset, relative to the scene's size
+    camera: CameraData
+    width: wp.int32
+    height: wp.int32
+
+
+@wp.struct
+class LightSample:
+    """A point on a light (or a direction to a distant one) and what it emits toward the shading point."""
+
+    position: wp.vec3
+    normal: wp.vec3  # emitting side's normal; zero for a point light
+    pdf: wp.float32  # area density (solid-angle density for distant lights; 1 for delta lights)
+    radiance: wp.vec3
+    distant: wp.int32
+    direction: wp.vec3  # distant lights: unit direction toward the light
+
+
+@wp.struct
+class Hit:
+    """The closest surface along a ray: t is +inf when nothing is hit."""
+
+    t: wp.float32
+    normal: wp.vec3  # geometric normal, facing the front side
+    front: wp.int32  # 1 when the ray arrived from the front side
+    material: wp.int32
+    face: wp.int32
+
+
+# ---------------------------------------------------------------------------
+# random numbers and the pixel's sample stream
+# ---------------------------------------------------------------------------
+
+
+PCG_MULTIPLIER = wp.constant(wp.uint32(747796405))
+PCG_INCREMENT = wp.constant(wp.uint32(2891336453))
+PCG_OUTPUT = wp.constant(wp.uint32(277803737))
+GOLDEN = wp.constant(wp.uint32(2654435761))
+
+
+@wp.func
+def hash_u32(x: wp.uint32) -> wp.uint32:
+    """A PCG-style integer hash."""
+    state = x * PCG_MULTIPLIER + PCG_INCREMENT
+    word = ((state >> ((state >> wp.uint32(28)) + wp.uint32(4))) ^ state) * PCG_OUTPUT
+    return (word >> wp.uint32(22)) ^ word
+
+
+@wp.func
+def sample_stream(seed: wp.int32, pixel: wp.int32, sample_index: wp.int32) -> wp.uint32:
+    """The RNG state of one camera sample: a function of (seed, pixel, sample index) only."""
+    h = hash_u32(wp.uint32(pixel) ^ hash_u32(wp.uint32(seed) * GOLDEN))
+    return wp.rand_init(wp.int32(h), sample_index)
+
+
+# ---------------------------------------------------------------------------
+# camera
+# ---------------------------------------------------------------------------
+
+
+@wp.func
+def camera_ray_direction(cam: CameraData, width: int, height: int, px: float, py: float) -> wp.vec3:
+    """The unit world direction through film position (px, py), in pixels from the top-left corner."""
+    x = (2.0 * px / float(width) - 1.0) * cam.h_aperture * 0.5 + cam.h_offset
+    y = (1.0 - 2.0 * py / float(height)) * cam.v_aperture * 0.5 + cam.v_offset
+    return wp.normalize(cam.right * x + cam.up * y - cam.back * cam.focal_length)
+
+
+@wp.func
+def camera_clip(cam: CameraData, d: wp.vec3, depth: float) -> float:
+    """The ray parameter at which direction d reaches ``depth`` along the optical axis."""
+    axis = wp.normalize(-cam.back)
+    c = wp.dot(d, axis)
+    if c <= 0.0:
+        return FLOAT_INF
+    return depth / c
+
+
+# ---------------------------------------------------------------------------
+# geometry queries
+# ---------------------------------------------------------------------------
+
+
+@wp.func
+def closest_hit(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float) -> Hit:
+    h = Hit()
+    h.t = FLOAT_INF
+    h.face = -1
+    h.material = -1
+    if scene.has_triangles == 0 or not (max_t > 0.0):
+        return h
+    q = wp.mesh_query_ray(scene.mesh, o, d, wp.min(max_t, 3.0e38))
+    if q.result:
+        h.t = q.t
+        h.face = q.face
+        h.material = scene.tri_material[q.face]
+        n = wp.normalize(q.normal)
+        h.normal = n
+        h.front = 0
+        if wp.dot(n, d) < 0.0:
+            h.front = 1
+    return h
+
+
+@wp.func
+def boundary_hit(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float) -> Hit:
+    """The closest medium boundary along a ray (opaque surfaces ignored)."""
+    h = Hit()
+    h.t = FLOAT_INF
+    h.face = -1
+    h.material = -1
+    if scene.has_boundaries == 0 or not (max_t > 0.0):
+        return h
+    q = wp.mesh_query_ray(scene.mesh, o, d, wp.min(max_t, 3.0e38), scene.boundary_root)
+    if q.result:
+        h.t = q.t
+        h.face = q.face
+        h.material = scene.tri_material[q.face]
+        n = wp.normalize(q.normal)
+        h.normal = n
+        h.front = 0
+        if wp.dot(n, d) < 0.0:
+            h.front = 1
+    return h
+
+
+@wp.func
+def occluded(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float) -> wp.bool:
+    """Whether an opaque surface lies on the open segment o + t d, 0 < t < max_t."""
+    if scene.has_opaque == 0 or not (max_t > 0.0):
+        return False
+    if scene.has_boundaries == 0:
+        return wp.mesh_query_ray_anyhit(scene.mesh, o, d, wp.min(max_t, 3.0e38))
+    return wp.mesh_query_ray_anyhit(scene.mesh, o, d, wp.min(max_t, 3.0e38), scene.opaque_root)
+
+
+@wp.func
+def medium_after_crossing(scene: SceneData, hit: Hit) -> wp.int32:
+    """The medium on the far side of a boundary: inside it when entering through its front."""
+    if hit.front != 0:
+        return scene.mat_medium[hit.material]
+    return scene.global_medium
+
+
+@wp.func
+def offset_along(scene: SceneData, p: wp.vec3, d: wp.vec3) -> wp.vec3:
+    return p + d * scene.epsilon * (1.0 + wp.max(wp.max(wp.abs(p[0]), wp.abs(p[1])), wp.abs(p[2])))
+
+
+@wp.func
+def is_boundary(scene: SceneData, material: wp.int32) -> wp.bool:
+    return scene.mat_medium[material] >= 0
+
+
+@wp.func
+def segment_transmittance(scene: SceneData, medium: wp.int32, length: float) -> wp.vec3:
+    if medium < 0:
+        return wp.vec3(1.0, 1.0, 1.0)
+    st = scene.media[medium].sigma_t
+    if length >= FLOAT_INF:
+        return wp.vec3(wp.where(st[0] > 0.0, 0.0, 1.0), wp.where(st[1] > 0.0, 0.0, 1.0), wp.where(st[2] > 0.0, 0.0, 1.0))
+    return wp.vec3(wp.exp(-st[0] * length), wp.exp(-st[1] * length), wp.exp(-st[2] * length))
+
+
+@wp.func
+def shadow_transmittance(scene: SceneData, x: wp.vec3, medium: wp.int32, d: wp.vec3, dist: float) -> wp.vec3:
+    """RGB transmittance from x toward d over dist (inf for a distant light): 0 if an opaque surface blocks it."""
+    zero = wp.vec3(0.0, 0.0, 0.0)
+    reach = dist * (1.0 - 2.0 * scene.epsilon)  # stop short of the light's own surface
+    if occluded(scene, x, d, reach):
+        return zero
+    tr = wp.vec3(1.0, 1.0, 1.0)
+    pos = x
+    remaining = reach
+    med = medium
+    for crossing in range(MAX_CROSSINGS):
+        h = boundary_hit(scene, pos, d, remaining)
+        if h.t >= FLOAT_INF:
+            return wp.cw_mul(tr, segment_transmittance(scene, med, remaining))
+        tr = wp.cw_mul(tr, segment_transmittance(scene, med, h.t))
+        med = medium_after_crossing(scene, h)
+        pos = offset_along(scene, pos + d * h.t, d)
+        remaining = remaining - h.t
+    return zero
+
+
+# ---------------------------------------------------------------------------
+# lights
+# ---------------------------------------------------------------------------
+
+
+@wp.func
+def pick_light(scene: SceneData, u: float) -> int:
+    """A light index drawn in proportion to power, by bisection of the CDF."""
+    lo = int(0)
+    hi = scene.light_count - 1
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if scene.light_cdf[mid] <= u:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@wp.func
+def light_pick_probability(scene: SceneData, index: int) -> float:
+    if index == 0:
+        return scene.light_cdf[0]
+    return scene.light_cdf[index] - scene.light_cdf[index - 1]
+
+
+@wp.func
+def sample_cone(axis: wp.vec3, cos_max: float, u1: float, u2: float) -> wp.vec3:
+    """Uniform direction in the cone of half-angle acos(cos_max) around the unit axis."""
+    c = 1.0 - u1 * (1.0 - cos_max)
+    s = wp.sqrt(wp.max(0.0, 1.0 - c * c))
+    phi = TWO_PI * u2
+    wx, wy = ws.phase.frame_from(axis)
+    return wp.normalize(wx * (s * wp.cos(phi)) + wy * (s * wp.sin(phi)) + axis * c)
+
+
+@wp.func
+def sample_light(light: Light, u1: float, u2: float) -> LightSample:
+    ls = LightSample()
+    ls.radiance = light.radiance
+    ls.distant = 0
+    if light.kind == LIGHT_RECT:
+        a = ws.sample_rect(light.position, light.axis_u, light.axis_v, light.normal, u1, u2)
+        ls.position = a.position
+        ls.normal = a.normal
+        ls.pdf = a.pdf
+    elif light.kind == LIGHT_DISK:
+        a = ws.sample_disk(light.position, light.normal, light.radius, u1, u2)
+        ls.position = a.position
+        ls.normal = a.normal
+        ls.pdf = a.pdf
+    elif light.kind == LIGHT_SPHERE:
+        a = ws.sample_sphere(light.position, light.radius, u1, u2)
+        ls.position = a.position
+        ls.normal = a.normal
+        ls.pdf = a.pdf
+    elif light.kind == LIGHT_TRIANGLE:
+        a = ws.sample_triangle(light.position, light.position + light.axis_u, light.position + light.axis_v, u1, u2)
+        ls.position = a.position
+        ls.normal = a.normal
+        ls.pdf = a.pdf
+    elif light.kind == LIGHT_POINT:
+        ls.position = light.position
+        ls.normal = wp.vec3(0.0, 0.0, 0.0)
+        ls.pdf = 1.0
+    else:
+        ls.distant = 1
+        toward = -light.normal
+        ls.pdf = 1.0
+        ls.direction = toward
+        if light.cos_half_angle < 1.0:
+            ls.direction = sample_cone(toward, light.cos_half_angle, u1, u2)
+            ls.pdf = 1.0 / (TWO_PI * (1.0 - light.cos_half_angle))
+    return ls
+
+
+@wp.func
+def emitted_toward(ls: LightSample, x: wp.vec3) -> wp.vec4:
+    """(unit direction from x to the light, distance, geometric factor G / pdf) for a light sample.
+
+    G is the light cosine over r^2 for area lights, 1/r^2 for a point light, and
+    1 for a distant light (whose pdf is per solid angle). Zero when x is behind
+    the emitting side.
+    """
+    if ls.distant != 0:
+        return wp.vec4(ls.direction[0], ls.direction[1], ls.direction[2], FLOAT_INF)
+    to_light = ls.position - x
+    dist2 = wp.dot(to_light, to_light)
+    dist = wp.sqrt(dist2)
+    d = to_light / dist
+    return wp.vec4(d[0], d[1], d[2], dist)
+
+
+@wp.func
+def light_geometry(ls: LightSample, d: wp.vec3, dist: float) -> float:
+    """G / pdf: cosine at the light over r^2 over the area pdf (1/pdf for distant lights)."""
+    if ls.distant != 0:
+        return 1.0 / ls.pdf
+    cosine = float(1.0)
+    if wp.length_sq(ls.normal) > 0.0:
+        cosine = wp.max(-wp.dot(ls.normal, d), 0.0)
+    return cosine / (dist * dist * ls.pdf)
+
+
+@wp.func
+def intersect_light(light: Light, o: wp.vec3, d: wp.vec3, max_t: float) -> float:
+    """Where a camera ray meets the emitting side of an area light (rect, disk, sphere), or +inf."""
+    if light.kind == LIGHT_RECT or light.kind == LIGHT_DISK:
+        denom = wp.dot(d, light.normal)
+        if denom >= 0.0:
+            return FLOAT_INF  # parallel, or arriving at the back
+        t = wp.dot(light.position - o, light.normal) / denom
+        if not (t > 0.0 and t < max_t):
+            return FLOAT_INF
+        q = o + d * t - light.position
+        if light.kind == LIGHT_DISK:
+            if wp.length_sq(q) > light.radius * light.radius:
+                return FLOAT_INF
+            return t
+        x = wp.dot(q, light.axis_u) / wp.length_sq(light.axis_u)
+        y = wp.dot(q, light.axis_v) / wp.length_sq(light.axis_v)
+        if wp.abs(x) > 1.0 or wp.abs(y) > 1.0:
+            return FLOAT_INF
+        return t
+    if light.kind == LIGHT_SPHERE:
+        oc = o - light.position
+        b = wp.dot(oc, d)
+        c = wp.dot(oc, oc) - light.radius * light.radius
+        if c <= 0.0:
+            return FLOAT_INF  # inside the sphere: its outward emission is not seen
+        disc = b * b - c
+        if disc < 0.0:
+            return FLOAT_INF
+        t = -b - wp.sqrt(disc)
+        if t > 0.0 and t < max_t:
+            return t
+    return FLOAT_INF
+
+
+@wp.func
+def first_visible_light(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float) -> wp.vec2:
+    """(t, light index) of the nearest area light a ray sees before max_t; index -1 if none."""
+    best_t = max_t
+    best = int(-1)
+    for i in range(scene.light_count):
+        light = scene.lights[i]
+        if light.kind <= LIGHT_SPHERE:
+            t = intersect_light(light, o, d, best_t)
+            if t < best_t:
+                best_t = t
+                best = i
+    return wp.vec2(best_t, float(best))
+
+
+@wp.func
+def distant_radiance_seen(scene: SceneData, d: wp.vec3) -> wp.vec3:
+    """Radiance of the distant lights whose cones contain direction d (escaping rays)."""
+    total = wp.vec3(0.0, 0.0, 0.0)
+    for i in range(scene.light_count):
+        light = scene.lights[i]
+        if light.kind == LIGHT_DISTANT and light.cos_half_angle < 1.0:
+            if wp.dot(-light.normal, d) >= light.cos_half_angle:
+                total = total + light.radiance
+    return total
+
+
+# ---------------------------------------------------------------------------
+# scattering
+# ---------------------------------------------------------------------------
+
+
+@wp.func
+def medium_params(scene: SceneData, medium: wp.int32) -> ws.MediumParams:
+    m = scene.media[medium]
+    return ws.MediumParams(sigma_t=m.sampler_sigma_t, g=m.g)
+
+
+@wp.func
+def phase_value(scene: SceneData, medium: wp.int32, light_dir: wp.vec3, view_dir: wp.vec3) -> float:
+    """HG for light arriving along -light_dir (from the light toward x) and leaving along view_dir."""
+    return ws.hg_eval(wp.dot(-light_dir, view_dir), scene.media[medium].g)
+
+
+@wp.func
+def direct_at_medium(scene: SceneData, x: wp.vec3, medium: wp.int32, view_dir: wp.vec3, rng: wp.uint32):
+    """Next-event estimate of in-scattered light at x (without sigma_s), and the advanced RNG."""
+    state = rng
+    u_pick = wp.randf(state)
+    u1 = wp.randf(state)
+    u2 = wp.randf(state)
+    zero = wp.vec3(0.0, 0.0, 0.0)
+    if scene.light_count == 0:
+        return zero, state
+    index = pick_light(scene, u_pick)
+    ls = sample_light(scene.lights[index], u1, u2)
+    dd = emitted_toward(ls, x)
+    d = wp.vec3(dd[0], dd[1], dd[2])
+    geometry = light_geometry(ls, d, dd[3])
+    if geometry <= 0.0:
+        return zero, state
+    tr = shadow_transmittance(scene, x, medium, d, dd[3])
+    weight = geometry * phase_value(scene, medium, d, view_dir) / light_pick_probability(scene, index)
+    return wp.cw_mul(tr, ls.radiance) * weight, state
+
+
+@wp.func
+def direct_at_surface(scene: SceneData, x: wp.vec3, n: wp.vec3, albedo: wp.vec3, medium: wp.int32, rng: wp.uint32):
+    """Next-event estimate of reflected light at a Lambert surface point (n faces the viewer)."""
+    state = rng
+    u_pick = wp.randf(state)
+    u1 = wp.randf(state)
+    u2 = wp.randf(state)
+    zero = wp.vec3(0.0, 0.0, 0.0)
+    if scene.light_count == 0:
+        return zero, state
+    index = pick_light(scene, u_pick)
+    ls = sample_light(scene.lights[index], u1, u2)
+    dd = emitted_toward(ls, x)
+    d = wp.vec3(dd[0], dd[1], dd[2])
+    cos_s = wp.dot(n, d)
+    geometry = light_geometry(ls, d, dd[3])
+    if cos_s <= 0.0 or geometry <= 0.0:
+        return zero, state
+    start = offset_along(scene, x, n)
+    tr = shadow_transmittance(scene, start, medium, d, dd[3])
+    weight = geometry * cos_s * INV_PI / light_pick_probability(scene, index)
+    return wp.cw_mul(wp.cw_mul(tr, ls.radiance), albedo) * weight, state
+
+
+@wp.func
+def cosine_direction(n: wp.vec3, u1: float, u2: float) -> wp.vec3:
+    """A direction about n with density cos / pi."""
+    d = ws.lights.concentric_disk(u1, u2)
+    z = wp.sqrt(wp.max(0.0, 1.0 - d[0] * d[0] - d[1] * d[1]))
+    wx, wy = ws.phase.frame_from(n)
+    return wp.normalize(wx * d[0] + wy * d[1] + n * z)
+
+
+@wp.func
+def mean3(v: wp.vec3) -> float:
+    return (v[0] + v[1] + v[2]) / 3.0
+
+
+@wp.func
+def max3(v: wp.vec3) -> float:
+    return wp.max(wp.max(v[0], v[1]), v[2])

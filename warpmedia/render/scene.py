@@ -1,0 +1,242 @@
+"""The host-side scene: plain NumPy data that the renderer uploads once.
+
+A :class:`Scene` holds a camera, triangle meshes with Lambert materials (some of
+them emissive, some of them the boundaries of media), analytic lights and
+homogeneous media. Everything is in world space and in scene units.
+
+Conventions, as USD renderers have them:
+
+- Area lights (rect, disk, sphere) emit from one side: rect and disk lights
+  toward their ``normal``, sphere lights outward. Camera rays see the emitting
+  side, which hides what lies behind it; from behind a light is invisible.
+  Lights cast no shadows: shadow rays pass through light geometry.
+- Emissive triangles (mesh lights) are ordinary opaque surfaces that also emit
+  from their front face (counter-clockwise winding seen from the front).
+- A medium boundary is a closed mesh whose front faces point outward. Rays
+  cross it without refraction or scattering. Bounded media must not overlap;
+  outside every bounded medium is the global medium, if the scene has one.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+def _vec3(v, name):
+    a = np.asarray(v, dtype=np.float64).reshape(-1)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be a finite 3-vector, got {v!r}")
+    return a
+
+
+def _unit(v, name):
+    a = _vec3(v, name)
+    n = np.linalg.norm(a)
+    if n == 0:
+        raise ValueError(f"{name} must not be zero")
+    return a / n
+
+
+@dataclass
+class Camera:
+    """A pinhole camera in the USD convention: it looks down its local -Z, with +Y up.
+
+    ``to_world`` is the 4x4 local-to-world matrix in USD's row-vector layout
+    (translation in the last row). Apertures and focal length share one unit,
+    which cancels. ``near``/``far`` clip camera rays, along the optical axis.
+    """
+
+    to_world: np.ndarray = field(default_factory=lambda: np.eye(4))
+    focal_length: float = 50.0
+    horizontal_aperture: float = 36.0
+    vertical_aperture: float = 24.0
+    horizontal_aperture_offset: float = 0.0
+    vertical_aperture_offset: float = 0.0
+    resolution: tuple = (320, 240)
+    near: float = 0.0
+    far: float = np.inf
+
+    @staticmethod
+    def look_at(eye, target, up=(0.0, 1.0, 0.0), fov_x_deg=40.0, resolution=(320, 240)):
+        """A camera at ``eye`` looking at ``target``, with horizontal field of view ``fov_x_deg``."""
+        eye = _vec3(eye, "eye")
+        back = _unit(eye - _vec3(target, "target"), "eye - target")
+        right = _unit(np.cross(_vec3(up, "up"), back), "up x view direction")
+        true_up = np.cross(back, right)
+        m = np.eye(4)
+        m[0, :3], m[1, :3], m[2, :3], m[3, :3] = right, true_up, back, eye
+        w, h = resolution
+        h_ap = 2.0 * np.tan(np.radians(fov_x_deg) / 2.0)
+        return Camera(to_world=m, focal_length=1.0, horizontal_aperture=h_ap, vertical_aperture=h_ap * h / w, resolution=(w, h))
+
+
+@dataclass
+class Medium:
+    """A homogeneous medium: RGB absorption and scattering coefficients per scene unit, and HG g."""
+
+    sigma_a: np.ndarray
+    sigma_s: np.ndarray
+    g: float = 0.0
+    name: str = "medium"
+
+    def __post_init__(self):
+        self.sigma_a = np.broadcast_to(np.asarray(self.sigma_a, dtype=np.float64), (3,)).copy()
+        self.sigma_s = np.broadcast_to(np.asarray(self.sigma_s, dtype=np.float64), (3,)).copy()
+        if np.any(self.sigma_a < 0) or np.any(self.sigma_s < 0) or not np.all(np.isfinite(self.sigma_a + self.sigma_s)):
+            raise ValueError(f"{self.name}: medium coefficients must be finite and >= 0")
+        if not abs(self.g) < 1.0:
+            raise ValueError(f"{self.name}: anisotropy g must satisfy |g| < 1, got {self.g}")
+
+    @property
+    def sigma_t(self):
+        return self.sigma_a + self.sigma_s
+
+
+@dataclass
+class Mesh:
+    """A triangle mesh: vertices (V, 3), triangles (T, 3) counter-clockwise from the front.
+
+    ``albedo`` is its Lambert reflectance; ``emission`` its radiance toward the
+    front (a mesh light when non-zero). With ``interior_medium`` set to an index
+    into ``Scene.media``, the mesh is instead the transparent boundary of that
+    medium.
+    """
+
+    vertices: np.ndarray
+    triangles: np.ndarray
+    albedo: tuple = (0.5, 0.5, 0.5)
+    emission: tuple = (0.0, 0.0, 0.0)
+    interior_medium: int = None
+    name: str = "mesh"
+
+    def __post_init__(self):
+        self.vertices = np.asarray(self.vertices, dtype=np.float64).reshape(-1, 3)
+        self.triangles = np.asarray(self.triangles, dtype=np.int64).reshape(-1, 3)
+        if len(self.triangles) and (self.triangles.min() < 0 or self.triangles.max() >= len(self.vertices)):
+            raise ValueError(f"{self.name}: triangle indices out of range")
+        self.albedo = np.broadcast_to(np.asarray(self.albedo, dtype=np.float64), (3,)).copy()
+        self.emission = np.broadcast_to(np.asarray(self.emission, dtype=np.float64), (3,)).copy()
+
+    @property
+    def is_emissive(self):
+        return bool(np.any(self.emission > 0)) and self.interior_medium is None
+
+    def triangle_areas(self):
+        v = self.vertices[self.triangles]
+        return 0.5 * np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1)
+
+
+@dataclass
+class RectLight:
+    """A one-sided rectangle of radiance ``radiance``: center + x axis_u + y axis_v, |x|, |y| <= 1.
+
+    ``axis_u`` and ``axis_v`` are half-extents. It emits toward ``normal``.
+    """
+
+    center: np.ndarray
+    axis_u: np.ndarray
+    axis_v: np.ndarray
+    normal: np.ndarray
+    radiance: np.ndarray
+    name: str = "rect light"
+
+
+@dataclass
+class DiskLight:
+    center: np.ndarray
+    normal: np.ndarray
+    radius: float
+    radiance: np.ndarray
+    name: str = "disk light"
+
+
+@dataclass
+class SphereLight:
+    """A sphere that emits ``radiance`` outward from its surface."""
+
+    center: np.ndarray
+    radius: float
+    radiance: np.ndarray
+    name: str = "sphere light"
+
+
+@dataclass
+class PointLight:
+    """An isotropic point emitter of radiant intensity ``intensity`` (W/sr, per channel)."""
+
+    position: np.ndarray
+    intensity: np.ndarray
+    name: str = "point light"
+
+
+@dataclass
+class DistantLight:
+    """Light from infinitely far away: radiance ``radiance`` within a cone of ``angle_deg`` (full angle).
+
+    ``direction`` is where the light travels. An angle of 0 is a delta light of
+    irradiance ``radiance`` (then read as W/m^2).
+    """
+
+    direction: np.ndarray
+    radiance: np.ndarray
+    angle_deg: float = 0.53
+    name: str = "distant light"
+
+
+LIGHT_TYPES = (RectLight, DiskLight, SphereLight, PointLight, DistantLight)
+
+
+def rect_light(center, width, height, normal, radiance, up=None, name="rect light"):
+    """A rect light of the given size, emitting toward ``normal``; ``up`` orients its height."""
+    n = _unit(normal, f"{name}: normal")
+    if up is None:
+        up = np.array([0.0, 1.0, 0.0]) if abs(n[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    u = _unit(np.cross(_vec3(up, "up"), n), f"{name}: up x normal")
+    v = np.cross(n, u)
+    return RectLight(_vec3(center, "center"), u * width / 2, v * height / 2, n, np.asarray(radiance, dtype=np.float64), name)
+
+
+@dataclass
+class Scene:
+    """Everything the renderer needs, built from NumPy arrays."""
+
+    camera: Camera
+    meshes: list = field(default_factory=list)
+    lights: list = field(default_factory=list)
+    media: list = field(default_factory=list)
+    global_medium: int = None
+
+    def validate(self):
+        for light in self.lights:
+            if not isinstance(light, LIGHT_TYPES):
+                raise ValueError(f"unknown light type {type(light).__name__}")
+            if isinstance(light, RectLight) and np.linalg.norm(np.cross(light.axis_u, light.axis_v)) <= 0:
+                raise ValueError(f"{light.name}: light of zero area")
+            if isinstance(light, (DiskLight, SphereLight)) and not light.radius > 0:
+                raise ValueError(f"{light.name}: light of zero area")
+        for mesh in self.meshes:
+            if mesh.interior_medium is not None and not 0 <= mesh.interior_medium < len(self.media):
+                raise ValueError(f"{mesh.name}: interior medium {mesh.interior_medium} does not exist")
+        if self.global_medium is not None and not 0 <= self.global_medium < len(self.media):
+            raise ValueError(f"global medium {self.global_medium} does not exist")
+        w, h = self.camera.resolution
+        if int(w) <= 0 or int(h) <= 0:
+            raise ValueError(f"resolution must be positive, got {self.camera.resolution}")
+        return self
+
+    def bounds(self):
+        """(lo, hi) of the scene's geometry, lights and camera."""
+        pts = [self.camera.to_world[3, :3][None, :]]
+        for m in self.meshes:
+            if len(m.vertices):
+                pts.append(m.vertices)
+        for light in self.lights:
+            for attr in ("center", "position"):
+                if hasattr(light, attr):
+                    r = getattr(light, "radius", 0.0)
+                    c = np.asarray(getattr(light, attr), dtype=np.float64)
+                    extent = r + np.linalg.norm(getattr(light, "axis_u", 0.0)) + np.linalg.norm(getattr(light, "axis_v", 0.0))
+                    pts.append(c[None, :] + extent)
+                    pts.append(c[None, :] - extent)
+        allp = np.concatenate(pts)
+        return allp.min(axis=0), allp.max(axis=0)
