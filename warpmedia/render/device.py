@@ -227,8 +227,14 @@ def medium_after_crossing(scene: SceneData, hit: Hit) -> wp.int32:
 
 
 @wp.func
+def offset_length(scene: SceneData, p: wp.vec3) -> float:
+    """How far past a surface at p a new ray starts, so that it does not hit that surface again."""
+    return scene.epsilon * (1.0 + wp.max(wp.max(wp.abs(p[0]), wp.abs(p[1])), wp.abs(p[2])))
+
+
+@wp.func
 def offset_along(scene: SceneData, p: wp.vec3, d: wp.vec3) -> wp.vec3:
-    return p + d * scene.epsilon * (1.0 + wp.max(wp.max(wp.abs(p[0]), wp.abs(p[1])), wp.abs(p[2])))
+    return p + d * offset_length(scene, p)
 
 
 @wp.func
@@ -257,14 +263,17 @@ def shadow_transmittance(scene: SceneData, x: wp.vec3, medium: wp.int32, d: wp.v
     pos = x
     remaining = reach
     med = medium
+    gap = float(0.0)  # the stretch of the new medium skipped by the last offset
     for crossing in range(MAX_CROSSINGS):
         h = boundary_hit(scene, pos, d, remaining)
         if h.t >= FLOAT_INF:
-            return wp.cw_mul(tr, segment_transmittance(scene, med, remaining))
-        tr = wp.cw_mul(tr, segment_transmittance(scene, med, h.t))
+            return wp.cw_mul(tr, segment_transmittance(scene, med, gap + remaining))
+        tr = wp.cw_mul(tr, segment_transmittance(scene, med, gap + h.t))
         med = medium_after_crossing(scene, h)
-        pos = offset_along(scene, pos + d * h.t, d)
-        remaining = remaining - h.t
+        hit_point = pos + d * h.t
+        gap = offset_length(scene, hit_point)
+        pos = hit_point + d * gap
+        remaining = remaining - h.t - gap
     return zero
 
 

@@ -48,6 +48,7 @@ from .device import (
     medium_after_crossing,
     medium_params,
     offset_along,
+    offset_length,
     phase_value,
     pick_light,
     sample_light,
@@ -92,28 +93,30 @@ def free_flight(scene: SceneData, o: wp.vec3, d: wp.vec3, medium: wp.int32, rng:
     tr = wp.vec3(1.0, 1.0, 1.0)
     pos = o
     med = medium
+    gap = float(0.0)  # the stretch of the new medium skipped by the last boundary offset
     for crossing in range(MAX_CROSSINGS):
         h = closest_hit(scene, pos, d, FLOAT_INF)
         if med >= 0:
             m = scene.media[med]
             sc = m.sigma_t[hero]
-            if sc * h.t >= depth_left:
+            if sc * (gap + h.t) >= depth_left:
                 t = depth_left / sc
                 tr_t = wp.cw_mul(tr, segment_transmittance(scene, med, t))
                 v.kind = VERTEX_MEDIUM
-                v.position = pos + d * t
+                v.position = pos + d * (t - gap)
                 v.direction = d
                 v.medium = med
                 v.weight = wp.cw_mul(tr_t, m.sigma_s) / mean3(wp.cw_mul(tr_t, m.sigma_t))
                 return v, state
-            depth_left = depth_left - sc * h.t
+            depth_left = depth_left - sc * (gap + h.t)
         if h.t >= FLOAT_INF:
             return v, state
-        tr = wp.cw_mul(tr, segment_transmittance(scene, med, h.t))
+        tr = wp.cw_mul(tr, segment_transmittance(scene, med, gap + h.t))
         hit_point = pos + d * h.t
         if is_boundary(scene, h.material):
             med = medium_after_crossing(scene, h)
-            pos = offset_along(scene, hit_point, d)
+            gap = offset_length(scene, hit_point)
+            pos = hit_point + d * gap
             continue
         v.kind = VERTEX_SURFACE
         v.position = hit_point
@@ -260,13 +263,14 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
         first.kind = VERTEX_ESCAPED
         track = max_depth > 1
 
+        pos_t = seg_start  # the ray parameter of pos, which sits just past the last boundary
         for crossing in range(MAX_CROSSINGS):
-            h = closest_hit(scene, pos, d, t_far - seg_start)
-            seg_end = wp.min(seg_start + h.t, t_far)
-            seen = first_visible_light(scene, pos, d, seg_end - seg_start)
+            h = closest_hit(scene, pos, d, t_far - pos_t)
+            seg_end = wp.min(pos_t + h.t, t_far)
+            seen = first_visible_light(scene, pos, d, seg_end - pos_t)
             light_index = int(seen[1])
             if light_index >= 0:
-                seg_end = seg_start + seen[0]
+                seg_end = pos_t + seen[0]
             if med >= 0:
                 ss, state = single_scatter(scene, o, d, seg_start, seg_end, med, state)
                 radiance = radiance + wp.cw_mul(beta, ss)
@@ -289,14 +293,16 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
             if light_index >= 0:
                 radiance = radiance + wp.cw_mul(beta, scene.lights[light_index].radiance)
                 break
-            if h.t >= FLOAT_INF or seg_start + h.t >= t_far:
+            if h.t >= FLOAT_INF or pos_t + h.t >= t_far:
                 if t_far >= FLOAT_INF:
                     radiance = radiance + wp.cw_mul(beta, distant_radiance_seen(scene, d))
                 break
             hit_point = pos + d * h.t
             if is_boundary(scene, h.material):
                 med = medium_after_crossing(scene, h)
-                pos = offset_along(scene, hit_point, d)
+                gap = offset_length(scene, hit_point)
+                pos = hit_point + d * gap
+                pos_t = seg_end + gap
                 seg_start = seg_end
                 continue
             n = wp.where(h.front != 0, h.normal, -h.normal)
