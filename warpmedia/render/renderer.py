@@ -8,6 +8,7 @@ image is bit-identical for every thread count.
 """
 
 import os
+import signal
 import sys
 import threading
 import time
@@ -399,7 +400,8 @@ class Renderer:
         """Render ``spp`` more samples per pixel, or passes until ``time_budget`` seconds (with spp=None).
 
         Ctrl-C stops after the current pass: the image keeps what was accumulated
-        and ``interrupted`` is set. Returns the image.
+        and ``interrupted`` is set (a second Ctrl-C raises KeyboardInterrupt at
+        once). Returns the image.
         """
         if spp is None and time_budget is None:
             raise ValueError("give spp, or time_budget with spp=None")
@@ -407,26 +409,20 @@ class Renderer:
             raise ValueError(f"spp must be >= 1, got {spp}")
         bar = ProgressBar() if progress is True else progress
         self.compile()
+        self.interrupted = False
         first_spp = self.spp
         target = None if spp is None else self.spp + int(spp)
         pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
         start = time.perf_counter()
         pass_spp = 1
+        restore = self._catch_ctrl_c()
         try:
-            while True:
-                if target is not None:
-                    count = min(pass_spp, target - self.spp)
-                    if count <= 0:
-                        break
-                else:
-                    count = pass_spp
+            while not self.interrupted:
+                count = pass_spp if target is None else min(pass_spp, target - self.spp)
+                if count <= 0:
+                    break
                 t_pass = time.perf_counter()
-                try:
-                    result = self._run_in_background(pool, self.spp, count)
-                except KeyboardInterrupt:
-                    self.interrupted = True
-                    result = self._finish_background()
-                values, bad = result
+                values, bad = self._run_pass(pool, self.spp, count)
                 self.accum += values
                 self.nonfinite_samples += bad
                 self.spp += count
@@ -434,45 +430,31 @@ class Renderer:
                 self.timings["render"] += time.perf_counter() - t_pass
                 if bar:
                     bar(self.spp - first_spp, None if spp is None else int(spp), elapsed, self.samples_per_second, time_budget)
-                if self.interrupted:
-                    break
                 if time_budget is not None and elapsed >= time_budget:
                     break
-                # grow passes toward about half a second each, the same way for every thread count
+                # passes grow toward a quarter of a second each, the same way for every thread count
                 if time.perf_counter() - t_pass < 0.25:
                     pass_spp = min(pass_spp * 2, 64)
         finally:
+            restore()
             if pool is not None:
                 pool.shutdown(wait=True)
             if isinstance(bar, ProgressBar):
                 bar.close()
         return self.image
 
-    def _run_in_background(self, pool, sample_start, count):
-        """Run a pass in a worker thread so that Ctrl-C reaches the main thread while it runs."""
-        self._pending = {}
+    def _catch_ctrl_c(self):
+        """Make SIGINT set ``interrupted`` instead of raising, while a render runs; returns the undo."""
+        if threading.current_thread() is not threading.main_thread():
+            return lambda: None
+        previous = signal.getsignal(signal.SIGINT)
 
-        def job():
-            try:
-                self._pending["result"] = self._run_pass(pool, sample_start, count)
-            except BaseException as e:  # noqa: BLE001 - re-raised in the main thread
-                self._pending["error"] = e
+        def on_interrupt(signum, frame):
+            self.interrupted = True
+            signal.signal(signal.SIGINT, previous)  # a second Ctrl-C is not caught
 
-        self._worker = threading.Thread(target=job, daemon=True)
-        self._worker.start()
-        while self._worker.is_alive():
-            self._worker.join(0.05)
-        return self._finish_background()
-
-    def _finish_background(self):
-        while self._worker.is_alive():
-            try:
-                self._worker.join(0.05)
-            except KeyboardInterrupt:
-                self.interrupted = True
-        if "error" in self._pending:
-            raise self._pending["error"]
-        return self._pending["result"]
+        signal.signal(signal.SIGINT, on_interrupt)
+        return lambda: signal.signal(signal.SIGINT, previous)
 
 
 def sampler_sigma_t_check(mode):

@@ -1,0 +1,135 @@
+"""Renderer benchmark: samples per second per technique and per thread count, compile times, memory.
+
+``python -m pytest benchmarks/test_render_benchmark.py`` writes
+``benchmarks/results/render.md``. Speeds are ratios taken in one run.
+"""
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+import pytest
+
+import warpmedia as wm
+from conftest import RESULTS
+from render_scenes_bench import fog_scene, triangle_count
+
+HERE = os.path.dirname(__file__)
+TECHNIQUES = ("equiangular", "equiangular_clamped", "point_normal", "taylor_tr_normal", "bezier_tr_taylor_phase_normal", "transmittance", "product", "mis:product")
+
+
+def samples_per_second(scene, technique, threads, spp=4, repeats=3, max_depth=1):
+    r = wm.Renderer(scene, technique=technique, threads=threads, max_depth=max_depth)
+    r.compile()
+    best = 0.0
+    for _ in range(repeats):
+        r.accum[:] = 0
+        r.spp = 0
+        r.timings["render"] = 0.0
+        r.render(spp=spp)
+        best = max(best, r.samples_per_second)
+    return best
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return fog_scene(4)
+
+
+@pytest.mark.parametrize("technique", ("equiangular", "product"))
+def test_render_throughput(benchmark, scene, technique):
+    r = wm.Renderer(scene, technique=technique, threads=2)
+    r.compile()
+    benchmark.pedantic(lambda: r.render(spp=2), rounds=3, iterations=1)
+    benchmark.extra_info["samples_per_second"] = r.samples_per_second
+
+
+def probe(args, cache_dir):
+    env = dict(os.environ, WARP_CACHE_PATH=cache_dir, PYTHONPATH=os.pathsep.join([HERE, os.path.join(HERE, "..", "tests")]))
+    out = subprocess.run([sys.executable, os.path.join(HERE, "render_probe.py"), *args], check=True, capture_output=True, text=True, env=env)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def sigma_t_mode_efficiency(seeds=16, spp=8):
+    """Per mode: mean relative pixel variance across seeds, and the time per sample (best of 3 runs)."""
+    scene = fog_scene(2, resolution=(64, 48))
+    scene.media[0] = wm.Medium([0.02, 0.05, 0.1], [0.1, 0.3, 0.8], 0.0)
+    out = {}
+    for mode in ("mean", "max", "min", "luminance"):
+        images = []
+        for s in range(seeds):
+            r = wm.Renderer(scene, technique="product", seed=s, sigma_t_mode=mode)
+            images.append(r.render(spp=spp).astype(np.float64))
+        images = np.array(images)
+        mean = images.mean(axis=0)
+        ok = mean > 1e-4
+        relvar = float(np.mean(images.var(axis=0, ddof=1)[ok] / mean[ok] ** 2))
+        r = wm.Renderer(scene, technique="product", sigma_t_mode=mode)
+        r.compile()
+        best = min(_timed_pass(r) for _ in range(3))
+        out[mode] = (relvar, best)
+    return out
+
+
+def _timed_pass(r, spp=8):
+    t0 = time.perf_counter()
+    r.render(spp=spp)
+    return (time.perf_counter() - t0) / (spp * r.width * r.height)
+
+
+def test_render_report(scene):
+    speeds = {t: samples_per_second(scene, t, threads=2) for t in TECHNIQUES}
+    one = samples_per_second(scene, "product", threads=1)
+    two = samples_per_second(scene, "product", threads=2)
+    depth4 = samples_per_second(scene, "product", threads=2, max_depth=4, spp=2)
+    with tempfile.TemporaryDirectory() as cache:
+        cold = probe(["fog", "4", "product"], cache)
+        warm = probe(["fog", "4", "product"], cache)
+    with tempfile.TemporaryDirectory() as cache:
+        probe(["big", "1000", "equiangular"], cache)  # compile once, so the 1M run measures memory only
+        small = probe(["big", "1000", "equiangular"], cache)
+        big = probe(["big", "1000000", "equiangular"], cache)
+    modes = sigma_t_mode_efficiency()
+
+    base = speeds["equiangular"]
+    lines = [
+        "# Renderer: speed, compile time and memory",
+        "",
+        f"Measured on this machine ({os.cpu_count()} cores) by `python -m pytest benchmarks/test_render_benchmark.py`, {time.strftime('%Y-%m-%d')}.",
+        f"Scene: a rect light in fog over a floor and two spheres, {triangle_count(scene)} triangles, 160x120, max_depth 1, best of 3 runs of 4 spp.",
+        "",
+        "| technique | camera samples/s (2 threads) | time per sample x equiangular |",
+        "|---|---|---|",
+    ]
+    for t in TECHNIQUES:
+        lines.append(f"| `{t}` | {speeds[t] / 1e6:.3f} M | {base / speeds[t]:.2f} |")
+    lines += [
+        "",
+        f"- Threads: `product` at 1 thread {one / 1e6:.3f} M samples/s, at 2 threads {two / 1e6:.3f} M: **{two / one:.2f}x**.",
+        f"- max_depth 4 (`product`, 2 threads): {depth4 / 1e6:.3f} M camera samples/s.",
+        f"- Cold start (empty kernel cache): compile {cold['compile']:.1f} s, first image after {cold['first_image_seconds']:.1f} s.",
+        f"- Warm start (cached kernels): compile {warm['compile']:.2f} s, first image after {warm['first_image_seconds']:.2f} s (Python and Warp imports {warm['import']:.2f} s).",
+        f"- Memory: peak resident {big['peak_rss_mb']:.0f} MB for a {big['triangles']:,}-triangle mesh "
+        f"(upload and BVH build {big['upload']:.1f} s), against {small['peak_rss_mb']:.0f} MB for {small['triangles']:,} triangles.",
+        "",
+        "## The scalar extinction the samplers see, on a coloured fog (sigma_s = 0.1, 0.3, 0.8)",
+        "",
+        "Mean relative pixel variance over 16 seeds x 8 spp, and variance x time per sample (lower is better), `product`:",
+        "",
+        "| sigma_t_mode | relative variance | time per sample (us) | variance x time, relative to mean |",
+        "|---|---|---|---|",
+    ]
+    ref = modes["mean"][0] * modes["mean"][1]
+    for mode, (relvar, sec) in modes.items():
+        lines.append(f"| `{mode}` | {relvar:.4g} | {sec * 1e6:.3f} | {relvar * sec / ref:.3f} |")
+    os.makedirs(RESULTS, exist_ok=True)
+    with open(os.path.join(RESULTS, "render.md"), "w") as f:
+        f.write("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    assert two / one >= 1.7
+    assert base / speeds["product"] <= 1.3
+    assert cold["compile"] < 60 and warm["first_image_seconds"] < 2.0 + warm["import"]

@@ -1,0 +1,75 @@
+"""The render API: options, time budgets, progress, Ctrl-C."""
+
+import os
+import signal
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import warpmedia as wm
+from render_scenes import quad_mesh
+
+
+def small_scene(resolution=(16, 12)):
+    cam = wm.Camera.look_at([0, 1, 4], [0, 0.5, 0], fov_x_deg=45, resolution=resolution)
+    floor = quad_mesh([0, 0, 0], [3, 0, 0], [0, 0, -3], albedo=(0.7, 0.7, 0.7))
+    light = wm.rect_light([0, 2, 0], 1.0, 1.0, [0, -1, 0], radiance=[5, 5, 5])
+    return wm.Scene(camera=cam, meshes=[floor], lights=[light], media=[wm.Medium(0.05, 0.2, 0.3)], global_medium=0)
+
+
+def test_render_returns_linear_float32_of_the_requested_resolution():
+    img = wm.render(small_scene(), spp=2, resolution=(20, 10))
+    assert img.shape == (10, 20, 3) and img.dtype == np.float32
+    assert np.all(np.isfinite(img)) and img.max() > 0
+
+
+def test_renderer_exposes_spp_and_timings():
+    r = wm.Renderer(small_scene(), technique="mis:point_normal")
+    r.render(spp=3)
+    r.render(spp=2)
+    assert r.spp == 5
+    assert r.timings["render"] > 0 and r.samples_per_second > 0
+    assert r.image.shape == (12, 16, 3)
+
+
+def test_unknown_technique_lists_valid_names():
+    with pytest.raises(ValueError) as err:
+        wm.Renderer(small_scene(), technique="equi_angular")
+    msg = str(err.value)
+    assert "product" in msg and "point_normal" in msg and "mis:" in msg
+
+
+def test_time_budget_stops_at_the_pass_that_crosses_it():
+    r = wm.Renderer(small_scene((64, 48)), technique="equiangular")
+    r.compile()
+    t0 = time.perf_counter()
+    r.render(spp=None, time_budget=0.5)
+    elapsed = time.perf_counter() - t0
+    assert r.spp > 0
+    assert r.timings["render"] >= 0.5
+    # passes are at most a few tenths of a second: it stopped soon after the budget
+    assert elapsed < 0.5 + 3.0
+
+
+def test_progress_callback_sees_every_pass():
+    calls = []
+    wm.render(small_scene(), spp=8, progress=lambda done, target, elapsed, sps, budget: calls.append((done, target)))
+    assert calls and calls[-1] == (8, 8)
+    assert [c[0] for c in calls] == sorted(c[0] for c in calls)
+
+
+def test_ctrl_c_keeps_the_passes_done():
+    r = wm.Renderer(small_scene((96, 72)), technique="product", max_depth=4)
+    r.compile()
+
+    def interrupt():
+        time.sleep(1.0)
+        os.kill(os.getpid(), signal.SIGINT)
+
+    threading.Thread(target=interrupt, daemon=True).start()
+    img = r.render(spp=100000)
+    assert r.interrupted
+    assert 0 < r.spp < 100000
+    assert np.all(np.isfinite(img)) and img.max() > 0
