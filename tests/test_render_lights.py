@@ -1,0 +1,82 @@
+"""Disk, sphere and distant lights over a Lambert plane, against closed forms and quadrature (no medium)."""
+
+import numpy as np
+
+import warpmedia as wm
+from render_reference import gauss, pixel_rays
+from render_scenes import quad_mesh
+from test_render_correctness import assert_within, seeds_mean_and_error
+
+EYE, TARGET, FOV, W, H = np.array([0.0, 3.0, 2.5]), np.array([0.0, 0.0, 0.0]), 40.0, 10, 8
+ALBEDO = 0.5
+
+
+def plane_radiance(irradiance):
+    """Pixel averages of albedo/pi E(x) over the floor y = 0, for a function E of floor points."""
+    dirs, pw = pixel_rays(EYE, TARGET, FOV, W, H, n=4)
+    t = -EYE[1] / dirs[..., 1]
+    x = EYE + t[..., None] * dirs
+    e = irradiance(x.reshape(-1, 3)).reshape(t.shape)
+    return ALBEDO / np.pi * e @ pw
+
+
+def render_floor(lights, spp=32):
+    cam = wm.Camera.look_at(EYE, TARGET, fov_x_deg=FOV, resolution=(W, H))
+    floor = quad_mesh([0, 0, 0], [5, 0, 0], [0, 0, -5], albedo=(ALBEDO,) * 3)
+    return seeds_mean_and_error(wm.Scene(camera=cam, meshes=[floor], lights=lights), range(16), spp)
+
+
+def test_sphere_light_closed_form():
+    c, r, L = np.array([0.4, 1.2, -0.3]), 0.3, 2.0
+    mean, se = render_floor([wm.SphereLight(c, r, [L, L, L])])
+
+    def irradiance(x):
+        d = c - x
+        dist = np.linalg.norm(d, axis=1)
+        # a uniform sphere wholly above the horizon: E = pi L (r/d)^2 cos(theta)
+        return np.pi * L * (r / dist) ** 2 * d[:, 1] / dist
+
+    # pixels that see the sphere itself are left out: their rays closest approach to it is under r plus a pixel
+    dirs, _ = pixel_rays(EYE, TARGET, FOV, W, H, n=4)
+    along = np.einsum("hwqk,k->hwq", dirs, c - EYE)
+    miss = np.linalg.norm(EYE + along[..., None] * dirs - c, axis=-1) - r
+    pixel_size = 2 * np.tan(np.radians(FOV) / 2) / W * np.linalg.norm(c - EYE)
+    clear = miss.min(axis=-1) > 1.5 * pixel_size
+    assert clear.sum() > 0.6 * clear.size
+    ref = plane_radiance(irradiance)
+    assert_within(mean[..., 0][clear], ref[clear], se[..., 0][clear], what="sphere light")
+
+
+def test_disk_light_matches_quadrature():
+    c, n, radius, L = np.array([-0.3, 1.0, 0.2]), np.array([0.2, -1.0, 0.1]), 0.4, 3.0
+    n = n / np.linalg.norm(n)
+    mean, se = render_floor([wm.DiskLight(c, n, radius, [L, L, L])])
+    # polar Gauss points on the disk
+    rs, rw = gauss(16, 0.0, radius)
+    ph, pwt = gauss(32, 0.0, 2 * np.pi)
+    a = np.cross(n, [1.0, 0, 0])
+    a /= np.linalg.norm(a)
+    b = np.cross(n, a)
+    pts = c + (rs[:, None, None] * (np.cos(ph)[None, :, None] * a + np.sin(ph)[None, :, None] * b)).reshape(-1, 3)
+    wts = (rw[:, None] * rs[:, None] * pwt[None, :]).reshape(-1)
+
+    def irradiance(x):
+        d = pts[None, :, :] - x[:, None, :]
+        r2 = np.einsum("ijk,ijk->ij", d, d)
+        r = np.sqrt(r2)
+        cos_s = np.maximum(d[..., 1] / r, 0)
+        cos_l = np.maximum(-(d @ n) / r, 0)
+        return L * np.sum(cos_s * cos_l / r2 * wts, axis=1)
+
+    assert_within(mean[..., 0], plane_radiance(irradiance), se[..., 0], what="disk light")
+
+
+def test_distant_light_closed_form():
+    direction = np.array([0.3, -1.0, -0.2])
+    direction /= np.linalg.norm(direction)
+    angle, L = 10.0, 5.0
+    mean, se = render_floor([wm.DistantLight(direction, [L, L, L], angle_deg=angle)], spp=16)
+    half = np.radians(angle / 2)
+    # a cone of half-angle a, fully above the horizon, at theta0 from the normal: E = L pi sin^2(a) cos(theta0)
+    e = L * np.pi * np.sin(half) ** 2 * (-direction[1])
+    assert_within(mean[..., 0], plane_radiance(lambda x: np.full(len(x), e)), se[..., 0], floor=1e-5, what="distant light")
