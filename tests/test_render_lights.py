@@ -80,3 +80,27 @@ def test_distant_light_closed_form():
     # a cone of half-angle a, fully above the horizon, at theta0 from the normal: E = L pi sin^2(a) cos(theta0)
     e = L * np.pi * np.sin(half) ** 2 * (-direction[1])
     assert_within(mean[..., 0], plane_radiance(lambda x: np.full(len(x), e)), se[..., 0], floor=1e-5, what="distant light")
+
+
+def test_spot_cone_cuts_the_plane_lighting_at_its_angle():
+    """A point light whose cone of 35 degrees points straight down lights only the disc beneath it."""
+    p, intensity, cone = np.array([0.0, 1.5, 0.0]), 4.0, 35.0
+    spot = wm.Spot(axis=[0.0, -1.0, 0.0], cone_angle_deg=cone)
+    mean, se = render_floor([wm.PointLight(p, [intensity] * 3, spot=spot)], spp=16)
+
+    def irradiance(x):
+        d = p - x
+        dist = np.linalg.norm(d, axis=1)
+        inside = d[:, 1] / dist >= np.cos(np.radians(cone))
+        return np.where(inside, intensity * d[:, 1] / dist**3, 0.0)
+
+    ref = plane_radiance(irradiance)
+    # pixels straddling the cone's edge are left out: only whole-in or whole-out pixels have a smooth reference
+    dirs, _ = pixel_rays(EYE, TARGET, FOV, W, H, n=4)
+    t = -EYE[1] / dirs[..., 1]
+    x = EYE + t[..., None] * dirs
+    d = p - x
+    inside = d[..., 1] / np.linalg.norm(d, axis=-1) >= np.cos(np.radians(cone))
+    whole = inside.all(axis=-1) | (~inside).all(axis=-1)
+    assert (ref[whole] > 0).any() and (ref[whole] == 0).any()
+    assert_within(mean[..., 0][whole], ref[whole], se[..., 0][whole], floor=1e-6, what="spot")

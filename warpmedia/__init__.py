@@ -14,6 +14,7 @@ from .render import (  # noqa: E402,F401
     Renderer,
     Scene,
     SphereLight,
+    Spot,
     rect_light,
     render,
 )

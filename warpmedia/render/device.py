@@ -39,6 +39,11 @@ class Light:
     cos_half_angle: wp.float32  # distant light: cone of directions (1 for a delta light)
     radiance: wp.vec3  # Le; intensity (W/sr) for a point light; radiance or irradiance for a distant light
     area: wp.float32
+    # a spot light's cone (UsdLux ShapingAPI): emission off spot_axis by more than cone_angle is zero,
+    # and fades out smoothly from cone_start; cone_angle < 0 means no cone
+    spot_axis: wp.vec3
+    cone_angle: wp.float32
+    cone_start: wp.float32
 
 
 @wp.struct
@@ -98,6 +103,9 @@ class LightSample:
     radiance: wp.vec3
     distant: wp.int32
     direction: wp.vec3  # distant lights: unit direction toward the light
+    spot_axis: wp.vec3
+    cone_angle: wp.float32
+    cone_start: wp.float32
 
 
 @wp.struct
@@ -314,10 +322,27 @@ def sample_cone(axis: wp.vec3, cos_max: float, u1: float, u2: float) -> wp.vec3:
 
 
 @wp.func
+def cone_factor(axis: wp.vec3, cone_angle: float, cone_start: float, emit_dir: wp.vec3) -> float:
+    """ShapingAPI's cone: 1 inside cone_start, 0 beyond cone_angle, a smoothstep in angle between."""
+    if cone_angle < 0.0:
+        return 1.0
+    off_axis = wp.acos(wp.clamp(wp.dot(axis, emit_dir), -1.0, 1.0))
+    if off_axis > cone_angle:
+        return 0.0
+    if off_axis <= cone_start:
+        return 1.0
+    x = (off_axis - cone_start) / (cone_angle - cone_start)
+    return 1.0 - x * x * (3.0 - 2.0 * x)
+
+
+@wp.func
 def sample_light(light: Light, u1: float, u2: float) -> LightSample:
     ls = LightSample()
     ls.radiance = light.radiance
     ls.distant = 0
+    ls.spot_axis = light.spot_axis
+    ls.cone_angle = light.cone_angle
+    ls.cone_start = light.cone_start
     if light.kind == LIGHT_RECT:
         a = ws.sample_rect(light.position, light.axis_u, light.axis_v, light.normal, u1, u2)
         ls.position = a.position
@@ -372,13 +397,13 @@ def emitted_toward(ls: LightSample, x: wp.vec3) -> wp.vec4:
 
 @wp.func
 def light_geometry(ls: LightSample, d: wp.vec3, dist: float) -> float:
-    """G / pdf: cosine at the light over r^2 over the area pdf (1/pdf for distant lights)."""
+    """G / pdf: cosine at the light (and its spot cone) over r^2 over the area pdf (1/pdf for distant lights)."""
     if ls.distant != 0:
         return 1.0 / ls.pdf
     cosine = float(1.0)
     if wp.length_sq(ls.normal) > 0.0:
         cosine = wp.max(-wp.dot(ls.normal, d), 0.0)
-    return cosine / (dist * dist * ls.pdf)
+    return cosine * cone_factor(ls.spot_axis, ls.cone_angle, ls.cone_start, -d) / (dist * dist * ls.pdf)
 
 
 @wp.func

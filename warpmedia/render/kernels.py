@@ -34,6 +34,7 @@ from .device import (
     camera_clip,
     camera_ray_direction,
     closest_hit,
+    cone_factor,
     cosine_direction,
     direct_at_medium,
     direct_at_surface,
@@ -291,7 +292,9 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
                         depth_left = depth_left - sc * length
                 beta = wp.cw_mul(beta, segment_transmittance(scene, med, seg_end - seg_start))
             if light_index >= 0:
-                radiance = radiance + wp.cw_mul(beta, scene.lights[light_index].radiance)
+                seen_light = scene.lights[light_index]
+                shaping = cone_factor(seen_light.spot_axis, seen_light.cone_angle, seen_light.cone_start, -d)
+                radiance = radiance + wp.cw_mul(beta, seen_light.radiance) * shaping
                 break
             if h.t >= FLOAT_INF or pos_t + h.t >= t_far:
                 if t_far >= FLOAT_INF:

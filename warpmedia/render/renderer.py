@@ -170,7 +170,9 @@ class DeviceScene:
         lights, power = self._lights(scene)
         self.light_count = len(lights)
         if not lights:
-            lights, power = [dev.Light()], np.ones(1)
+            placeholder = dev.Light()
+            placeholder.cone_angle = -1.0
+            lights, power = [placeholder], np.ones(1)
         cdf = np.cumsum(power) / np.sum(power)
         cdf[-1] = 1.0
         self.arrays["lights"] = wp.array(lights, dtype=dev.Light, device=device)
@@ -254,6 +256,19 @@ class DeviceScene:
             else:
                 raise ValueError(f"unknown light type {type(light).__name__}")
             d.area = float(area)
+            d.cone_angle = -1.0
+            spot = getattr(light, "spot", None)
+            if spot is not None:
+                cutoff = np.radians(float(spot.cone_angle_deg))
+                axis = np.asarray(spot.axis, dtype=np.float64)
+                d.spot_axis = _v3(axis / np.linalg.norm(axis))
+                d.cone_angle = float(cutoff)
+                d.cone_start = float(cutoff * (1.0 - np.clip(spot.softness, 0.0, 1.0)))
+                # select spots by the flux inside their cones
+                if isinstance(light, (RectLight, DiskLight)):
+                    flux *= np.sin(min(cutoff, np.pi / 2)) ** 2
+                else:
+                    flux *= (1.0 - np.cos(min(cutoff, np.pi))) / 2.0
             lights.append(d)
             power.append(flux)
         for mesh in scene.meshes:
@@ -270,6 +285,7 @@ class DeviceScene:
                 d.radiance = _v3(mesh.emission)
                 d.area = float(areas[k])
                 d.cos_half_angle = 1.0
+                d.cone_angle = -1.0
                 lights.append(d)
                 power.append(np.pi * areas[k] * _luminance(mesh.emission))
         power = np.maximum(np.asarray(power, dtype=np.float64), 0.0)

@@ -127,6 +127,18 @@ class Mesh:
 
 
 @dataclass
+class Spot:
+    """A spot cone (UsdLux ShapingAPI): no emission more than ``cone_angle_deg`` off ``axis``.
+
+    ``softness`` in [0, 1] fades the emission out smoothly over that fraction of the cone.
+    """
+
+    axis: np.ndarray
+    cone_angle_deg: float
+    softness: float = 0.0
+
+
+@dataclass
 class RectLight:
     """A one-sided rectangle of radiance ``radiance``: center + x axis_u + y axis_v, |x|, |y| <= 1.
 
@@ -139,6 +151,7 @@ class RectLight:
     normal: np.ndarray
     radiance: np.ndarray
     name: str = "rect light"
+    spot: Spot = None
 
 
 @dataclass
@@ -148,6 +161,7 @@ class DiskLight:
     radius: float
     radiance: np.ndarray
     name: str = "disk light"
+    spot: Spot = None
 
 
 @dataclass
@@ -158,6 +172,7 @@ class SphereLight:
     radius: float
     radiance: np.ndarray
     name: str = "sphere light"
+    spot: Spot = None
 
 
 @dataclass
@@ -167,6 +182,7 @@ class PointLight:
     position: np.ndarray
     intensity: np.ndarray
     name: str = "point light"
+    spot: Spot = None
 
 
 @dataclass
@@ -186,14 +202,14 @@ class DistantLight:
 LIGHT_TYPES = (RectLight, DiskLight, SphereLight, PointLight, DistantLight)
 
 
-def rect_light(center, width, height, normal, radiance, up=None, name="rect light"):
+def rect_light(center, width, height, normal, radiance, up=None, name="rect light", spot=None):
     """A rect light of the given size, emitting toward ``normal``; ``up`` orients its height."""
     n = _unit(normal, f"{name}: normal")
     if up is None:
         up = np.array([0.0, 1.0, 0.0]) if abs(n[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
     u = _unit(np.cross(_vec3(up, "up"), n), f"{name}: up x normal")
     v = np.cross(n, u)
-    return RectLight(_vec3(center, "center"), u * width / 2, v * height / 2, n, np.asarray(radiance, dtype=np.float64), name)
+    return RectLight(_vec3(center, "center"), u * width / 2, v * height / 2, n, np.asarray(radiance, dtype=np.float64), name, spot)
 
 
 @dataclass
