@@ -88,6 +88,7 @@ def mixed_scene():
     lights = [
         wm.rect_light([0.5, 2.0, -0.5], 0.6, 0.4, [-0.3, -1.0, 0.2], radiance=[6.0, 5.0, 4.0]),
         wm.PointLight([-1.2, 0.8, 0.8], [0.8, 0.9, 1.0]),
+        wm.SphereLight([0.9, 1.4, 0.3], 0.1, [20.0, 20.0, 20.0], spot=wm.Spot([-0.3, -1.0, -0.2], 25.0, 0.3)),
     ]
     return wm.Scene(camera=cam, meshes=[floor, fog_box], lights=lights, media=media, global_medium=0)
 

@@ -1,8 +1,10 @@
 """Disk, sphere and distant lights over a Lambert plane, against closed forms and quadrature (no medium)."""
 
 import numpy as np
+import warp as wp
 
 import warpmedia as wm
+from warpmedia.render import device
 from render_reference import gauss, pixel_rays
 from render_scenes import quad_mesh
 from test_render_correctness import assert_within, seeds_mean_and_error
@@ -104,3 +106,36 @@ def test_spot_cone_cuts_the_plane_lighting_at_its_angle():
     whole = inside.all(axis=-1) | (~inside).all(axis=-1)
     assert (ref[whole] > 0).any() and (ref[whole] == 0).any()
     assert_within(mean[..., 0][whole], ref[whole], se[..., 0][whole], floor=1e-6, what="spot")
+
+
+@wp.kernel
+def cone_interval_kernel(o: wp.array(dtype=wp.vec3), d: wp.array(dtype=wp.vec3), apex: wp.array(dtype=wp.vec3),
+                         axis: wp.array(dtype=wp.vec3), angle: wp.array(dtype=float), out: wp.array(dtype=wp.vec2)):
+    i = wp.tid()
+    out[i] = device.cone_interval(o[i], d[i], apex[i], axis[i], angle[i], 0.0, 10.0)
+
+
+def test_cone_interval_matches_a_brute_force_scan():
+    rng = np.random.default_rng(4)
+    n = 4000
+    unit = lambda v: v / np.linalg.norm(v, axis=1, keepdims=True)  # noqa: E731
+    o = rng.normal(size=(n, 3))
+    d = unit(rng.normal(size=(n, 3)))
+    apex = rng.normal(size=(n, 3)) * 0.5
+    axis = unit(rng.normal(size=(n, 3)))
+    angle = rng.uniform(0.05, 1.5, n)
+    out = wp.zeros(n, dtype=wp.vec2)
+    arr = lambda a: wp.array(a.astype(np.float32), dtype=wp.vec3)  # noqa: E731
+    wp.launch(cone_interval_kernel, dim=n, inputs=[arr(o), arr(d), arr(apex), arr(axis), wp.array(angle.astype(np.float32)), out])
+    got = out.numpy()
+    t = np.linspace(0, 10, 20001)
+    x = o[:, None, :] + t[None, :, None] * d[:, None, :] - apex[:, None, :]
+    inside = np.einsum("ntk,nk->nt", x, axis) >= np.linalg.norm(x, axis=2) * np.cos(angle)[:, None]
+    step = t[1] - t[0]
+    for i in range(n):
+        ts = t[inside[i]]
+        lo, hi = got[i]
+        if len(ts) <= 2:
+            assert not (hi - lo > 2 * step), i
+            continue
+        assert abs(ts[0] - lo) <= 2 * step and abs(ts[-1] - hi) <= 2 * step, (i, ts[0], ts[-1], lo, hi)

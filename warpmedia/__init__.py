@@ -2,7 +2,7 @@
 
 __version__ = "0.1.0"
 
-from . import sampling  # noqa: E402,F401
+from . import io, sampling  # noqa: E402,F401
 from .render import (  # noqa: E402,F401
     Camera,
     DiskLight,
@@ -18,3 +18,4 @@ from .render import (  # noqa: E402,F401
     rect_light,
     render,
 )
+from .usd import SceneError, SceneWarning, load_usd  # noqa: E402,F401

@@ -336,6 +336,64 @@ def cone_factor(axis: wp.vec3, cone_angle: float, cone_start: float, emit_dir: w
 
 
 @wp.func
+def cone_interval(o: wp.vec3, d: wp.vec3, apex: wp.vec3, axis: wp.vec3, cone_angle: float, t0: float, t1: float) -> wp.vec2:
+    """The part of [t0, t1] of the ray o + t d inside the cone (apex, axis, half-angle cone_angle < pi/2).
+
+    A cone narrower than a half-space is convex, so the part is one interval;
+    it is empty when its ends cross.
+    """
+    c = wp.cos(cone_angle)
+    c2 = c * c
+    w = o - apex
+    wa = wp.dot(w, axis)
+    da = wp.dot(d, axis)
+    qa = da * da - c2
+    qb = 2.0 * (wa * da - c2 * wp.dot(w, d))
+    qc = wa * wa - c2 * wp.dot(w, w)
+    lo = t0
+    hi = t1
+    # the nappe that opens along the axis: w.a + t d.a >= 0
+    if da > 0.0:
+        lo = wp.max(lo, -wa / da)
+    elif da < 0.0:
+        hi = wp.min(hi, -wa / da)
+    elif wa < 0.0:
+        return wp.vec2(1.0, 0.0)
+    disc = qb * qb - 4.0 * qa * qc
+    if wp.abs(qa) < 1.0e-12:
+        # the ray runs parallel to the cone's side: the quadratic is linear
+        if qb > 0.0:
+            lo = wp.max(lo, -qc / qb)
+        elif qb < 0.0:
+            hi = wp.min(hi, -qc / qb)
+        elif qc < 0.0:
+            return wp.vec2(1.0, 0.0)
+        return wp.vec2(lo, hi)
+    if disc < 0.0:
+        if qa < 0.0:
+            return wp.vec2(1.0, 0.0)  # always outside
+        return wp.vec2(lo, hi)  # always inside the double cone: the nappe test decides
+    root = wp.sqrt(disc)
+    q = -0.5 * (qb + wp.where(qb >= 0.0, root, -root))
+    r0 = q / qa
+    r1 = qc / q
+    if q == 0.0:
+        r1 = r0
+    ra = wp.min(r0, r1)
+    rb = wp.max(r0, r1)
+    if qa < 0.0:
+        lo = wp.max(lo, ra)
+        hi = wp.min(hi, rb)
+    else:
+        # inside the double cone outside the roots: the nappe constraint keeps one side
+        if lo >= ra:
+            lo = wp.max(lo, rb)
+        else:
+            hi = wp.min(hi, ra)
+    return wp.vec2(lo, hi)
+
+
+@wp.func
 def sample_light(light: Light, u1: float, u2: float) -> LightSample:
     ls = LightSample()
     ls.radiance = light.radiance
@@ -375,6 +433,37 @@ def sample_light(light: Light, u1: float, u2: float) -> LightSample:
         if light.cos_half_angle < 1.0:
             ls.direction = sample_cone(toward, light.cos_half_angle, u1, u2)
             ls.pdf = 1.0 / (TWO_PI * (1.0 - light.cos_half_angle))
+    return ls
+
+
+@wp.func
+def sample_light_from(light: Light, x: wp.vec3, u1: float, u2: float) -> LightSample:
+    """A light sample for next-event estimation at x: for a sphere seen from outside, uniform in the
+    cone of directions it subtends (half the points of uniform area sampling are on its far side).
+    The pdf stays in area measure: pdf_solid_angle * cos_light / r^2.
+    """
+    if light.kind != LIGHT_SPHERE:
+        return sample_light(light, u1, u2)
+    to_center = light.position - x
+    dist2 = wp.dot(to_center, to_center)
+    r2 = light.radius * light.radius
+    if dist2 <= r2 * 1.0001:
+        return sample_light(light, u1, u2)
+    dist = wp.sqrt(dist2)
+    axis = to_center / dist
+    sin2_max = r2 / dist2
+    cos_max = wp.sqrt(wp.max(0.0, 1.0 - sin2_max))
+    one_minus_cos_max = sin2_max / (1.0 + cos_max)
+    d = sample_cone(axis, cos_max, u1, u2)
+    # the near intersection of x + s d with the sphere (tangent when rounding misses it)
+    b = wp.dot(to_center, d)
+    disc = b * b - (dist2 - r2)
+    s = b - wp.sqrt(wp.max(disc, 0.0))
+    ls = sample_light(light, u1, u2)
+    ls.position = x + d * s
+    ls.normal = wp.normalize(ls.position - light.position)
+    cos_light = wp.max(-wp.dot(ls.normal, d), 1.0e-6)
+    ls.pdf = cos_light / (s * s * TWO_PI * one_minus_cos_max)
     return ls
 
 
@@ -496,7 +585,7 @@ def direct_at_medium(scene: SceneData, x: wp.vec3, medium: wp.int32, view_dir: w
     if scene.light_count == 0:
         return zero, state
     index = pick_light(scene, u_pick)
-    ls = sample_light(scene.lights[index], u1, u2)
+    ls = sample_light_from(scene.lights[index], x, u1, u2)
     dd = emitted_toward(ls, x)
     d = wp.vec3(dd[0], dd[1], dd[2])
     geometry = light_geometry(ls, d, dd[3])
@@ -518,7 +607,7 @@ def direct_at_surface(scene: SceneData, x: wp.vec3, n: wp.vec3, albedo: wp.vec3,
     if scene.light_count == 0:
         return zero, state
     index = pick_light(scene, u_pick)
-    ls = sample_light(scene.lights[index], u1, u2)
+    ls = sample_light_from(scene.lights[index], x, u1, u2)
     dd = emitted_toward(ls, x)
     d = wp.vec3(dd[0], dd[1], dd[2])
     cos_s = wp.dot(n, d)

@@ -35,6 +35,7 @@ from .device import (
     camera_ray_direction,
     closest_hit,
     cone_factor,
+    cone_interval,
     cosine_direction,
     direct_at_medium,
     direct_at_surface,
@@ -223,7 +224,16 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
         index = pick_light(scene, u_pick)
         light = scene.lights[index]
         ls = sample_light(light, u1, u2)
-        ray = ws.RaySegment(origin=o, direction=d, tmin=t0, tmax=t1)
+        lo = t0
+        hi = t1
+        if light.cone_angle >= 0.0 and light.cone_angle < 1.5:
+            # a spot lights only the part of the segment inside its cone: sample that part
+            span = cone_interval(o, d, ls.position, light.spot_axis, light.cone_angle, t0, t1)
+            lo = span[0]
+            hi = span[1]
+            if not (hi > lo):
+                return zero, state
+        ray = ws.RaySegment(origin=o, direction=d, tmin=lo, tmax=hi)
         params = medium_params(scene, medium)
         ds = ws.DistanceSample()
         if light.kind == LIGHT_DISTANT:
@@ -240,7 +250,7 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
         if geometry <= 0.0:
             return zero, state
         tr_light = shadow_transmittance(scene, x, medium, to_light, dd[3])
-        tr_camera = segment_transmittance(scene, medium, ds.t - t0)
+        tr_camera = segment_transmittance(scene, medium, ds.t - t0)  # from the segment's start, not the cone's
         weight = geometry * phase_value(scene, medium, to_light, -d) / (ds.pdf * light_pick_probability(scene, index))
         return wp.cw_mul(wp.cw_mul(wp.cw_mul(tr_camera, m.sigma_s), tr_light), ls.radiance) * weight, state
 

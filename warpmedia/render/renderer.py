@@ -58,6 +58,16 @@ def sampler_sigma_t(sigma_t, mode):
     raise ValueError(f"unknown sigma_t mode {mode!r}; valid modes: {', '.join(SIGMA_T_MODES)}")
 
 
+def fit_apertures(h_ap, v_ap, aspect, policy):
+    """Apertures matched to the image aspect ratio as UsdRender's aspectRatioConformPolicy says."""
+    wider = h_ap / v_ap < aspect  # the image is wider than the aperture
+    if policy == "adjustApertureWidth" or (policy == "expandAperture" and wider) or (policy == "cropAperture" and not wider):
+        return v_ap * aspect, v_ap
+    if policy in ("adjustApertureHeight", "expandAperture", "cropAperture"):
+        return h_ap, h_ap / aspect
+    raise ValueError(f"unknown aspect ratio conform policy {policy!r}")
+
+
 def _v3(a):
     return wp.vec3(*[float(x) for x in np.asarray(a, dtype=np.float64).reshape(3)])
 
@@ -195,13 +205,7 @@ class DeviceScene:
         c = dev.CameraData()
         c.origin = _v3(m[3, :3])
         c.right, c.up, c.back = _v3(m[0, :3]), _v3(m[1, :3]), _v3(m[2, :3])
-        # fit the aperture to the image aspect ratio by expanding it (UsdRender's expandAperture)
-        h_ap, v_ap = float(cam.horizontal_aperture), float(cam.vertical_aperture)
-        aspect = self.width / self.height
-        if h_ap / v_ap < aspect:
-            h_ap = v_ap * aspect
-        else:
-            v_ap = h_ap / aspect
+        h_ap, v_ap = fit_apertures(float(cam.horizontal_aperture), float(cam.vertical_aperture), self.width / self.height, cam.conform)
         c.focal_length = float(cam.focal_length)
         c.h_aperture, c.v_aperture = h_ap, v_ap
         c.h_offset, c.v_offset = float(cam.horizontal_aperture_offset), float(cam.vertical_aperture_offset)

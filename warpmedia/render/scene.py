@@ -44,6 +44,9 @@ class Camera:
     ``to_world`` is the 4x4 local-to-world matrix in USD's row-vector layout
     (translation in the last row). Apertures and focal length share one unit,
     which cancels. ``near``/``far`` clip camera rays, along the optical axis.
+    ``conform`` fits the apertures to the image's aspect ratio as
+    UsdRender.Settings' aspectRatioConformPolicy does: ``expandAperture``,
+    ``cropAperture``, ``adjustApertureWidth`` or ``adjustApertureHeight``.
     """
 
     to_world: np.ndarray = field(default_factory=lambda: np.eye(4))
@@ -55,6 +58,8 @@ class Camera:
     resolution: tuple = (320, 240)
     near: float = 0.0
     far: float = np.inf
+    conform: str = "expandAperture"
+    name: str = "camera"
 
     @staticmethod
     def look_at(eye, target, up=(0.0, 1.0, 0.0), fov_x_deg=40.0, resolution=(320, 240)):

@@ -1,0 +1,40 @@
+"""Image error metrics, as the paper's scripts compute them, and an error heat map."""
+
+import numpy as np
+
+LUMINANCE = np.array([0.21268, 0.7152, 0.0722])
+
+
+def luminance(image):
+    return np.asarray(image, dtype=np.float64) @ LUMINANCE
+
+
+def smape(reference, image):
+    """Mean over pixels of |Y_ref - Y| / (Y_ref + Y) on luminance, counting 0 where both are 0."""
+    a, b = luminance(reference), luminance(image)
+    den = a + b
+    with np.errstate(divide="ignore", invalid="ignore"):
+        per_pixel = np.where(den > 0, np.abs(a - b) / den, 0.0)
+    return float(per_pixel.mean())
+
+
+def mse(reference, image):
+    d = np.asarray(image, dtype=np.float64) - np.asarray(reference, dtype=np.float64)
+    return float(np.mean(d * d))
+
+
+def relmse(reference, image, epsilon=1e-2):
+    """Mean of (I - R)^2 / (R^2 + epsilon), per channel."""
+    r = np.asarray(reference, dtype=np.float64)
+    d = np.asarray(image, dtype=np.float64) - r
+    return float(np.mean(d * d / (r * r + epsilon)))
+
+
+def error_heatmap(reference, image):
+    """An (H, W, 3) uint8 map of the per-pixel SMAPE term: black 0, through red and yellow, to white 1."""
+    a, b = luminance(reference), luminance(image)
+    den = a + b
+    with np.errstate(divide="ignore", invalid="ignore"):
+        e = np.clip(np.where(den > 0, np.abs(a - b) / den, 0.0), 0.0, 1.0)
+    rgb = np.stack([np.clip(3 * e, 0, 1), np.clip(3 * e - 1, 0, 1), np.clip(3 * e - 2, 0, 1)], axis=-1)
+    return np.round(rgb * 255).astype(np.uint8)

@@ -1,0 +1,121 @@
+"""EXR and PNG output. Every file is written to a temporary file beside it, then renamed over it.
+
+A failed or interrupted write therefore never leaves a truncated file, and
+never changes an existing one.
+"""
+
+import os
+import struct
+import tempfile
+import zlib
+
+import numpy as np
+
+
+class OutputError(OSError):
+    """An output path that cannot be written. The message names the path."""
+
+
+def check_writable(path):
+    """Raise OutputError unless ``path`` can be created or replaced."""
+    path = os.fspath(path)
+    directory = os.path.dirname(os.path.abspath(path))
+    if os.path.isdir(path):
+        raise OutputError(f"{path}: is a directory")
+    if not os.path.isdir(directory):
+        raise OutputError(f"{path}: directory {directory} does not exist")
+    if not os.access(directory, os.W_OK | os.X_OK):
+        raise OutputError(f"{path}: directory {directory} is not writable")
+    if os.path.exists(path) and not os.access(path, os.W_OK):
+        raise OutputError(f"{path}: file is not writable")
+
+
+def _atomic_write(path, write):
+    """Call write(temporary path), then rename the result over ``path``."""
+    path = os.fspath(path)
+    check_writable(path)
+    directory = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=directory)
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_exr(path, image, attributes=None, half=False):
+    """Write an (H, W, 3) image as an RGB OpenEXR file (float32, or half with ``half``).
+
+    ``attributes`` is a dict of extra header attributes (str, int or float values).
+    """
+    import OpenEXR
+
+    img = np.ascontiguousarray(np.asarray(image, dtype=np.float16 if half else np.float32))
+    if img.ndim != 3 or img.shape[2] != 3:
+        raise ValueError(f"an EXR image must be (H, W, 3), got {img.shape}")
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    for key, value in (attributes or {}).items():
+        header[key] = value if isinstance(value, (int, float, str)) else str(value)
+
+    def write(tmp):
+        with OpenEXR.File(header, {"RGB": img}) as f:
+            f.write(tmp)
+
+    _atomic_write(path, write)
+
+
+def read_exr(path):
+    """(image float32 (H, W, 3), header dict) of an RGB OpenEXR file."""
+    import OpenEXR
+
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise OutputError(f"{path}: no such file")
+    try:
+        with OpenEXR.File(path) as f:
+            header = dict(f.header())
+            channels = f.channels()
+            if "RGB" in channels:
+                img = np.asarray(channels["RGB"].pixels, dtype=np.float32)
+            else:
+                img = np.stack([np.asarray(channels[c].pixels, dtype=np.float32) for c in ("R", "G", "B")], axis=-1)
+    except KeyError:
+        raise OutputError(f"{path}: not an RGB image") from None
+    except Exception as e:  # the OpenEXR bindings raise plain exceptions for unreadable files
+        raise OutputError(f"{path}: cannot read OpenEXR file: {e}") from None
+    return img, header
+
+
+def tonemap_srgb(image, exposure=0.0):
+    """Linear radiance to 8-bit sRGB: 1 - exp(-x 2^exposure) per channel, then the sRGB curve."""
+    x = np.asarray(image, dtype=np.float64) * 2.0**exposure
+    y = 1.0 - np.exp(-np.maximum(np.nan_to_num(x, nan=0.0, posinf=1e3), 0.0))
+    srgb = np.where(y <= 0.0031308, 12.92 * y, 1.055 * np.power(y, 1 / 2.4) - 0.055)
+    return np.clip(np.round(srgb * 255.0), 0, 255).astype(np.uint8)
+
+
+def _png_bytes(rgb8):
+    h, w, _ = rgb8.shape
+    raw = b"".join(b"\x00" + rgb8[j].tobytes() for j in range(h))
+
+    def chunk(kind, data):
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0)) + chunk(b"IDAT", zlib.compress(raw, 6)) + chunk(b"IEND", b"")
+
+
+def write_png(path, rgb8):
+    """Write an (H, W, 3) uint8 image as a PNG file."""
+    rgb8 = np.ascontiguousarray(np.asarray(rgb8, dtype=np.uint8))
+    if rgb8.ndim != 3 or rgb8.shape[2] != 3:
+        raise ValueError(f"a PNG image must be (H, W, 3), got {rgb8.shape}")
+    data = _png_bytes(rgb8)
+
+    def write(tmp):
+        with open(tmp, "wb") as f:
+            f.write(data)
+
+    _atomic_write(path, write)
