@@ -1,0 +1,132 @@
+"""Equal-time comparison of techniques on one scene: the paper's experiment, for any stage.
+
+Each technique renders for the same wall-clock budget; its image is compared
+with a reference, a long render with the lowest-variance technique
+(``tabulated_product``), cached on disk under a key made of the scene's
+content, the render settings and the code's own hash.
+"""
+
+import hashlib
+import os
+import time
+
+import numpy as np
+
+REFERENCE_TECHNIQUE = "tabulated_product"
+
+
+def cache_dir():
+    base = os.environ.get("WARPMEDIA_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "warpmedia")
+    return os.path.join(base, "references")
+
+
+def code_version():
+    """A hash of warpmedia's own source: a reference from other code is not a reference."""
+    import warpmedia
+
+    root = os.path.dirname(os.path.abspath(warpmedia.__file__))
+    h = hashlib.sha256(warpmedia.__version__.encode())
+    for folder, _, files in sorted(os.walk(root)):
+        for name in sorted(files):
+            if name.endswith(".py"):
+                with open(os.path.join(folder, name), "rb") as f:
+                    h.update(name.encode())
+                    h.update(f.read())
+    return h.hexdigest()[:16]
+
+
+def scene_key(scene_path, resolution, max_depth, camera, seconds):
+    h = hashlib.sha256()
+    with open(scene_path, "rb") as f:
+        h.update(f.read())
+    h.update(repr((tuple(resolution) if resolution else None, max_depth, camera, float(seconds), REFERENCE_TECHNIQUE, code_version())).encode())
+    return h.hexdigest()[:24]
+
+
+def reference_image(scene, scene_path, resolution, max_depth, camera, seconds, progress=None, seed=12345):
+    """The cached reference of a scene, rendered now if it is missing. Returns (image, spp, cached)."""
+    from warpmedia.io import read_exr, write_exr
+    from warpmedia.render import Renderer
+
+    path = os.path.join(cache_dir(), scene_key(scene_path, resolution, max_depth, camera, seconds) + ".exr")
+    if os.path.exists(path):
+        img, header = read_exr(path)
+        return img, int(header.get("warpmedia:spp", 0)), True
+    r = Renderer(scene, technique=REFERENCE_TECHNIQUE, max_depth=max_depth, seed=seed, resolution=resolution)
+    r.render(spp=None, time_budget=seconds, progress=progress)
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    write_exr(path, r.image, {"warpmedia:spp": int(r.spp), "warpmedia:technique": REFERENCE_TECHNIQUE, "warpmedia:scene": os.path.abspath(scene_path)})
+    return r.image, r.spp, False
+
+
+def flip(reference, image):
+    """Mean HDR-FLIP error, or None when the flip-evaluator package is not installed."""
+    try:
+        import flip_evaluator
+    except ImportError:
+        return None
+    _, mean, _ = flip_evaluator.evaluate(np.maximum(reference, 0).astype(np.float32), np.maximum(image, 0).astype(np.float32), "HDR")
+    return float(mean)
+
+
+def equal_time(scene, techniques, seconds, reference, resolution=None, max_depth=1, seed=0, compile_first=True):
+    """Render each technique for ``seconds`` and compare with ``reference``: a list of result dicts."""
+    from warpmedia.io import relmse, smape
+    from warpmedia.render import Renderer
+
+    rows = []
+    for name in techniques:
+        r = Renderer(scene, technique=name, max_depth=max_depth, seed=seed, resolution=resolution)
+        if compile_first:
+            r.compile()  # compilation is not part of the budget
+        t0 = time.perf_counter()
+        img = r.render(spp=None, time_budget=seconds)
+        wall = time.perf_counter() - t0
+        rows.append({
+            "technique": name,
+            "spp": r.spp,
+            "seconds": wall,
+            "seconds_per_spp": wall / max(r.spp, 1),
+            "smape": smape(reference, img),
+            "relmse": relmse(reference, img),
+            "flip": flip(reference, img),
+            "image": img,
+        })
+    return rows
+
+
+def format_table(rows, baseline="equiangular"):
+    """A markdown table like the slides' comparisons, with SMAPE relative to the baseline when present."""
+    base = next((r for r in rows if r["technique"] == baseline), None)
+    lines = ["| technique | spp | time (s) | SMAPE | vs " + baseline + " | relMSE | FLIP |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        rel = f"{(r['smape'] / base['smape'] - 1) * 100:+.1f}%" if base and base["smape"] > 0 else "-"
+        fl = f"{r['flip']:.4f}" if r["flip"] is not None else "n/a"
+        lines.append(f"| `{r['technique']}` | {r['spp']} | {r['seconds']:.1f} | {r['smape']:.4f} | {rel} | {r['relmse']:.4g} | {fl} |")
+    return "\n".join(lines)
+
+
+def run_benchmark(args, load_scene, init_warp, bad_input):
+    """The ``warpmedia benchmark`` command."""
+    import sys
+
+    from warpmedia.render import resolve_technique
+
+    techniques = [t.strip() for t in args.techniques.split(",") if t.strip()]
+    if not techniques:
+        raise bad_input("--techniques needs at least one name")
+    for t in techniques:
+        try:
+            resolve_technique(t)
+        except ValueError as e:
+            raise bad_input(str(e)) from None
+    scene = load_scene(args.scene, args.camera)
+    init_warp()
+    ref_seconds = args.reference_time or 20.0 * args.time
+    sys.stderr.write(f"reference: {REFERENCE_TECHNIQUE} for {ref_seconds:.0f} s (cached in {cache_dir()})\n")
+    reference, ref_spp, cached = reference_image(scene, args.scene, args.resolution, args.max_depth, args.camera, ref_seconds, progress=True)
+    sys.stderr.write(f"reference: {ref_spp} spp{' (from the cache)' if cached else ''}\n")
+    rows = equal_time(scene, techniques, args.time, reference, resolution=args.resolution, max_depth=args.max_depth)
+    print(f"{os.path.basename(args.scene)}: {args.time:g} s per technique, reference {ref_spp} spp of {REFERENCE_TECHNIQUE}")
+    print(format_table(rows, baseline="equiangular" if "equiangular" in techniques else techniques[0]))
+    return 0
