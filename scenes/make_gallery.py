@@ -189,7 +189,7 @@ def isotropic_fog(path):
     stage, settings = new_stage(path, 320, 240)
     camera(stage, settings, eye=(0.0, 1.6, 6.0), target=(0.0, 1.2, 0.0))
     floor(stage, material=surface_material(stage, "/World/Materials/Floor", (0.6, 0.6, 0.6)))
-    rect_light(stage, "/World/Lamp", (0.0, 3.0, 0.0), (0.25, -1.0, 0.0), 1.0, 1.0, intensity=20.0)
+    rect_light(stage, "/World/Lamp", (0.0, 2.6, 0.0), (0.25, -1.0, 0.0), 1.0, 1.0, intensity=40.0)
     global_fog(stage, absorption=(0.05, 0.05, 0.05), scattering=(0.25, 0.25, 0.25), anisotropy=0.0)
     return stage
 
