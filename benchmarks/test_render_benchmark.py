@@ -15,7 +15,6 @@ import numpy as np
 import pytest
 
 import warpmedia as wm
-from conftest import RESULTS
 from render_scenes_bench import fog_scene, triangle_count
 
 HERE = os.path.dirname(__file__)
@@ -36,8 +35,8 @@ def samples_per_second(scene, technique, threads, spp=4, repeats=3, max_depth=1)
 
 
 @pytest.fixture(scope="module")
-def scene():
-    return fog_scene(4)
+def scene(full):
+    return fog_scene(4) if full else fog_scene(2, resolution=(48, 36))
 
 
 @pytest.mark.parametrize("technique", ("equiangular", "product"))
@@ -45,7 +44,8 @@ def test_render_throughput(benchmark, scene, technique):
     r = wm.Renderer(scene, technique=technique, threads=2)
     r.compile()
     benchmark.pedantic(lambda: r.render(spp=2), rounds=3, iterations=1)
-    benchmark.extra_info["samples_per_second"] = r.samples_per_second
+    if benchmark.stats is not None:  # None under --benchmark-disable
+        benchmark.extra_info["samples_per_second"] = r.samples_per_second
 
 
 def probe(args, cache_dir):
@@ -54,9 +54,9 @@ def probe(args, cache_dir):
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def sigma_t_mode_efficiency(seeds=16, spp=8):
+def sigma_t_mode_efficiency(seeds=16, spp=8, resolution=(64, 48)):
     """Per mode: mean relative pixel variance across seeds, and the time per sample (best of 3 runs)."""
-    scene = fog_scene(2, resolution=(64, 48))
+    scene = fog_scene(2, resolution=resolution)
     scene.media[0] = wm.Medium([0.02, 0.05, 0.1], [0.1, 0.3, 0.8], 0.0)
     out = {}
     for mode in ("mean", "max", "min", "luminance"):
@@ -81,26 +81,28 @@ def _timed_pass(r, spp=8):
     return (time.perf_counter() - t0) / (spp * r.width * r.height)
 
 
-def test_render_report(scene):
-    speeds = {t: samples_per_second(scene, t, threads=2) for t in TECHNIQUES}
-    one = samples_per_second(scene, "product", threads=1)
-    two = samples_per_second(scene, "product", threads=2)
-    depth4 = samples_per_second(scene, "product", threads=2, max_depth=4, spp=2)
+def test_render_report(scene, full, results_dir):
+    repeats = 3 if full else 1
+    speeds = {t: samples_per_second(scene, t, threads=2, repeats=repeats) for t in TECHNIQUES}
+    one = samples_per_second(scene, "product", threads=1, repeats=repeats)
+    two = samples_per_second(scene, "product", threads=2, repeats=repeats)
+    depth4 = samples_per_second(scene, "product", threads=2, max_depth=4, spp=2, repeats=repeats)
+    big_triangles = 1_000_000 if full else 20_000
     with tempfile.TemporaryDirectory() as cache:
-        cold = probe(["fog", "4", "product"], cache)
-        warm = probe(["fog", "4", "product"], cache)
+        cold = probe(["fog", "4" if full else "1", "product"], cache)
+        warm = probe(["fog", "4" if full else "1", "product"], cache)
     with tempfile.TemporaryDirectory() as cache:
-        probe(["big", "1000", "equiangular"], cache)  # compile once, so the 1M run measures memory only
+        probe(["big", "1000", "equiangular"], cache)  # compile once, so the big run measures memory only
         small = probe(["big", "1000", "equiangular"], cache)
-        big = probe(["big", "1000000", "equiangular"], cache)
-    modes = sigma_t_mode_efficiency()
+        big = probe(["big", str(big_triangles), "equiangular"], cache)
+    modes = sigma_t_mode_efficiency() if full else sigma_t_mode_efficiency(seeds=3, spp=2, resolution=(24, 18))
 
     base = speeds["equiangular"]
     lines = [
         "# Renderer: speed, compile time and memory",
         "",
         f"Measured on this machine ({os.cpu_count()} cores) by `python -m pytest benchmarks/test_render_benchmark.py`, {time.strftime('%Y-%m-%d')}.",
-        f"Scene: a rect light in fog over a floor and two spheres, {triangle_count(scene)} triangles, 160x120, max_depth 1, best of 3 runs of 4 spp.",
+        f"Scene: a rect light in fog over a floor and two spheres, {triangle_count(scene)} triangles, {scene.camera.resolution[0]}x{scene.camera.resolution[1]}, max_depth 1, best of {repeats} runs of 4 spp.",
         "",
         "| technique | camera samples/s (2 threads) | time per sample x equiangular |",
         "|---|---|---|",
@@ -123,13 +125,15 @@ def test_render_report(scene):
         "| sigma_t_mode | relative variance | time per sample (us) | variance x time, relative to mean |",
         "|---|---|---|---|",
     ]
-    ref = modes["mean"][0] * modes["mean"][1]
+    ref = modes["mean"][0] * modes["mean"][1] or 1.0
     for mode, (relvar, sec) in modes.items():
         lines.append(f"| `{mode}` | {relvar:.4g} | {sec * 1e6:.3f} | {relvar * sec / ref:.3f} |")
-    os.makedirs(RESULTS, exist_ok=True)
-    with open(os.path.join(RESULTS, "render.md"), "w") as f:
+    os.makedirs(results_dir, exist_ok=True)
+    with open(os.path.join(results_dir, "render.md"), "w") as f:
         f.write("\n".join(lines) + "\n")
     print("\n".join(lines))
+    if not full:
+        return  # quick mode: timings on a busy machine prove nothing
     assert two / one >= 1.7
     assert base / speeds["product"] <= 1.3
     assert cold["compile"] < 60 and warm["first_image_seconds"] < 2.0 + warm["import"]

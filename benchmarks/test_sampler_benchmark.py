@@ -16,7 +16,6 @@ import pytest
 import warp as wp
 
 import warpmedia.sampling as ws
-from conftest import RESULTS
 from configs import config_arrays
 from sampler_battery import BATTERY
 from samplerstats import relative_variance_exact
@@ -25,10 +24,15 @@ from warpmedia.sampling.host import sample_distance_kernel
 SAMPLES = 400_000
 
 
+def battery(full):
+    """The whole battery in full mode; three configurations per group in quick mode."""
+    return BATTERY if full else {group: configs[:3] for group, configs in BATTERY.items()}
+
+
 @pytest.fixture(scope="module")
-def launch_inputs():
-    """Warp arrays of the whole battery repeated to SAMPLES rows, and uniform numbers."""
-    configs = [c for group in BATTERY.values() for c in group]
+def launch_inputs(full):
+    """Warp arrays of the battery repeated to SAMPLES rows, and uniform numbers."""
+    configs = [c for group in battery(full).values() for c in group]
     rows = np.arange(SAMPLES) % len(configs)
     arrays = {k: v[rows] for k, v in config_arrays(configs).items()}
     order = ("origin", "direction", "tmin", "tmax", "light_position", "light_normal", "sigma_t", "g")
@@ -48,10 +52,11 @@ def test_throughput(benchmark, technique, launch_inputs):
     count = SAMPLES // 10 if technique == "tabulated_product" else SAMPLES
     run_technique(technique, launch_inputs, count)  # compile and warm up
     benchmark.pedantic(run_technique, args=(technique, launch_inputs, count), rounds=5, iterations=1)
-    benchmark.extra_info["samples_per_second"] = count / benchmark.stats.stats.min
+    if benchmark.stats is not None:  # None under --benchmark-disable
+        benchmark.extra_info["samples_per_second"] = count / benchmark.stats.stats.min
 
 
-def measure_costs(launch_inputs, repeats=7):
+def measure_costs(launch_inputs, repeats):
     """Nanoseconds per sample of every technique, interleaved in one run, best of ``repeats``."""
     best = {}
     for name in ws.TECHNIQUES:
@@ -66,9 +71,9 @@ def measure_costs(launch_inputs, repeats=7):
     return best
 
 
-def relative_variances():
+def relative_variances(full):
     table = {}
-    for group, configs in BATTERY.items():
+    for group, configs in battery(full).items():
         rows = []
         for cfg in configs:
             rows.append({t: relative_variance_exact(t, cfg) for t in ws.TECHNIQUES})
@@ -79,10 +84,13 @@ def relative_variances():
 CHOICES_SCRIPT = os.path.join(os.path.dirname(__file__), "sampler_choices.py")
 
 
-def test_sampler_report(launch_inputs):
-    costs = measure_costs(launch_inputs)
-    variances = relative_variances()
-    choices = json.loads(subprocess.run([sys.executable, CHOICES_SCRIPT], check=True, capture_output=True, text=True).stdout)
+def test_sampler_report(launch_inputs, full, results_dir):
+    costs = measure_costs(launch_inputs, repeats=7 if full else 1)
+    variances = relative_variances(full)
+    if full:
+        choices = json.loads(subprocess.run([sys.executable, CHOICES_SCRIPT], check=True, capture_output=True, text=True).stdout)
+    else:
+        choices = {"markdown": "(measured in full mode only: `python -m pytest benchmarks --full`)"}
     base = costs["equiangular"]
     lines = [
         "# Distance samplers: cost and variance",
@@ -92,7 +100,7 @@ def test_sampler_report(launch_inputs):
         "",
         "Cost: ns per sample on the battery below, best of 7 interleaved runs of 400k samples;",
         "relative variance: Var[f/p] / E[f/p]^2 by quadrature, as a ratio to `tabulated_product`'s,",
-        "median (and geometric mean) over 12 configurations per group.",
+        f"median (and geometric mean) over {len(next(iter(variances.values())))} configurations per group.",
         "",
         "| technique | notation | ns/sample | x equiangular | " + " | ".join(f"{g}: median (geo-mean) x oracle" for g in variances) + " |",
         "|---|---|---|---|" + "---|" * len(variances),
@@ -111,11 +119,12 @@ def test_sampler_report(launch_inputs):
     for name in ws.TECHNIQUES:
         lines.append(f"| `{name}` | " + " | ".join(f"{summary[g][name]:.3g}" for g in summary) + " |")
     lines += ["", "## The choices the paper leaves open", "", choices["markdown"], ""]
-    os.makedirs(RESULTS, exist_ok=True)
-    with open(os.path.join(RESULTS, "sampling.md"), "w") as f:
+    os.makedirs(results_dir, exist_ok=True)
+    with open(os.path.join(results_dir, "sampling.md"), "w") as f:
         f.write("\n".join(lines) + "\n")
     print("\n".join(lines))
-
+    if not full:
+        return  # quick mode: timings on a busy machine prove nothing
     # the issue's figures
     assert costs["point_normal"] <= 1.3 * base
     for name in ("taylor_tr_normal", "taylor_phase_normal", "bezier_phase_taylor_tr_normal", "bezier_tr_taylor_phase_normal", "bezier_tr_taylor_phase"):

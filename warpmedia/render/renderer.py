@@ -437,8 +437,13 @@ class Renderer:
         pass_spp = 1
         restore = self._catch_ctrl_c()
         try:
+            seconds_per_spp = None
             while not self.interrupted:
                 count = pass_spp if target is None else min(pass_spp, target - self.spp)
+                if time_budget is not None and seconds_per_spp:
+                    # end close to the budget: the last pass is no longer than what is left of it
+                    left = time_budget - (time.perf_counter() - start)
+                    count = max(1, min(count, int(left / seconds_per_spp) + 1))
                 if count <= 0:
                     break
                 t_pass = time.perf_counter()
@@ -448,6 +453,7 @@ class Renderer:
                 self.spp += count
                 elapsed = time.perf_counter() - start
                 self.timings["render"] += time.perf_counter() - t_pass
+                seconds_per_spp = (time.perf_counter() - t_pass) / count
                 if bar:
                     bar(self.spp - first_spp, None if spp is None else int(spp), elapsed, self.samples_per_second, time_budget)
                 if time_budget is not None and elapsed >= time_budget:

@@ -1,0 +1,351 @@
+"""The paper's equal-time experiment on the gallery, written up: ``python -m benchmarks.report``.
+
+Writes benchmarks/results/REPORT.md and its PNG figures: per scene, every
+technique rendered for the same wall-clock time and compared with a cached
+long reference (SMAPE as the paper's scripts compute it, relMSE, FLIP); the
+efficiency of each technique (variance x time per sample, relative to
+equi-angular); throughput at 1 and 2 threads; crops with error maps; and
+log-log convergence of error against time.
+
+``--quick`` runs a reduced version (small images, short budgets) in about a
+minute; the benchmark suite runs it in CI so that the report cannot rot.
+Needs the ``bench`` extra (matplotlib, flip-evaluator).
+"""
+
+import argparse
+import os
+import platform
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+RESULTS = os.path.join(HERE, "results")
+SCENES = os.path.join(ROOT, "scenes")
+
+# the slides' equal-time SMAPE reductions against equi-angular, and the stage the gallery never saw
+TARGETS = [
+    ("isotropic_fog", "point_normal", 0.17, "N vs equi-angular, isotropic (slides: -17%)"),
+    ("isotropic_fog", "taylor_tr_normal", 0.20, "T_T*N vs equi-angular, isotropic (slides: -20%)"),
+    ("anisotropic_fog", "bezier_tr_taylor_phase_normal", 0.26, "B_T(T_rho*N) vs equi-angular, anisotropic (slides: -26%)"),
+]
+BEST_TARGETS = {"isotropic_fog": 0.20, "anisotropic_fog": 0.26, "unseen_lamp_g09": 0.10}
+
+
+@dataclass
+class Mode:
+    name: str
+    resolution: tuple
+    seconds: float
+    reference_seconds: float
+    scenes: list
+    techniques: list
+    efficiency_seeds: int
+    efficiency_spp: int
+    convergence_scenes: list
+    convergence_techniques: list
+    convergence_max_spp: int
+    crop: tuple = field(default=None)
+
+
+def all_techniques():
+    import warpmedia.sampling as ws
+
+    names = ["equiangular", "equiangular_clamped", "point_normal", "taylor_tr_normal", "taylor_phase_normal",
+             "bezier_tr_taylor_phase_normal", "transmittance", "mis:product", "product"]
+    if "fitted_product" in ws.TECHNIQUES:
+        names += ["fitted_product", "mis:fitted_product"]
+    return names
+
+
+def modes():
+    gallery = ["isotropic_fog", "anisotropic_fog", "mesh_light_box", "foggy_room", "distant_cloud", "unseen_lamp_g09"]
+    best = ["equiangular", "point_normal", "product", "transmittance"]
+    techniques = all_techniques()
+    if "fitted_product" in techniques:
+        best.append("fitted_product")
+    return {
+        "full": Mode("full", (160, 120), 5.0, 60.0, gallery, techniques, 8, 4, ["isotropic_fog", "anisotropic_fog"], best, 512),
+        "quick": Mode("quick", (48, 36), 0.3, 3.0, ["isotropic_fog", "anisotropic_fog", "unseen_lamp_g09"], ["equiangular", "point_normal", "product"],
+                      3, 1, ["anisotropic_fog"], ["equiangular", "product"], 8),
+    }
+
+
+def scene_path(name):
+    path = os.path.join(SCENES, f"{name}.usda")
+    return path if os.path.exists(path) else os.path.join(HERE, "stages", f"{name}.usda")
+
+
+def load(name):
+    import warnings
+
+    from warpmedia.usd import load_usd
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return load_usd(scene_path(name))
+
+
+def machine():
+    cpu = platform.processor() or "unknown CPU"
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    try:
+        mem = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
+    except (ValueError, OSError):
+        mem = float("nan")
+    return f"{cpu}, {os.cpu_count()} cores, {mem:.0f} GiB, Python {platform.python_version()}, {platform.system()} {platform.release()}"
+
+
+def efficiency(scene, technique, mode):
+    """(relative variance per sample, seconds per sample): variance from independent seeds."""
+    from warpmedia.render import Renderer
+
+    images, seconds, samples = [], 0.0, 0
+    for seed in range(mode.efficiency_seeds):
+        r = Renderer(scene, technique=technique, seed=1000 + seed, resolution=mode.resolution)
+        r.compile()
+        t0 = time.perf_counter()
+        images.append(r.render(spp=mode.efficiency_spp).astype(np.float64))
+        seconds += time.perf_counter() - t0
+        samples += mode.efficiency_spp * r.width * r.height
+    images = np.array(images)
+    mean = images.mean(axis=0)
+    ok = mean > 1e-3 * max(mean.max(), 1e-30)
+    per_sample = images.var(axis=0, ddof=1)[ok] * mode.efficiency_spp / mean[ok] ** 2
+    return float(np.mean(per_sample)), seconds / samples
+
+
+def throughput(scene, technique, threads, resolution, spp=4):
+    from warpmedia.render import Renderer
+
+    r = Renderer(scene, technique=technique, threads=threads, resolution=resolution)
+    r.compile()
+    r.render(spp=spp)
+    return r.samples_per_second
+
+
+def convergence(scene, technique, reference, mode):
+    """(seconds, SMAPE) after each doubling of spp, in one progressive render."""
+    from warpmedia.io import smape
+    from warpmedia.render import Renderer
+
+    r = Renderer(scene, technique=technique, resolution=mode.resolution)
+    r.compile()
+    points, spp, t0 = [], 1, time.perf_counter()
+    while r.spp < mode.convergence_max_spp:
+        r.render(spp=spp - r.spp if r.spp else 1)
+        points.append((time.perf_counter() - t0, smape(reference, r.image)))
+        spp *= 2
+    return points
+
+
+def write_crops(path, scene_name, reference, rows, crop_fraction=0.5):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from warpmedia.io import error_heatmap, tonemap_srgb
+
+    h, w = reference.shape[:2]
+    ch, cw = max(8, int(h * crop_fraction)), max(8, int(w * crop_fraction))
+    y0, x0 = (h - ch) // 2, (w - cw) // 2
+    sl = (slice(y0, y0 + ch), slice(x0, x0 + cw))
+    n = len(rows) + 1
+    fig, axes = plt.subplots(2, n, figsize=(1.9 * n, 3.4), squeeze=False)
+    axes[0, 0].imshow(tonemap_srgb(reference[sl]))
+    axes[0, 0].set_title("reference", fontsize=7)
+    axes[1, 0].axis("off")
+    for k, row in enumerate(rows, start=1):
+        axes[0, k].imshow(tonemap_srgb(row["image"][sl]))
+        axes[0, k].set_title(f"{row['technique']}\n{row['spp']} spp", fontsize=7)
+        axes[1, k].imshow(error_heatmap(reference[sl], row["image"][sl]))
+        axes[1, k].set_title(f"SMAPE {row['smape']:.4f}", fontsize=7)
+    for ax in axes.ravel():
+        ax.set_xticks([])
+        ax.set_yticks([])
+    fig.suptitle(f"{scene_name}: equal time, centre crop; error maps show the per-pixel SMAPE term", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write_convergence_plot(path, curves):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(curves), figsize=(4.5 * len(curves), 3.6), squeeze=False)
+    for ax, (scene_name, per_technique) in zip(axes[0], curves.items()):
+        for technique, points in per_technique.items():
+            t, e = zip(*points)
+            ax.loglog(t, e, marker="o", markersize=3, label=technique)
+        ax.set_title(scene_name, fontsize=9)
+        ax.set_xlabel("render time (s)")
+        ax.set_ylabel("SMAPE")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def run(mode, out_dir, log=print):
+    from warpmedia import __version__
+    from warpmedia.cli.benchmark import REFERENCE_TECHNIQUE, equal_time, format_table, reference_image
+
+    os.makedirs(out_dir, exist_ok=True)
+    started = time.perf_counter()
+    summary = {"scenes": {}, "targets": [], "efficiency": {}, "throughput": {}, "mode": mode.name}
+    references = {}
+    for name in mode.scenes:
+        log(f"{name}: reference")
+        scene = load(name)
+        ref, ref_spp, cached = reference_image(scene, scene_path(name), mode.resolution, 1, None, mode.reference_seconds)
+        references[name] = (scene, ref, ref_spp)
+        log(f"{name}: equal time, {len(mode.techniques)} techniques x {mode.seconds} s")
+        rows = equal_time(scene, mode.techniques, mode.seconds, ref, resolution=mode.resolution)
+        summary["scenes"][name] = {"rows": rows, "reference_spp": ref_spp, "reference_cached": cached}
+        write_crops(os.path.join(out_dir, f"crops_{name}.png"), name, ref, rows)
+        log(f"{name}: efficiency")
+        eff = {t: efficiency(scene, t, mode) for t in mode.techniques}
+        summary["efficiency"][name] = eff
+        summary["throughput"][name] = {t: (throughput(scene, t, 1, mode.resolution), throughput(scene, t, 2, mode.resolution)) for t in mode.techniques}
+    curves = {}
+    for name in mode.convergence_scenes:
+        log(f"{name}: convergence")
+        scene, ref, _ = references[name]
+        curves[name] = {t: convergence(scene, t, ref, mode) for t in mode.convergence_techniques}
+    write_convergence_plot(os.path.join(out_dir, "convergence.png"), curves)
+    summary["elapsed"] = time.perf_counter() - started
+    write_report(os.path.join(out_dir, "REPORT.md"), mode, summary, __version__, REFERENCE_TECHNIQUE, format_table)
+    return summary
+
+
+def smape_of(summary, scene_name, technique):
+    rows = summary["scenes"].get(scene_name, {}).get("rows", [])
+    return next((r["smape"] for r in rows if r["technique"] == technique), None)
+
+
+def target_rows(summary):
+    """(description, target reduction, measured reduction or None, met) for every figure of the issue."""
+    out = []
+    for scene_name, technique, target, text in TARGETS:
+        ea, t = smape_of(summary, scene_name, "equiangular"), smape_of(summary, scene_name, technique)
+        measured = None if ea is None or t is None else 1.0 - t / ea
+        out.append((text, target, measured, measured is not None and measured >= target))
+    for scene_name, target in BEST_TARGETS.items():
+        rows = summary["scenes"].get(scene_name, {}).get("rows", [])
+        ea = smape_of(summary, scene_name, "equiangular")
+        candidates = [r for r in rows if r["technique"] not in ("equiangular",)]
+        if ea is None or not candidates:
+            out.append((f"best technique vs equi-angular on {scene_name}", target, None, False))
+            continue
+        best = min(candidates, key=lambda r: r["smape"])
+        measured = 1.0 - best["smape"] / ea
+        out.append((f"best technique (`{best['technique']}`) vs equi-angular on {scene_name}", target, measured, measured >= target))
+    return out
+
+
+def write_report(path, mode, summary, version, reference_technique, format_table):
+    lines = [
+        "# The paper's experiment, reproduced",
+        "",
+        f"Generated by `python -m benchmarks.report{' --quick' if mode.name == 'quick' else ''}` on {time.strftime('%Y-%m-%d')} "
+        f"with warpmedia {version}, in {summary['elapsed'] / 60:.1f} minutes.",
+        f"Machine: {machine()}.",
+        "",
+        f"Every technique renders each scene for **{mode.seconds:g} s** of wall-clock time (2 threads, max_depth 1, "
+        f"{mode.resolution[0]}x{mode.resolution[1]}; kernel compilation excluded), and is compared with a reference: "
+        f"`{reference_technique}` for {mode.reference_seconds:g} s, cached under a key of the scene's content and the code's hash. "
+        "SMAPE is the paper's: mean over pixels of |Y_ref - Y| / (Y_ref + Y) on luminance. relMSE is (I - R)^2 / (R^2 + 0.01); "
+        "FLIP is HDR-FLIP. Lower is better; 'vs equiangular' is the change in SMAPE.",
+        "",
+        "## The figures to reach",
+        "",
+        "| figure | target | measured | |",
+        "|---|---|---|---|",
+    ]
+    for text, target, measured, met in target_rows(summary):
+        m = "-" if measured is None else f"{-measured * 100:+.1f}%"
+        lines.append(f"| {text} | {-target * 100:+.0f}% | {m} | {'met' if met else '**not met**'} |")
+    eff_best = []
+    for scene_name, eff in summary["efficiency"].items():
+        if "equiangular" in eff and "product" in eff:
+            eff_best.append(f"{scene_name} {eff['product'][1] / eff['equiangular'][1]:.2f}x")
+    if eff_best:
+        lines += ["", f"Time per camera sample of `product` against `equiangular` in full renders (target at most 1.3x): {', '.join(eff_best)}."]
+    for scene_name, data in summary["scenes"].items():
+        lines += [
+            "",
+            f"## {scene_name}",
+            "",
+            f"Reference: {data['reference_spp']} spp{' (from the cache)' if data['reference_cached'] else ''}.",
+            "",
+            format_table(data["rows"]),
+            "",
+            f"![{scene_name}](crops_{scene_name}.png)",
+        ]
+    lines += [
+        "",
+        "## Efficiency",
+        "",
+        f"Relative variance per sample (mean over pixels of Var / mean^2, from {mode.efficiency_seeds} seeds x {mode.efficiency_spp} spp) "
+        "times the time per sample, relative to `equiangular`: the inverse of efficiency. Lower is better.",
+        "",
+        "| technique | " + " | ".join(summary["efficiency"]) + " |",
+        "|---|" + "---|" * len(summary["efficiency"]),
+    ]
+    for t in mode.techniques:
+        cells = []
+        for scene_name, eff in summary["efficiency"].items():
+            v, s = eff[t]
+            v0, s0 = eff["equiangular"]
+            cells.append(f"{v * s / (v0 * s0):.3f}" if v0 * s0 > 0 else "-")
+        lines.append(f"| `{t}` | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "## Throughput",
+        "",
+        "Camera samples per second (millions) of full renders at max_depth 1, at 1 and 2 threads.",
+        "",
+        "| technique | " + " | ".join(summary["throughput"]) + " |",
+        "|---|" + "---|" * len(summary["throughput"]),
+    ]
+    for t in mode.techniques:
+        cells = [f"{a / 1e6:.2f} / {b / 1e6:.2f}" for a, b in (summary["throughput"][s][t] for s in summary["throughput"])]
+        lines.append(f"| `{t}` | " + " | ".join(cells) + " |")
+    lines += ["", "## Convergence", "", "SMAPE against render time, log-log, in one progressive render per technique.", "", "![convergence](convergence.png)"]
+    discussion = os.path.join(HERE, "discussion.md")
+    if os.path.exists(discussion):
+        with open(discussion) as f:
+            lines += ["", f.read().strip()]
+    with open(path, "w") as f:
+        f.write("\n".join(lines) + "\n")
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.report", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--quick", action="store_true", help="small images and short budgets (about a minute)")
+    parser.add_argument("--out", default=RESULTS, help="where REPORT.md and the figures go (default benchmarks/results)")
+    args = parser.parse_args(argv)
+    sys.path.insert(0, ROOT)
+    import warp as wp
+
+    wp.config.log_level = getattr(wp, "LOG_WARNING", 30)
+    mode = modes()["quick" if args.quick else "full"]
+    summary = run(mode, args.out, log=lambda m: print(m, file=sys.stderr, flush=True))
+    print(os.path.join(args.out, "REPORT.md"))
+    return summary
+
+
+if __name__ == "__main__":
+    main()

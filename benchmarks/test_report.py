@@ -1,0 +1,22 @@
+"""The equal-time report: quick in CI (it must keep running), full with --full (writes benchmarks/results/REPORT.md)."""
+
+import os
+
+from benchmarks import report
+
+
+def test_equal_time_report(full, results_dir):
+    mode = report.modes()["full" if full else "quick"]
+    summary = report.run(mode, results_dir, log=lambda m: None)
+    text = open(os.path.join(results_dir, "REPORT.md")).read()
+    for name in mode.scenes:
+        assert f"## {name}" in text
+        assert os.path.exists(os.path.join(results_dir, f"crops_{name}.png"))
+    assert os.path.exists(os.path.join(results_dir, "convergence.png"))
+    for data in summary["scenes"].values():
+        for row in data["rows"]:
+            assert row["spp"] > 0 and 0 <= row["smape"] < 1
+    if full:
+        # cost per sample of the best technique in full renders: at most 1.3x equi-angular
+        for name, eff in summary["efficiency"].items():
+            assert eff["product"][1] <= 1.3 * eff["equiangular"][1], name
