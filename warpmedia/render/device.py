@@ -174,14 +174,15 @@ def camera_clip(cam: CameraData, d: wp.vec3, depth: float) -> float:
 
 
 @wp.func
-def closest_hit(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float) -> Hit:
+def query_hit(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float, root: int) -> Hit:
+    """The closest triangle of the BVH subtree ``root`` (-1: all of them) along a ray."""
     h = Hit()
     h.t = FLOAT_INF
     h.face = -1
     h.material = -1
     if scene.has_triangles == 0 or not (max_t > 0.0):
         return h
-    q = wp.mesh_query_ray(scene.mesh, o, d, wp.min(max_t, 3.0e38))
+    q = wp.mesh_query_ray(scene.mesh, o, d, wp.min(max_t, 3.0e38), root)
     if q.result:
         h.t = q.t
         h.face = q.face
@@ -195,25 +196,16 @@ def closest_hit(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float) -> Hit:
 
 
 @wp.func
+def closest_hit(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float) -> Hit:
+    return query_hit(scene, o, d, max_t, -1)
+
+
+@wp.func
 def boundary_hit(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float) -> Hit:
     """The closest medium boundary along a ray (opaque surfaces ignored)."""
-    h = Hit()
-    h.t = FLOAT_INF
-    h.face = -1
-    h.material = -1
-    if scene.has_boundaries == 0 or not (max_t > 0.0):
-        return h
-    q = wp.mesh_query_ray(scene.mesh, o, d, wp.min(max_t, 3.0e38), scene.boundary_root)
-    if q.result:
-        h.t = q.t
-        h.face = q.face
-        h.material = scene.tri_material[q.face]
-        n = wp.normalize(q.normal)
-        h.normal = n
-        h.front = 0
-        if wp.dot(n, d) < 0.0:
-            h.front = 1
-    return h
+    if scene.has_boundaries == 0:
+        return query_hit(scene, o, d, 0.0, -1)
+    return query_hit(scene, o, d, max_t, scene.boundary_root)
 
 
 @wp.func
