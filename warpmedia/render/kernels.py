@@ -205,6 +205,8 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
                 ds = ws.sample_transmittance(ray, light, medium, wp.min(2.0 * u, 0.99999994))
             else:
                 ds = technique_sample(ray, light, medium, wp.min(2.0 * u - 1.0, 0.99999994))
+            if not (ds.pdf > 0.0):
+                return ds  # "no sample": the technique finds nothing lit, so the integrand is zero here
             ds.pdf = 0.5 * (ws.pdf_transmittance(ray, light, medium, ds.t) + technique_pdf(ray, light, medium, ds.t))
             return ds
         return technique_sample(ray, light, medium, u)
