@@ -358,7 +358,9 @@ class Renderer:
             raise ValueError("threads must be >= 1")
         self.device = device
         t0 = time.perf_counter()
-        self.scene = DeviceScene(scene, resolution=resolution, device=device, sigma_t_mode=sampler_sigma_t_check(sigma_t_mode))
+        if sigma_t_mode not in SIGMA_T_MODES:
+            raise ValueError(f"unknown sigma_t mode {sigma_t_mode!r}; valid modes: {', '.join(SIGMA_T_MODES)}")
+        self.scene = DeviceScene(scene, resolution=resolution, device=device, sigma_t_mode=sigma_t_mode)
         self.width, self.height = self.scene.width, self.scene.height
         self.timings = {"upload": time.perf_counter() - t0, "compile": 0.0, "render": 0.0}
         self.accum = np.zeros((self.height * self.width, 3), dtype=np.float64)
@@ -481,12 +483,6 @@ class Renderer:
 
         signal.signal(signal.SIGINT, on_interrupt)
         return lambda: signal.signal(signal.SIGINT, previous)
-
-
-def sampler_sigma_t_check(mode):
-    if mode not in SIGMA_T_MODES:
-        raise ValueError(f"unknown sigma_t mode {mode!r}; valid modes: {', '.join(SIGMA_T_MODES)}")
-    return mode
 
 
 def render(scene, spp=64, technique=PRODUCT, max_depth=1, seed=0, threads=None, resolution=None, time_budget=None, progress=None, device="cpu", sigma_t_mode="mean"):
