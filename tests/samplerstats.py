@@ -13,18 +13,26 @@ LATTICE_LIMIT = 2_000_000
 
 
 TABLE_BINS = 64  # tabulated_product's table: its nodes are kinks of its pdf
+FIT_BINS = 10  # fitted_product's pieces: their ends are kinks of its pdf
+# fitted_product spaces its nodes with a polynomial atan (error 6e-4 rad): each node
+# is bracketed by breakpoints this far either side, so that a kink falls in a tiny panel
+FIT_NODE_SLACK = 1.5e-3
 
 
 def kinks_of(technique, cfg):
     """Theta values where the technique's pdf has kinks that quadrature should not have to find."""
-    if technique != "tabulated_product":
+    if technique not in ("tabulated_product", "fitted_product"):
         return np.array([])
     lo, hi = lit_interval(cfg)
     if hi <= lo:
         return np.array([])
     delta, dist = closest_point(cfg)
+    th_lo = np.arctan2(lo - delta, dist)
     th_hi = np.pi / 2 if np.isinf(hi) else np.arctan2(hi - delta, dist)
-    return np.linspace(np.arctan2(lo - delta, dist), th_hi, TABLE_BINS + 1)
+    if technique == "tabulated_product":
+        return np.linspace(th_lo, th_hi, TABLE_BINS + 1)
+    nodes = np.linspace(th_lo, th_hi, FIT_BINS + 1)[1:-1]
+    return np.sort(np.concatenate([nodes - FIT_NODE_SLACK, nodes, nodes + FIT_NODE_SLACK]))
 
 
 def pdf_of(technique, cfg):

@@ -59,7 +59,8 @@ def test_bezier_transmittance_warp_of_taylor_phase_is_at_most_0_7_equiangular(va
 
 def test_the_oracle_is_lowest(variances):
     for case, v in variances.items():
-        others = {t: x for t, x in v.items() if t != "tabulated_product"}
+        # among the paper's techniques: fitted_product goes beyond the paper, and may beat a 64-bin table
+        others = {t: x for t, x in v.items() if t in ws.PAPER_TECHNIQUES and t != "tabulated_product"}
         best = min(others, key=others.get)
         assert v["tabulated_product"] < others[best], f"{case}: {best} has {others[best]:.3g}"
         assert np.isfinite(v["tabulated_product"]) and v["tabulated_product"] >= 0

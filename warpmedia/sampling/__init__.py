@@ -38,10 +38,12 @@ from .bezier import (
     sample_bezier_tr_taylor_phase,
     sample_bezier_tr_taylor_phase_normal,
 )
+from .fitted import pdf_fitted_product, sample_fitted_product
 from .host import pdf_distance, sample_distance
 from .lights import sample_disk, sample_mesh, sample_rect, sample_sphere, sample_triangle
 from .phase import hg_eval, hg_sample, hg_sample_cos
 from .registry import (
+    PAPER_TECHNIQUES,
     TECHNIQUE_INFO,
     TECHNIQUES,
     pdf_distance_by_id,

@@ -31,6 +31,7 @@ from .bezier import (
     sample_bezier_tr_taylor_phase,
     sample_bezier_tr_taylor_phase_normal,
 )
+from .fitted import pdf_fitted_product, sample_fitted_product
 from .tabulated import pdf_tabulated_product, sample_tabulated_product
 from .taylor import (
     pdf_taylor_phase_normal,
@@ -88,9 +89,18 @@ _TABLE = (
         sample_tabulated_product,
         pdf_tabulated_product,
     ),
+    Technique(
+        "fitted_product",
+        "fitted",
+        "beyond the paper: point-normal warped by a 10-piece linear fit of rho*T over the lit range",
+        sample_fitted_product,
+        pdf_fitted_product,
+    ),
 )
 
 TECHNIQUES = tuple(t.name for t in _TABLE)
+# the paper's techniques, its oracle included; the others go beyond it
+PAPER_TECHNIQUES = TECHNIQUES[: TECHNIQUES.index("tabulated_product") + 1]
 TECHNIQUE_INFO = {t.name: t for t in _TABLE}
 
 
@@ -135,6 +145,8 @@ def sample_distance_by_id(technique: wp.int32, ray: RaySegment, light: LightPoin
         return sample_bezier_tr_taylor_phase(ray, light, medium, u)
     if technique == 10:
         return sample_tabulated_product(ray, light, medium, u)
+    if technique == 11:
+        return sample_fitted_product(ray, light, medium, u)
     return DistanceSample(t=ray.tmin, pdf=wp.float32(0.0))
 
 
@@ -163,4 +175,6 @@ def pdf_distance_by_id(technique: wp.int32, ray: RaySegment, light: LightPoint, 
         return pdf_bezier_tr_taylor_phase(ray, light, medium, t)
     if technique == 10:
         return pdf_tabulated_product(ray, light, medium, t)
+    if technique == 11:
+        return pdf_fitted_product(ray, light, medium, t)
     return wp.float32(0.0)

@@ -1,0 +1,559 @@
+"""fitted_product: point-normal sampling warped by a piecewise-linear fit of rho . T.
+
+The target is rho . T . N+ over the lit range, where the paper's products expand
+rho and T in Taylor series at the closest point and fall back to plain N in the
+tail. Here the base is point-normal N (equi-angular for a point emitter) and the
+warp is a fit in the base's primary space, composed as in Hart et al. 2020:
+
+1. ``build_fit``: FIT_BINS + 1 nodes evenly spaced in theta over the actual lit
+   range; at each node, rho . T (relative to its value at the range's start) and
+   the base's mass coordinate m (N's integral from the start, closed form).
+   w(m) is the line through the node values on each piece: positive by
+   construction (node values are floored at 1e-9 of the first), and its CDF is
+   a quadratic per piece.
+2. ``fit_invert`` draws m from w by solving that quadratic; ``draw_to_s`` maps m
+   through N's inverse CDF (a quadratic in tan of the half angle: no trig).
+3. The density is p_N(t) . w(m(t)) / integral of w, exact for what the sampler
+   does: the pdf function rebuilds the same fit and evaluates m(t) in closed form.
+
+Choices, measured on the 48 configurations of ``benchmarks/fitted_battery.py``
+(sigma_t D from 0.001 to 10, g from -0.9 to 0.9, every light orientation; ratio:
+relative variance against the best of the paper's practical techniques, chosen
+per configuration; cost: ns per sample against ``equiangular`` on the sampler
+benchmark's lamp battery; ``python -m pytest benchmarks --full`` regenerates
+``benchmarks/results/fitted.md``):
+
+- FIT_BINS = 10 pieces: median ratio 0.0135, 90th percentile 0.92, cost 2.1x.
+  7 pieces: cost 1.95x, median 0.04; 9: 2.0x, median 0.020 but 90th
+  percentile 1.08; 12: 2.2x, median 0.0067, 90th percentile 0.65. The cost is
+  mostly fixed (building the frame, the end corrections, the two inversions):
+  each piece adds about 5 ns.
+- Nodes evenly spaced in theta rather than in m: rho and T are smooth in theta,
+  and even steps are rotations by one angle, got by a short series and
+  composition instead of a sin and cos per node.
+- End corrections (``end_shifts``): where N vanishes at an end of the lit range
+  (the light's plane), m grows like (theta - theta_end)^2, so a smooth rho . T is
+  a square root in m there; shifting the end node toward its neighbour by the
+  least-squares amount cut the median ratio by 12% in the NumPy prototypes.
+- Tried in NumPy prototypes and dropped: piecewise-cubic fits (PCHIP, Hermite) in
+  m, whose CDF needs a Newton solve per sample (10 PCHIP pieces: 3x lower
+  variance than 10 linear ones, at the cost of an iterative inversion); denser
+  nodes toward one end ("split" placements: 8 split pieces matched 10 even ones,
+  but they need two rotation angles); the geometric-mean piece mass.
+- Node values in float32 with polynomial exp (5e-4) and atan (6e-4, node
+  spacing only): they shape the proposal and never the exactness of the pdf,
+  since sampler and pdf build the same fit.
+- Open segments: T falls to 0 only within an angle of about sigma_t D of
+  pi / 2, so the last node takes the value half a step before the end.
+
+Where it loses: configurations where the paper's Taylor products are already
+near exact (relative variance 1e-8: thin, weakly anisotropic media) and a
+10-piece linear fit leaves 1e-7 to 1e-5; and open segments in thin media,
+where T drops inside the last piece.
+"""
+
+import warp as wp
+
+from .basic import angle_span, no_sample
+from .frame import F64_HALF_PI, F64_INF, SegmentFrame, dist_to_light, hg_beta, in_support, make_frame, support_point, to_ray_t
+from .types import DistanceSample, LightPoint, MediumParams, RaySegment
+
+FIT_BINS = 10
+FIT_STEP = wp.constant(wp.float64(1.0 / FIT_BINS))
+FIT_FLOOR = wp.constant(wp.float64(1.0e-9))
+# exp() of less than this would be subnormal, which the CPU handles slowly; the floor takes over there
+EXP_FLOOR = wp.constant(wp.float64(-700.0))
+# a rounding step of t below this fraction of the distance to the light moves x to first order
+ROUNDING_STEP_MAX = wp.constant(wp.float64(1.0e-6))
+# (1 + eps)^(-3/2) = 1 + EPS_1 eps + EPS_2 eps^2 + O(eps^3)
+EPS_1 = wp.constant(wp.float64(-1.5))
+EPS_2 = wp.constant(wp.float64(1.875))
+# the end-node correction c(lambda) = END_FIT_A (1 - lambda) / (1 + END_FIT_B lambda), fitted to the exact
+# least-squares shift (0.300, 0.238, 0.189, 0.089, 0, -0.078 at lambda = 0, 0.1, 0.2, 0.5, 1, 2)
+END_FIT_A = wp.constant(wp.float64(0.3))
+END_FIT_B = wp.constant(wp.float64(1.36))
+fit_nodes = wp.types.vector(length=FIT_BINS + 1, dtype=wp.float64)
+
+# Taylor coefficients of sin and cos - 1 for the rotation by one node step (|angle| <= pi / FIT_BINS)
+SIN_3 = wp.constant(wp.float64(-1.0 / 6.0))
+SIN_5 = wp.constant(wp.float64(1.0 / 120.0))
+SIN_7 = wp.constant(wp.float64(-1.0 / 5040.0))
+SIN_9 = wp.constant(wp.float64(1.0 / 362880.0))
+SIN_11 = wp.constant(wp.float64(-1.0 / 39916800.0))
+SIN_13 = wp.constant(wp.float64(1.0 / 6227020800.0))
+COS_2 = wp.constant(wp.float64(-0.5))
+COS_4 = wp.constant(wp.float64(1.0 / 24.0))
+COS_6 = wp.constant(wp.float64(-1.0 / 720.0))
+COS_8 = wp.constant(wp.float64(1.0 / 40320.0))
+COS_10 = wp.constant(wp.float64(-1.0 / 3628800.0))
+COS_12 = wp.constant(wp.float64(1.0 / 479001600.0))
+COS_14 = wp.constant(wp.float64(-1.0 / 87178291200.0))
+
+# atan(m) ~ m (ATAN_1 + ATAN_3 m^2 + ATAN_5 m^4) on [0, 1], a least-squares fit (error 6e-4)
+ATAN_1 = wp.constant(wp.float64(0.99536059))
+ATAN_3 = wp.constant(wp.float64(-0.2887049))
+ATAN_5 = wp.constant(wp.float64(0.07935394))
+
+
+# exp(y) = exp(y / 32)^32: Taylor coefficients 1/n! of exp(y / 32), in float32
+EXP_SCALE = wp.constant(wp.float32(1.0 / 32.0))
+EXP_C2 = wp.constant(wp.float32(1.0 / 2.0))
+EXP_C3 = wp.constant(wp.float32(1.0 / 6.0))
+EXP_C4 = wp.constant(wp.float32(1.0 / 24.0))
+EXP_C5 = wp.constant(wp.float32(1.0 / 120.0))
+EXP_C6 = wp.constant(wp.float32(1.0 / 720.0))
+EXP_C7 = wp.constant(wp.float32(1.0 / 5040.0))
+
+
+@wp.func(inline=True)
+def exp_nodes(y: wp.float32) -> wp.float32:
+    """exp(y) for -30 <= y <= 0 to 5e-4, inline: a libm call per node would serialise the node loop."""
+    z = y * EXP_SCALE
+    z2 = z * z
+    z4 = z2 * z2
+    # Estrin's scheme: the polynomial in three levels rather than seven, for the node loop's latency
+    p = ((1.0 + z) + z2 * (EXP_C2 + z * EXP_C3)) + z4 * ((EXP_C4 + z * EXP_C5) + z2 * (EXP_C6 + z * EXP_C7))
+    p = p * p
+    p = p * p
+    p = p * p
+    p = p * p
+    return p * p
+
+
+@wp.struct
+class ProductFit:
+    """w, piecewise linear in the base's mass coordinate m in [0, mass], and the base on the lit range.
+
+    The mass coordinate is the base's CDF before normalisation: N's integral in
+    theta from s_lo, or the angle from s_lo for a point emitter.
+    """
+
+    m: fit_nodes  # node positions, non-decreasing, m[0] = 0 and m[FIT_BINS] = mass
+    v: fit_nodes  # rho . T at the nodes, floored, unnormalised
+    cum: fit_nodes  # twice the integral of the unnormalised w below node j
+    cum_total: wp.float64
+    inv_norm: wp.float64  # 1 / (mass cum_total / 2): the density of (base, w) is base' w inv_norm
+    mass: wp.float64
+    s_lo: wp.float64
+    s_hi: wp.float64
+    r_lo: wp.float64
+    n_lo: wp.float64  # N at s_lo
+    f_lo: wp.float64  # a sin - b cos at s_lo: N's mass from s_lo is n_lo sin(alpha) - f_lo (1 - cos(alpha))
+
+
+@wp.func(inline=True)
+def rotation_series(angle: wp.float64) -> wp.vec2d:
+    """(cos(angle) - 1, sin(angle)) for 0 <= angle <= 1.4 by series, to 1e-10 (node spacing need not be exact).
+
+    Estrin's scheme in angle^2: three levels of multiply-adds rather than seven.
+    """
+    a2 = angle * angle
+    a4 = a2 * a2
+    a8 = a4 * a4
+    sin_p = ((wp.float64(1.0) + a2 * SIN_3) + a4 * (SIN_5 + a2 * SIN_7)) + a8 * ((SIN_9 + a2 * SIN_11) + a4 * SIN_13)
+    cos_p = ((COS_2 + a2 * COS_4) + a4 * (COS_6 + a2 * COS_8)) + a8 * ((COS_10 + a2 * COS_12) + a4 * COS_14)
+    return wp.vec2d(a2 * cos_p, angle * sin_p)
+
+
+@wp.func(inline=True)
+def compose(a: wp.vec2d, b: wp.vec2d) -> wp.vec2d:
+    """(cos - 1, sin) of the sum of two angles given as (cos - 1, sin)."""
+    return wp.vec2d(a[0] + b[0] + a[0] * b[0] - a[1] * b[1], a[1] + b[1] + a[1] * b[0] + a[0] * b[1])
+
+
+@wp.func(inline=True)
+def atan_nodes(num: wp.float64, den: wp.float64) -> wp.float64:
+    """atan(num / den) for num, den >= 0 to 6e-4: enough to space the nodes, which need not be exactly even."""
+    inverted = num > den
+    m = wp.where(inverted, den / num, num / den)
+    m2 = m * m
+    angle = m * (ATAN_1 + m2 * (ATAN_3 + m2 * ATAN_5))
+    return wp.where(inverted, F64_HALF_PI - angle, angle)
+
+
+@wp.func(inline=True)
+def factor_at(beta: wp.float32, k: wp.float32, k_path_lo: wp.float32, sin_t: wp.float64, cos_t: wp.float64) -> wp.float64:
+    """rho(theta) / rho(0) times T(theta) / T(theta_lo), from cos and sin of theta; k = sigma_t D, k_path_lo = sigma_t path_tau(s_lo).
+
+    In float32 and branch-free: node values need only be close, and the node loop's cost is its latency.
+    """
+    sn = wp.float32(sin_t)
+    cs = wp.float32(cos_t)
+    q = 1.0 + beta * sn
+    rho = 1.0 / (q * wp.sqrt(q))
+    # tan + sec = (1 + sin) / cos = cos / (1 - sin): the second form where the first cancels
+    below = sn < 0.0
+    num = wp.where(below, cs, 1.0 + sn)
+    den = wp.where(below, 1.0 - sn, wp.where(cs > 1.0e-30, cs, 1.0e-30))
+    # the exponent is <= 0 up to rounding; below e^-30 of T at the start, node values are far
+    # under the floor that rho allows
+    exponent = k_path_lo - k * num / den
+    exponent = wp.where(exponent > -30.0, exponent, -30.0)
+    return wp.float64(rho * exp_nodes(exponent))
+
+
+@wp.func(inline=True)
+def half_angle_parts(fit: ProductFit, fr: SegmentFrame, s: wp.float64, r: wp.float64) -> wp.vec2d:
+    """tan(alpha / 2), alpha = theta(s) - theta(s_lo), as a fraction (num, den): sin(alpha) / (1 + cos(alpha)) times r r_lo.
+
+    (1 + cos alpha) r r_lo = r r_lo + D^2 + s s_lo. Where s s_lo < 0 the sum r r_lo + s s_lo
+    cancels; there it is D^2 (D^2 + s^2 + s_lo^2) / (r r_lo - s s_lo), folded into the fraction.
+    """
+    d2 = fr.dist * fr.dist
+    rr = r * fit.r_lo
+    prod = s * fit.s_lo
+    num = fr.dist * (s - fit.s_lo)
+    if prod < wp.float64(0.0):
+        apart = rr - prod
+        return wp.vec2d(num * apart, d2 * (apart + d2 + s * s + fit.s_lo * fit.s_lo))
+    return wp.vec2d(num, rr + d2 + prod)
+
+
+@wp.func(inline=True)
+def normal_mass_between(fit: ProductFit, half_tan: wp.vec2d) -> wp.float64:
+    """N's mass over [theta_lo, theta_lo + alpha], tau = tan(alpha / 2) = half_tan[0] / half_tan[1].
+
+    2 tau (n_lo - f_lo tau) / (1 + tau^2), in one division.
+    """
+    num = half_tan[0]
+    den = half_tan[1]
+    return wp.float64(2.0) * num * (fit.n_lo * den - fit.f_lo * num) / (den * den + num * num)
+
+
+@wp.func
+def end_shifts(n_lo: wp.float64, n_lo_next: wp.float64, n_hi: wp.float64, n_hi_next: wp.float64) -> wp.vec2d:
+    """How far each end node's value moves toward its neighbour's, from N at the end nodes and their neighbours.
+
+    With N linear across an end piece, m grows like (theta - theta_end)^2 where N(theta_end) = 0,
+    so rho . T, smooth in theta, is a square root of m there, and a line through the two node
+    values misses it by (v_next - v_end) / 4. The line through v_next that fits it best in
+    least squares starts at v_end + c (v_next - v_end), c = 3 int (1 - u)(theta(u) - u) du, which
+    is 0.3 at a zero of N, 0 where N is even across the piece, and close to
+    0.3 (1 - lambda) / (1 + 1.36 lambda), lambda = N_end / N_next, in between. Both ends take one division.
+    """
+    zero = wp.float64(0.0)
+    lo = wp.max(n_lo, zero)
+    lo_next = wp.max(n_lo_next, zero)
+    hi = wp.max(n_hi, zero)
+    hi_next = wp.max(n_hi_next, zero)
+    den_lo = lo_next + END_FIT_B * lo
+    den_hi = hi_next + END_FIT_B * hi
+    both = den_lo * den_hi
+    if not (both > zero):
+        return wp.vec2d(zero, zero)
+    scale = END_FIT_A / both
+    # only toward the neighbour: where N grows toward the end the exact shift is negative but small
+    # (-0.08 at lambda = 2), and a convex combination of two node values stays positive
+    return wp.vec2d(wp.max((lo_next - lo) * den_hi * scale, zero), wp.max((hi_next - hi) * den_lo * scale, zero))
+
+
+@wp.func
+def build_fit(fr: SegmentFrame) -> ProductFit:
+    zero = wp.float64(0.0)
+    one = wp.float64(1.0)
+    fit = ProductFit()
+    fit.s_lo = fr.s_lo
+    fit.s_hi = fr.s_hi
+    fit.cum_total = zero
+    r0 = dist_to_light(fr, fr.s_lo)
+    inv_r0 = one / r0
+    c0 = fr.dist * inv_r0
+    s0 = fr.s_lo * inv_r0
+    fit.r_lo = r0
+    fit.n_lo = fr.a * c0 + fr.b * s0
+    fit.f_lo = fr.a * s0 - fr.b * c0
+    open_end = fr.s_hi >= F64_INF
+    r1 = F64_INF
+    inv_r1 = zero
+    if not open_end:
+        r1 = dist_to_light(fr, fr.s_hi)
+        inv_r1 = one / r1
+    span = zero
+    if fr.isotropic != 0:
+        span = angle_span(fr.dist, fr.s_lo, fr.s_hi)
+        fit.mass = span
+    else:
+        # tan of half the lit range's angle, without an atan2: N's mass is algebraic in it
+        parts = wp.vec2d()
+        if open_end:
+            if fr.s_lo >= zero:
+                parts = wp.vec2d(fr.dist, r0 + fr.s_lo)
+            else:
+                parts = wp.vec2d(r0 - fr.s_lo, fr.dist)
+        else:
+            parts = half_angle_parts(fit, fr, fr.s_hi, r1)
+        fit.mass = normal_mass_between(fit, parts)
+        span = wp.float64(2.0) * atan_nodes(parts[0], parts[1])
+    step = span * FIT_STEP
+    if not (fit.mass > zero) or not (step > zero):
+        return fit
+    beta = wp.float32(hg_beta(fr.g))
+    k = wp.float32(fr.sigma_t * fr.dist)
+    # path_tau(s_lo) from r_lo: s + r, or D^2 / (r - s) where that sum cancels
+    path_lo = fr.s_lo + r0
+    if fr.s_lo < zero:
+        path_lo = fr.dist * fr.dist / (r0 - fr.s_lo)
+    k_path_lo = wp.float32(fr.sigma_t * path_lo)
+    # nodes evenly spaced in theta: rotations by j steps, by series for 1, 2 and 4 steps and composed
+    # from those for the others, two compositions deep at most (a chain of single steps would make
+    # the node loop latency-bound); as differences from theta_lo, which keeps the N mass of short
+    # ranges free of cancellation
+    rot = fit_nodes()
+    rot_s = fit_nodes()
+    step2 = step + step
+    step4 = step2 + step2
+    for j in range(1, FIT_BINS):
+        r = wp.vec2d()
+        if j == 1 or j == 2 or j == 4:
+            r = rotation_series(wp.where(j == 1, step, wp.where(j == 2, step2, step4)))
+        elif j == 3:
+            r = compose(wp.vec2d(rot[2], rot_s[2]), wp.vec2d(rot[1], rot_s[1]))
+        else:
+            r = compose(wp.vec2d(rot[4], rot_s[4]), wp.vec2d(rot[j - 4], rot_s[j - 4]))
+        rot[j] = r[0]
+        rot_s[j] = r[1]
+    # the end nodes' corrections (end_shift), from N at the end nodes and their neighbours
+    shift_lo = zero
+    shift_hi = zero
+    if fr.isotropic == 0:
+        n_1 = fr.a * (c0 + rot[1] * c0 - rot_s[1] * s0) + fr.b * (s0 + rot[1] * s0 + rot_s[1] * c0)
+        c_k1 = c0 + rot[FIT_BINS - 1] * c0 - rot_s[FIT_BINS - 1] * s0
+        s_k1 = s0 + rot[FIT_BINS - 1] * s0 + rot_s[FIT_BINS - 1] * c0
+        n_end = fr.b  # N at theta = pi/2
+        if not open_end:
+            n_end = (fr.a * fr.dist + fr.b * fr.s_hi) * inv_r1
+        shifts = end_shifts(fit.n_lo, n_1, n_end, fr.a * c_k1 + fr.b * s_k1)
+        shift_lo = shifts[0]
+        shift_hi = shifts[1]
+    # rho >= 2^-1.5 and T = 1 at the first node: a floor relative to it keeps every node positive
+    v_prev = factor_at(beta, k, k_path_lo, s0, c0)
+    floor = FIT_FLOOR * v_prev
+    fit.m[0] = zero
+    fit.v[0] = v_prev
+    fit.cum[0] = zero
+    m_prev = zero
+    cum = zero
+    cum_odd = zero  # the pieces' sum in two chains, shorter than one
+    cum_even = zero
+    dc = zero
+    ds = zero
+    node_angle = zero
+    for j in range(1, FIT_BINS):
+        node_angle += step
+        dc = rot[j] * c0 - rot_s[j] * s0
+        ds = rot[j] * s0 + rot_s[j] * c0
+        pos = wp.float64(0.0)
+        if fr.isotropic == 0:
+            pos = fr.a * ds - fr.b * dc
+        else:
+            # a float counter: wp.float64(j) would retype the unrolled loop's constant j
+            pos = node_angle
+        # N >= 0 on the lit range, so positions are non-decreasing up to rounding, which clamping to the range absorbs
+        pos = wp.min(wp.max(pos, zero), fit.mass)
+        value = wp.max(factor_at(beta, k, k_path_lo, s0 + ds, c0 + dc), floor)
+        if j == 1:
+            v_prev = v_prev + shift_lo * (value - v_prev)
+            fit.v[0] = v_prev
+        piece = (v_prev + value) * wp.max(pos - m_prev, zero)
+        if j % 2 == 1:
+            cum_odd += piece
+        else:
+            cum_even += piece
+        cum = cum_odd + cum_even
+        fit.m[j] = pos
+        fit.v[j] = value
+        fit.cum[j] = cum
+        m_prev = pos
+        v_prev = value
+    value = zero
+    if open_end:
+        # T falls to 0 at infinity only within an angle ~ sigma_t D of pi/2: the end node takes
+        # the value half a step before it, or the last piece would halve the density it spans
+        half_rot = rotation_series(wp.float64(0.5) * step)
+        half_c = one + half_rot[0]
+        half_s = half_rot[1]
+        c_last = c0 + dc
+        s_last = s0 + ds
+        value = factor_at(beta, k, k_path_lo, half_s * c_last + half_c * s_last, half_c * c_last - half_s * s_last)
+    else:
+        value = factor_at(beta, k, k_path_lo, fr.s_hi * inv_r1, fr.dist * inv_r1)
+    value = wp.max(value, floor)
+    value = value + shift_hi * (v_prev - value)
+    cum += (v_prev + value) * (fit.mass - m_prev)
+    fit.m[FIT_BINS] = fit.mass
+    fit.v[FIT_BINS] = value
+    fit.cum[FIT_BINS] = cum
+    fit.cum_total = cum
+    fit.inv_norm = wp.float64(2.0) / cum
+    return fit
+
+
+@wp.struct
+class FitDraw:
+    """A mass coordinate drawn from w, the linear piece of w it fell in, and the s it maps to."""
+
+    m_num: wp.float64  # m = m_num / m_den, kept as a fraction so that the base's inversion needs no division for m
+    m_den: wp.float64
+    m: wp.float64
+    m0: wp.float64
+    m1: wp.float64
+    v0: wp.float64
+    slope: wp.float64
+    s: wp.float64
+    inv_r: wp.float64  # 1 / |x(s) - p| as the inversion found it, or 0 where it is not known
+
+
+@wp.func
+def no_draw() -> FitDraw:
+    """What a pdf function passes for the draw it does not have."""
+    d = FitDraw()
+    d.m = wp.float64(-1.0)
+    return d
+
+
+@wp.func
+def fit_invert(fit: ProductFit, u: wp.float64) -> FitDraw:
+    """The mass coordinate where the CDF of the piecewise-linear w reaches u."""
+    zero = wp.float64(0.0)
+    target = u * fit.cum_total
+    # the piece as a count of nodes below the target: cum is non-decreasing, and a count has no unpredictable branch
+    j = int(0)
+    for i in range(1, FIT_BINS):
+        j += wp.where(fit.cum[i] < target, 1, 0)
+    d = FitDraw()
+    d.m0 = fit.m[j]
+    d.m1 = fit.m[j + 1]
+    width = d.m1 - d.m0
+    v0 = fit.v[j]
+    v1 = fit.v[j + 1]
+    d.v0 = v0
+    d.slope = zero
+    if width > zero:
+        d.slope = (v1 - v0) / width
+    # the offset into the piece solves v0 d + (v1 - v0) d^2 / (2 width) = area; by the root that does
+    # not cancel, and multiplied through by the width: offset = 2 area width / (v0 width + root)
+    area = wp.min(wp.max(wp.float64(0.5) * (target - fit.cum[j]), zero), wp.float64(0.5) * (v0 + v1) * width)
+    v0w = v0 * width
+    d.m_den = v0w + wp.sqrt(wp.max(v0w * v0w + wp.float64(2.0) * (v1 - v0) * width * area, zero))
+    d.m_num = d.m0 * d.m_den + wp.float64(2.0) * area * width
+    if not (d.m_den > zero):
+        d.m_num = d.m0
+        d.m_den = wp.float64(1.0)
+    d.m = wp.min(d.m_num / d.m_den, d.m1)
+    return d
+
+
+@wp.func
+def draw_to_s(fit: ProductFit, fr: SegmentFrame, d: FitDraw) -> FitDraw:
+    """Map the drawn mass coordinate through the base's inverse CDF."""
+    zero = wp.float64(0.0)
+    out = d
+    out.inv_r = zero
+    out.s = fit.s_hi
+    d2 = fr.dist * fr.dist
+    if fr.isotropic != 0:
+        half_tan = wp.tan(wp.float64(0.5) * d.m)
+        den = fr.dist * (wp.float64(1.0) - half_tan * half_tan) - wp.float64(2.0) * fit.s_lo * half_tan
+        if den > zero:
+            out.s = wp.min(fit.s_lo + wp.float64(2.0) * half_tan * (d2 + fit.s_lo * fit.s_lo) / den, fit.s_hi)
+        return out
+    # n_lo sin(alpha) - f_lo (1 - cos(alpha)) = m is a quadratic in tau = tan(alpha / 2), and from tau,
+    # s - s_lo = 2 tau (D^2 + s_lo^2) / (D (1 - tau^2) - 2 s_lo tau). With m = m_num / m_den,
+    # tau = m_num / g, g = n_lo m_den + sqrt((n_lo m_den)^2 - m_num (m_num + 2 f_lo m_den)): the
+    # fit's inversion and the base's together take one division
+    n_den = fit.n_lo * d.m_den
+    g = n_den + wp.sqrt(wp.max(n_den * n_den - d.m_num * (d.m_num + wp.float64(2.0) * fit.f_lo * d.m_den), zero))
+    den = fr.dist * (g * g - d.m_num * d.m_num) - wp.float64(2.0) * fit.s_lo * d.m_num * g
+    if den > zero:
+        out.s = wp.min(fit.s_lo + wp.float64(2.0) * d.m_num * g * (d2 + fit.s_lo * fit.s_lo) / den, fit.s_hi)
+        # cos(theta) = den / (r_lo (g^2 + m_num^2)), and 1 / r = cos(theta) / D
+        out.inv_r = den / (fr.dist * fit.r_lo * (g * g + d.m_num * d.m_num))
+    return out
+
+
+@wp.func
+def fit_weight(fit: ProductFit, m: wp.float64) -> wp.float64:
+    """w at the mass coordinate m, unnormalised."""
+    j = int(0)
+    for i in range(1, FIT_BINS):
+        j += wp.where(fit.m[i] < m, 1, 0)
+    m0 = fit.m[j]
+    width = fit.m[j + 1] - m0
+    v0 = fit.v[j]
+    lerp = wp.float64(0.0)
+    if width > wp.float64(0.0):
+        lerp = (fit.v[j + 1] - v0) * wp.min(wp.max(m - m0, wp.float64(0.0)), width) / width
+    return v0 + lerp
+
+
+@wp.func
+def fitted_density_at(fr: SegmentFrame, fit: ProductFit, t: wp.float32, draw: FitDraw) -> wp.float64:
+    """p_base(t) w(m(t)) at a float32 t; samplers and pdf functions share it.
+
+    A sampler passes the draw that t rounds: where the rounding step is tiny against
+    the distance to the light, r and m follow it by series (to 1e-12) and w is read
+    off the drawn piece. Otherwise, and for a pdf function (no_draw()), both are
+    computed outright.
+    """
+    zero = wp.float64(0.0)
+    one = wp.float64(1.0)
+    if not in_support(fr, fit.s_lo, fit.s_hi, t) or t >= wp.float32(wp.inf):
+        return zero
+    s = support_point(fr, fit.s_lo, fit.s_hi, t)
+    step = s - draw.s
+    if draw.inv_r > zero and wp.abs(step) * draw.inv_r <= ROUNDING_STEP_MAX:
+        # r(s)^2 = r(draw.s)^2 (1 + eps); (1 + eps)^-3/2 to second order, |eps| <= 2e-6
+        eps = step * (s + draw.s) * draw.inv_r * draw.inv_r
+        base = wp.max(fr.a * fr.dist + fr.b * s, zero) * fr.dist * draw.inv_r * draw.inv_r * draw.inv_r
+        base = base * (one + eps * (EPS_1 + eps * EPS_2))
+        if not (base > zero):
+            return zero
+        # m moves with dm/ds = base; the second-order term is below 1e-12 of m's own scale here
+        m = draw.m + base * step
+        if m >= draw.m0 and m <= draw.m1:
+            return base * (draw.v0 + draw.slope * (m - draw.m0)) * fit.inv_norm
+        return base * fit_weight(fit, m) * fit.inv_norm
+    r2 = fr.dist * fr.dist + s * s
+    r = wp.sqrt(r2)
+    # dm/ds: N D / r^2 for the point-normal base, D / r^2 (d theta / ds) for a point emitter
+    base = zero
+    m = zero
+    if fr.isotropic == 0:
+        base = wp.max(fr.a * fr.dist + fr.b * s, zero) * fr.dist / (r * r2)
+        m = normal_mass_between(fit, half_angle_parts(fit, fr, s, r))
+    else:
+        base = fr.dist / r2
+        if draw.m >= zero and wp.abs(step) <= ROUNDING_STEP_MAX * r:
+            m = draw.m + base * step
+        else:
+            m = angle_span(fr.dist, fit.s_lo, s)
+    if not (base > zero):
+        return zero
+    return base * fit_weight(fit, m) * fit.inv_norm
+
+
+@wp.func
+def sample_fitted_product(ray: RaySegment, light: LightPoint, medium: MediumParams, u: wp.float32) -> DistanceSample:
+    """rho . T . N+: point-normal (equi-angular for a point emitter) warped by a piecewise-linear fit of rho . T."""
+    fr = make_frame(ray, light, medium)
+    if fr.lit == 0:
+        return no_sample(ray)
+    fit = build_fit(fr)
+    if not (fit.cum_total > wp.float64(0.0)):
+        return no_sample(ray)
+    draw = draw_to_s(fit, fr, fit_invert(fit, wp.float64(u)))
+    if draw.s >= F64_INF:
+        return no_sample(ray)  # the point at infinity, where nothing scatters
+    t = to_ray_t(fr, draw.s, ray)
+    return DistanceSample(t=t, pdf=wp.float32(fitted_density_at(fr, fit, t, draw)))
+
+
+@wp.func
+def pdf_fitted_product(ray: RaySegment, light: LightPoint, medium: MediumParams, t: wp.float32) -> wp.float32:
+    fr = make_frame(ray, light, medium)
+    if fr.lit == 0:
+        return wp.float32(0.0)
+    fit = build_fit(fr)
+    if not (fit.cum_total > wp.float64(0.0)):
+        return wp.float32(0.0)
+    return wp.float32(fitted_density_at(fr, fit, t, no_draw()))
