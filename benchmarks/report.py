@@ -69,7 +69,7 @@ def modes():
         best.append("fitted_product")
     return {
         "full": Mode("full", (160, 120), 5.0, 60.0, gallery, techniques, 8, 4, ["isotropic_fog", "anisotropic_fog"], best, 512),
-        "quick": Mode("quick", (48, 36), 0.3, 3.0, ["isotropic_fog", "anisotropic_fog", "unseen_lamp_g09"], ["equiangular", "point_normal", "product"],
+        "quick": Mode("quick", (48, 36), 0.3, 3.0, ["isotropic_fog", "anisotropic_fog", "unseen_lamp_g09"], ["equiangular", "point_normal", "product", "fitted_product"],
                       3, 1, ["anisotropic_fog"], ["equiangular", "product"], 8),
     }
 
@@ -252,7 +252,23 @@ def target_rows(summary):
         best = min(candidates, key=lambda r: r["smape"])
         measured = 1.0 - best["smape"] / ea
         out.append((f"best technique (`{best['technique']}`) vs equi-angular on {scene_name}", target, measured, measured >= target))
+    for scene_name, data in summary["scenes"].items():
+        fitted = smape_of(summary, scene_name, "fitted_product")
+        paper = [r for r in data["rows"] if is_paper_technique(r["technique"])]
+        if fitted is None or not paper:
+            continue
+        best = min(paper, key=lambda r: r["smape"])
+        measured = 1.0 - fitted / best["smape"]
+        out.append((f"`fitted_product` vs the paper's best here (`{best['technique']}`) on {scene_name}", 0.0, measured, measured > 0.0))
     return out
+
+
+def is_paper_technique(name):
+    """The paper's techniques (and MIS with one), its oracle aside: what fitted_product must beat."""
+    import warpmedia.sampling as ws
+
+    base = name.split(":", 1)[1] if name.startswith("mis:") else name
+    return base == "product" or (base in ws.PAPER_TECHNIQUES and base != "tabulated_product")
 
 
 def write_report(path, mode, summary, version, reference_technique, format_table):
@@ -277,12 +293,11 @@ def write_report(path, mode, summary, version, reference_technique, format_table
     for text, target, measured, met in target_rows(summary):
         m = "-" if measured is None else f"{-measured * 100:+.1f}%"
         lines.append(f"| {text} | {-target * 100:+.0f}% | {m} | {'met' if met else '**not met**'} |")
-    eff_best = []
-    for scene_name, eff in summary["efficiency"].items():
-        if "equiangular" in eff and "product" in eff:
-            eff_best.append(f"{scene_name} {eff['product'][1] / eff['equiangular'][1]:.2f}x")
-    if eff_best:
-        lines += ["", f"Time per camera sample of `product` against `equiangular` in full renders (target at most 1.3x): {', '.join(eff_best)}."]
+    for technique in ("product", "fitted_product"):
+        cost = [f"{scene_name} {eff[technique][1] / eff['equiangular'][1]:.2f}x"
+                for scene_name, eff in summary["efficiency"].items() if "equiangular" in eff and technique in eff]
+        if cost:
+            lines += ["", f"Time per camera sample of `{technique}` against `equiangular` in full renders (target at most 1.3x): {', '.join(cost)}."]
     for scene_name, data in summary["scenes"].items():
         lines += [
             "",

@@ -18,7 +18,7 @@ import warpmedia as wm
 from render_scenes_bench import fog_scene, triangle_count
 
 HERE = os.path.dirname(__file__)
-TECHNIQUES = ("equiangular", "equiangular_clamped", "point_normal", "taylor_tr_normal", "bezier_tr_taylor_phase_normal", "transmittance", "product", "mis:product")
+TECHNIQUES = ("equiangular", "equiangular_clamped", "point_normal", "taylor_tr_normal", "bezier_tr_taylor_phase_normal", "transmittance", "product", "mis:product", "fitted_product")
 
 
 def samples_per_second(scene, technique, threads, spp=4, repeats=3, max_depth=1):
@@ -136,4 +136,5 @@ def test_render_report(scene, full, results_dir):
         return  # quick mode: timings on a busy machine prove nothing
     assert two / one >= 1.7
     assert base / speeds["product"] <= 1.3
+    assert base / speeds["fitted_product"] <= 1.3
     assert cold["compile"] < 60 and warm["first_image_seconds"] < 2.0 + warm["import"]

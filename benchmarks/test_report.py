@@ -20,3 +20,4 @@ def test_equal_time_report(full, results_dir):
         # cost per sample of the best technique in full renders: at most 1.3x equi-angular
         for name, eff in summary["efficiency"].items():
             assert eff["product"][1] <= 1.3 * eff["equiangular"][1], name
+            assert eff["fitted_product"][1] <= 1.3 * eff["equiangular"][1], name

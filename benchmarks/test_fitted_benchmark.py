@@ -1,0 +1,80 @@
+"""fitted_product against the paper's best technique per configuration, and its piece count by measurement.
+
+Writes ``benchmarks/results/fitted.md`` in full mode (a temporary folder in
+quick mode). The variance figures are deterministic (quadrature); the costs
+are ratios to equiangular measured in one process.
+"""
+
+import json
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+import warpmedia.sampling as ws
+from fitted_battery import PAPER_PRACTICAL, fitted_battery
+from samplerstats import relative_variance_exact
+
+VARIANT_SCRIPT = os.path.join(os.path.dirname(__file__), "fitted_variant.py")
+PIECE_COUNTS = (7, 8, 9, 10, 11, 12)
+DEFAULT_PIECES = 10
+
+
+def run_variant(bins):
+    out = subprocess.run([sys.executable, VARIANT_SCRIPT, str(bins)], check=True, capture_output=True, text=True).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def percentile_row(label, ratios, cost):
+    return f"| {label} | {np.median(ratios):.4f} | {np.percentile(ratios, 90):.3f} | {int(np.sum(ratios > 1))} | {cost} |"
+
+
+def test_fitted_report(full, results_dir):
+    # quick mode: a few configurations, no oracle (its 64 kinks make quadrature slow), no variants
+    battery = fitted_battery() if full else fitted_battery()[:6]
+    rows = []
+    for cfg in battery:
+        paper = {t: relative_variance_exact(t, cfg) for t in PAPER_PRACTICAL}
+        best = min(paper, key=paper.get)
+        oracle = relative_variance_exact("tabulated_product", cfg) if full else float("nan")
+        rows.append((cfg.label, best, paper[best], relative_variance_exact("fitted_product", cfg), oracle))
+    best_var = np.array([r[2] for r in rows])
+    ratios = np.array([r[3] for r in rows]) / best_var
+    variants = [run_variant(b) for b in PIECE_COUNTS] if full else []
+    lines = [
+        "# fitted_product against the paper's best technique per configuration",
+        "",
+        f"Measured by `python -m pytest benchmarks/test_fitted_benchmark.py --full` on {time.strftime('%Y-%m-%d')} "
+        f"({os.cpu_count()} cores). Battery: `tests/fitted_battery.py`, {len(battery)} lit configurations, "
+        "sigma_t D from 0.001 to 10, g from -0.9 to 0.9, light normals uniform on the sphere, one segment in four open.",
+        "Ratio: relative variance (Var[f/p] / E[f/p]^2, by quadrature) of `fitted_product` over that of the best of the "
+        f"paper's practical techniques ({', '.join(f'`{t}`' for t in PAPER_PRACTICAL)}) on each configuration.",
+        "Cost: ns per sample against `equiangular` on the sampler benchmark's lamp battery, best of 7 interleaved runs.",
+        "",
+        "## The issue's figures",
+        "",
+        "| pieces | median ratio | 90th percentile | configurations lost | cost x equiangular |",
+        "|---|---|---|---|---|",
+    ]
+    for v in variants:
+        r = np.array(v["relvar"]) / best_var
+        label = f"{v['bins']}{' (default)' if v['bins'] == DEFAULT_PIECES else ''}"
+        lines.append(percentile_row(label, r, f"{v['cost']:.2f}"))
+    lines += ["", "Targets: median at most 0.5, 90th percentile at most 1.0, cost at most 2x.", ""]
+    lines += ["## Per configuration (default piece count)", "",
+              "| configuration | best paper technique | its relvar | fitted_product | tabulated_product (oracle) | ratio |", "|---|---|---|---|---|---|"]
+    for (label, best, b, f, o), r in zip(rows, ratios):
+        lines.append(f"| {label} | `{best}` | {b:.3g} | {f:.3g} | {o:.3g} | {r:.3g} |")
+    os.makedirs(results_dir, exist_ok=True)
+    with open(os.path.join(results_dir, "fitted.md"), "w") as f:
+        f.write("\n".join(lines) + "\n")
+    print("\n".join(lines[:20]))
+    assert ws.TECHNIQUE_INFO["fitted_product"].description.count(str(DEFAULT_PIECES)) == 1
+    if not full:
+        return  # the figures below need the whole battery
+    default = next(v for v in variants if v["bins"] == DEFAULT_PIECES)
+    np.testing.assert_allclose(np.array(default["relvar"]) / best_var, ratios, rtol=1e-6, err_msg="the variant script measures the package as it is")
+    assert np.median(ratios) <= 0.5
+    assert np.percentile(ratios, 90) <= 1.0
