@@ -38,7 +38,7 @@ def test_render_writes_exr_with_attributes_and_a_preview(tmp_path):
     assert r.returncode == 0, r.stderr
     img, header = read_exr(out)
     assert img.shape == (24, 32, 3) and img.dtype == np.float32 and img.max() > 0
-    assert header["warpmedia:technique"] == "product" and header["warpmedia:spp"] == 2
+    assert header["warpmedia:technique"] == "fitted_product" and header["warpmedia:spp"] == 2
     assert header["warpmedia:seed"] == 5 and header["warpmedia:max_depth"] == 1
     assert header["warpmedia:render_seconds"] > 0 and header["warpmedia:version"]
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -60,9 +60,16 @@ def test_render_half_time_budget_and_technique(tmp_path):
 def test_techniques_lists_every_name():
     r = run("techniques")
     assert r.returncode == 0
-    for name in ("product", "equiangular", "point_normal", "bezier_tr_taylor_phase_normal", "tabulated_product", "mis:NAME"):
+    for name in ("product", "equiangular", "point_normal", "bezier_tr_taylor_phase_normal", "tabulated_product", "fitted_product", "mis:NAME"):
         assert name in r.stdout
     assert "T_T*N" in r.stdout
+
+
+def test_the_cli_default_technique_is_the_renderers():
+    from warpmedia.cli.main import DEFAULT_TECHNIQUE
+    from warpmedia.render.renderer import DEFAULT_TECHNIQUE as RENDERER_DEFAULT
+
+    assert DEFAULT_TECHNIQUE == RENDERER_DEFAULT == "fitted_product"
 
 
 def test_compare_prints_metrics_and_writes_a_heatmap(tmp_path):

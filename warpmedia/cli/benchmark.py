@@ -1,9 +1,13 @@
 """Equal-time comparison of techniques on one scene: the paper's experiment, for any stage.
 
 Each technique renders for the same wall-clock budget; its image is compared
-with a reference, a long render with the lowest-variance technique
-(``tabulated_product``), cached on disk under a key made of the scene's
-content, the render settings and the code's own hash.
+with a reference, a long render with the technique of lowest variance per
+unit time (``fitted_product``, with a seed no comparison uses), cached on
+disk under a key made of the scene's content, the render settings and the
+code's own hash. The oracle ``tabulated_product`` has a slightly lower
+variance per sample but costs about ten times as much per sample in renders:
+in the same minute it reaches a tenth of the samples, and a reference as
+noisy as the images it judges compresses every difference between them.
 """
 
 import hashlib
@@ -12,7 +16,7 @@ import time
 
 import numpy as np
 
-REFERENCE_TECHNIQUE = "tabulated_product"
+REFERENCE_TECHNIQUE = "fitted_product"
 
 
 def cache_dir():

@@ -14,6 +14,8 @@ import warnings
 
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
+# warpmedia.render.DEFAULT_TECHNIQUE, spelled out so that --help needs no Warp import (a test keeps them equal)
+DEFAULT_TECHNIQUE = "fitted_product"
 
 
 class BadInput(Exception):
@@ -108,7 +110,7 @@ def build_parser():
     budget = r.add_mutually_exclusive_group()
     budget.add_argument("--spp", type=positive_int, metavar="N", help="samples per pixel (default 64)")
     budget.add_argument("--time", type=positive_float, metavar="SECONDS", help="render passes for this long instead")
-    r.add_argument("--technique", default="product", metavar="NAME", help="distance sampling technique, or mis:NAME (default product; see 'warpmedia techniques')")
+    r.add_argument("--technique", default=DEFAULT_TECHNIQUE, metavar="NAME", help=f"distance sampling technique, or mis:NAME (default {DEFAULT_TECHNIQUE}; 'product' is the paper's choice; see 'warpmedia techniques')")
     r.add_argument("--max-depth", type=positive_int, default=1, metavar="K", help="scattering and bounce vertices per path (default 1: single scattering)")
     r.add_argument("--resolution", type=parse_resolution, metavar="WxH", help="image size, overriding the stage's render settings")
     r.add_argument("--camera", metavar="PRIM_PATH", help="the camera prim to render from")
@@ -137,7 +139,7 @@ def build_parser():
     )
     b.add_argument("scene", metavar="SCENE")
     b.add_argument("--time", type=positive_float, default=10.0, metavar="SECONDS", help="seconds per technique (default 10)")
-    b.add_argument("--techniques", default="equiangular,point_normal,product", metavar="A,B,C", help="comma-separated technique names")
+    b.add_argument("--techniques", default=f"equiangular,point_normal,product,{DEFAULT_TECHNIQUE}", metavar="A,B,C", help="comma-separated technique names")
     b.add_argument("--reference-time", type=positive_float, metavar="SECONDS", help="seconds for the reference render (default 20 x --time)")
     b.add_argument("--resolution", type=parse_resolution, metavar="WxH")
     b.add_argument("--camera", metavar="PRIM_PATH")

@@ -24,6 +24,8 @@ from .kernels import render_kernel
 from .scene import DiskLight, DistantLight, PointLight, RectLight, Scene, SphereLight
 
 PRODUCT = "product"
+# beyond the paper, and the most efficient technique on every gallery scene (benchmarks/results/REPORT.md)
+DEFAULT_TECHNIQUE = "fitted_product"
 ISOTROPIC_PRODUCT = "taylor_tr_normal"
 ANISOTROPIC_PRODUCT = "bezier_tr_taylor_phase_normal"
 SIGMA_T_MODES = ("mean", "max", "min", "luminance")
@@ -337,16 +339,18 @@ class ProgressBar:
 class Renderer:
     """Renders a Scene in passes; exposes the accumulated image, the spp reached and the timings.
 
-    ``technique`` is ``"product"`` (T_T*N in isotropic media, B_T(T_rho*N) in
-    anisotropic ones), any name of ``warpmedia.sampling.TECHNIQUES``, or
-    ``"mis:NAME"`` for one-sample MIS between ``transmittance`` and NAME.
+    ``technique`` is ``"fitted_product"`` by default (beyond the paper: the lowest
+    variance per unit time in our benchmarks), ``"product"`` (the paper's choice:
+    T_T*N in isotropic media, B_T(T_rho*N) in anisotropic ones), any name of
+    ``warpmedia.sampling.TECHNIQUES``, or ``"mis:NAME"`` for one-sample MIS
+    between ``transmittance`` and NAME.
     ``sigma_t_mode`` is how the distance samplers' scalar extinction comes
     from a medium's RGB one: the channels' ``mean`` (as the paper's code), or
     ``max``, ``min``, ``luminance``. The estimator always uses the RGB
     transmittance, so every mode is unbiased.
     """
 
-    def __init__(self, scene, technique=PRODUCT, max_depth=1, seed=0, threads=None, resolution=None, device="cpu", sigma_t_mode="mean"):
+    def __init__(self, scene, technique=DEFAULT_TECHNIQUE, max_depth=1, seed=0, threads=None, resolution=None, device="cpu", sigma_t_mode="mean"):
         if int(max_depth) < 1:
             raise ValueError(f"max_depth must be >= 1, got {max_depth}")
         self.technique = technique
@@ -485,7 +489,7 @@ class Renderer:
         return lambda: signal.signal(signal.SIGINT, previous)
 
 
-def render(scene, spp=64, technique=PRODUCT, max_depth=1, seed=0, threads=None, resolution=None, time_budget=None, progress=None, device="cpu", sigma_t_mode="mean"):
+def render(scene, spp=64, technique=DEFAULT_TECHNIQUE, max_depth=1, seed=0, threads=None, resolution=None, time_budget=None, progress=None, device="cpu", sigma_t_mode="mean"):
     """Render ``scene`` and return a float32 (H, W, 3) array of linear radiance. See :class:`Renderer`."""
     renderer = Renderer(scene, technique=technique, max_depth=max_depth, seed=seed, threads=threads, resolution=resolution, device=device, sigma_t_mode=sigma_t_mode)
     return renderer.render(spp=spp, time_budget=time_budget, progress=progress)

@@ -23,18 +23,20 @@ per configuration; cost: ns per sample against ``equiangular`` on the sampler
 benchmark's lamp battery; ``python -m pytest benchmarks --full`` regenerates
 ``benchmarks/results/fitted.md``):
 
-- FIT_BINS = 10 pieces: median ratio 0.0135, 90th percentile 0.92, cost 2.1x.
-  7 pieces: cost 1.95x, median 0.04; 9: 2.0x, median 0.020 but 90th
-  percentile 1.08; 12: 2.2x, median 0.0067, 90th percentile 0.65. The cost is
-  mostly fixed (building the frame, the end corrections, the two inversions):
-  each piece adds about 5 ns.
+- FIT_BINS = 10 pieces: median ratio 0.0135, 90th percentile 0.93, cost 2.14x.
+  7 pieces: 0.052, 1.56, 1.96x; 8: 0.031, 1.15, 2.02x; 9: 0.020, 1.08, 2.00x;
+  11: 0.0093, 0.75, 2.14x; 12: 0.0067, 0.65, 2.22x. Ten is the fewest that
+  meets the variance figures; the cost is mostly fixed (the frame, the end
+  corrections, the two inversions), each piece adding a few ns, so no piece
+  count reaches both 2x and a 90th percentile under 1.
 - Nodes evenly spaced in theta rather than in m: rho and T are smooth in theta,
   and even steps are rotations by one angle, got by a short series and
   composition instead of a sin and cos per node.
 - End corrections (``end_shifts``): where N vanishes at an end of the lit range
   (the light's plane), m grows like (theta - theta_end)^2, so a smooth rho . T is
   a square root in m there; shifting the end node toward its neighbour by the
-  least-squares amount cut the median ratio by 12% in the NumPy prototypes.
+  least-squares amount cut the median ratio by 12% in the NumPy prototypes
+  (on a battery of their own, not the one above).
 - Tried in NumPy prototypes and dropped: piecewise-cubic fits (PCHIP, Hermite) in
   m, whose CDF needs a Newton solve per sample (10 PCHIP pieces: 3x lower
   variance than 10 linear ones, at the cost of an iterative inversion); denser

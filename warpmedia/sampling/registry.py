@@ -91,7 +91,7 @@ _TABLE = (
     ),
     Technique(
         "fitted_product",
-        "fitted",
+        "L_rhoT(N), ours",
         "beyond the paper: point-normal warped by a 10-piece linear fit of rho*T over the lit range",
         sample_fitted_product,
         pdf_fitted_product,
