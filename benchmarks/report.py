@@ -71,7 +71,7 @@ def modes():
     if "fitted_product" in techniques:
         best.append("fitted_product")
     return {
-        "full": Mode("full", (160, 120), 5.0, 60.0, gallery, techniques, 8, 4, ["isotropic_fog", "anisotropic_fog"], best, 512, repeat_seeds=2),
+        "full": Mode("full", (160, 120), 5.0, 45.0, gallery, techniques, 8, 4, ["isotropic_fog", "anisotropic_fog"], best, 512, repeat_seeds=2),
         "quick": Mode("quick", (48, 36), 0.3, 3.0, ["isotropic_fog", "anisotropic_fog", "unseen_lamp_g09"], ["equiangular", "point_normal", "product", "fitted_product"],
                       3, 1, ["anisotropic_fog"], ["equiangular", "product"], 8),
     }
@@ -106,26 +106,27 @@ def machine():
     return f"{cpu}, {os.cpu_count()} cores, {mem:.0f} GiB, Python {platform.python_version()}, {platform.system()} {platform.release()}"
 
 
-def efficiency(scene, technique, mode):
-    """(relative variance per sample, seconds per sample): variance from independent seeds."""
+def relative_variance_per_sample(scene, technique, mode):
+    """Mean over pixels of Var / mean^2 of one camera sample, from independent seeds."""
     from warpmedia.render import Renderer
 
-    images, seconds, samples = [], 0.0, 0
+    images = []
     for seed in range(mode.efficiency_seeds):
         r = Renderer(scene, technique=technique, seed=1000 + seed, resolution=mode.resolution)
-        r.compile()
-        t0 = time.perf_counter()
         images.append(r.render(spp=mode.efficiency_spp).astype(np.float64))
-        seconds += time.perf_counter() - t0
-        samples += mode.efficiency_spp * r.width * r.height
     images = np.array(images)
     mean = images.mean(axis=0)
     ok = mean > 1e-3 * max(mean.max(), 1e-30)
     per_sample = images.var(axis=0, ddof=1)[ok] * mode.efficiency_spp / mean[ok] ** 2
-    return float(np.mean(per_sample)), seconds / samples
+    return float(np.mean(per_sample))
 
 
-def throughput(scene, technique, threads, resolution, spp=16, repeats=3):
+def seconds_per_sample(row, resolution):
+    """Wall-clock seconds per camera sample of an equal-time render: seconds of work, so a steady measure."""
+    return row["seconds"] / (row["spp"] * resolution[0] * resolution[1])
+
+
+def throughput(scene, technique, threads, resolution, spp=16, repeats=2):
     """Camera samples per second, the best of ``repeats`` renders: a shared machine only ever slows a run down."""
     from warpmedia.render import Renderer
 
@@ -231,7 +232,8 @@ def run(mode, out_dir, log=print):
                 summary["scenes"][name]["repeats"][t] = [first] + more
         write_crops(os.path.join(out_dir, f"crops_{name}.png"), name, ref, rows)
         log(f"{name}: efficiency")
-        eff = {t: efficiency(scene, t, mode) for t in mode.techniques}
+        timing = {r["technique"]: seconds_per_sample(r, mode.resolution) for r in rows}
+        eff = {t: (relative_variance_per_sample(scene, t, mode), timing[t]) for t in mode.techniques}
         summary["efficiency"][name] = eff
         summary["throughput"][name] = {t: (throughput(scene, t, 1, mode.resolution), throughput(scene, t, 2, mode.resolution)) for t in mode.techniques}
     curves = {}
@@ -282,6 +284,9 @@ def target_rows(summary):
             f, b, seeds = fitted, best["smape"], ""
         measured = 1.0 - f / b
         out.append((f"`fitted_product` vs the paper's best here (`{best['technique']}`{seeds}) on {scene_name}", 0.0, measured, measured > 0.0))
+    for scene_name, technique, cost in best_technique_costs(summary):
+        # reported as a reduction like the others: 1.3x is a -30% "reduction" at most
+        out.append((f"time per sample of the best technique (`{technique}`) vs equi-angular on {scene_name}", -0.3, 1.0 - cost, cost <= 1.3))
     return out
 
 
@@ -340,10 +345,8 @@ def write_report(path, mode, summary, version, reference_technique, format_table
     ]
     for text, target, measured, met in target_rows(summary):
         m = "-" if measured is None else f"{-measured * 100:+.1f}%"
-        lines.append(f"| {text} | {-target * 100:+.0f}% | {m} | {'met' if met else '**not met**'} |")
-    best_cost = [f"{scene_name} `{t}` {c:.2f}x" for scene_name, t, c in best_technique_costs(summary)]
-    if best_cost:
-        lines += ["", f"Time per camera sample of the best technique at equal time against `equiangular` (target at most 1.3x): {', '.join(best_cost)}."]
+        bound = "at most " if target < 0 else ""
+        lines.append(f"| {text} | {bound}{-target * 100:+.0f}% | {m} | {'met' if met else '**not met**'} |")
     for technique in ("product", "fitted_product"):
         cost = [f"{scene_name} {eff[technique][1] / eff['equiangular'][1]:.2f}x"
                 for scene_name, eff in summary["efficiency"].items() if "equiangular" in eff and technique in eff]
@@ -365,7 +368,7 @@ def write_report(path, mode, summary, version, reference_technique, format_table
         "## Efficiency",
         "",
         f"Relative variance per sample (mean over pixels of Var / mean^2, from {mode.efficiency_seeds} seeds x {mode.efficiency_spp} spp) "
-        "times the time per sample, relative to `equiangular`: the inverse of efficiency. Lower is better.",
+        "times the time per sample (from the equal-time render), relative to `equiangular`: the inverse of efficiency. Lower is better.",
         "",
         "| technique | " + " | ".join(summary["efficiency"]) + " |",
         "|---|" + "---|" * len(summary["efficiency"]),

@@ -38,7 +38,8 @@ def test_fitted_report(full, results_dir):
     for cfg in battery:
         paper = {t: relative_variance_exact(t, cfg) for t in PAPER_PRACTICAL}
         best = min(paper, key=paper.get)
-        oracle = relative_variance_exact("tabulated_product", cfg) if full else float("nan")
+        # the oracle on every third configuration: its 64 kinks make its quadrature slow
+        oracle = relative_variance_exact("tabulated_product", cfg) if full and len(rows) % 3 == 0 else float("nan")
         rows.append((cfg.label, best, paper[best], relative_variance_exact("fitted_product", cfg), oracle))
     best_var = np.array([r[2] for r in rows])
     ratios = np.array([r[3] for r in rows]) / best_var
@@ -66,7 +67,7 @@ def test_fitted_report(full, results_dir):
     lines += ["## Per configuration (default piece count)", "",
               "| configuration | best paper technique | its relvar | fitted_product | tabulated_product (oracle) | ratio |", "|---|---|---|---|---|---|"]
     for (label, best, b, f, o), r in zip(rows, ratios):
-        lines.append(f"| {label} | `{best}` | {b:.3g} | {f:.3g} | {o:.3g} | {r:.3g} |")
+        lines.append(f"| {label} | `{best}` | {b:.3g} | {f:.3g} | {'-' if np.isnan(o) else f'{o:.3g}'} | {r:.3g} |")
     os.makedirs(results_dir, exist_ok=True)
     with open(os.path.join(results_dir, "fitted.md"), "w") as f:
         f.write("\n".join(lines) + "\n")
