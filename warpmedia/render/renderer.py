@@ -24,7 +24,7 @@ from .kernels import render_kernel
 from .scene import DiskLight, DistantLight, PointLight, RectLight, Scene, SphereLight
 
 PRODUCT = "product"
-# beyond the paper, and the most efficient technique on every gallery scene (benchmarks/results/REPORT.md)
+# beyond the paper: at equal time it beats the paper's best at g = 0.9 and ties it elsewhere (benchmarks/results/REPORT.md)
 DEFAULT_TECHNIQUE = "fitted_product"
 ISOTROPIC_PRODUCT = "taylor_tr_normal"
 ANISOTROPIC_PRODUCT = "bezier_tr_taylor_phase_normal"
