@@ -567,48 +567,49 @@ def phase_value(scene: SceneData, medium: wp.int32, light_dir: wp.vec3, view_dir
 
 
 @wp.func
-def direct_at_medium(scene: SceneData, x: wp.vec3, medium: wp.int32, view_dir: wp.vec3, rng: wp.uint32):
-    """Next-event estimate of in-scattered light at x (without sigma_s), and the advanced RNG."""
+def light_seen_from(scene: SceneData, x: wp.vec3, rng: wp.uint32):
+    """Next-event estimation's light sample at x: a light picked by power and a point on it.
+
+    Returns (sample, unit direction to it, distance, G / pdf, pick probability, advanced RNG).
+    G / pdf is 0 where nothing is lit, also in a scene without lights; the three
+    random numbers are drawn either way, so that the path's later draws do not move.
+    """
     state = rng
     u_pick = wp.randf(state)
     u1 = wp.randf(state)
     u2 = wp.randf(state)
-    zero = wp.vec3(0.0, 0.0, 0.0)
     if scene.light_count == 0:
-        return zero, state
+        return LightSample(), wp.vec3(0.0, 0.0, 1.0), 0.0, 0.0, 1.0, state
     index = pick_light(scene, u_pick)
     ls = sample_light_from(scene.lights[index], x, u1, u2)
     dd = emitted_toward(ls, x)
     d = wp.vec3(dd[0], dd[1], dd[2])
-    geometry = light_geometry(ls, d, dd[3])
+    return ls, d, dd[3], light_geometry(ls, d, dd[3]), light_pick_probability(scene, index), state
+
+
+@wp.func
+def direct_at_medium(scene: SceneData, x: wp.vec3, medium: wp.int32, view_dir: wp.vec3, rng: wp.uint32):
+    """Next-event estimate of in-scattered light at x (without sigma_s), and the advanced RNG."""
+    zero = wp.vec3(0.0, 0.0, 0.0)
+    ls, d, dist, geometry, pick, state = light_seen_from(scene, x, rng)
     if geometry <= 0.0:
         return zero, state
-    tr = shadow_transmittance(scene, x, medium, d, dd[3])
-    weight = geometry * phase_value(scene, medium, d, view_dir) / light_pick_probability(scene, index)
+    tr = shadow_transmittance(scene, x, medium, d, dist)
+    weight = geometry * phase_value(scene, medium, d, view_dir) / pick
     return wp.cw_mul(tr, ls.radiance) * weight, state
 
 
 @wp.func
 def direct_at_surface(scene: SceneData, x: wp.vec3, n: wp.vec3, albedo: wp.vec3, medium: wp.int32, rng: wp.uint32):
     """Next-event estimate of reflected light at a Lambert surface point (n faces the viewer)."""
-    state = rng
-    u_pick = wp.randf(state)
-    u1 = wp.randf(state)
-    u2 = wp.randf(state)
     zero = wp.vec3(0.0, 0.0, 0.0)
-    if scene.light_count == 0:
-        return zero, state
-    index = pick_light(scene, u_pick)
-    ls = sample_light_from(scene.lights[index], x, u1, u2)
-    dd = emitted_toward(ls, x)
-    d = wp.vec3(dd[0], dd[1], dd[2])
+    ls, d, dist, geometry, pick, state = light_seen_from(scene, x, rng)
     cos_s = wp.dot(n, d)
-    geometry = light_geometry(ls, d, dd[3])
     if cos_s <= 0.0 or geometry <= 0.0:
         return zero, state
     start = offset_along(scene, x, n)
-    tr = shadow_transmittance(scene, start, medium, d, dd[3])
-    weight = geometry * cos_s * INV_PI / light_pick_probability(scene, index)
+    tr = shadow_transmittance(scene, start, medium, d, dist)
+    weight = geometry * cos_s * INV_PI / pick
     return wp.cw_mul(wp.cw_mul(tr, ls.radiance), albedo) * weight, state
 
 
