@@ -3,7 +3,8 @@
 FIT_BINS sizes Warp vector types, so a variant is a copy of the package with
 the constant changed, imported from a temporary folder. Prints one JSON
 object: the relative variance of each configuration of the fitted battery, and
-the cost per sample against equiangular on the sampler benchmark's lamp battery.
+the cost per sample against equiangular on the sampler benchmark's lamp battery, each in its own
+kernel (``direct_kernels.py``).
 """
 
 import json
@@ -41,7 +42,7 @@ def measure(bins):
     from configs import config_arrays
     from fitted_battery import fitted_battery
     from sampler_battery import BATTERY
-    from warpmedia.sampling.host import sample_distance_kernel
+    from direct_kernels import direct_sample_kernels
 
     samplerstats.FIT_BINS = bins  # the quadrature's breakpoints follow the variant's nodes
     relvar = [samplerstats.relative_variance_exact("fitted_product", c) for c in fitted_battery()]
@@ -54,11 +55,12 @@ def measure(bins):
     inputs = [wp.array(arrays[k].astype(np.float32), dtype=wp.vec3 if arrays[k].ndim == 2 else float) for k in order]
     u = wp.array(np.random.default_rng(1).random(n).astype(np.float32))
     out = [wp.zeros(n, dtype=float), wp.zeros(n, dtype=float)]
+    kernels = direct_sample_kernels(("equiangular", "fitted_product"))
     best = {}
     for _ in range(7):
         for name in ("equiangular", "fitted_product"):
             t0 = time.perf_counter()
-            wp.launch(sample_distance_kernel, dim=n, inputs=[ws.technique_id(name), *inputs, u, *out])
+            wp.launch(kernels[name], dim=n, inputs=[*inputs, u, *out])
             wp.synchronize()
             best[name] = min(best.get(name, np.inf), time.perf_counter() - t0)
     return {"bins": bins, "package": os.path.dirname(ws.__file__), "relvar": relvar, "cost": best["fitted_product"] / best["equiangular"]}

@@ -52,7 +52,7 @@ def test_fitted_report(full, results_dir):
         "sigma_t D from 0.001 to 10, g from -0.9 to 0.9, light normals uniform on the sphere, one segment in four open.",
         "Ratio: relative variance (Var[f/p] / E[f/p]^2, by quadrature) of `fitted_product` over that of the best of the "
         f"paper's practical techniques ({', '.join(f'`{t}`' for t in PAPER_PRACTICAL)}) on each configuration.",
-        "Cost: ns per sample against `equiangular` on the sampler benchmark's lamp battery, best of 7 interleaved runs.",
+        "Cost: ns per sample against `equiangular` on the sampler benchmark's lamp battery, each in a kernel of its own (as the renderer calls it; `direct_kernels.py`), best of 7 interleaved runs.",
         "",
         "## The issue's figures",
         "",

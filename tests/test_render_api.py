@@ -48,7 +48,10 @@ def test_time_budget_stops_at_the_pass_that_crosses_it():
     r.render(spp=None, time_budget=0.5)
     elapsed = time.perf_counter() - t0
     assert r.spp > 0
-    assert r.timings["render"] >= 0.5
+    # the budget counts from the call (passes and the time between them), so it did not stop early;
+    # timings["render"] sums the passes only, and may fall a hair short of the budget
+    assert elapsed >= 0.5
+    assert 0.0 < r.timings["render"] <= elapsed
     # passes are at most a few tenths of a second: it stopped soon after the budget
     assert elapsed < 0.5 + 3.0
 

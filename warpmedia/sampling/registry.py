@@ -120,7 +120,9 @@ def technique_functions(name: str):
     return info.sample, info.pdf
 
 
-@wp.func
+# inlined into the calling kernel: compiled as a function of its own, the switch over every
+# technique made clang build each branch less well, adding 0 to 70 ns per sample (equiangular: 55)
+@wp.func(inline=True)
 def sample_distance_by_id(technique: wp.int32, ray: RaySegment, light: LightPoint, medium: MediumParams, u: wp.float32) -> DistanceSample:
     """Sample a distance with the technique of id ``technique`` (its index in ``TECHNIQUES``)."""
     if technique == 0:
@@ -150,7 +152,9 @@ def sample_distance_by_id(technique: wp.int32, ray: RaySegment, light: LightPoin
     return DistanceSample(t=ray.tmin, pdf=wp.float32(0.0))
 
 
-@wp.func
+# inlined into the calling kernel: compiled as a function of its own, the switch over every
+# technique made clang build each branch less well, adding 0 to 70 ns per sample (equiangular: 55)
+@wp.func(inline=True)
 def pdf_distance_by_id(technique: wp.int32, ray: RaySegment, light: LightPoint, medium: MediumParams, t: wp.float32) -> wp.float32:
     """The t-density of technique ``technique`` at t."""
     if technique == 0:
