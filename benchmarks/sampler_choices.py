@@ -48,13 +48,15 @@ def measure(patch):
         else:
             setattr(mod, name, value)
     import warpmedia.sampling as ws
-    from configs import repeat_config
+    from configs import config_arrays, repeat_config
+    from direct_kernels import direct_sample_kernels
     from reference import integrand
     from sampler_battery import BATTERY
     from samplerstats import reference, relative_variance_exact
 
     out = {}
     kinds = ("taylor_tr_normal", "taylor_phase_normal", "bezier_tr_taylor_phase_normal", "tabulated_product", "equiangular")
+    kernels = direct_sample_kernels(kinds)
     for name in kinds:
         group = "anisotropic g=0.9" if "phase" in name else "isotropic"
         configs = BATTERY[group]
@@ -67,13 +69,24 @@ def measure(patch):
             t, p = ws.sample_distance(name, u=u, **repeat_config(c, n))
             w = np.where(p > 0, integrand(c, t.astype(np.float64)) / np.where(p > 0, p, 1), 0)
             biases.append(abs(w.mean() / reference(c) - 1))
-        kw = repeat_config(configs[0], 100_000)
-        uu = np.random.default_rng(0).random(100_000)
-        ws.sample_distance(name, u=uu, **kw)
-        t0 = time.perf_counter()
-        for _ in range(3):
-            ws.sample_distance(name, u=uu, **kw)
-        out[name] = {"relvar": float(np.median(rel)), "bias": float(np.max(biases)), "seconds": (time.perf_counter() - t0) / 3}
+        out[name] = {"relvar": float(np.median(rel)), "bias": float(np.max(biases))}
+    # cost: each technique's own kernel over the whole battery, best of 5 interleaved rounds (as the sampler benchmark)
+    n = 200_000
+    every = [c for group_configs in BATTERY.values() for c in group_configs]
+    rows = np.arange(n) % len(every)
+    arrays = {k: v[rows] for k, v in config_arrays(every).items()}
+    order = ("origin", "direction", "tmin", "tmax", "light_position", "light_normal", "sigma_t", "g")
+    inputs = [wp.array(arrays[k].astype(np.float32), dtype=wp.vec3 if arrays[k].ndim == 2 else float) for k in order]
+    uu = wp.array(np.random.default_rng(0).random(n).astype(np.float32))
+    outputs = [wp.zeros(n, dtype=float), wp.zeros(n, dtype=float)]
+    for name in kinds:
+        wp.launch(kernels[name], dim=1000, inputs=[*inputs, uu, *outputs])
+    for _ in range(5):
+        for name in kinds:
+            t0 = time.perf_counter()
+            wp.launch(kernels[name], dim=n, inputs=[*inputs, uu, *outputs])
+            wp.synchronize()
+            out[name]["seconds"] = min(out[name].get("seconds", np.inf), time.perf_counter() - t0)
     return out
 
 
@@ -86,7 +99,7 @@ def main():
         res = subprocess.run([sys.executable, __file__, json.dumps(patch)], check=True, capture_output=True, text=True)
         rows.append((label, json.loads(res.stdout.strip().splitlines()[-1])))
     lines = [
-        "| variant | technique | median relative variance | worst error of 200k stratified samples | cost x equiangular (host API) |",
+        "| variant | technique | median relative variance | worst error of 200k stratified samples | cost x equiangular |",
         "|---|---|---|---|---|",
     ]
     for label, res in rows:
