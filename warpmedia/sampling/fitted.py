@@ -16,19 +16,27 @@ warp is a fit in the base's primary space, composed as in Hart et al. 2020:
 3. The density is p_N(t) . w(m(t)) / integral of w, exact for what the sampler
    does: the pdf function rebuilds the same fit and evaluates m(t) in closed form.
 
-Choices, measured on the 48 configurations of ``benchmarks/fitted_battery.py``
+Choices, measured on the 48 configurations of ``tests/fitted_battery.py``
 (sigma_t D from 0.001 to 10, g from -0.9 to 0.9, every light orientation; ratio:
 relative variance against the best of the paper's practical techniques, chosen
 per configuration; cost: ns per sample against ``equiangular`` on the sampler
-benchmark's lamp battery; ``python -m pytest benchmarks --full`` regenerates
+benchmark's lamp battery, each in a kernel of its own as the renderer calls it;
+``python -m pytest benchmarks --full`` regenerates
 ``benchmarks/results/fitted.md``):
 
-- FIT_BINS = 10 pieces: median ratio 0.0135, 90th percentile 0.93, cost 2.14x.
-  7 pieces: 0.052, 1.56, 1.96x; 8: 0.031, 1.15, 2.02x; 9: 0.020, 1.08, 2.00x;
-  11: 0.0093, 0.75, 2.14x; 12: 0.0067, 0.65, 2.22x. Ten is the fewest that
+- FIT_BINS = 10 pieces: median ratio 0.0135, 90th percentile 0.93, cost 3.1x.
+  7 pieces: 0.052, 1.56, 2.8x; 8: 0.031, 1.15, 3.0x; 9: 0.020, 1.08, 2.9x;
+  11: 0.0093, 0.75, 3.2x; 12: 0.0067, 0.65, 4.2x. Ten is the fewest that
   meets the variance figures; the cost is mostly fixed (the frame, the end
-  corrections, the two inversions), each piece adding a few ns, so no piece
-  count reaches both 2x and a 90th percentile under 1.
+  corrections, the two inversions, the density at the sample), pieces up to 11
+  adding a few ns each (12 jumps to 4.2x, in two runs), so no piece count comes
+  near the issue's 2x. (Until
+  2026-12-13 costs were timed through the by-id kernel, whose overhead made
+  this 2.1x; see ``benchmarks/direct_kernels.py``.) Also measured and dropped:
+  one division per end correction instead of a shared one, rotations for 2 and
+  4 steps by composition instead of series, the draw's piece chosen by a
+  running selection instead of an index, the density at the sample by series
+  about the draw's own values: each within 2% of the above, inside the noise.
 - Nodes evenly spaced in theta rather than in m: rho and T are smooth in theta,
   and even steps are rotations by one angle, got by a short series and
   composition instead of a sin and cos per node.
