@@ -36,7 +36,9 @@ benchmark's lamp battery, each in a kernel of its own as the renderer calls it;
   one division per end correction instead of a shared one, rotations for 2 and
   4 steps by composition instead of series, the draw's piece chosen by a
   running selection instead of an index, the density at the sample by series
-  about the draw's own values: each within 2% of the above, inside the noise.
+  about the draw's own values, the node loop (rotations, positions, values) in
+  float32 so that it could vectorise wider: each within 2% of the above,
+  inside the noise.
 - Nodes evenly spaced in theta rather than in m: rho and T are smooth in theta,
   and even steps are rotations by one angle, got by a short series and
   composition instead of a sin and cos per node.
