@@ -10,11 +10,23 @@ now inlined into the kernel (``registry.py``), and the two columns of
 ``sampling.md`` should agree.
 """
 
+import numpy as np
 import warp as wp
 
 import warpmedia.sampling as ws
+from configs import config_arrays
+from warpmedia.sampling.host import make_inputs
 
 wp.config.enable_backward = False
+
+INPUT_ORDER = ("origin", "direction", "tmin", "tmax", "light_position", "light_normal", "sigma_t", "g")
+
+
+def battery_inputs(configs, n):
+    """Warp arrays of the configurations repeated to n rows, in the kernels' argument order."""
+    rows = np.arange(n) % len(configs)
+    arrays = {k: v[rows] for k, v in config_arrays(configs).items()}
+    return [wp.array(arrays[k].astype(np.float32), dtype=wp.vec3 if arrays[k].ndim == 2 else float) for k in INPUT_ORDER]
 
 
 def sample_kernel(sample):
@@ -35,12 +47,8 @@ def sample_kernel(sample):
         out_pdf: wp.array(dtype=float),
     ):
         i = wp.tid()
-        ds = sample(
-            ws.RaySegment(origin=origin[i], direction=direction[i], tmin=tmin[i], tmax=tmax[i]),
-            ws.LightPoint(position=light_position[i], normal=light_normal[i]),
-            ws.MediumParams(sigma_t=sigma_t[i], g=g[i]),
-            u[i],
-        )
+        ray, light, medium = make_inputs(i, origin, direction, tmin, tmax, light_position, light_normal, sigma_t, g)
+        ds = sample(ray, light, medium, u[i])
         out_t[i] = ds.t
         out_pdf[i] = ds.pdf
 

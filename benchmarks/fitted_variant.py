@@ -39,20 +39,16 @@ def measure(bins):
     wp.config.quiet = True
     import samplerstats
     import warpmedia.sampling as ws
-    from configs import config_arrays
     from fitted_battery import fitted_battery
     from sampler_battery import BATTERY
-    from direct_kernels import direct_sample_kernels
+    from direct_kernels import battery_inputs, direct_sample_kernels
 
     samplerstats.FIT_BINS = bins  # the quadrature's breakpoints follow the variant's nodes
     relvar = [samplerstats.relative_variance_exact("fitted_product", c) for c in fitted_battery()]
 
     configs = [c for group in BATTERY.values() for c in group]
     n = 400_000
-    rows = np.arange(n) % len(configs)
-    arrays = {k: v[rows] for k, v in config_arrays(configs).items()}
-    order = ("origin", "direction", "tmin", "tmax", "light_position", "light_normal", "sigma_t", "g")
-    inputs = [wp.array(arrays[k].astype(np.float32), dtype=wp.vec3 if arrays[k].ndim == 2 else float) for k in order]
+    inputs = battery_inputs(configs, n)
     u = wp.array(np.random.default_rng(1).random(n).astype(np.float32))
     out = [wp.zeros(n, dtype=float), wp.zeros(n, dtype=float)]
     kernels = direct_sample_kernels(("equiangular", "fitted_product"))

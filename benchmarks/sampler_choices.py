@@ -48,8 +48,8 @@ def measure(patch):
         else:
             setattr(mod, name, value)
     import warpmedia.sampling as ws
-    from configs import config_arrays, repeat_config
-    from direct_kernels import direct_sample_kernels
+    from configs import repeat_config
+    from direct_kernels import battery_inputs, direct_sample_kernels
     from reference import integrand
     from sampler_battery import BATTERY
     from samplerstats import reference, relative_variance_exact
@@ -73,10 +73,7 @@ def measure(patch):
     # cost: each technique's own kernel over the whole battery, best of 5 interleaved rounds (as the sampler benchmark)
     n = 200_000
     every = [c for group_configs in BATTERY.values() for c in group_configs]
-    rows = np.arange(n) % len(every)
-    arrays = {k: v[rows] for k, v in config_arrays(every).items()}
-    order = ("origin", "direction", "tmin", "tmax", "light_position", "light_normal", "sigma_t", "g")
-    inputs = [wp.array(arrays[k].astype(np.float32), dtype=wp.vec3 if arrays[k].ndim == 2 else float) for k in order]
+    inputs = battery_inputs(every, n)
     uu = wp.array(np.random.default_rng(0).random(n).astype(np.float32))
     outputs = [wp.zeros(n, dtype=float), wp.zeros(n, dtype=float)]
     for name in kinds:

@@ -16,9 +16,8 @@ import pytest
 import warp as wp
 
 import warpmedia.sampling as ws
-from configs import config_arrays
+from direct_kernels import battery_inputs, direct_sample_kernels
 from sampler_battery import BATTERY
-from direct_kernels import direct_sample_kernels
 from samplerstats import relative_variance_exact
 from warpmedia.sampling.host import sample_distance_kernel
 
@@ -33,11 +32,7 @@ def battery(full):
 @pytest.fixture(scope="module")
 def launch_inputs(full):
     """Warp arrays of the battery repeated to SAMPLES rows, and uniform numbers."""
-    configs = [c for group in battery(full).values() for c in group]
-    rows = np.arange(SAMPLES) % len(configs)
-    arrays = {k: v[rows] for k, v in config_arrays(configs).items()}
-    order = ("origin", "direction", "tmin", "tmax", "light_position", "light_normal", "sigma_t", "g")
-    wa = [wp.array(arrays[k].astype(np.float32), dtype=wp.vec3 if arrays[k].ndim == 2 else float) for k in order]
+    wa = battery_inputs([c for group in battery(full).values() for c in group], SAMPLES)
     u = wp.array(np.random.default_rng(1).random(SAMPLES).astype(np.float32))
     return wa, u, wp.zeros(SAMPLES, dtype=float), wp.zeros(SAMPLES, dtype=float)
 
