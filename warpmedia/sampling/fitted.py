@@ -71,6 +71,7 @@ from .frame import F64_HALF_PI, F64_INF, SegmentFrame, dist_to_light, hg_beta, i
 from .types import DistanceSample, LightPoint, MediumParams, RaySegment
 
 FIT_BINS = 10
+NODE_COUNT = FIT_BINS + 1  # a plain constant: Warp unrolls range(NODE_COUNT), not range(FIT_BINS + 1)
 FIT_STEP = wp.constant(wp.float64(1.0 / FIT_BINS))
 FIT_FLOOR = wp.constant(wp.float64(1.0e-9))
 # exp() of less than this would be subnormal, which the CPU handles slowly; the floor takes over there
@@ -85,6 +86,7 @@ EPS_2 = wp.constant(wp.float64(1.875))
 END_FIT_A = wp.constant(wp.float64(0.3))
 END_FIT_B = wp.constant(wp.float64(1.36))
 fit_nodes = wp.types.vector(length=FIT_BINS + 1, dtype=wp.float64)
+node_values32 = wp.types.vector(length=FIT_BINS + 1, dtype=wp.float32)
 
 # Taylor coefficients of sin and cos - 1 for the rotation by one node step (|angle| <= pi / FIT_BINS)
 SIN_3 = wp.constant(wp.float64(-1.0 / 6.0))
@@ -184,13 +186,11 @@ def atan_nodes(num: wp.float64, den: wp.float64) -> wp.float64:
 
 
 @wp.func(inline=True)
-def factor_at(beta: wp.float32, k: wp.float32, k_path_lo: wp.float32, sin_t: wp.float64, cos_t: wp.float64) -> wp.float64:
-    """rho(theta) / rho(0) times T(theta) / T(theta_lo), from cos and sin of theta; k = sigma_t D, k_path_lo = sigma_t path_tau(s_lo).
+def factor_at(beta: wp.float32, k: wp.float32, k_path_lo: wp.float32, sn: wp.float32, cs: wp.float32) -> wp.float32:
+    """rho(theta) / rho(0) times T(theta) / T(theta_lo), from sin and cos of theta; k = sigma_t D, k_path_lo = sigma_t path_tau(s_lo).
 
     In float32 and branch-free: node values need only be close, and the node loop's cost is its latency.
     """
-    sn = wp.float32(sin_t)
-    cs = wp.float32(cos_t)
     q = 1.0 + beta * sn
     rho = 1.0 / (q * wp.sqrt(q))
     # tan + sec = (1 + sin) / cos = cos / (1 - sin): the second form where the first cancels
@@ -201,7 +201,7 @@ def factor_at(beta: wp.float32, k: wp.float32, k_path_lo: wp.float32, sin_t: wp.
     # under the floor that rho allows
     exponent = k_path_lo - k * num / den
     exponent = wp.where(exponent > -30.0, exponent, -30.0)
-    return wp.float64(rho * exp_nodes(exponent))
+    return rho * exp_nodes(exponent)
 
 
 @wp.func(inline=True)
@@ -337,16 +337,14 @@ def build_fit(fr: SegmentFrame) -> ProductFit:
         shifts = end_shifts(fit.n_lo, n_1, n_end, fr.a * c_k1 + fr.b * s_k1)
         shift_lo = shifts[0]
         shift_hi = shifts[1]
-    # rho >= 2^-1.5 and T = 1 at the first node: a floor relative to it keeps every node positive
-    v_prev = factor_at(beta, k, k_path_lo, s0, c0)
-    floor = FIT_FLOOR * v_prev
+    # three passes over the nodes, each the same code for every node, so that clang's SLP pass
+    # vectorises them whole (one pass mixing all three was 5% slower): the nodes' angles and mass
+    # coordinates, then rho . T at each, then the pieces' masses
+    node_sin = node_values32()
+    node_cos = node_values32()
+    node_sin[0] = wp.float32(s0)
+    node_cos[0] = wp.float32(c0)
     fit.m[0] = zero
-    fit.v[0] = v_prev
-    fit.cum[0] = zero
-    m_prev = zero
-    cum = zero
-    cum_odd = zero  # the pieces' sum in two chains, shorter than one
-    cum_even = zero
     dc = zero
     ds = zero
     node_angle = zero
@@ -354,6 +352,8 @@ def build_fit(fr: SegmentFrame) -> ProductFit:
         node_angle += step
         dc = rot[j] * c0 - rot_s[j] * s0
         ds = rot[j] * s0 + rot_s[j] * c0
+        node_sin[j] = wp.float32(s0 + ds)
+        node_cos[j] = wp.float32(c0 + dc)
         pos = wp.float64(0.0)
         if fr.isotropic == 0:
             pos = fr.a * ds - fr.b * dc
@@ -361,23 +361,8 @@ def build_fit(fr: SegmentFrame) -> ProductFit:
             # a float counter: wp.float64(j) would retype the unrolled loop's constant j
             pos = node_angle
         # N >= 0 on the lit range, so positions are non-decreasing up to rounding, which clamping to the range absorbs
-        pos = wp.min(wp.max(pos, zero), fit.mass)
-        value = wp.max(factor_at(beta, k, k_path_lo, s0 + ds, c0 + dc), floor)
-        if j == 1:
-            v_prev = v_prev + shift_lo * (value - v_prev)
-            fit.v[0] = v_prev
-        piece = (v_prev + value) * wp.max(pos - m_prev, zero)
-        if j % 2 == 1:
-            cum_odd += piece
-        else:
-            cum_even += piece
-        cum = cum_odd + cum_even
-        fit.m[j] = pos
-        fit.v[j] = value
-        fit.cum[j] = cum
-        m_prev = pos
-        v_prev = value
-    value = zero
+        fit.m[j] = wp.min(wp.max(pos, zero), fit.mass)
+    fit.m[FIT_BINS] = fit.mass
     if open_end:
         # T falls to 0 at infinity only within an angle ~ sigma_t D of pi/2: the end node takes
         # the value half a step before it, or the last piece would halve the density it spans
@@ -386,17 +371,32 @@ def build_fit(fr: SegmentFrame) -> ProductFit:
         half_s = half_rot[1]
         c_last = c0 + dc
         s_last = s0 + ds
-        value = factor_at(beta, k, k_path_lo, half_s * c_last + half_c * s_last, half_c * c_last - half_s * s_last)
+        node_sin[FIT_BINS] = wp.float32(half_s * c_last + half_c * s_last)
+        node_cos[FIT_BINS] = wp.float32(half_c * c_last - half_s * s_last)
     else:
-        value = factor_at(beta, k, k_path_lo, fr.s_hi * inv_r1, fr.dist * inv_r1)
-    value = wp.max(value, floor)
-    value = value + shift_hi * (v_prev - value)
-    cum += (v_prev + value) * (fit.mass - m_prev)
-    fit.m[FIT_BINS] = fit.mass
-    fit.v[FIT_BINS] = value
-    fit.cum[FIT_BINS] = cum
-    fit.cum_total = cum
-    fit.inv_norm = wp.float64(2.0) / cum
+        node_sin[FIT_BINS] = wp.float32(fr.s_hi * inv_r1)
+        node_cos[FIT_BINS] = wp.float32(fr.dist * inv_r1)
+    values = node_values32()
+    for j in range(NODE_COUNT):
+        values[j] = factor_at(beta, k, k_path_lo, node_sin[j], node_cos[j])
+    # rho >= 2^-1.5 and T = 1 at the first node: a floor relative to it keeps every node positive
+    floor = FIT_FLOOR * wp.float64(values[0])
+    for j in range(NODE_COUNT):
+        fit.v[j] = wp.max(wp.float64(values[j]), floor)
+    fit.v[0] = fit.v[0] + shift_lo * (fit.v[1] - fit.v[0])
+    fit.v[FIT_BINS] = fit.v[FIT_BINS] + shift_hi * (fit.v[FIT_BINS - 1] - fit.v[FIT_BINS])
+    fit.cum[0] = zero
+    cum_odd = zero  # the pieces' sum in two chains, shorter than one
+    cum_even = zero
+    for j in range(1, NODE_COUNT):
+        piece = (fit.v[j - 1] + fit.v[j]) * wp.max(fit.m[j] - fit.m[j - 1], zero)
+        if j % 2 == 1:
+            cum_odd += piece
+        else:
+            cum_even += piece
+        fit.cum[j] = cum_odd + cum_even
+    fit.cum_total = fit.cum[FIT_BINS]
+    fit.inv_norm = wp.float64(2.0) / fit.cum_total
     return fit
 
 
