@@ -24,21 +24,29 @@ benchmark's lamp battery, each in a kernel of its own as the renderer calls it;
 ``python -m pytest benchmarks --full`` regenerates
 ``benchmarks/results/fitted.md``):
 
-- FIT_BINS = 10 pieces: median ratio 0.0135, 90th percentile 0.93, cost 3.1x.
-  7 pieces: 0.052, 1.56, 2.8x; 8: 0.031, 1.15, 3.0x; 9: 0.020, 1.08, 2.9x;
-  11: 0.0093, 0.75, 3.2x; 12: 0.0067, 0.65, 4.2x. Ten is the fewest that
-  meets the variance figures; the cost is mostly fixed (the frame, the end
-  corrections, the two inversions, the density at the sample), pieces up to 11
-  adding a few ns each (12 jumps to 4.2x, in two runs), so no piece count comes
-  near the issue's 2x. (Until
+- FIT_BINS = 10 pieces: median ratio 0.0135, 90th percentile 0.93, cost 3.0x.
+  7 pieces: 0.052, 1.56, 2.9x; 8: 0.031, 1.15, 2.8x; 9: 0.020, 1.08, 3.0x;
+  11: 0.0093, 0.75, 3.3x; 12: 0.0067, 0.65, 3.9x. Ten is the fewest that
+  meets the variance figures. The cost is mostly fixed, so no piece count comes
+  near the issue's 2x. By elimination (2026-12-14, of 184 ns; equiangular 62):
+  the frame 15 ns, the fit 127 (rho . T at the nodes about 30, the rotations
+  about 15, the end corrections 8, the piece sums 7; the other 65 or so, not
+  taken apart, the lit range's angle and mass, which the nodes wait on, and
+  the nodes' positions), the two inversions and the
+  density at the sample 42, about what point_normal spends on its own. Most of
+  it is one chain of dependent square roots, divisions and polynomials. (Until
   2026-12-13 costs were timed through the by-id kernel, whose overhead made
-  this 2.1x; see ``benchmarks/direct_kernels.py``.) Also measured and dropped:
-  one division per end correction instead of a shared one, rotations for 2 and
-  4 steps by composition instead of series, the draw's piece chosen by a
-  running selection instead of an index, the density at the sample by series
-  about the draw's own values, the node loop (rotations, positions, values) in
-  float32 so that it could vectorise wider: each within 2% of the above,
-  inside the noise.
+  this 2.1x; see ``benchmarks/direct_kernels.py``.)
+- The node loop is three passes, each the same code at every node: angles and
+  mass coordinates, then rho . T, then the pieces. One pass that did all three
+  per node cost 196 ns against 184, since clang's SLP pass vectorised less of
+  it. Also measured and dropped: one division per end correction instead of a
+  shared one, rotations for 2 and 4 steps by composition instead of series,
+  the draw's piece chosen by a running selection instead of an index, the
+  density at the sample by series about the draw's own values (twice, the
+  second time with the draw's terms computed off the rounding's chain), the
+  node loop (rotations, positions, values) in float32 so that it could
+  vectorise wider, and all helpers inlined: each within 2%, inside the noise.
 - Nodes evenly spaced in theta rather than in m: rho and T are smooth in theta,
   and even steps are rotations by one angle, got by a short series and
   composition instead of a sin and cos per node.
