@@ -75,6 +75,7 @@ where T drops inside the last piece.
 import warp as wp
 
 from .basic import angle_span, no_sample
+from .fused import fma32, fma64
 from .frame import F64_HALF_PI, F64_INF, SegmentFrame, dist_to_light, hg_beta, in_support, make_frame, support_point, to_ray_t
 from .types import DistanceSample, LightPoint, MediumParams, RaySegment
 
@@ -117,24 +118,26 @@ ATAN_3 = wp.constant(wp.float64(-0.2887049))
 ATAN_5 = wp.constant(wp.float64(0.07935394))
 
 
-# exp(y) = exp(y / 32)^32: Taylor coefficients 1/n! of exp(y / 32), in float32
-EXP_SCALE = wp.constant(wp.float32(1.0 / 32.0))
-EXP_C2 = wp.constant(wp.float32(1.0 / 2.0))
-EXP_C3 = wp.constant(wp.float32(1.0 / 6.0))
-EXP_C4 = wp.constant(wp.float32(1.0 / 24.0))
-EXP_C5 = wp.constant(wp.float32(1.0 / 120.0))
-EXP_C6 = wp.constant(wp.float32(1.0 / 720.0))
-EXP_C7 = wp.constant(wp.float32(1.0 / 5040.0))
+# exp(y) = exp(y / 32)^32: the Taylor coefficients of exp(y / 32) in y, 1 / (32^n n!), in float32
+EXP_C1 = wp.constant(wp.float32(1.0 / 32.0))
+EXP_C2 = wp.constant(wp.float32(1.0 / (2.0 * 32.0**2)))
+EXP_C3 = wp.constant(wp.float32(1.0 / (6.0 * 32.0**3)))
+EXP_C4 = wp.constant(wp.float32(1.0 / (24.0 * 32.0**4)))
+EXP_C5 = wp.constant(wp.float32(1.0 / (120.0 * 32.0**5)))
+EXP_C6 = wp.constant(wp.float32(1.0 / (720.0 * 32.0**6)))
+EXP_C7 = wp.constant(wp.float32(1.0 / (5040.0 * 32.0**7)))
 
 
 @wp.func(inline=True)
 def exp_nodes(y: wp.float32) -> wp.float32:
     """exp(y) for -30 <= y <= 0 to 5e-4, inline: a libm call per node would serialise the node loop."""
-    z = y * EXP_SCALE
-    z2 = z * z
-    z4 = z2 * z2
-    # Estrin's scheme: the polynomial in three levels rather than seven, for the node loop's latency
-    p = ((1.0 + z) + z2 * (EXP_C2 + z * EXP_C3)) + z4 * ((EXP_C4 + z * EXP_C5) + z2 * (EXP_C6 + z * EXP_C7))
+    y2 = y * y
+    y4 = y2 * y2
+    # Estrin's scheme with fused multiply-adds: the polynomial in three levels rather than seven, for
+    # the node loop's latency
+    low = fma32(y2, fma32(y, EXP_C3, EXP_C2), fma32(y, EXP_C1, wp.float32(1.0)))
+    high = fma32(y2, fma32(y, EXP_C7, EXP_C6), fma32(y, EXP_C5, EXP_C4))
+    p = fma32(y4, high, low)
     p = p * p
     p = p * p
     p = p * p
@@ -172,8 +175,8 @@ def rotation_series(angle: wp.float64) -> wp.vec2d:
     a2 = angle * angle
     a4 = a2 * a2
     a8 = a4 * a4
-    sin_p = ((wp.float64(1.0) + a2 * SIN_3) + a4 * (SIN_5 + a2 * SIN_7)) + a8 * ((SIN_9 + a2 * SIN_11) + a4 * SIN_13)
-    cos_p = ((COS_2 + a2 * COS_4) + a4 * (COS_6 + a2 * COS_8)) + a8 * ((COS_10 + a2 * COS_12) + a4 * COS_14)
+    sin_p = fma64(a8, fma64(a4, SIN_13, fma64(a2, SIN_11, SIN_9)), fma64(a4, fma64(a2, SIN_7, SIN_5), fma64(a2, SIN_3, wp.float64(1.0))))
+    cos_p = fma64(a8, fma64(a4, COS_14, fma64(a2, COS_12, COS_10)), fma64(a4, fma64(a2, COS_8, COS_6), fma64(a2, COS_4, COS_2)))
     return wp.vec2d(a2 * cos_p, angle * sin_p)
 
 
@@ -189,7 +192,8 @@ def atan_nodes(num: wp.float64, den: wp.float64) -> wp.float64:
     inverted = num > den
     m = wp.where(inverted, den / num, num / den)
     m2 = m * m
-    angle = m * (ATAN_1 + m2 * (ATAN_3 + m2 * ATAN_5))
+    # m A1 + m^3 (A3 + m^2 A5): two levels after m^2
+    angle = fma64(m * m2, fma64(m2, ATAN_5, ATAN_3), m * ATAN_1)
     return wp.where(inverted, F64_HALF_PI - angle, angle)
 
 
@@ -199,7 +203,7 @@ def factor_at(beta: wp.float32, k: wp.float32, k_path_lo: wp.float32, sn: wp.flo
 
     In float32 and branch-free: node values need only be close, and the node loop's cost is its latency.
     """
-    q = 1.0 + beta * sn
+    q = fma32(beta, sn, wp.float32(1.0))
     rho = 1.0 / (q * wp.sqrt(q))
     # tan + sec = (1 + sin) / cos = cos / (1 - sin): the second form where the first cancels
     below = sn < 0.0
@@ -207,7 +211,7 @@ def factor_at(beta: wp.float32, k: wp.float32, k_path_lo: wp.float32, sn: wp.flo
     den = wp.where(below, 1.0 - sn, wp.where(cs > 1.0e-30, cs, 1.0e-30))
     # the exponent is <= 0 up to rounding; below e^-30 of T at the start, node values are far
     # under the floor that rho allows
-    exponent = k_path_lo - k * num / den
+    exponent = fma32(-k, num / den, k_path_lo)
     exponent = wp.where(exponent > -30.0, exponent, -30.0)
     return rho * exp_nodes(exponent)
 
@@ -237,7 +241,7 @@ def normal_mass_between(fit: ProductFit, half_tan: wp.vec2d) -> wp.float64:
     """
     num = half_tan[0]
     den = half_tan[1]
-    return wp.float64(2.0) * num * (fit.n_lo * den - fit.f_lo * num) / (den * den + num * num)
+    return wp.float64(2.0) * num * fma64(fit.n_lo, den, -fit.f_lo * num) / fma64(den, den, num * num)
 
 
 @wp.func
@@ -280,8 +284,8 @@ def build_fit(fr: SegmentFrame) -> ProductFit:
     c0 = fr.dist * inv_r0
     s0 = fr.s_lo * inv_r0
     fit.r_lo = r0
-    fit.n_lo = fr.a * c0 + fr.b * s0
-    fit.f_lo = fr.a * s0 - fr.b * c0
+    fit.n_lo = fma64(fr.a, c0, fr.b * s0)
+    fit.f_lo = fma64(fr.a, s0, -fr.b * c0)
     open_end = fr.s_hi >= F64_INF
     r1 = F64_INF
     inv_r1 = zero
@@ -358,13 +362,13 @@ def build_fit(fr: SegmentFrame) -> ProductFit:
     node_angle = zero
     for j in range(1, FIT_BINS):
         node_angle += step
-        dc = rot[j] * c0 - rot_s[j] * s0
-        ds = rot[j] * s0 + rot_s[j] * c0
+        dc = fma64(rot[j], c0, -rot_s[j] * s0)
+        ds = fma64(rot[j], s0, rot_s[j] * c0)
         node_sin[j] = wp.float32(s0 + ds)
         node_cos[j] = wp.float32(c0 + dc)
         pos = wp.float64(0.0)
         if fr.isotropic == 0:
-            pos = fr.a * ds - fr.b * dc
+            pos = fma64(fr.a, ds, -fr.b * dc)
         else:
             # a float counter: wp.float64(j) would retype the unrolled loop's constant j
             pos = node_angle
@@ -397,11 +401,11 @@ def build_fit(fr: SegmentFrame) -> ProductFit:
     cum_odd = zero  # the pieces' sum in two chains, shorter than one
     cum_even = zero
     for j in range(1, NODE_COUNT):
-        piece = (fit.v[j - 1] + fit.v[j]) * wp.max(fit.m[j] - fit.m[j - 1], zero)
+        width = wp.max(fit.m[j] - fit.m[j - 1], zero)
         if j % 2 == 1:
-            cum_odd += piece
+            cum_odd = fma64(fit.v[j - 1] + fit.v[j], width, cum_odd)
         else:
-            cum_even += piece
+            cum_even = fma64(fit.v[j - 1] + fit.v[j], width, cum_even)
         fit.cum[j] = cum_odd + cum_even
     fit.cum_total = fit.cum[FIT_BINS]
     fit.inv_norm = wp.float64(2.0) / fit.cum_total
@@ -454,8 +458,8 @@ def fit_invert(fit: ProductFit, u: wp.float64) -> FitDraw:
     # not cancel, and multiplied through by the width: offset = 2 area width / (v0 width + root)
     area = wp.min(wp.max(wp.float64(0.5) * (target - fit.cum[j]), zero), wp.float64(0.5) * (v0 + v1) * width)
     v0w = v0 * width
-    d.m_den = v0w + wp.sqrt(wp.max(v0w * v0w + wp.float64(2.0) * (v1 - v0) * width * area, zero))
-    d.m_num = d.m0 * d.m_den + wp.float64(2.0) * area * width
+    d.m_den = v0w + wp.sqrt(wp.max(fma64(v0w, v0w, wp.float64(2.0) * (v1 - v0) * width * area), zero))
+    d.m_num = fma64(d.m0, d.m_den, wp.float64(2.0) * area * width)
     if not (d.m_den > zero):
         d.m_num = d.m0
         d.m_den = wp.float64(1.0)
@@ -482,12 +486,12 @@ def draw_to_s(fit: ProductFit, fr: SegmentFrame, d: FitDraw) -> FitDraw:
     # tau = m_num / g, g = n_lo m_den + sqrt((n_lo m_den)^2 - m_num (m_num + 2 f_lo m_den)): the
     # fit's inversion and the base's together take one division
     n_den = fit.n_lo * d.m_den
-    g = n_den + wp.sqrt(wp.max(n_den * n_den - d.m_num * (d.m_num + wp.float64(2.0) * fit.f_lo * d.m_den), zero))
-    den = fr.dist * (g * g - d.m_num * d.m_num) - wp.float64(2.0) * fit.s_lo * d.m_num * g
+    g = n_den + wp.sqrt(wp.max(fma64(n_den, n_den, -d.m_num * fma64(wp.float64(2.0) * fit.f_lo, d.m_den, d.m_num)), zero))
+    den = fma64(fr.dist, fma64(g, g, -d.m_num * d.m_num), wp.float64(-2.0) * fit.s_lo * d.m_num * g)
     if den > zero:
         out.s = wp.min(fit.s_lo + wp.float64(2.0) * d.m_num * g * (d2 + fit.s_lo * fit.s_lo) / den, fit.s_hi)
         # cos(theta) = den / (r_lo (g^2 + m_num^2)), and 1 / r = cos(theta) / D
-        out.inv_r = den / (fr.dist * fit.r_lo * (g * g + d.m_num * d.m_num))
+        out.inv_r = den / (fr.dist * fit.r_lo * fma64(g, g, d.m_num * d.m_num))
     return out
 
 
@@ -525,15 +529,15 @@ def fitted_density_at(fr: SegmentFrame, fit: ProductFit, t: wp.float32, draw: Fi
         # r(s)^2 = r(draw.s)^2 (1 + eps); (1 + eps)^-3/2 to second order, |eps| <= 2e-6
         eps = step * (s + draw.s) * draw.inv_r * draw.inv_r
         base = wp.max(fr.a * fr.dist + fr.b * s, zero) * fr.dist * draw.inv_r * draw.inv_r * draw.inv_r
-        base = base * (one + eps * (EPS_1 + eps * EPS_2))
+        base = fma64(base * eps, fma64(eps, EPS_2, EPS_1), base)
         if not (base > zero):
             return zero
         # m moves with dm/ds = base; the second-order term is below 1e-12 of m's own scale here
-        m = draw.m + base * step
+        m = fma64(base, step, draw.m)
         if m >= draw.m0 and m <= draw.m1:
-            return base * (draw.v0 + draw.slope * (m - draw.m0)) * fit.inv_norm
+            return base * fma64(draw.slope, m - draw.m0, draw.v0) * fit.inv_norm
         return base * fit_weight(fit, m) * fit.inv_norm
-    r2 = fr.dist * fr.dist + s * s
+    r2 = fma64(fr.dist, fr.dist, s * s)
     r = wp.sqrt(r2)
     # dm/ds: N D / r^2 for the point-normal base, D / r^2 (d theta / ds) for a point emitter
     base = zero
