@@ -24,11 +24,23 @@ benchmark's lamp battery, each in a kernel of its own as the renderer calls it;
 ``python -m pytest benchmarks --full`` regenerates
 ``benchmarks/results/fitted.md``):
 
-- FIT_BINS = 10 pieces: median ratio 0.0135, 90th percentile 0.93, cost 3.0x.
-  7 pieces: 0.052, 1.56, 2.9x; 8: 0.031, 1.15, 2.8x; 9: 0.020, 1.08, 3.0x;
-  11: 0.0093, 0.75, 3.3x; 12: 0.0067, 0.65, 3.9x. Ten is the fewest that
+- FIT_BINS = 10 pieces: median ratio 0.0135, 90th percentile 0.93, cost 2.6x.
+  7 pieces: 0.052, 1.56, 2.6x; 8: 0.031, 1.15, 2.5x; 9: 0.020, 1.08, 2.7x;
+  11: 0.0093, 0.75, 2.8x; 12: 0.0067, 0.65, 2.6x. Ten is the fewest that
   meets the variance figures. The cost is mostly fixed, so no piece count comes
-  near the issue's 2x. By elimination (2026-12-14, of 184 ns; equiangular 62):
+  near the issue's 2x.
+- Fused multiply-adds (``fused.py``) in the exp and rotation polynomials, the
+  atan, the node positions, the piece sums and both inversions: 184 to 163 ns
+  per sample (equiangular 62). Warp writes one C++ statement per operation, so
+  clang never fuses a multiply and an add by itself, and this code is one long
+  chain of them. Measured and dropped with them: fma in the compositions, the
+  end corrections and the half-angle sums (no change), each node's rotation by
+  its own series instead of compositions (178 ns: more work, and the work
+  counts as well as the chain), a node pass without rho for g = 0 (no change
+  in renders), and compiler flags (-ffp-contract=fast, -mprefer-vector-width=512,
+  a deeper SLP search: none beat Warp's defaults; a module's own flags replace
+  Warp's inlining thresholds and cost 2x everywhere).
+- Before the fused multiply-adds, by elimination (2026-12-14, of 184 ns; equiangular 62):
   the frame 15 ns, the fit 127 (rho . T at the nodes about 30, the rotations
   about 15, the end corrections 8, the piece sums 7; the other 65 or so, not
   taken apart, the lit range's angle and mass, which the nodes wait on, and
