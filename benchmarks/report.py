@@ -121,21 +121,28 @@ def relative_variance_per_sample(scene, technique, mode):
     return float(np.mean(per_sample))
 
 
-def seconds_per_sample(row, resolution):
-    """Wall-clock seconds per camera sample of an equal-time render: seconds of work, so a steady measure."""
-    return row["seconds"] / (row["spp"] * resolution[0] * resolution[1])
+def interleaved_throughput(scene, techniques, threads, resolution, rounds=7, samples_per_pass=80_000):
+    """Camera samples per second of each technique: short renders taken in turn for ``rounds`` rounds, the best of each.
 
-
-def throughput(scene, technique, threads, resolution, spp=16, repeats=2):
-    """Camera samples per second, the best of ``repeats`` renders: a shared machine only ever slows a run down."""
+    Taking the techniques in turn spreads a shared machine's slow spells over all
+    of them, and the best round is the least disturbed one (a neighbour only
+    ever slows a run down). The equal-time renders are one slot per technique,
+    one after the other, and their spp move with whatever else ran in that slot.
+    """
     from warpmedia.render import Renderer
 
-    best = 0.0
-    for _ in range(repeats):
-        r = Renderer(scene, technique=technique, threads=threads, resolution=resolution)
+    pixels = resolution[0] * resolution[1]
+    spp = max(1, samples_per_pass // pixels)
+    renderers = {t: Renderer(scene, technique=t, threads=threads, resolution=resolution) for t in techniques}
+    for r in renderers.values():
         r.compile()
-        r.render(spp=spp)
-        best = max(best, r.samples_per_second)
+        r.render(spp=1)
+    best = dict.fromkeys(techniques, 0.0)
+    for _ in range(rounds):
+        for t, r in renderers.items():
+            t0 = time.perf_counter()
+            r.render(spp=spp)
+            best[t] = max(best[t], spp * pixels / (time.perf_counter() - t0))
     return best
 
 
@@ -232,10 +239,12 @@ def run(mode, out_dir, log=print):
                 summary["scenes"][name]["repeats"][t] = [first] + more
         write_crops(os.path.join(out_dir, f"crops_{name}.png"), name, ref, rows)
         log(f"{name}: efficiency")
-        timing = {r["technique"]: seconds_per_sample(r, mode.resolution) for r in rows}
-        eff = {t: (relative_variance_per_sample(scene, t, mode), timing[t]) for t in mode.techniques}
+        rate_1 = interleaved_throughput(scene, mode.techniques, 1, mode.resolution)
+        rate_2 = interleaved_throughput(scene, mode.techniques, 2, mode.resolution)
+        # the time per sample at the equal-time renders' 2 threads
+        eff = {t: (relative_variance_per_sample(scene, t, mode), 1.0 / rate_2[t]) for t in mode.techniques}
         summary["efficiency"][name] = eff
-        summary["throughput"][name] = {t: (throughput(scene, t, 1, mode.resolution), throughput(scene, t, 2, mode.resolution)) for t in mode.techniques}
+        summary["throughput"][name] = {t: (rate_1[t], rate_2[t]) for t in mode.techniques}
     curves = {}
     for name in mode.convergence_scenes:
         log(f"{name}: convergence")
@@ -351,7 +360,7 @@ def write_report(path, mode, summary, version, reference_technique, format_table
         cost = [f"{scene_name} {eff[technique][1] / eff['equiangular'][1]:.2f}x"
                 for scene_name, eff in summary["efficiency"].items() if "equiangular" in eff and technique in eff]
         if cost:
-            lines += ["", f"Time per camera sample of `{technique}` against `equiangular`: {', '.join(cost)}."]
+            lines += ["", f"Time per camera sample of `{technique}` against `equiangular` (2 threads, the throughput table's): {', '.join(cost)}."]
     for scene_name, data in summary["scenes"].items():
         lines += [
             "",
@@ -368,7 +377,7 @@ def write_report(path, mode, summary, version, reference_technique, format_table
         "## Efficiency",
         "",
         f"Relative variance per sample (mean over pixels of Var / mean^2, from {mode.efficiency_seeds} seeds x {mode.efficiency_spp} spp) "
-        "times the time per sample (from the equal-time render), relative to `equiangular`: the inverse of efficiency. Lower is better.",
+        "times the time per sample (2 threads, timed as in the throughput table), relative to `equiangular`: the inverse of efficiency. Lower is better.",
         "",
         "| technique | " + " | ".join(summary["efficiency"]) + " |",
         "|---|" + "---|" * len(summary["efficiency"]),
@@ -384,7 +393,8 @@ def write_report(path, mode, summary, version, reference_technique, format_table
         "",
         "## Throughput",
         "",
-        "Camera samples per second (millions) of full renders at max_depth 1, at 1 and 2 threads.",
+        "Camera samples per second (millions) of full renders at max_depth 1, at 1 and 2 threads: short renders of every "
+        "technique taken in turn, 7 rounds, the best round of each. The time-per-sample figures above are the 2-thread column's.",
         "",
         "| technique | " + " | ".join(summary["throughput"]) + " |",
         "|---|" + "---|" * len(summary["throughput"]),
