@@ -36,8 +36,10 @@ benchmark's lamp battery, each in a kernel of its own as the renderer calls it;
   chain of them. Measured and dropped with them: fma in the compositions, the
   end corrections and the half-angle sums (no change), each node's rotation by
   its own series instead of compositions (178 ns: more work, and the work
-  counts as well as the chain), a node pass without rho for g = 0 (no change
-  in renders), and compiler flags (-ffp-contract=fast, -mprefer-vector-width=512,
+  counts as well as the chain), series for 1 to 5 steps so that compositions
+  are one deep, the step's factor folded into the atan's coefficients (each
+  within 2 ns), a node pass without rho for g = 0 (no change in renders), and
+  compiler flags (-ffp-contract=fast, -mprefer-vector-width=512,
   a deeper SLP search: none beat Warp's defaults; a module's own flags replace
   Warp's inlining thresholds and cost 2x everywhere).
 - Before the fused multiply-adds, by elimination (2026-12-14, of 184 ns; equiangular 62):
