@@ -534,7 +534,6 @@ def fitted_density_at(fr: SegmentFrame, fit: ProductFit, t: wp.float32, draw: Fi
     computed outright.
     """
     zero = wp.float64(0.0)
-    one = wp.float64(1.0)
     if not in_support(fr, fit.s_lo, fit.s_hi, t) or t >= wp.float32(wp.inf):
         return zero
     s = support_point(fr, fit.s_lo, fit.s_hi, t)
