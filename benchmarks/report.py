@@ -1,7 +1,8 @@
 """The paper's equal-time experiment on the gallery, written up: ``python -m benchmarks.report``.
 
 Writes benchmarks/results/REPORT.md and its PNG figures: per scene, every
-technique rendered for the same wall-clock time and compared with a cached
+technique rendered for the same wall-clock time (the techniques taking turns
+in half-second slices) and compared with a cached
 long reference (SMAPE as the paper's scripts compute it, relMSE, FLIP); the
 efficiency of each technique (variance x time per sample, relative to
 equi-angular); throughput at 1 and 2 threads; crops with error maps; and
@@ -49,6 +50,7 @@ class Mode:
     convergence_techniques: list
     convergence_max_spp: int
     repeat_seeds: int = 0  # extra seeds for fitted_product and the paper's best, against the noise of one run
+    throughput_samples: int = 400_000  # camera samples per pass of the throughput rounds
     crop: tuple = field(default=None)
 
 
@@ -71,9 +73,9 @@ def modes():
     if "fitted_product" in techniques:
         best.append("fitted_product")
     return {
-        "full": Mode("full", (160, 120), 5.0, 45.0, gallery, techniques, 8, 4, ["isotropic_fog", "anisotropic_fog"], best, 512, repeat_seeds=2),
+        "full": Mode("full", (160, 120), 5.0, 45.0, gallery, techniques, 8, 4, ["isotropic_fog", "anisotropic_fog"], best, 512, repeat_seeds=3),
         "quick": Mode("quick", (48, 36), 0.3, 3.0, ["isotropic_fog", "anisotropic_fog", "unseen_lamp_g09"], ["equiangular", "point_normal", "product", "fitted_product"],
-                      3, 1, ["anisotropic_fog"], ["equiangular", "product"], 8),
+                      3, 1, ["anisotropic_fog"], ["equiangular", "product"], 8, throughput_samples=40_000),
     }
 
 
@@ -121,13 +123,18 @@ def relative_variance_per_sample(scene, technique, mode):
     return float(np.mean(per_sample))
 
 
-def interleaved_throughput(scene, techniques, threads, resolution, rounds=7, samples_per_pass=80_000):
-    """Camera samples per second of each technique: short renders taken in turn for ``rounds`` rounds, the best of each.
+def interleaved_throughput(scene, techniques, threads, resolution, rounds=9, samples_per_pass=400_000):
+    """Camera samples per second of each technique: renders taken in turn for ``rounds`` rounds, the median of each.
 
-    Taking the techniques in turn spreads a shared machine's slow spells over all
-    of them, and the best round is the least disturbed one (a neighbour only
-    ever slows a run down). The equal-time renders are one slot per technique,
-    one after the other, and their spp move with whatever else ran in that slot.
+    Taking the techniques in turn spreads a shared machine's slow spells over
+    all of them, and the median round ignores the odd lucky or unlucky one. At
+    2 threads on this 2-core machine any neighbour takes a core from one of our
+    threads: with passes of 80k samples (20 ms) and the best of 7 rounds,
+    ``fitted_product`` read 1.24x and 1.43x equi-angular on isotropic_fog in two
+    reports, where passes of 384k samples and the median of 15 rounds read 1.31x
+    and 1.32x in two runs (and 1.31x twice at 1 thread). The equal-time renders take turns too, but their budget is
+    wall-clock time, so a slow spell still costs whichever technique had the
+    turn.
     """
     from warpmedia.render import Renderer
 
@@ -137,13 +144,13 @@ def interleaved_throughput(scene, techniques, threads, resolution, rounds=7, sam
     for r in renderers.values():
         r.compile()
         r.render(spp=1)
-    best = dict.fromkeys(techniques, 0.0)
+    seconds = {t: [] for t in techniques}
     for _ in range(rounds):
         for t, r in renderers.items():
             t0 = time.perf_counter()
             r.render(spp=spp)
-            best[t] = max(best[t], spp * pixels / (time.perf_counter() - t0))
-    return best
+            seconds[t].append(time.perf_counter() - t0)
+    return {t: spp * pixels / float(np.median(v)) for t, v in seconds.items()}
 
 
 def convergence(scene, technique, reference, mode):
@@ -231,16 +238,20 @@ def run(mode, out_dir, log=print):
         summary["scenes"][name] = {"rows": rows, "reference_spp": ref_spp, "reference_cached": cached, "repeats": {}}
         paper = [r for r in rows if is_paper_technique(r["technique"])]
         if mode.repeat_seeds and paper and "fitted_product" in mode.techniques:
+            # the paper's best is picked on seed 0 and judged on fresh seeds: on seed 0 the lowest of
+            # several noisy SMAPEs is biased low
             best = min(paper, key=lambda r: r["smape"])["technique"]
             log(f"{name}: fitted_product and {best}, {mode.repeat_seeds} more seeds")
-            for t in ("fitted_product", best):
-                first = next(r["smape"] for r in rows if r["technique"] == t)
-                more = [equal_time(scene, [t], mode.seconds, ref, resolution=mode.resolution, seed=seed)[0]["smape"] for seed in range(1, mode.repeat_seeds + 1)]
-                summary["scenes"][name]["repeats"][t] = [first] + more
+            pair = ("fitted_product", best)
+            repeats = {t: [] for t in pair}
+            for seed in range(1, mode.repeat_seeds + 1):
+                for row in equal_time(scene, pair, mode.seconds, ref, resolution=mode.resolution, seed=seed):
+                    repeats[row["technique"]].append(row["smape"])
+            summary["scenes"][name]["repeats"] = repeats
         write_crops(os.path.join(out_dir, f"crops_{name}.png"), name, ref, rows)
         log(f"{name}: efficiency")
-        rate_1 = interleaved_throughput(scene, mode.techniques, 1, mode.resolution)
-        rate_2 = interleaved_throughput(scene, mode.techniques, 2, mode.resolution)
+        rate_1 = interleaved_throughput(scene, mode.techniques, 1, mode.resolution, samples_per_pass=mode.throughput_samples)
+        rate_2 = interleaved_throughput(scene, mode.techniques, 2, mode.resolution, samples_per_pass=mode.throughput_samples)
         # the time per sample at the equal-time renders' 2 threads
         eff = {t: (relative_variance_per_sample(scene, t, mode), 1.0 / rate_2[t]) for t in mode.techniques}
         summary["efficiency"][name] = eff
@@ -286,9 +297,9 @@ def target_rows(summary):
         best = min(paper, key=lambda r: r["smape"])
         repeats = data.get("repeats", {})
         if "fitted_product" in repeats and best["technique"] in repeats:
-            # the mean over seeds: one run's SMAPE is noisy, and the best of ten noisy runs is biased low
+            # the mean over the fresh seeds: one run's SMAPE is noisy, and the best of several noisy runs is biased low
             f, b = np.mean(repeats["fitted_product"]), np.mean(repeats[best["technique"]])
-            seeds = f", mean of {len(repeats['fitted_product'])} seeds"
+            seeds = f", mean of {len(repeats['fitted_product'])} fresh seeds"
         else:
             f, b, seeds = fitted, best["smape"], ""
         measured = 1.0 - f / b
@@ -305,7 +316,8 @@ def seed_spread_lines(summary):
     if not rows:
         return []
     lines = ["", "## Seed-to-seed noise of equal-time SMAPE", "",
-             "`fitted_product` and the paper's best technique on each scene (picked from the seed-0 run above), at more seeds.", "",
+             "`fitted_product` and the paper's best technique on each scene (picked from the seed-0 run above), at fresh seeds "
+             "(1 and up), the two taking turns as in every equal-time run. The issue's comparison uses these seeds' mean.", "",
              "| scene | technique | SMAPE per seed | mean | spread (max - min) / mean |", "|---|---|---|---|---|"]
     for scene_name, t, v in rows:
         lines.append(f"| {scene_name} | `{t}` | {', '.join(f'{x:.5f}' for x in v)} | {np.mean(v):.5f} | {(max(v) - min(v)) / np.mean(v) * 100:.1f}% |")
@@ -334,6 +346,8 @@ def best_technique_costs(summary):
 
 
 def write_report(path, mode, summary, version, reference_technique, format_table):
+    from warpmedia.cli.benchmark import SLICE_SECONDS
+
     lines = [
         "# The paper's experiment, reproduced",
         "",
@@ -342,7 +356,8 @@ def write_report(path, mode, summary, version, reference_technique, format_table
         f"Machine: {machine()}.",
         "",
         f"Every technique renders each scene for **{mode.seconds:g} s** of wall-clock time (2 threads, max_depth 1, "
-        f"{mode.resolution[0]}x{mode.resolution[1]}; kernel compilation excluded), and is compared with a reference: "
+        f"{mode.resolution[0]}x{mode.resolution[1]}; kernel compilation excluded; the techniques take turns in slices of "
+        f"{SLICE_SECONDS:g} s, so that a slow spell of the shared machine falls on all of them), and is compared with a reference: "
         f"`{reference_technique}` for {mode.reference_seconds:g} s, cached under a key of the scene's content and the code's hash. "
         "SMAPE is the paper's: mean over pixels of |Y_ref - Y| / (Y_ref + Y) on luminance. relMSE is (I - R)^2 / (R^2 + 0.01); "
         "FLIP is HDR-FLIP. Lower is better; 'vs equiangular' is the change in SMAPE.",
@@ -394,7 +409,7 @@ def write_report(path, mode, summary, version, reference_technique, format_table
         "## Throughput",
         "",
         "Camera samples per second (millions) of full renders at max_depth 1, at 1 and 2 threads: short renders of every "
-        "technique taken in turn, 7 rounds, the best round of each. The time-per-sample figures above are the 2-thread column's.",
+        f"technique taken in turn, 9 rounds of {mode.throughput_samples:,} samples each, the median round of each. The time-per-sample figures above are the 2-thread column's.",
         "",
         "| technique | " + " | ".join(summary["throughput"]) + " |",
         "|---|" + "---|" * len(summary["throughput"]),

@@ -1,8 +1,8 @@
 """Equal-time comparison of techniques on one scene: the paper's experiment, for any stage.
 
-Each technique renders for the same wall-clock budget; its image is compared
-with a reference, a long render with the technique of lowest variance per
-unit time (``fitted_product``, with a seed no comparison uses), cached on
+Each technique renders for the same wall-clock budget, the techniques taking
+turns in short slices of it; its image is compared with a reference, a long
+render with the technique of lowest variance per unit time (``fitted_product``, with a seed no comparison uses), cached on
 disk under a key made of the scene's content, the render settings and the
 code's own hash. The oracle ``tabulated_product`` has a slightly lower
 variance per sample but costs about ten times as much per sample in renders:
@@ -73,19 +73,43 @@ def flip(reference, image):
     return float(mean)
 
 
-def equal_time(scene, techniques, seconds, reference, resolution=None, max_depth=1, seed=0, compile_first=True):
-    """Render each technique for ``seconds`` and compare with ``reference``: a list of result dicts."""
+# Each technique renders in turns of this many seconds until it has had its budget
+SLICE_SECONDS = 0.5
+
+
+def equal_time(scene, techniques, seconds, reference, resolution=None, max_depth=1, seed=0, compile_first=True, slice_seconds=SLICE_SECONDS):
+    """Render each technique for ``seconds`` and compare with ``reference``: a list of result dicts.
+
+    The techniques take turns, ``slice_seconds`` at a time, until each has had
+    ``seconds`` of rendering. On a shared machine a neighbour's load then falls
+    on every technique alike: run one after another, each for its whole budget,
+    whichever ran during a burst lost samples to it (in the report of
+    2026-12-14, run that way, ``mis:product`` reached 11% more samples than
+    ``fitted_product`` on mesh_light_box, although its time per sample, taken
+    in turn, is 4% longer).
+    """
     from warpmedia.io import relmse, smape
     from warpmedia.render import Renderer
 
-    rows = []
-    for name in techniques:
-        r = Renderer(scene, technique=name, max_depth=max_depth, seed=seed, resolution=resolution)
-        if compile_first:
+    renderers = [Renderer(scene, technique=name, max_depth=max_depth, seed=seed, resolution=resolution) for name in techniques]
+    if compile_first:
+        for r in renderers:
             r.compile()  # compilation is not part of the budget
-        t0 = time.perf_counter()
-        img = r.render(spp=None, time_budget=seconds)
-        wall = time.perf_counter() - t0
+    used = [0.0] * len(renderers)
+    interrupted = False
+    while not interrupted and any(u < seconds for u in used):
+        for i, r in enumerate(renderers):
+            if used[i] >= seconds:
+                continue
+            t0 = time.perf_counter()
+            r.render(spp=None, time_budget=min(slice_seconds, seconds - used[i]))
+            used[i] += time.perf_counter() - t0
+            if r.interrupted:
+                interrupted = True
+                break
+    rows = []
+    for name, r, wall in zip(techniques, renderers, used):
+        img = r.image
         rows.append({
             "technique": name,
             "spp": r.spp,
