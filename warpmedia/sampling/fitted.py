@@ -64,6 +64,11 @@ benchmark's lamp battery, each in a kernel of its own as the renderer calls it;
 - Nodes evenly spaced in theta rather than in m: rho and T are smooth in theta,
   and even steps are rotations by one angle, got by a short series and
   composition instead of a sin and cos per node.
+  Nodes evenly spaced in tan(beta / 2) instead, beta the angle from the
+  range's middle (every node algebraic, one division each, no atan, series or
+  compositions): 176 ns against 163, and 169 with the divisions taken out.
+  With 2 pieces instead of 10 the sampler still costs 2.1x equiangular: the
+  fixed chain, not the pieces, is the cost.
 - End corrections (``end_shifts``): where N vanishes at an end of the lit range
   (the light's plane), m grows like (theta - theta_end)^2, so a smooth rho . T is
   a square root in m there; shifting the end node toward its neighbour by the
