@@ -2,11 +2,10 @@
 
 Writes benchmarks/results/REPORT.md and its PNG figures: per scene, every
 technique rendered for the same wall-clock time (the techniques taking turns
-in half-second slices) and compared with a cached
-long reference (SMAPE as the paper's scripts compute it, relMSE, FLIP); the
-efficiency of each technique (variance x time per sample, relative to
-equi-angular); throughput at 1 and 2 threads; crops with error maps; and
-log-log convergence of error against time.
+in half-second slices) and compared with a cached long reference (SMAPE as the
+paper's scripts compute it, relMSE, FLIP); the efficiency of each technique
+(variance x time per sample, relative to equi-angular); throughput at 1 and 2
+threads; crops with error maps; and log-log convergence of error against time.
 
 ``--quick`` runs a reduced version (small images, short budgets) in about a
 minute; the benchmark suite runs it in CI so that the report cannot rot.
@@ -131,10 +130,10 @@ def interleaved_throughput(scene, techniques, threads, resolution, rounds=9, sam
     2 threads on this 2-core machine any neighbour takes a core from one of our
     threads: with passes of 80k samples (20 ms) and the best of 7 rounds,
     ``fitted_product`` read 1.24x and 1.43x equi-angular on isotropic_fog in two
-    reports, where passes of 384k samples and the median of 15 rounds read 1.31x
-    and 1.32x in two runs (and 1.31x twice at 1 thread). The equal-time renders take turns too, but their budget is
-    wall-clock time, so a slow spell still costs whichever technique had the
-    turn.
+    reports, where the median of rounds of about 400k samples read 1.31x to
+    1.36x in six readings (three runs, at 1 and 2 threads). The equal-time
+    renders take turns too, but their budget is wall-clock time, so a slow
+    spell still costs whichever technique had the turn.
     """
     from warpmedia.render import Renderer
 

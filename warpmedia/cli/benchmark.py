@@ -2,9 +2,10 @@
 
 Each technique renders for the same wall-clock budget, the techniques taking
 turns in short slices of it; its image is compared with a reference, a long
-render with the technique of lowest variance per unit time (``fitted_product``, with a seed no comparison uses), cached on
-disk under a key made of the scene's content, the render settings and the
-code's own hash. The oracle ``tabulated_product`` has a slightly lower
+render with the technique of lowest variance per unit time
+(``fitted_product``, with a seed no comparison uses), cached on disk under a
+key made of the scene's content, the render settings and the code's own
+hash. The oracle ``tabulated_product`` has a slightly lower
 variance per sample but costs about ten times as much per sample in renders:
 in the same minute it reaches a tenth of the samples, and a reference as
 noisy as the images it judges compresses every difference between them.
