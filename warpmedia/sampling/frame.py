@@ -84,14 +84,15 @@ def make_frame(ray: RaySegment, light: LightPoint, medium: MediumParams) -> Segm
     off_axis = w * fr.delta - to_light  # c - p
     dist = wp.length(off_axis)
     floor = DIST_FLOOR_REL * wp.length(to_light) + wp.float64(1.0e-30)
-    h = wp.vec3d()
+    # a D = n . (c - p) needs no D: the light's plane below comes without waiting for the square root
+    a_dist = wp.dot(n, off_axis)
     if dist > floor:
-        h = off_axis / dist
+        fr.a = a_dist / dist
     else:
-        h = orthogonal_unit(w)
         dist = floor
+        fr.a = wp.dot(n, orthogonal_unit(w))
+        a_dist = fr.a * dist
     fr.dist = dist
-    fr.a = wp.dot(n, h)
     fr.b = wp.dot(n, w)
     fr.isotropic = 0
     if wp.dot(n, n) == zero:
@@ -107,9 +108,9 @@ def make_frame(ray: RaySegment, light: LightPoint, medium: MediumParams) -> Segm
     if fr.isotropic == 0:
         # N(s) has the sign of a D + b s: the light's plane cuts the ray at s = -a D / b
         if fr.b > zero:
-            s_lo = wp.max(s_lo, -fr.a * dist / fr.b)
+            s_lo = wp.max(s_lo, -a_dist / fr.b)
         elif fr.b < zero:
-            s_hi = wp.min(s_hi, -fr.a * dist / fr.b)
+            s_hi = wp.min(s_hi, -a_dist / fr.b)
         elif fr.a <= zero:
             s_hi = s_lo
     fr.s_lo = s_lo
