@@ -95,7 +95,7 @@ import warp as wp
 
 from .basic import angle_span, no_sample
 from .fused import fma32, fma64
-from .frame import F64_HALF_PI, F64_INF, SegmentFrame, dist_to_light, hg_beta, in_support, make_frame, support_point, to_ray_t
+from .frame import F64_HALF_PI, F64_INF, F64_PI, SegmentFrame, dist_to_light, hg_beta, in_support, make_frame, support_point, to_ray_t
 from .types import DistanceSample, LightPoint, MediumParams, RaySegment
 
 FIT_BINS = 10
@@ -206,14 +206,15 @@ def compose(a: wp.vec2d, b: wp.vec2d) -> wp.vec2d:
 
 
 @wp.func(inline=True)
-def atan_nodes(num: wp.float64, den: wp.float64) -> wp.float64:
-    """atan(num / den) for num, den >= 0 to 6e-4: enough to space the nodes, which need not be exactly even."""
-    inverted = num > den
-    m = wp.where(inverted, den / num, num / den)
+def span_nodes(num: wp.float64, den: wp.float64) -> wp.float64:
+    """atan2(num, den) for num >= 0, in [0, pi], to 1e-3: enough to space the nodes, which need not be exactly even."""
+    den_abs = wp.abs(den)
+    inverted = num > den_abs
+    m = wp.where(inverted, den_abs / num, num / den_abs)
     m2 = m * m
-    # m A1 + m^3 (A3 + m^2 A5): two levels after m^2
     angle = fma64(m * m2, fma64(m2, ATAN_5, ATAN_3), m * ATAN_1)
-    return wp.where(inverted, F64_HALF_PI - angle, angle)
+    angle = wp.where(inverted, F64_HALF_PI - angle, angle)
+    return wp.where(den < wp.float64(0.0), F64_PI - angle, angle)
 
 
 @wp.func(inline=True)
@@ -311,10 +312,15 @@ def build_fit(fr: SegmentFrame) -> ProductFit:
     if not open_end:
         r1 = dist_to_light(fr, fr.s_hi)
         inv_r1 = one / r1
+    # the range's angle for the nodes' spacing, from the tangent of the whole angle: no square root
+    # on the nodes' chain (N's mass below takes the half angle's, which needs r at both ends)
     span = zero
+    if open_end:
+        span = span_nodes(fr.dist, fr.s_lo)
+    else:
+        span = span_nodes((fr.s_hi - fr.s_lo) * fr.dist, fma64(fr.s_lo, fr.s_hi, fr.dist * fr.dist))
     if fr.isotropic != 0:
-        span = angle_span(fr.dist, fr.s_lo, fr.s_hi)
-        fit.mass = span
+        fit.mass = angle_span(fr.dist, fr.s_lo, fr.s_hi)
     else:
         # tan of half the lit range's angle, without an atan2: N's mass is algebraic in it
         parts = wp.vec2d()
@@ -326,7 +332,6 @@ def build_fit(fr: SegmentFrame) -> ProductFit:
         else:
             parts = half_angle_parts(fit, fr, fr.s_hi, r1)
         fit.mass = normal_mass_between(fit, parts)
-        span = wp.float64(2.0) * atan_nodes(parts[0], parts[1])
     step = span * FIT_STEP
     if not (fit.mass > zero) or not (step > zero):
         return fit
@@ -473,12 +478,15 @@ def fit_invert(fit: ProductFit, u: wp.float64) -> FitDraw:
     d.slope = zero
     if width > zero:
         d.slope = (v1 - v0) / width
-    # the offset into the piece solves v0 d + (v1 - v0) d^2 / (2 width) = area; by the root that does
-    # not cancel, and multiplied through by the width: offset = 2 area width / (v0 width + root)
-    area = wp.min(wp.max(wp.float64(0.5) * (target - fit.cum[j]), zero), wp.float64(0.5) * (v0 + v1) * width)
+    # the offset into the piece solves v0 d + (v1 - v0) d^2 / (2 width) = area, and
+    # excess = 2 area >= 0: cum[j] < target for the piece counted (cum[0] = 0). By the root that
+    # does not cancel, multiplied through by the width: offset = excess width / (v0 width + root).
+    # No clamp waits on excess: where rounding puts it a hair past the piece's own, the offset
+    # ends a hair past the piece, and the density reads the next piece there, as the pdf function does
+    excess = target - fit.cum[j]
     v0w = v0 * width
-    d.m_den = v0w + wp.sqrt(wp.max(fma64(v0w, v0w, wp.float64(2.0) * (v1 - v0) * width * area), zero))
-    d.m_num = fma64(d.m0, d.m_den, wp.float64(2.0) * area * width)
+    d.m_den = v0w + wp.sqrt(wp.max(fma64((v1 - v0) * width, excess, v0w * v0w), zero))
+    d.m_num = fma64(d.m0, d.m_den, excess * width)
     if not (d.m_den > zero):
         d.m_num = d.m0
         d.m_den = wp.float64(1.0)

@@ -25,6 +25,7 @@ from .types import LightPoint, MediumParams, RaySegment
 
 F64_INF = wp.constant(wp.float64(float("inf")))
 F64_HALF_PI = wp.constant(wp.float64(1.5707963267948966))
+F64_PI = wp.constant(wp.float64(3.141592653589793))
 
 # A light point closer to the ray line than this fraction of its distance is
 # moved off the line: the theta parameterisation needs D > 0.
