@@ -137,19 +137,19 @@ ATAN_3 = wp.constant(wp.float64(-0.2887049))
 ATAN_5 = wp.constant(wp.float64(0.07935394))
 
 
-# exp(y) = exp(y / 32)^32: the Taylor coefficients of exp(y / 32) in y, 1 / (32^n n!), in float32
-EXP_C1 = wp.constant(wp.float32(1.0 / 32.0))
-EXP_C2 = wp.constant(wp.float32(1.0 / (2.0 * 32.0**2)))
-EXP_C3 = wp.constant(wp.float32(1.0 / (6.0 * 32.0**3)))
-EXP_C4 = wp.constant(wp.float32(1.0 / (24.0 * 32.0**4)))
-EXP_C5 = wp.constant(wp.float32(1.0 / (120.0 * 32.0**5)))
-EXP_C6 = wp.constant(wp.float32(1.0 / (720.0 * 32.0**6)))
-EXP_C7 = wp.constant(wp.float32(1.0 / (5040.0 * 32.0**7)))
+# exp(y) = exp(y / 16)^16: the Taylor coefficients of exp(y / 16) in y, 1 / (16^n n!), in float32
+EXP_C1 = wp.constant(wp.float32(1.0 / 16.0))
+EXP_C2 = wp.constant(wp.float32(1.0 / (2.0 * 16.0**2)))
+EXP_C3 = wp.constant(wp.float32(1.0 / (6.0 * 16.0**3)))
+EXP_C4 = wp.constant(wp.float32(1.0 / (24.0 * 16.0**4)))
+EXP_C5 = wp.constant(wp.float32(1.0 / (120.0 * 16.0**5)))
+EXP_C6 = wp.constant(wp.float32(1.0 / (720.0 * 16.0**6)))
+EXP_C7 = wp.constant(wp.float32(1.0 / (5040.0 * 16.0**7)))
 
 
 @wp.func(inline=True)
 def exp_nodes(y: wp.float32) -> wp.float32:
-    """exp(y) for -30 <= y <= 0 to 5e-4, inline: a libm call per node would serialise the node loop."""
+    """exp(y) for -15 <= y <= 0 to 6e-4, inline: a libm call per node would serialise the node loop."""
     y2 = y * y
     y4 = y2 * y2
     # Estrin's scheme with fused multiply-adds: the polynomial in three levels rather than seven, for
@@ -157,7 +157,6 @@ def exp_nodes(y: wp.float32) -> wp.float32:
     low = fma32(y2, fma32(y, EXP_C3, EXP_C2), fma32(y, EXP_C1, wp.float32(1.0)))
     high = fma32(y2, fma32(y, EXP_C7, EXP_C6), fma32(y, EXP_C5, EXP_C4))
     p = fma32(y4, high, low)
-    p = p * p
     p = p * p
     p = p * p
     p = p * p
@@ -229,10 +228,10 @@ def factor_at(beta: wp.float32, k: wp.float32, k_path_lo: wp.float32, sn: wp.flo
     below = sn < 0.0
     num = wp.where(below, cs, 1.0 + sn)
     den = wp.where(below, 1.0 - sn, wp.where(cs > 1.0e-30, cs, 1.0e-30))
-    # the exponent is <= 0 up to rounding; below e^-30 of T at the start, node values are far
-    # under the floor that rho allows
+    # the exponent is <= 0 up to rounding; below e^-15 (3e-7) of T at the start a node's value only
+    # keeps the proposal's far tail, where it spends under 1e-6 of the samples, above the target
     exponent = fma32(-k, num / den, k_path_lo)
-    exponent = wp.where(exponent > -30.0, exponent, -30.0)
+    exponent = wp.where(exponent > -15.0, exponent, -15.0)
     return rho * exp_nodes(exponent)
 
 
