@@ -102,8 +102,6 @@ FIT_BINS = 10
 NODE_COUNT = FIT_BINS + 1  # a plain constant: Warp unrolls range(NODE_COUNT), not range(FIT_BINS + 1)
 FIT_STEP = wp.constant(wp.float64(1.0 / FIT_BINS))
 FIT_FLOOR = wp.constant(wp.float64(1.0e-9))
-# exp() of less than this would be subnormal, which the CPU handles slowly; the floor takes over there
-EXP_FLOOR = wp.constant(wp.float64(-700.0))
 # a rounding step of t below this fraction of the distance to the light moves x to first order
 ROUNDING_STEP_MAX = wp.constant(wp.float64(1.0e-6))
 # (1 + eps)^(-3/2) = 1 + EPS_1 eps + EPS_2 eps^2 + O(eps^3)
