@@ -7,6 +7,9 @@ Tolerances:
 
 - inverse CDF: the quadrature of the pdf from the lit range's start to t(u)
   equals u within 1e-5 (float32 t, quadrature to 1e-7);
+- the sampled pdf: equal to the pdf function's at the sampled t within 1e-6
+  relative (both are the density to 1e-12 before float32 rounding; the
+  generic test allows 2e-3, for techniques with iterative inversions);
 - variance: the issue's figures, exactly as stated (relative variances by
   quadrature of (f - I p)^2 / p, deterministic).
 """
@@ -45,6 +48,20 @@ def test_sampled_t_is_the_inverse_cdf(index):
     kinks = kinks_of("fitted_product", cfg)
     cdf = np.array([integrate_t(cfg, pdf, lo, float(ti), kinks) for ti in t.astype(np.float64)])
     np.testing.assert_allclose(cdf, u, atol=1e-5, err_msg=cfg.label)
+
+
+def test_sampled_pdf_is_the_pdf_function_at_the_sampled_t():
+    # the sampler evaluates its density from the draw's own values (fitted_density_at's short path),
+    # the pdf function from t alone
+    for cfg in BATTERY:
+        n = 4000
+        u = np.random.default_rng(11).random(n)
+        t, p = ws.sample_distance("fitted_product", u=u, **repeat_config(cfg, n))
+        q = ws.pdf_distance("fitted_product", t=t, **repeat_config(cfg, n))
+        assert np.all((p > 0) == (q > 0)), cfg.label
+        ok = p > 0
+        rel = np.abs(q[ok].astype(np.float64) - p[ok]) / p[ok]
+        assert rel.max() <= 1e-6, (cfg.label, rel.max())
 
 
 @pytest.fixture(scope="module")

@@ -104,9 +104,6 @@ FIT_STEP = wp.constant(wp.float64(1.0 / FIT_BINS))
 FIT_FLOOR = wp.constant(wp.float64(1.0e-9))
 # a rounding step of t below this fraction of the distance to the light moves x to first order
 ROUNDING_STEP_MAX = wp.constant(wp.float64(1.0e-6))
-# (1 + eps)^(-3/2) = 1 + EPS_1 eps + EPS_2 eps^2 + O(eps^3)
-EPS_1 = wp.constant(wp.float64(-1.5))
-EPS_2 = wp.constant(wp.float64(1.875))
 # the end-node correction c(lambda) = END_FIT_A (1 - lambda) / (1 + END_FIT_B lambda), fitted to the exact
 # least-squares shift (0.300, 0.238, 0.189, 0.089, 0, -0.078 at lambda = 0, 0.1, 0.2, 0.5, 1, 2)
 END_FIT_A = wp.constant(wp.float64(0.3))
@@ -538,28 +535,33 @@ def fit_weight(fit: ProductFit, m: wp.float64) -> wp.float64:
 def fitted_density_at(fr: SegmentFrame, fit: ProductFit, t: wp.float32, draw: FitDraw) -> wp.float64:
     """p_base(t) w(m(t)) at a float32 t; samplers and pdf functions share it.
 
-    A sampler passes the draw that t rounds: where the rounding step is tiny against
-    the distance to the light, r and m follow it by series (to 1e-12) and w is read
-    off the drawn piece. Otherwise, and for a pdf function (no_draw()), both are
-    computed outright.
+    A sampler passes the draw that t rounds. Where the rounding step is under
+    1e-6 of the distance to the light and stays in the drawn piece, N is taken
+    exactly at t and r^-3 and w to first order in the step, from the draw's own
+    values (the second order is 1e-12 of the density, below float32's
+    rounding): the step then meets a single multiply-add, and the rest waits on
+    no part of the rounding. Otherwise, and for a pdf function (no_draw()),
+    everything is computed outright.
     """
     zero = wp.float64(0.0)
     if not in_support(fr, fit.s_lo, fit.s_hi, t) or t >= wp.float32(wp.inf):
         return zero
+    s_t = wp.float64(t) - fr.delta
+    if draw.inv_r > zero and s_t >= fit.s_lo and s_t <= fit.s_hi:
+        step = s_t - draw.s
+        inv_r2 = draw.inv_r * draw.inv_r
+        scale = fr.dist * inv_r2 * draw.inv_r * fit.inv_norm
+        # dm/ds = N D / r^3 at the draw, and w there
+        rate = wp.max(fma64(fr.b, draw.s, fr.a * fr.dist), zero) * fr.dist * inv_r2 * draw.inv_r
+        w_drawn = fma64(draw.slope, draw.m - draw.m0, draw.v0)
+        m = fma64(rate, step, draw.m)
+        if wp.abs(step) * draw.inv_r <= ROUNDING_STEP_MAX and m >= draw.m0 and m <= draw.m1:
+            # D r^-3 w inv_norm = scale (w + (w d ln r^-3 / ds + dw/ds) step), d ln r^-3 / ds = -3 s / r^2
+            at_draw = scale * w_drawn
+            slope = scale * fma64(wp.float64(-3.0) * draw.s * inv_r2, w_drawn, draw.slope * rate)
+            return wp.max(fma64(fr.b, s_t, fr.a * fr.dist), zero) * fma64(slope, step, at_draw)
     s = support_point(fr, fit.s_lo, fit.s_hi, t)
     step = s - draw.s
-    if draw.inv_r > zero and wp.abs(step) * draw.inv_r <= ROUNDING_STEP_MAX:
-        # r(s)^2 = r(draw.s)^2 (1 + eps); (1 + eps)^-3/2 to second order, |eps| <= 2e-6
-        eps = step * (s + draw.s) * draw.inv_r * draw.inv_r
-        base = wp.max(fr.a * fr.dist + fr.b * s, zero) * fr.dist * draw.inv_r * draw.inv_r * draw.inv_r
-        base = fma64(base * eps, fma64(eps, EPS_2, EPS_1), base)
-        if not (base > zero):
-            return zero
-        # m moves with dm/ds = base; the second-order term is below 1e-12 of m's own scale here
-        m = fma64(base, step, draw.m)
-        if m >= draw.m0 and m <= draw.m1:
-            return base * fma64(draw.slope, m - draw.m0, draw.v0) * fit.inv_norm
-        return base * fit_weight(fit, m) * fit.inv_norm
     r2 = fma64(fr.dist, fr.dist, s * s)
     r = wp.sqrt(r2)
     # dm/ds: N D / r^2 for the point-normal base, D / r^2 (d theta / ds) for a point emitter
