@@ -443,6 +443,11 @@ class FitDraw:
     slope: wp.float64
     s: wp.float64
     inv_r: wp.float64  # 1 / |x(s) - p| as the inversion found it, or 0 where it is not known
+    # the piece's quadratic, for the base's inversion: m_den = base_w + root, m_num = m0 m_den + excess_w, root^2 = disc
+    base_w: wp.float64
+    excess_w: wp.float64
+    root: wp.float64
+    disc: wp.float64
 
 
 @wp.func
@@ -478,12 +483,14 @@ def fit_invert(fit: ProductFit, u: wp.float64) -> FitDraw:
     # No clamp waits on excess: where rounding puts it a hair past the piece's own, the offset
     # ends a hair past the piece, and the density reads the next piece there, as the pdf function does
     excess = target - fit.cum[j]
-    v0w = v0 * width
-    d.m_den = v0w + wp.sqrt(wp.max(fma64((v1 - v0) * width, excess, v0w * v0w), zero))
-    d.m_num = fma64(d.m0, d.m_den, excess * width)
-    if not (d.m_den > zero):
-        d.m_num = d.m0
-        d.m_den = wp.float64(1.0)
+    d.base_w = v0 * width
+    d.excess_w = excess * width
+    d.disc = wp.max(fma64((v1 - v0) * width, excess, d.base_w * d.base_w), zero)
+    d.root = wp.sqrt(d.disc)
+    d.m_den = d.base_w + d.root
+    d.m_num = fma64(d.m0, d.m_den, d.excess_w)
+    # m_den > 0 but for degenerate input (values are positive, and a piece that is drawn has a width);
+    # draw_to_s then takes the piece's start
     d.m = wp.min(d.m_num / d.m_den, d.m1)
     return d
 
@@ -506,13 +513,42 @@ def draw_to_s(fit: ProductFit, fr: SegmentFrame, d: FitDraw) -> FitDraw:
     # s - s_lo = 2 tau (D^2 + s_lo^2) / (D (1 - tau^2) - 2 s_lo tau). With m = m_num / m_den,
     # tau = m_num / g, g = n_lo m_den + sqrt((n_lo m_den)^2 - m_num (m_num + 2 f_lo m_den)): the
     # fit's inversion and the base's together take one division
-    n_den = fit.n_lo * d.m_den
-    g = n_den + wp.sqrt(wp.max(fma64(n_den, n_den, -d.m_num * fma64(wp.float64(2.0) * fit.f_lo, d.m_den, d.m_num)), zero))
-    den = fma64(fr.dist, fma64(g, g, -d.m_num * d.m_num), wp.float64(-2.0) * fit.s_lo * d.m_num * g)
+    if not (d.m_den > zero):
+        out.m_num = d.m0
+        out.m_den = wp.float64(1.0)
+        out.m = d.m0
+        out.base_w = wp.float64(1.0)
+        out.excess_w = zero
+        out.root = zero
+        out.disc = zero
+    two = wp.float64(2.0)
+    # m_den = w0 + R, m_num = M0 + m0 R and n_lo m_den = N0 + n_lo R are linear in the fit's root R,
+    # and R^2 = disc: the base's discriminant is Q + P R, all but one multiply-add of it computed
+    # while R's square root is
+    w0 = out.base_w
+    m0 = out.m0
+    root = out.root
+    big_m0 = fma64(m0, w0, out.excess_w)
+    big_n0 = fit.n_lo * w0
+    big_s0 = fma64(two * fit.f_lo, w0, big_m0)  # m_num + 2 f_lo m_den = S0 + S1 R
+    big_s1 = fma64(two, fit.f_lo, m0)
+    p_coef = fma64(two * fit.n_lo, big_n0, -fma64(big_m0, big_s1, m0 * big_s0))
+    q_coef = fma64(fma64(-m0, big_s1, fit.n_lo * fit.n_lo), out.disc, fma64(big_n0, big_n0, -big_m0 * big_s0))
+    disc2 = wp.max(fma64(p_coef, root, q_coef), zero)
+    root2 = wp.sqrt(disc2)
+    n_den = fma64(fit.n_lo, root, big_n0)
+    m_num = out.m_num
+    m_num2 = m_num * m_num
+    # g = n_den + root2 and root2^2 = disc2: g^2 - m_num^2, -2 s_lo m_num g and 2 (D^2 + s_lo^2) m_num g
+    # are each one multiply-add after root2
+    g2_less = fma64(two * n_den, root2, fma64(n_den, n_den, disc2) - m_num2)
+    c_lo = two * fit.s_lo * m_num
+    c_k = two * (d2 + fit.s_lo * fit.s_lo) * m_num
+    den = fma64(fr.dist, g2_less, -fma64(c_lo, root2, c_lo * n_den))
     if den > zero:
-        out.s = wp.min(fit.s_lo + wp.float64(2.0) * d.m_num * g * (d2 + fit.s_lo * fit.s_lo) / den, fit.s_hi)
+        out.s = wp.min(fit.s_lo + fma64(c_k, root2, c_k * n_den) / den, fit.s_hi)
         # cos(theta) = den / (r_lo (g^2 + m_num^2)), and 1 / r = cos(theta) / D
-        out.inv_r = den / (fr.dist * fit.r_lo * fma64(g, g, d.m_num * d.m_num))
+        out.inv_r = den / (fr.dist * fit.r_lo * fma64(two, m_num2, g2_less))
     return out
 
 
