@@ -24,11 +24,28 @@ benchmark's lamp battery, each in a kernel of its own as the renderer calls it;
 ``python -m pytest benchmarks --full`` regenerates
 ``benchmarks/results/fitted.md``):
 
-- FIT_BINS = 10 pieces: median ratio 0.0135, 90th percentile 0.93, cost 2.6x.
-  7 pieces: 0.052, 1.56, 2.6x; 8: 0.031, 1.15, 2.5x; 9: 0.020, 1.08, 2.7x;
-  11: 0.0093, 0.75, 2.8x; 12: 0.0067, 0.65, 2.6x. Ten is the fewest that
-  meets the variance figures. The cost is mostly fixed, so no piece count comes
-  near the issue's 2x.
+- FIT_BINS = 10 pieces: median ratio 0.0137, 90th percentile 0.93, cost 2.2x.
+  Until 2026-12-14 (cost 2.6x for every count): 7 pieces: 0.052, 1.56; 8:
+  0.031, 1.15; 9: 0.020, 1.08; 11: 0.0093, 0.75; 12: 0.0067, 0.65. Ten is the
+  fewest that meets the variance figures. The cost is mostly fixed, so no
+  piece count comes near the issue's 2x (2 pieces cost 2.1x).
+- The cost is latency. A kernel in which each sample waits on the one before
+  it costs within 4% of one with independent samples, so what counts is the
+  chain of dependent operations, not their number. Shortened on 2026-12-14,
+  163 to 140 ns per sample (equiangular 63): the light's plane in make_frame
+  without D's square root and a division by it (-8 ns); the span that spaces
+  the nodes from the whole angle's tangent, which needs no r, with N's mass
+  still from the half angle's, off the chain; the piece's quadratic without
+  clamps on excess = target - cum[j] (>= 0 by the piece count); exp(y / 16)^16
+  on [-15, 0], a squaring fewer; the sampler's density to first order in the
+  rounding step from the draw's own values; and the base's discriminant as
+  Q + P R in the fit's root R. Measured and dropped: compositions as two
+  independent multiply-adds, node cosines and sines as two multiply-adds, both
+  forms of tan + sec divided and then chosen, the piece sums as prefix sums by
+  doubling, the step multiples by products instead of sums, no floor on the
+  node values, D^2 from the frame's dot product, the step's factor folded into
+  the atan (each slower, or within 1 ns), and -mcmodel=small (the code did not
+  change: Warp's loader sets the code model).
 - Fused multiply-adds (``fused.py``) in the exp and rotation polynomials, the
   atan, the node positions, the piece sums and both inversions: 184 to 163 ns
   per sample (equiangular 62). Warp writes one C++ statement per operation, so
