@@ -84,8 +84,6 @@ benchmark's lamp battery, each in a kernel of its own as the renderer calls it;
   Nodes evenly spaced in tan(beta / 2) instead, beta the angle from the
   range's middle (every node algebraic, one division each, no atan, series or
   compositions): 176 ns against 163, and 169 with the divisions taken out.
-  With 2 pieces instead of 10 the sampler still costs 2.1x equiangular: the
-  fixed chain, not the pieces, is the cost.
 - End corrections (``end_shifts``): where N vanishes at an end of the lit range
   (the light's plane), m grows like (theta - theta_end)^2, so a smooth rho . T is
   a square root in m there; shifting the end node toward its neighbour by the
@@ -520,16 +518,6 @@ def draw_to_s(fit: ProductFit, fr: SegmentFrame, d: FitDraw) -> FitDraw:
     out.inv_r = zero
     out.s = fit.s_hi
     d2 = fr.dist * fr.dist
-    if fr.isotropic != 0:
-        half_tan = wp.tan(wp.float64(0.5) * d.m)
-        den = fr.dist * (wp.float64(1.0) - half_tan * half_tan) - wp.float64(2.0) * fit.s_lo * half_tan
-        if den > zero:
-            out.s = wp.min(fit.s_lo + wp.float64(2.0) * half_tan * (d2 + fit.s_lo * fit.s_lo) / den, fit.s_hi)
-        return out
-    # n_lo sin(alpha) - f_lo (1 - cos(alpha)) = m is a quadratic in tau = tan(alpha / 2), and from tau,
-    # s - s_lo = 2 tau (D^2 + s_lo^2) / (D (1 - tau^2) - 2 s_lo tau). With m = m_num / m_den,
-    # tau = m_num / g, g = n_lo m_den + sqrt((n_lo m_den)^2 - m_num (m_num + 2 f_lo m_den)): the
-    # fit's inversion and the base's together take one division
     if not (d.m_den > zero):
         out.m_num = d.m0
         out.m_den = wp.float64(1.0)
@@ -538,6 +526,16 @@ def draw_to_s(fit: ProductFit, fr: SegmentFrame, d: FitDraw) -> FitDraw:
         out.excess_w = zero
         out.root = zero
         out.disc = zero
+    if fr.isotropic != 0:
+        half_tan = wp.tan(wp.float64(0.5) * out.m)
+        den = fr.dist * (wp.float64(1.0) - half_tan * half_tan) - wp.float64(2.0) * fit.s_lo * half_tan
+        if den > zero:
+            out.s = wp.min(fit.s_lo + wp.float64(2.0) * half_tan * (d2 + fit.s_lo * fit.s_lo) / den, fit.s_hi)
+        return out
+    # n_lo sin(alpha) - f_lo (1 - cos(alpha)) = m is a quadratic in tau = tan(alpha / 2), and from tau,
+    # s - s_lo = 2 tau (D^2 + s_lo^2) / (D (1 - tau^2) - 2 s_lo tau). With m = m_num / m_den,
+    # tau = m_num / g, g = n_lo m_den + sqrt((n_lo m_den)^2 - m_num (m_num + 2 f_lo m_den)): the
+    # fit's inversion and the base's together take one division
     two = wp.float64(2.0)
     # m_den = w0 + R, m_num = M0 + m0 R and n_lo m_den = N0 + n_lo R are linear in the fit's root R,
     # and R^2 = disc: the base's discriminant is Q + P R, all but one multiply-add of it computed
