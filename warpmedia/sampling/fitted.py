@@ -28,7 +28,8 @@ benchmark's lamp battery, each in a kernel of its own as the renderer calls it;
   Until 2026-12-14 (cost 2.6x for every count): 7 pieces: 0.052, 1.56; 8:
   0.031, 1.15; 9: 0.020, 1.08; 11: 0.0093, 0.75; 12: 0.0067, 0.65. Ten is the
   fewest that meets the variance figures. The cost is mostly fixed, so no
-  piece count comes near the issue's 2x (2 pieces cost 2.1x).
+  piece count comes near the issue's 2x (2 pieces cost 2.1x, measured before
+  the latency work below).
 - The cost is latency. A kernel in which each sample waits on the one before
   it costs within 4% of one with independent samples, so what counts is the
   chain of dependent operations, not their number. Shortened on 2026-12-14,
@@ -449,8 +450,7 @@ def build_fit(fr: SegmentFrame) -> ProductFit:
 class FitDraw:
     """A mass coordinate drawn from w, the linear piece of w it fell in, and the s it maps to."""
 
-    m_num: wp.float64  # m = m_num / m_den, kept as a fraction so that the base's inversion needs no division for m
-    m_den: wp.float64
+    m_num: wp.float64  # m = m_num / m_den, m_den = base_w + root: a fraction, so that the base's inversion needs no division for m
     m: wp.float64
     m0: wp.float64
     m1: wp.float64
@@ -458,7 +458,7 @@ class FitDraw:
     slope: wp.float64
     s: wp.float64
     inv_r: wp.float64  # 1 / |x(s) - p| as the inversion found it, or 0 where it is not known
-    # the piece's quadratic, for the base's inversion: m_den = base_w + root, m_num = m0 m_den + excess_w, root^2 = disc
+    # the piece's quadratic, for the base's inversion: m_num = m0 (base_w + root) + excess_w, root^2 = disc
     base_w: wp.float64
     excess_w: wp.float64
     root: wp.float64
@@ -502,11 +502,11 @@ def fit_invert(fit: ProductFit, u: wp.float64) -> FitDraw:
     d.excess_w = excess * width
     d.disc = wp.max(fma64((v1 - v0) * width, excess, d.base_w * d.base_w), zero)
     d.root = wp.sqrt(d.disc)
-    d.m_den = d.base_w + d.root
-    d.m_num = fma64(d.m0, d.m_den, d.excess_w)
+    m_den = d.base_w + d.root
+    d.m_num = fma64(d.m0, m_den, d.excess_w)
     # m_den > 0 but for degenerate input (values are positive, and a piece that is drawn has a width);
     # draw_to_s then takes the piece's start
-    d.m = wp.min(d.m_num / d.m_den, d.m1)
+    d.m = wp.min(d.m_num / m_den, d.m1)
     return d
 
 
@@ -518,9 +518,8 @@ def draw_to_s(fit: ProductFit, fr: SegmentFrame, d: FitDraw) -> FitDraw:
     out.inv_r = zero
     out.s = fit.s_hi
     d2 = fr.dist * fr.dist
-    if not (d.m_den > zero):
+    if not (d.base_w + d.root > zero):
         out.m_num = d.m0
-        out.m_den = wp.float64(1.0)
         out.m = d.m0
         out.base_w = wp.float64(1.0)
         out.excess_w = zero
