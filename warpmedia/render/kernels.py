@@ -11,7 +11,9 @@ The estimator, per camera sample:
 - walk the camera ray through its medium segments, up to the first opaque
   surface, the first visible area light, or infinity;
 - in each segment, one single-scattering estimate: a light picked by power, a
-  point on it, a distance from the technique, and a shadow ray through the
+  point on it, a distance from the technique (free flight for a distant
+  light, or with ``distant_product`` techniques free flight times the
+  light's transmittance: ``distant.py``), and a shadow ray through the
   media between;
 - emitters seen directly, and direct light at the first opaque surface;
 - for max_depth > 1, a free-flight path from a vertex drawn along the same
@@ -58,6 +60,7 @@ from .device import (
     segment_transmittance,
     shadow_transmittance,
 )
+from .distant import sample_distant_product
 
 _CACHE = {}
 
@@ -179,6 +182,8 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
     aniso_sample, aniso_pdf = ws.technique_functions(aniso_technique)
     use_mis = bool(mis)
     same = iso_technique == aniso_technique
+    iso_distant = ws.TECHNIQUE_INFO[iso_technique].distant_product
+    aniso_distant = ws.TECHNIQUE_INFO[aniso_technique].distant_product
 
     @wp.func
     def technique_sample(ray: ws.RaySegment, light: ws.LightPoint, medium: ws.MediumParams, u: float) -> ws.DistanceSample:
@@ -197,6 +202,13 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
         return aniso_pdf(ray, light, medium, t)
 
     @wp.func
+    def distant_product_applies(medium: ws.MediumParams) -> wp.bool:
+        """Whether this medium's technique samples both transmittances for a distant light (render/distant.py)."""
+        if medium.g == 0.0:
+            return wp.static(iso_distant)
+        return wp.static(aniso_distant)
+
+    @wp.func
     def camera_segment_sample(ray: ws.RaySegment, light: ws.LightPoint, medium: ws.MediumParams, u: float) -> ws.DistanceSample:
         if wp.static(use_mis):
             # one-sample MIS, balance heuristic, between free-flight and the technique
@@ -212,8 +224,13 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
         return technique_sample(ray, light, medium, u)
 
     @wp.func
-    def single_scatter(scene: SceneData, o: wp.vec3, d: wp.vec3, t0: float, t1: float, medium: wp.int32, rng: wp.uint32):
-        """One estimate of the light scattered once toward the camera on [t0, t1] of medium ``medium``."""
+    def single_scatter(
+        scene: SceneData, o: wp.vec3, d: wp.vec3, t0: float, t1: float, medium: wp.int32, start_outward: wp.vec3, end_outward: wp.vec3, rng: wp.uint32
+    ):
+        """One estimate of the light scattered once toward the camera on [t0, t1] of medium ``medium``.
+
+        start_outward and end_outward: the medium's outward normal at the ends that lie on its boundary, else 0.
+        """
         state = rng
         u_pick = wp.randf(state)
         u1 = wp.randf(state)
@@ -239,8 +256,12 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
         params = medium_params(scene, medium)
         ds = ws.DistanceSample()
         if light.kind == LIGHT_DISTANT:
-            # the light point is at infinity: of the techniques only free-flight sampling applies
-            ds = ws.sample_transmittance(ray, ws.LightPoint(position=o, normal=wp.vec3(0.0)), params, u_dist)
+            # the light point is at infinity: of the techniques only free-flight sampling applies, alone
+            # or times the light's transmittance
+            if wp.static(iso_distant or aniso_distant) and distant_product_applies(params):
+                ds = sample_distant_product(scene, ray, params, ls.direction, start_outward, end_outward, u_dist)
+            else:
+                ds = ws.sample_transmittance(ray, ws.LightPoint(position=o, normal=wp.vec3(0.0)), params, u_dist)
         else:
             ds = camera_segment_sample(ray, ws.LightPoint(position=ls.position, normal=ls.normal), params, u_dist)
         if not (ds.pdf > 0.0):
@@ -277,6 +298,7 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
         track = max_depth > 1
 
         pos_t = seg_start  # the ray parameter of pos, which sits just past the last boundary
+        start_outward = wp.vec3(0.0, 0.0, 0.0)  # the current medium's outward normal where the segment began, if a boundary
         for crossing in range(MAX_CROSSINGS):
             h = closest_hit(scene, pos, d, t_far - pos_t)
             seg_end = wp.min(pos_t + h.t, t_far)
@@ -285,7 +307,12 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
             if light_index >= 0:
                 seg_end = pos_t + seen[0]
             if med >= 0:
-                ss, state = single_scatter(scene, o, d, seg_start, seg_end, med, state)
+                end_outward = wp.vec3(0.0, 0.0, 0.0)
+                if light_index < 0 and pos_t + h.t < t_far:
+                    if is_boundary(scene, h.material):
+                        # through the front of a boundary the medium is outside it: its outward normal is -normal
+                        end_outward = wp.where(h.front != 0, -h.normal, h.normal)
+                ss, state = single_scatter(scene, o, d, seg_start, seg_end, med, start_outward, end_outward, state)
                 radiance = radiance + wp.cw_mul(beta, ss)
                 m = scene.media[med]
                 if track:
@@ -319,6 +346,7 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
                 pos = hit_point + d * gap
                 pos_t = seg_end + gap
                 seg_start = seg_end
+                start_outward = wp.where(h.front != 0, h.normal, -h.normal)
                 continue
             n = wp.where(h.front != 0, h.normal, -h.normal)
             if h.front != 0:

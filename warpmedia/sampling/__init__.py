@@ -14,7 +14,9 @@ picks the technique by its index in ``TECHNIQUES``.
 
 Also here: the Henyey-Greenstein phase function (``hg_eval``, ``hg_sample``),
 points on lights (``sample_rect``, ``sample_disk``, ``sample_sphere``,
-``sample_triangle``, ``sample_mesh``) and the NumPy host API
+``sample_triangle``, ``sample_mesh``), the two-piece exponential that the
+renderer fits on segments lit by a distant light (``two_piece_exponential``
+and its sample, pdf and cdf) and the NumPy host API
 (``sample_distance``, ``pdf_distance``).
 """
 
@@ -37,6 +39,13 @@ from .bezier import (
     sample_bezier_phase_taylor_tr_normal,
     sample_bezier_tr_taylor_phase,
     sample_bezier_tr_taylor_phase_normal,
+)
+from .exponential import (
+    TwoPieceExponential,
+    cdf_two_piece_exponential,
+    pdf_two_piece_exponential,
+    sample_two_piece_exponential,
+    two_piece_exponential,
 )
 from .fitted import pdf_fitted_product, sample_fitted_product
 from .host import pdf_distance, sample_distance

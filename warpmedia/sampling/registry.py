@@ -49,6 +49,9 @@ class Technique:
     description: str
     sample: object
     pdf: object
+    # on camera segments lit by a distant light, where no point-based technique applies, the renderer
+    # samples free flight times the light's transmittance (render/distant.py) instead of free flight alone
+    distant_product: bool = False
 
 
 _TABLE = (
@@ -92,9 +95,10 @@ _TABLE = (
     Technique(
         "fitted_product",
         "L_rhoT(N), ours",
-        "beyond the paper: point-normal warped by a 10-piece linear fit of rho*T over the lit range",
+        "beyond the paper: point-normal warped by a 10-piece linear fit of rho*T over the lit range; both transmittances for distant lights",
         sample_fitted_product,
         pdf_fitted_product,
+        distant_product=True,
     ),
 )
 
