@@ -270,3 +270,54 @@ def test_product_sampler_density_is_normalised_and_is_the_pdf_at_the_sample():
     )
     np.testing.assert_allclose(sampled.numpy(), again.numpy(), rtol=1e-6)
     np.testing.assert_allclose(mass.numpy(), 1.0, rtol=2e-5)
+
+
+@wp.kernel
+def distant_robustness_kernel(
+    scene: SceneData,
+    seed: int,
+    t_out: wp.array(dtype=float),
+    pdf_out: wp.array(dtype=float),
+    span_out: wp.array(dtype=wp.vec2),
+):
+    i = wp.tid()
+    rng = wp.rand_init(seed, i)
+    origin = wp.vec3(wp.randf(rng, -1.99, 1.99), wp.randf(rng, -1.99, 1.99), wp.randf(rng, -1.99, 1.99))
+    d = wp.sample_unit_sphere_surface(rng)
+    toward = wp.sample_unit_sphere_surface(rng)
+    pick = wp.randi(rng) % 4
+    if pick == 0:
+        d = wp.vec3(0.0, 0.0, 1.0)  # along a face's plane
+    if pick == 1:
+        toward = wp.vec3(1.0, 0.0, 0.0)  # light grazing the faces it leaves through
+    length = wp.pow(10.0, wp.randf(rng, -7.0, 0.7))
+    if wp.randi(rng) % 16 == 0:
+        length = 0.0
+    t0 = wp.randf(rng, 0.0, 1.0)
+    ray = ws.RaySegment(origin=origin, direction=d, tmin=t0, tmax=t0 + length)
+    medium = ws.MediumParams(sigma_t=wp.pow(10.0, wp.randf(rng, -4.0, 3.0)), g=0.0)
+    start_outward = wp.vec3(0.0)
+    end_outward = wp.vec3(0.0)
+    if wp.randi(rng) % 2 == 0:
+        start_outward = wp.sample_unit_sphere_surface(rng)
+        end_outward = wp.sample_unit_sphere_surface(rng)
+    ds = distant.sample_distant_product(scene, ray, medium, toward, start_outward, end_outward, wp.randf(rng))
+    t_out[i] = ds.t
+    pdf_out[i] = ds.pdf
+    span_out[i] = wp.vec2(ray.tmin, ray.tmax)
+
+
+def test_product_sampler_is_robust_over_a_million_segments():
+    """Segments from 1e-7 to 5 long (and empty ones), sigma_t from 1e-4 to 1e3, grazing lights and rays."""
+    renderer = Renderer(fog_box_scene())
+    n = 1_000_000
+    t = wp.zeros(n, dtype=float)
+    pdf = wp.zeros(n, dtype=float)
+    span = wp.zeros(n, dtype=wp.vec2)
+    wp.launch(distant_robustness_kernel, dim=n, inputs=[renderer.scene.data, 11], outputs=[t, pdf, span], device="cpu")
+    t, pdf, span = t.numpy(), pdf.numpy(), span.numpy()
+    assert np.all(np.isfinite(t)) and np.all(np.isfinite(pdf))
+    assert np.all((t >= span[:, 0]) & (t <= span[:, 1]))
+    # free flight's share alone keeps the density positive on every segment that has a length
+    has_length = span[:, 1] > span[:, 0]
+    assert np.all(pdf[has_length] > 0)
