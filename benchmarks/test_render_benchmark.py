@@ -35,21 +35,25 @@ def samples_per_second(scene, technique, threads, spp=4, repeats=3, max_depth=1)
 
 
 def interleaved_speeds(scene, techniques, threads, rounds, spp=8):
-    """Best camera samples/s of each technique (or (technique, threads) pair) over rounds that take
-    every one in turn, so that a shared machine's slow spells fall on all of them alike."""
+    """The median camera samples/s of each technique (or (technique, threads) pair) over rounds that
+    take every one in turn, so that a shared machine's slow spells fall on all of them alike.
+
+    The median, not the best: the best of a few short rounds is the one a neighbour happened to leave
+    alone, and it read the report's fitted_product at 1.24x and 1.43x equi-angular in two runs.
+    """
     keys = [t if isinstance(t, tuple) else (t, threads) for t in techniques]
     renderers = {t: wm.Renderer(scene, technique=k[0], threads=k[1]) for t, k in zip(techniques, keys)}
     for r in renderers.values():
         r.compile()
-    best = dict.fromkeys(techniques, 0.0)
+    speeds = {t: [] for t in techniques}
     for _ in range(rounds):
         for t, r in renderers.items():
             r.accum[:] = 0
             r.spp = 0
             r.timings["render"] = 0.0
             r.render(spp=spp)
-            best[t] = max(best[t], r.samples_per_second)
-    return best
+            speeds[t].append(r.samples_per_second)
+    return {t: float(np.median(v)) for t, v in speeds.items()}
 
 
 @pytest.fixture(scope="module")
@@ -101,8 +105,8 @@ def _timed_pass(r, spp=8):
 
 def test_render_report(scene, full, results_dir):
     repeats = 3 if full else 1
-    speeds = interleaved_speeds(scene, TECHNIQUES, threads=2, rounds=5 if full else 1, spp=16 if full else 2)
-    by_threads = interleaved_speeds(scene, [("product", 1), ("product", 2)], threads=None, rounds=3 if full else 1, spp=32 if full else 2)
+    speeds = interleaved_speeds(scene, TECHNIQUES, threads=2, rounds=9 if full else 1, spp=16 if full else 2)
+    by_threads = interleaved_speeds(scene, [("product", 1), ("product", 2)], threads=None, rounds=5 if full else 1, spp=32 if full else 2)
     one, two = by_threads[("product", 1)], by_threads[("product", 2)]
     depth4 = samples_per_second(scene, "product", threads=2, max_depth=4, spp=2, repeats=repeats)
     big_triangles = 1_000_000 if full else 20_000
@@ -120,7 +124,7 @@ def test_render_report(scene, full, results_dir):
         "# Renderer: speed, compile time and memory",
         "",
         f"Measured on this machine ({os.cpu_count()} cores) by `python -m pytest benchmarks/test_render_benchmark.py`, {time.strftime('%Y-%m-%d')}.",
-        f"Scene: a rect light in fog over a floor and two spheres, {triangle_count(scene)} triangles, {scene.camera.resolution[0]}x{scene.camera.resolution[1]}, max_depth 1; techniques: best of 5 interleaved rounds of 16 spp; threads: best of 3 interleaved rounds of 32 spp; depth: best of {repeats} runs of 4 spp.",
+        f"Scene: a rect light in fog over a floor and two spheres, {triangle_count(scene)} triangles, {scene.camera.resolution[0]}x{scene.camera.resolution[1]}, max_depth 1; techniques: median of 9 interleaved rounds of 16 spp; threads: median of 5 interleaved rounds of 32 spp; depth: best of {repeats} runs of 4 spp.",
         "",
         "| technique | camera samples/s (2 threads) | time per sample x equiangular |",
         "|---|---|---|",
