@@ -90,6 +90,16 @@ benchmark's lamp battery, each in a kernel of its own as the renderer calls it;
   a square root in m there; shifting the end node toward its neighbour by the
   least-squares amount cut the median ratio by 12% in the NumPy prototypes
   (on a battery of their own, not the one above).
+- Since the latency work the piece count does not change the cost (7, 8
+  and 10 pieces: 140, 137 to 138 and 138 to 140 ns in one session), and
+  neither did the node-spacing angle without D's square root (D^2 from the
+  frame, D multiplied in at the end). Node values shifted against the
+  curvature, toward the least-squares line on each piece, raised the
+  battery's 90th percentile to 2.8 and more: the relative variance punishes a
+  proposal that falls short of the target, which a chord of a convex
+  function never does.
+- In renders, camera segments lit by a distant light (no light point to
+  build N on) are not sampled here: see ``warpmedia/render/distant.py``.
 - Tried in NumPy prototypes and dropped: piecewise-cubic fits (PCHIP, Hermite) in
   m, whose CDF needs a Newton solve per sample (10 PCHIP pieces: 3x lower
   variance than 10 linear ones, at the cost of an iterative inversion); denser
