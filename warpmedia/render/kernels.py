@@ -202,11 +202,16 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
         return aniso_pdf(ray, light, medium, t)
 
     @wp.func
-    def distant_product_applies(medium: ws.MediumParams) -> wp.bool:
-        """Whether this medium's technique samples both transmittances for a distant light (render/distant.py)."""
+    def distant_light_sample(
+        scene: SceneData, ray: ws.RaySegment, medium: ws.MediumParams, toward: wp.vec3, start_outward: wp.vec3, end_outward: wp.vec3, u: float
+    ) -> ws.DistanceSample:
+        """Free flight times the light's transmittance where this medium's technique asks for it (render/distant.py)."""
+        applies = wp.static(aniso_distant)
         if medium.g == 0.0:
-            return wp.static(iso_distant)
-        return wp.static(aniso_distant)
+            applies = wp.static(iso_distant)
+        if applies:
+            return sample_distant_product(scene, ray, medium, toward, start_outward, end_outward, u)
+        return ws.sample_transmittance(ray, ws.LightPoint(position=ray.origin, normal=wp.vec3(0.0)), medium, u)
 
     @wp.func
     def camera_segment_sample(ray: ws.RaySegment, light: ws.LightPoint, medium: ws.MediumParams, u: float) -> ws.DistanceSample:
@@ -258,8 +263,8 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
         if light.kind == LIGHT_DISTANT:
             # the light point is at infinity: of the techniques only free-flight sampling applies, alone
             # or times the light's transmittance
-            if wp.static(iso_distant or aniso_distant) and distant_product_applies(params):
-                ds = sample_distant_product(scene, ray, params, ls.direction, start_outward, end_outward, u_dist)
+            if wp.static(iso_distant or aniso_distant):
+                ds = distant_light_sample(scene, ray, params, ls.direction, start_outward, end_outward, u_dist)
             else:
                 ds = ws.sample_transmittance(ray, ws.LightPoint(position=o, normal=wp.vec3(0.0)), params, u_dist)
         else:
