@@ -90,8 +90,10 @@ benchmark's lamp battery, each in a kernel of its own as the renderer calls it;
   a square root in m there; shifting the end node toward its neighbour by the
   least-squares amount cut the median ratio by 12% in the NumPy prototypes
   (on a battery of their own, not the one above).
-- Since the latency work the piece count does not change the cost (7, 8
-  and 10 pieces: 140, 137 to 138 and 138 to 140 ns in one session), and
+- Since the latency work the piece count barely changes the cost (7, 8
+  and 10 pieces: 140, 137 to 138 and 138 to 140 ns in one session; 2
+  pieces 108, 4 pieces 124, i.e. 1.97x, 6 pieces 130, 12 pieces 146, but 4
+  pieces leave the battery's 90th percentile at 6.5 and 6 at 2.0), and
   neither did the node-spacing angle without D's square root (D^2 from the
   frame, D multiplied in at the end). Node values shifted against the
   curvature, toward the least-squares line on each piece, raised the
