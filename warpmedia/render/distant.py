@@ -44,6 +44,12 @@ PLANE_COS_MIN = wp.constant(1.0e-3)
 
 
 @wp.func
+def no_light_point(ray: ws.RaySegment) -> ws.LightPoint:
+    """The light point that free-flight sampling takes and ignores: a distant light has none."""
+    return ws.LightPoint(position=ray.origin, normal=wp.vec3(0.0))
+
+
+@wp.func
 def end_depth(outward: wp.vec3, toward: wp.vec3, mid_depth: float, slope: float, dt: float, plane: wp.bool) -> float:
     """The depth toward the light at a segment end dt from the middle; outward is 0 where the end is no boundary."""
     if wp.dot(outward, toward) > 0.0:
@@ -93,8 +99,7 @@ def distant_product_fit(
 
 @wp.func
 def mixture_pdf(fit: ws.TwoPieceExponential, ray: ws.RaySegment, medium: ws.MediumParams, t: float) -> wp.float32:
-    no_light = ws.LightPoint(position=ray.origin, normal=wp.vec3(0.0))
-    free = wp.float64(ws.pdf_transmittance(ray, no_light, medium, t))
+    free = wp.float64(ws.pdf_transmittance(ray, no_light_point(ray), medium, t))
     return wp.float32(DEFENSIVE_SHARE * free + (wp.float64(1.0) - DEFENSIVE_SHARE) * ws.pdf_two_piece_exponential(fit, wp.float64(t)))
 
 
@@ -103,7 +108,7 @@ def sample_distant_product(
     scene: SceneData, ray: ws.RaySegment, medium: ws.MediumParams, toward: wp.vec3, start_outward: wp.vec3, end_outward: wp.vec3, u: float
 ) -> ws.DistanceSample:
     """A distance on the segment for a distant light toward ``toward``: the fit, or free flight for a share."""
-    no_light = ws.LightPoint(position=ray.origin, normal=wp.vec3(0.0))
+    no_light = no_light_point(ray)
     fit = distant_product_fit(scene, ray, toward, medium.sigma_t, start_outward, end_outward)
     if not (fit.total > wp.float64(0.0)):
         return ws.sample_transmittance(ray, no_light, medium, u)
@@ -123,5 +128,5 @@ def pdf_distant_product(
 ) -> wp.float32:
     fit = distant_product_fit(scene, ray, toward, medium.sigma_t, start_outward, end_outward)
     if not (fit.total > wp.float64(0.0)):
-        return ws.pdf_transmittance(ray, ws.LightPoint(position=ray.origin, normal=wp.vec3(0.0)), medium, t)
+        return ws.pdf_transmittance(ray, no_light_point(ray), medium, t)
     return mixture_pdf(fit, ray, medium, t)

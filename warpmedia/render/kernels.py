@@ -60,7 +60,7 @@ from .device import (
     segment_transmittance,
     shadow_transmittance,
 )
-from .distant import sample_distant_product
+from .distant import no_light_point, sample_distant_product
 
 _CACHE = {}
 
@@ -205,13 +205,17 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
     def distant_light_sample(
         scene: SceneData, ray: ws.RaySegment, medium: ws.MediumParams, toward: wp.vec3, start_outward: wp.vec3, end_outward: wp.vec3, u: float
     ) -> ws.DistanceSample:
-        """Free flight times the light's transmittance where this medium's technique asks for it (render/distant.py)."""
-        applies = wp.static(aniso_distant)
-        if medium.g == 0.0:
-            applies = wp.static(iso_distant)
-        if applies:
-            return sample_distant_product(scene, ray, medium, toward, start_outward, end_outward, u)
-        return ws.sample_transmittance(ray, ws.LightPoint(position=ray.origin, normal=wp.vec3(0.0)), medium, u)
+        """Free flight, times the light's transmittance where this medium's technique asks for it (render/distant.py).
+
+        The product is compiled only into kernels whose techniques ask for it.
+        """
+        if wp.static(iso_distant or aniso_distant):
+            applies = wp.static(aniso_distant)
+            if medium.g == 0.0:
+                applies = wp.static(iso_distant)
+            if applies:
+                return sample_distant_product(scene, ray, medium, toward, start_outward, end_outward, u)
+        return ws.sample_transmittance(ray, no_light_point(ray), medium, u)
 
     @wp.func
     def camera_segment_sample(ray: ws.RaySegment, light: ws.LightPoint, medium: ws.MediumParams, u: float) -> ws.DistanceSample:
@@ -263,10 +267,7 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
         if light.kind == LIGHT_DISTANT:
             # the light point is at infinity: of the techniques only free-flight sampling applies, alone
             # or times the light's transmittance
-            if wp.static(iso_distant or aniso_distant):
-                ds = distant_light_sample(scene, ray, params, ls.direction, start_outward, end_outward, u_dist)
-            else:
-                ds = ws.sample_transmittance(ray, ws.LightPoint(position=o, normal=wp.vec3(0.0)), params, u_dist)
+            ds = distant_light_sample(scene, ray, params, ls.direction, start_outward, end_outward, u_dist)
         else:
             ds = camera_segment_sample(ray, ws.LightPoint(position=ls.position, normal=ls.normal), params, u_dist)
         if not (ds.pdf > 0.0):
