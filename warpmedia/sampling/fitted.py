@@ -5,16 +5,20 @@ rho and T in Taylor series at the closest point and fall back to plain N in the
 tail. Here the base is point-normal N (equi-angular for a point emitter) and the
 warp is a fit in the base's primary space, composed as in Hart et al. 2020:
 
-1. ``build_fit``: FIT_BINS + 1 nodes evenly spaced in theta over the actual lit
-   range; at each node, rho . T (relative to its value at the range's start) and
-   the base's mass coordinate m (N's integral from the start, closed form).
-   w(m) is the line through the node values on each piece: positive by
-   construction (node values are floored at 1e-9 of the first), and its CDF is
-   a quadratic per piece.
+1. ``build_fit``: FIT_BINS + 1 nodes evenly spaced in tau = tan(theta / 2) =
+   s / (D + r) over the actual lit range; at each node, rho . T (relative to
+   its value at the range's start) and the base's mass coordinate m (N's
+   integral from the start). Both are rational in the node's tau, so the nodes
+   need no angle, no series and no rotation. w(m) is the line through the node
+   values on each piece: positive by construction (every node value is), and
+   its CDF is a quadratic per piece.
 2. ``fit_invert`` draws m from w by solving that quadratic; ``draw_to_s`` maps m
    through N's inverse CDF (a quadratic in tan of the half angle: no trig).
 3. The density is p_N(t) . w(m(t)) / integral of w, exact for what the sampler
    does: the pdf function rebuilds the same fit and evaluates m(t) in closed form.
+   The knots m_j need not be exactly N's mass at the nodes (for a point emitter
+   they come from a polynomial atan): w is whatever line the knots and values
+   define, and sampler and pdf share it.
 
 Choices, measured on the 48 configurations of ``tests/fitted_battery.py``
 (sigma_t D from 0.001 to 10, g from -0.9 to 0.9, every light orientation; ratio:
@@ -24,8 +28,30 @@ benchmark's lamp battery, each in a kernel of its own as the renderer calls it;
 ``python -m pytest benchmarks --full`` regenerates
 ``benchmarks/results/fitted.md``):
 
-- FIT_BINS = 10 pieces: median ratio 0.0137, 90th percentile 0.93, cost 2.2x.
-  Until 2026-12-14 (cost 2.6x for every count): 7 pieces: 0.052, 1.56; 8:
+- Nodes evenly spaced in tau (2026-12-14, second session): 140 to 117 ns per
+  sample (equiangular 62), 2.2x to 1.9x, with the battery's median ratio 0.0144
+  and 90th percentile 0.89 (0.0137 and 0.93 with nodes even in theta). In
+  theta, the nodes waited on the range's angle (a division and an atan), a
+  series for the step's rotation and two compositions; in tau, a node is
+  tau_lo + j step, and its optical depth from the start is
+  -2 sigma_t D d_j / ((1 - tau_lo)(1 - tau_j)), one division from tau with no
+  sine or cosine (s + r = D (1 + tau) / (1 - tau)). Even in tau the nodes are up
+  to twice as dense in theta toward the ends at +-pi/2, where T falls fastest
+  on open segments and rho peaks for strong back scattering. With them: N at
+  the end nodes for the end corrections scaled by (1 + tau^2), which their
+  ratios ignore, so without divisions; 1 / (1 + tau_lo^2) = (D + r0) / (2 r0);
+  exp as a quintic's 8th power (2.3e-4) rather than a 7th-degree one's 16th;
+  no floor on the node values (exp_nodes keeps them above e^-15 rho); and the
+  first piece's sum from the unshifted end value, which takes the end
+  correction off the chain. These last three only paid together (each alone
+  within 1 ns, all three 130 to 123 ns, before the divisions went).
+- A subnormal float32 in the node pass costs a microcode assist. Where the
+  first node's exponent was not exactly 0 but a rounding residue (about 1e-8),
+  the exp polynomial's fourth power was subnormal: one configuration of the 24
+  in the sampler benchmark cost 220 ns instead of 135. The exponent is now kept
+  below -1e-6.
+- FIT_BINS = 10 pieces. With nodes even in theta: median ratio 0.0137, 90th
+  percentile 0.93, cost 2.2x; until 2026-12-14 (cost 2.6x for every count): 7 pieces: 0.052, 1.56; 8:
   0.031, 1.15; 9: 0.020, 1.08; 11: 0.0093, 0.75; 12: 0.0067, 0.65. Ten is the
   fewest that meets the variance figures. The cost is mostly fixed, so no
   piece count comes near the issue's 2x (2 pieces cost 2.1x, measured before
@@ -79,12 +105,13 @@ benchmark's lamp battery, each in a kernel of its own as the renderer calls it;
   second time with the draw's terms computed off the rounding's chain), the
   node loop (rotations, positions, values) in float32 so that it could
   vectorise wider, and all helpers inlined: each within 2%, inside the noise.
-- Nodes evenly spaced in theta rather than in m: rho and T are smooth in theta,
-  and even steps are rotations by one angle, got by a short series and
-  composition instead of a sin and cos per node.
-  Nodes evenly spaced in tan(beta / 2) instead, beta the angle from the
-  range's middle (every node algebraic, one division each, no atan, series or
-  compositions): 176 ns against 163, and 169 with the divisions taken out.
+- Nodes evenly spaced in an angle rather than in m: rho and T are smooth in
+  theta. Until the change to tau (above), even steps in theta were rotations by
+  one angle, got by a short series and composition instead of a sin and cos
+  per node. Nodes evenly spaced in tan(beta / 2), beta the angle from the
+  range's middle, were measured before the latency work: 176 ns against 163,
+  and 169 with the divisions taken out; tan(theta / 2), from the closest point,
+  measured after it, cost 117 against 140.
 - End corrections (``end_shifts``): where N vanishes at an end of the lit range
   (the light's plane), m grows like (theta - theta_end)^2, so a smooth rho . T is
   a square root in m there; shifting the end node toward its neighbour by the
@@ -107,9 +134,9 @@ benchmark's lamp battery, each in a kernel of its own as the renderer calls it;
   variance than 10 linear ones, at the cost of an iterative inversion); denser
   nodes toward one end ("split" placements: 8 split pieces matched 10 even ones,
   but they need two rotation angles); the geometric-mean piece mass.
-- Node values in float32 with polynomial exp (5e-4) and atan (6e-4, node
-  spacing only): they shape the proposal and never the exactness of the pdf,
-  since sampler and pdf build the same fit.
+- Node values in float32 with polynomial exp (2.3e-4), and for a point emitter
+  knots from a polynomial atan (6e-4): they shape the proposal and never the
+  exactness of the pdf, since sampler and pdf build the same fit.
 - Open segments: T falls to 0 only within an angle of about sigma_t D of
   pi / 2, so the last node takes the value half a step before the end.
 
@@ -129,7 +156,6 @@ from .types import DistanceSample, LightPoint, MediumParams, RaySegment
 FIT_BINS = 10
 NODE_COUNT = FIT_BINS + 1  # a plain constant: Warp unrolls range(NODE_COUNT), not range(FIT_BINS + 1)
 FIT_STEP = wp.constant(wp.float64(1.0 / FIT_BINS))
-FIT_FLOOR = wp.constant(wp.float64(1.0e-9))
 # a rounding step of t below this fraction of the distance to the light moves x to first order
 ROUNDING_STEP_MAX = wp.constant(wp.float64(1.0e-6))
 # the end-node correction c(lambda) = END_FIT_A (1 - lambda) / (1 + END_FIT_B lambda), fitted to the exact
@@ -138,21 +164,9 @@ END_FIT_A = wp.constant(wp.float64(0.3))
 END_FIT_B = wp.constant(wp.float64(1.36))
 fit_nodes = wp.types.vector(length=FIT_BINS + 1, dtype=wp.float64)
 node_values32 = wp.types.vector(length=FIT_BINS + 1, dtype=wp.float32)
-
-# Taylor coefficients of sin and cos - 1 for the rotation by one node step (|angle| <= pi / FIT_BINS)
-SIN_3 = wp.constant(wp.float64(-1.0 / 6.0))
-SIN_5 = wp.constant(wp.float64(1.0 / 120.0))
-SIN_7 = wp.constant(wp.float64(-1.0 / 5040.0))
-SIN_9 = wp.constant(wp.float64(1.0 / 362880.0))
-SIN_11 = wp.constant(wp.float64(-1.0 / 39916800.0))
-SIN_13 = wp.constant(wp.float64(1.0 / 6227020800.0))
-COS_2 = wp.constant(wp.float64(-0.5))
-COS_4 = wp.constant(wp.float64(1.0 / 24.0))
-COS_6 = wp.constant(wp.float64(-1.0 / 720.0))
-COS_8 = wp.constant(wp.float64(1.0 / 40320.0))
-COS_10 = wp.constant(wp.float64(-1.0 / 3628800.0))
-COS_12 = wp.constant(wp.float64(1.0 / 479001600.0))
-COS_14 = wp.constant(wp.float64(-1.0 / 87178291200.0))
+# j as a float for node j, in both precisions: wp.float64(j) would retype the unrolled loop's constant j
+NODE_MULT = wp.constant(fit_nodes(*[float(i) for i in range(FIT_BINS + 1)]))
+NODE_MULT32 = wp.constant(node_values32(*[float(i) for i in range(FIT_BINS + 1)]))
 
 # atan(m) ~ m (ATAN_1 + ATAN_3 m^2 + ATAN_5 m^4) on [0, 1], a least-squares fit (error 6e-4)
 ATAN_1 = wp.constant(wp.float64(0.99536059))
@@ -160,27 +174,23 @@ ATAN_3 = wp.constant(wp.float64(-0.2887049))
 ATAN_5 = wp.constant(wp.float64(0.07935394))
 
 
-# exp(y) = exp(y / 16)^16: the Taylor coefficients of exp(y / 16) in y, 1 / (16^n n!), in float32
-EXP_C1 = wp.constant(wp.float32(1.0 / 16.0))
-EXP_C2 = wp.constant(wp.float32(1.0 / (2.0 * 16.0**2)))
-EXP_C3 = wp.constant(wp.float32(1.0 / (6.0 * 16.0**3)))
-EXP_C4 = wp.constant(wp.float32(1.0 / (24.0 * 16.0**4)))
-EXP_C5 = wp.constant(wp.float32(1.0 / (120.0 * 16.0**5)))
-EXP_C6 = wp.constant(wp.float32(1.0 / (720.0 * 16.0**6)))
-EXP_C7 = wp.constant(wp.float32(1.0 / (5040.0 * 16.0**7)))
+# exp(y) ~ p(y)^8 on [-15, 0], p a quintic fitted to exp(y / 8) in relative error (2.9e-5, so 2.3e-4 for the 8th power)
+EXP_C0 = wp.constant(wp.float32(0.9999712822417006))
+EXP_C1 = wp.constant(wp.float32(0.12489280789068452))
+EXP_C2 = wp.constant(wp.float32(0.007740660450524781))
+EXP_C3 = wp.constant(wp.float32(0.00030665142187487565))
+EXP_C4 = wp.constant(wp.float32(7.770004611630473e-06))
+EXP_C5 = wp.constant(wp.float32(9.650717208927855e-08))
 
 
 @wp.func(inline=True)
 def exp_nodes(y: wp.float32) -> wp.float32:
-    """exp(y) for -15 <= y <= 0 to 6e-4, inline: a libm call per node would serialise the node loop."""
+    """exp(y) for -15 <= y <= -1e-6 to 2.3e-4, inline: a libm call per node would serialise the node loop."""
     y2 = y * y
     y4 = y2 * y2
-    # Estrin's scheme with fused multiply-adds: the polynomial in three levels rather than seven, for
+    # Estrin's scheme with fused multiply-adds: the polynomial in three levels rather than five, for
     # the node loop's latency
-    low = fma32(y2, fma32(y, EXP_C3, EXP_C2), fma32(y, EXP_C1, wp.float32(1.0)))
-    high = fma32(y2, fma32(y, EXP_C7, EXP_C6), fma32(y, EXP_C5, EXP_C4))
-    p = fma32(y4, high, low)
-    p = p * p
+    p = fma32(y4, fma32(y, EXP_C5, EXP_C4), fma32(y2, fma32(y, EXP_C3, EXP_C2), fma32(y, EXP_C1, EXP_C0)))
     p = p * p
     p = p * p
     return p * p
@@ -195,7 +205,7 @@ class ProductFit:
     """
 
     m: fit_nodes  # node positions, non-decreasing, m[0] = 0 and m[FIT_BINS] = mass
-    v: fit_nodes  # rho . T at the nodes, floored, unnormalised
+    v: fit_nodes  # rho . T at the nodes, unnormalised (the end values corrected by end_shifts)
     cum: fit_nodes  # twice the integral of the unnormalised w below node j
     cum_total: wp.float64
     inv_norm: wp.float64  # 1 / (mass cum_total / 2): the density of (base, w) is base' w inv_norm
@@ -208,28 +218,13 @@ class ProductFit:
 
 
 @wp.func(inline=True)
-def rotation_series(angle: wp.float64) -> wp.vec2d:
-    """(cos(angle) - 1, sin(angle)) for 0 <= angle <= 1.4 by series, to 1e-10 (node spacing need not be exact).
-
-    Estrin's scheme in angle^2: three levels of multiply-adds rather than seven.
-    """
-    a2 = angle * angle
-    a4 = a2 * a2
-    a8 = a4 * a4
-    sin_p = fma64(a8, fma64(a4, SIN_13, fma64(a2, SIN_11, SIN_9)), fma64(a4, fma64(a2, SIN_7, SIN_5), fma64(a2, SIN_3, wp.float64(1.0))))
-    cos_p = fma64(a8, fma64(a4, COS_14, fma64(a2, COS_12, COS_10)), fma64(a4, fma64(a2, COS_8, COS_6), fma64(a2, COS_4, COS_2)))
-    return wp.vec2d(a2 * cos_p, angle * sin_p)
-
-
-@wp.func(inline=True)
-def compose(a: wp.vec2d, b: wp.vec2d) -> wp.vec2d:
-    """(cos - 1, sin) of the sum of two angles given as (cos - 1, sin)."""
-    return wp.vec2d(a[0] + b[0] + a[0] * b[0] - a[1] * b[1], a[1] + b[1] + a[1] * b[0] + a[0] * b[1])
-
-
-@wp.func(inline=True)
 def span_nodes(num: wp.float64, den: wp.float64) -> wp.float64:
-    """atan2(num, den) for num >= 0, in [0, pi], to 1e-3: enough to space the nodes, which need not be exactly even."""
+    """atan2(num, den) for num >= 0, in [0, pi], to 1e-3: enough for knots, which need not sit exactly at the nodes.
+
+    Monotone in num / den but for a step down of 1.2e-3 where num = |den|, an angle of pi / 4: for
+    the knots (twice this angle) that is a knot a quarter turn past the start, on a range of at
+    least a quarter turn, whose knots are 0.078 apart or more.
+    """
     den_abs = wp.abs(den)
     inverted = num > den_abs
     m = wp.where(inverted, den_abs / num, num / den_abs)
@@ -240,21 +235,21 @@ def span_nodes(num: wp.float64, den: wp.float64) -> wp.float64:
 
 
 @wp.func(inline=True)
-def factor_at(beta: wp.float32, k: wp.float32, k_path_lo: wp.float32, sn: wp.float32, cs: wp.float32) -> wp.float32:
-    """rho(theta) / rho(0) times T(theta) / T(theta_lo), from sin and cos of theta; k = sigma_t D, k_path_lo = sigma_t path_tau(s_lo).
+def factor_at_tau(tau: wp.float32, depth_num: wp.float32, one_less: wp.float32, beta2: wp.float32) -> wp.float32:
+    """rho(theta) / rho(0) times T(theta) / T(theta_lo) at tau = tan(theta / 2), one_less = 1 - tau.
 
-    In float32 and branch-free: node values need only be close, and the node loop's cost is its latency.
+    depth_num / one_less is the optical depth from theta_lo, negated. In float32 and branch-free:
+    node values need only be close, and the node loop's cost is its latency.
     """
-    q = fma32(beta, sn, wp.float32(1.0))
-    rho = 1.0 / (q * wp.sqrt(q))
-    # tan + sec = (1 + sin) / cos = cos / (1 - sin): the second form where the first cancels
-    below = sn < 0.0
-    num = wp.where(below, cs, 1.0 + sn)
-    den = wp.where(below, 1.0 - sn, wp.where(cs > 1.0e-30, cs, 1.0e-30))
-    # the exponent is <= 0 up to rounding; below e^-15 (3e-7) of T at the start a node's value only
-    # keeps the proposal's far tail, where it spends under 1e-6 of the samples, above the target
-    exponent = fma32(-k, num / den, k_path_lo)
-    exponent = wp.where(exponent > -15.0, exponent, -15.0)
+    q = fma32(tau, tau, wp.float32(1.0))
+    ratio = q / fma32(tau, tau + beta2, wp.float32(1.0))
+    rho = ratio * wp.sqrt(ratio)
+    # below e^-15 (3e-7) of T at the start a node's value only keeps the proposal's far tail, where it
+    # spends under 1e-6 of the samples, above the target. Above -1e-6 the exponent is taken as -1e-6:
+    # the polynomial's powers of a smaller one are subnormal in float32, and a subnormal operand
+    # costs a microcode assist, some 80 ns a sample
+    exponent = depth_num / wp.max(one_less, wp.float32(1.0e-30))
+    exponent = wp.where(exponent > -15.0, wp.where(exponent < -1.0e-6, exponent, -1.0e-6), -15.0)
     return rho * exp_nodes(exponent)
 
 
@@ -317,6 +312,7 @@ def end_shifts(n_lo: wp.float64, n_lo_next: wp.float64, n_hi: wp.float64, n_hi_n
 def build_fit(fr: SegmentFrame) -> ProductFit:
     zero = wp.float64(0.0)
     one = wp.float64(1.0)
+    two = wp.float64(2.0)
     fit = ProductFit()
     fit.s_lo = fr.s_lo
     fit.s_hi = fr.s_hi
@@ -329,18 +325,15 @@ def build_fit(fr: SegmentFrame) -> ProductFit:
     fit.n_lo = fma64(fr.a, c0, fr.b * s0)
     fit.f_lo = fma64(fr.a, s0, -fr.b * c0)
     open_end = fr.s_hi >= F64_INF
+    # the nodes are evenly spaced in tau = tan(theta / 2) = s / (D + r): each node's N mass, optical
+    # depth and phase function are rational in its tau, so no node waits on an angle or a rotation
+    inv_dr0 = one / (fr.dist + r0)
+    tau_lo = fr.s_lo * inv_dr0
+    tau_hi = one
     r1 = F64_INF
-    inv_r1 = zero
     if not open_end:
         r1 = dist_to_light(fr, fr.s_hi)
-        inv_r1 = one / r1
-    # the range's angle for the nodes' spacing, from the tangent of the whole angle: no square root
-    # on the nodes' chain (N's mass below takes the half angle's, which needs r at both ends)
-    span = zero
-    if open_end:
-        span = span_nodes(fr.dist, fr.s_lo)
-    else:
-        span = span_nodes((fr.s_hi - fr.s_lo) * fr.dist, fma64(fr.s_lo, fr.s_hi, fr.dist * fr.dist))
+        tau_hi = fr.s_hi / (fr.dist + r1)
     if fr.isotropic != 0:
         fit.mass = angle_span(fr.dist, fr.s_lo, fr.s_hi)
     else:
@@ -354,101 +347,82 @@ def build_fit(fr: SegmentFrame) -> ProductFit:
         else:
             parts = half_angle_parts(fit, fr, fr.s_hi, r1)
         fit.mass = normal_mass_between(fit, parts)
-    step = span * FIT_STEP
-    if not (fit.mass > zero) or not (step > zero):
+    if not (fit.mass > zero):
         return fit
-    beta = wp.float32(hg_beta(fr.g))
-    k = wp.float32(fr.sigma_t * fr.dist)
-    # path_tau(s_lo) from r_lo: s + r, or D^2 / (r - s) where that sum cancels
+    tau_step = wp.max(tau_hi - tau_lo, zero) * FIT_STEP
+    # path_tau(s_lo) = s_lo + r0, or D^2 / (r0 - s_lo) where that sum cancels; 2 D / (1 - tau_lo) = D + path_tau(s_lo)
     path_lo = fr.s_lo + r0
+    one_less_lo = one - tau_lo
     if fr.s_lo < zero:
         path_lo = fr.dist * fr.dist / (r0 - fr.s_lo)
-    k_path_lo = wp.float32(fr.sigma_t * path_lo)
-    # nodes evenly spaced in theta: rotations by j steps, by series for 1, 2 and 4 steps and composed
-    # from those for the others, two compositions deep at most (a chain of single steps would make
-    # the node loop latency-bound); as differences from theta_lo, which keeps the N mass of short
-    # ranges free of cancellation
-    rot = fit_nodes()
-    rot_s = fit_nodes()
-    step2 = step + step
-    step4 = step2 + step2
-    for j in range(1, FIT_BINS):
-        r = wp.vec2d()
-        if j == 1 or j == 2 or j == 4:
-            r = rotation_series(wp.where(j == 1, step, wp.where(j == 2, step2, step4)))
-        elif j == 3:
-            r = compose(wp.vec2d(rot[2], rot_s[2]), wp.vec2d(rot[1], rot_s[1]))
-        else:
-            r = compose(wp.vec2d(rot[4], rot_s[4]), wp.vec2d(rot[j - 4], rot_s[j - 4]))
-        rot[j] = r[0]
-        rot_s[j] = r[1]
-    # the end nodes' corrections (end_shift), from N at the end nodes and their neighbours
+    else:
+        one_less_lo = two * fr.dist / (fr.dist + path_lo)  # 1 - tau_lo cancels as tau_lo nears 1
+    fit.m[0] = zero
+    if fr.isotropic == 0:
+        # m_j = a (sin_j - sin_lo) - b (cos_j - cos_lo) = 2 d_j (A + B tau_j) / ((1 + tau_j^2) (1 + tau_lo^2)),
+        # d_j = tau_j - tau_lo = j tau_step: free of cancellation however short the range;
+        # 1 / (1 + tau_lo^2) = (D + r0) / (2 r0)
+        iq_lo2 = (fr.dist + r0) * inv_r0
+        mass_a = fma64(fr.b, tau_lo, fr.a) * iq_lo2
+        mass_b = fma64(-fr.a, tau_lo, fr.b) * iq_lo2
+        for j in range(1, FIT_BINS):
+            d_j = tau_step * NODE_MULT[j]
+            tau_j = tau_lo + d_j
+            fit.m[j] = wp.min(wp.max(d_j * fma64(mass_b, tau_j, mass_a) / fma64(tau_j, tau_j, one), zero), fit.mass)
+    else:
+        # theta_j - theta_lo = 2 atan(d_j / (1 + tau_j tau_lo)), to 1e-3: knots need not sit at the nodes exactly
+        for j in range(1, FIT_BINS):
+            d_j = tau_step * NODE_MULT[j]
+            fit.m[j] = wp.min(wp.max(two * span_nodes(d_j, fma64(tau_lo + d_j, tau_lo, one)), zero), fit.mass)
+    fit.m[FIT_BINS] = fit.mass
+    # the end nodes' corrections (end_shifts) from N at the end nodes and their neighbours, each pair
+    # scaled alike, which their ratio ignores: N (1 + tau^2) = a (1 - tau^2) + 2 b tau
     shift_lo = zero
     shift_hi = zero
     if fr.isotropic == 0:
-        n_1 = fr.a * (c0 + rot[1] * c0 - rot_s[1] * s0) + fr.b * (s0 + rot[1] * s0 + rot_s[1] * c0)
-        c_k1 = c0 + rot[FIT_BINS - 1] * c0 - rot_s[FIT_BINS - 1] * s0
-        s_k1 = s0 + rot[FIT_BINS - 1] * s0 + rot_s[FIT_BINS - 1] * c0
-        n_end = fr.b  # N at theta = pi/2
-        if not open_end:
-            n_end = (fr.a * fr.dist + fr.b * fr.s_hi) * inv_r1
-        shifts = end_shifts(fit.n_lo, n_1, n_end, fr.a * c_k1 + fr.b * s_k1)
+        tau_1 = tau_lo + tau_step
+        tau_k1 = tau_lo + tau_step * NODE_MULT[FIT_BINS - 1]
+        q_1 = fma64(tau_1, tau_1, one)
+        q_k1 = fma64(tau_k1, tau_k1, one)
+        q_hi = fma64(tau_hi, tau_hi, one)
+        n_1 = fma64(fr.a, two - q_1, two * fr.b * tau_1)
+        n_k1 = fma64(fr.a, two - q_k1, two * fr.b * tau_k1)
+        n_hi = fma64(fr.a, two - q_hi, two * fr.b * tau_hi)
+        shifts = end_shifts(fit.n_lo * q_1, n_1, n_hi * q_k1, n_k1 * q_hi)
         shift_lo = shifts[0]
         shift_hi = shifts[1]
-    # three passes over the nodes, each the same code for every node, so that clang's SLP pass
-    # vectorises them whole (one pass mixing all three was 5% slower): the nodes' angles and mass
-    # coordinates, then rho . T at each, then the pieces' masses
-    node_sin = node_values32()
-    node_cos = node_values32()
-    node_sin[0] = wp.float32(s0)
-    node_cos[0] = wp.float32(c0)
-    fit.m[0] = zero
-    dc = zero
-    ds = zero
-    node_angle = zero
-    for j in range(1, FIT_BINS):
-        node_angle += step
-        dc = fma64(rot[j], c0, -rot_s[j] * s0)
-        ds = fma64(rot[j], s0, rot_s[j] * c0)
-        node_sin[j] = wp.float32(s0 + ds)
-        node_cos[j] = wp.float32(c0 + dc)
-        pos = wp.float64(0.0)
-        if fr.isotropic == 0:
-            pos = fma64(fr.a, ds, -fr.b * dc)
-        else:
-            # a float counter: wp.float64(j) would retype the unrolled loop's constant j
-            pos = node_angle
-        # N >= 0 on the lit range, so positions are non-decreasing up to rounding, which clamping to the range absorbs
-        fit.m[j] = wp.min(wp.max(pos, zero), fit.mass)
-    fit.m[FIT_BINS] = fit.mass
-    if open_end:
-        # T falls to 0 at infinity only within an angle ~ sigma_t D of pi/2: the end node takes
-        # the value half a step before it, or the last piece would halve the density it spans
-        half_rot = rotation_series(wp.float64(0.5) * step)
-        half_c = one + half_rot[0]
-        half_s = half_rot[1]
-        c_last = c0 + dc
-        s_last = s0 + ds
-        node_sin[FIT_BINS] = wp.float32(half_s * c_last + half_c * s_last)
-        node_cos[FIT_BINS] = wp.float32(half_c * c_last - half_s * s_last)
-    else:
-        node_sin[FIT_BINS] = wp.float32(fr.s_hi * inv_r1)
-        node_cos[FIT_BINS] = wp.float32(fr.dist * inv_r1)
+    # rho . T at the nodes, in float32: they shape the proposal only. s + r = D (1 + tau) / (1 - tau), so
+    # T(tau_j) / T(tau_lo) = exp(rate d_j / (1 - tau_j)), rate = -2 sigma_t D / (1 - tau_lo), and
+    # rho(tau_j) / rho(0) = ((1 + tau_j^2) / (1 + tau_j^2 + 2 beta tau_j))^(3/2)
+    beta2 = wp.float32(two * hg_beta(fr.g))
+    tau_lo32 = wp.float32(tau_lo)
+    step32 = wp.float32(tau_step)
+    one_less32 = wp.float32(one_less_lo)
+    rate_step32 = wp.float32(-fr.sigma_t * (fr.dist + path_lo) * tau_step)
+    # T falls to 0 at infinity only within an angle ~ sigma_t D of pi/2: an open end's node takes
+    # the value half a step before it, or the last piece would halve the density it spans
+    last = wp.where(open_end, wp.float32(FIT_BINS) - wp.float32(0.5), wp.float32(FIT_BINS))
     values = node_values32()
     for j in range(NODE_COUNT):
-        values[j] = factor_at(beta, k, k_path_lo, node_sin[j], node_cos[j])
-    # rho >= 2^-1.5 and T = 1 at the first node: a floor relative to it keeps every node positive
-    floor = FIT_FLOOR * wp.float64(values[0])
+        mult = NODE_MULT32[j]
+        if j == FIT_BINS:
+            mult = last
+        values[j] = factor_at_tau(fma32(step32, mult, tau_lo32), rate_step32 * mult, fma32(-step32, mult, one_less32), beta2)
+    # every node value is positive: rho >= 2^-1.5 and T >= e^-15 as exp_nodes takes it
     for j in range(NODE_COUNT):
-        fit.v[j] = wp.max(wp.float64(values[j]), floor)
-    fit.v[0] = fit.v[0] + shift_lo * (fit.v[1] - fit.v[0])
-    fit.v[FIT_BINS] = fit.v[FIT_BINS] + shift_hi * (fit.v[FIT_BINS - 1] - fit.v[FIT_BINS])
+        fit.v[j] = wp.float64(values[j])
+    v_lo = fit.v[0]
+    fit.v[0] = fma64(shift_lo, fit.v[1] - v_lo, v_lo)
+    fit.v[FIT_BINS] = fma64(shift_hi, fit.v[FIT_BINS - 1] - fit.v[FIT_BINS], fit.v[FIT_BINS])
     fit.cum[0] = zero
     cum_odd = zero  # the pieces' sum in two chains, shorter than one
     cum_even = zero
     for j in range(1, NODE_COUNT):
         width = wp.max(fit.m[j] - fit.m[j - 1], zero)
-        if j % 2 == 1:
+        if j == 1:
+            # the first piece's sum from the unshifted value: the shift is then off the chain
+            cum_odd = fma64(shift_lo, fit.v[1] - v_lo, v_lo + fit.v[1]) * width
+        elif j % 2 == 1:
             cum_odd = fma64(fit.v[j - 1] + fit.v[j], width, cum_odd)
         else:
             cum_even = fma64(fit.v[j - 1] + fit.v[j], width, cum_even)
