@@ -135,7 +135,7 @@ benchmark's lamp battery, each in a kernel of its own as the renderer calls it;
   nodes toward one end ("split" placements: 8 split pieces matched 10 even ones,
   but they need two rotation angles); the geometric-mean piece mass.
 - Node values in float32 with polynomial exp (2.3e-4), and for a point emitter
-  knots from a polynomial atan (6e-4): they shape the proposal and never the
+  knots from a polynomial atan (5e-6): they shape the proposal and never the
   exactness of the pdf, since sampler and pdf build the same fit.
 - Open segments: T falls to 0 only within an angle of about sigma_t D of
   pi / 2, so the last node takes the value half a step before the end.
@@ -150,7 +150,7 @@ import warp as wp
 
 from .basic import angle_span, no_sample
 from .fused import fma32, fma64
-from .frame import F64_HALF_PI, F64_INF, F64_PI, SegmentFrame, dist_to_light, hg_beta, in_support, make_frame, support_point, to_ray_t
+from .frame import F64_HALF_PI, F64_INF, SegmentFrame, dist_to_light, hg_beta, in_support, make_frame, support_point, to_ray_t
 from .types import DistanceSample, LightPoint, MediumParams, RaySegment
 
 FIT_BINS = 10
@@ -168,10 +168,12 @@ node_values32 = wp.types.vector(length=FIT_BINS + 1, dtype=wp.float32)
 NODE_MULT = wp.constant(fit_nodes(*[float(i) for i in range(FIT_BINS + 1)]))
 NODE_MULT32 = wp.constant(node_values32(*[float(i) for i in range(FIT_BINS + 1)]))
 
-# atan(m) ~ m (ATAN_1 + ATAN_3 m^2 + ATAN_5 m^4) on [0, 1], a least-squares fit (error 6e-4)
-ATAN_1 = wp.constant(wp.float64(0.99536059))
-ATAN_3 = wp.constant(wp.float64(-0.2887049))
-ATAN_5 = wp.constant(wp.float64(0.07935394))
+# atan(m) ~ m (1 + ATAN_2 m^2 + ATAN_4 m^4 + ... + ATAN_10 m^10) on [0, 1], fitted in relative error (5e-6)
+ATAN_2 = wp.constant(wp.float64(-0.3330890184492003))
+ATAN_4 = wp.constant(wp.float64(0.19618330062949296))
+ATAN_6 = wp.constant(wp.float64(-0.12251572860772039))
+ATAN_8 = wp.constant(wp.float64(0.05877121425138264))
+ATAN_10 = wp.constant(wp.float64(-0.013955538372791522))
 
 
 # exp(y) ~ p(y)^8 on [-15, 0], p a quintic fitted to exp(y / 8) in relative error (2.9e-5, so 2.3e-4 for the 8th power)
@@ -218,20 +220,21 @@ class ProductFit:
 
 
 @wp.func(inline=True)
-def span_nodes(num: wp.float64, den: wp.float64) -> wp.float64:
-    """atan2(num, den) for num >= 0, in [0, pi], to 1e-3: enough for knots, which need not sit exactly at the nodes.
+def knot_angle(num: wp.float64, den: wp.float64) -> wp.float64:
+    """atan2(num, den) for num >= 0 and den >= 0, to 5e-6 of itself: a point emitter's knots, which need not sit exactly at the nodes.
 
-    Monotone in num / den but for a step down of 1.2e-3 where num = |den|, an angle of pi / 4: for
-    the knots (twice this angle) that is a knot a quarter turn past the start, on a range of at
-    least a quarter turn, whose knots are 0.078 apart or more.
+    Exact at 0, so short ranges keep their knots' proportions. Monotone in num / den but for a
+    step down of 8e-6 where num = den, an angle of pi / 4: for the knots (twice this angle) that
+    is a knot a quarter turn past the start, on a range of at least a quarter turn, whose knots
+    are 0.078 apart or more.
     """
-    den_abs = wp.abs(den)
-    inverted = num > den_abs
-    m = wp.where(inverted, den_abs / num, num / den_abs)
+    inverted = num > den
+    m = wp.where(inverted, den / num, num / den)
     m2 = m * m
-    angle = fma64(m * m2, fma64(m2, ATAN_5, ATAN_3), m * ATAN_1)
-    angle = wp.where(inverted, F64_HALF_PI - angle, angle)
-    return wp.where(den < wp.float64(0.0), F64_PI - angle, angle)
+    m4 = m2 * m2
+    poly = fma64(m4 * m4, fma64(m2, ATAN_10, ATAN_8), fma64(m4, fma64(m2, ATAN_6, ATAN_4), fma64(m2, ATAN_2, wp.float64(1.0))))
+    angle = m * poly
+    return wp.where(inverted, F64_HALF_PI - angle, angle)
 
 
 @wp.func(inline=True)
@@ -370,10 +373,10 @@ def build_fit(fr: SegmentFrame) -> ProductFit:
             tau_j = tau_lo + d_j
             fit.m[j] = wp.min(wp.max(d_j * fma64(mass_b, tau_j, mass_a) / fma64(tau_j, tau_j, one), zero), fit.mass)
     else:
-        # theta_j - theta_lo = 2 atan(d_j / (1 + tau_j tau_lo)), to 1e-3: knots need not sit at the nodes exactly
+        # theta_j - theta_lo = 2 atan(d_j / (1 + tau_j tau_lo)), and 1 + tau_j tau_lo >= 0 as |tau| <= 1
         for j in range(1, FIT_BINS):
             d_j = tau_step * NODE_MULT[j]
-            fit.m[j] = wp.min(wp.max(two * span_nodes(d_j, fma64(tau_lo + d_j, tau_lo, one)), zero), fit.mass)
+            fit.m[j] = wp.min(wp.max(two * knot_angle(d_j, fma64(tau_lo + d_j, tau_lo, one)), zero), fit.mass)
     fit.m[FIT_BINS] = fit.mass
     # the end nodes' corrections (end_shifts) from N at the end nodes and their neighbours, each pair
     # scaled alike, which their ratio ignores: N (1 + tau^2) = a (1 - tau^2) + 2 b tau
