@@ -1,4 +1,4 @@
-"""fitted_product beyond the generic sampler tests: its inverse CDF, and its variance against the paper's best.
+"""fitted_product beyond the generic sampler tests: its fit, its inverse CDF, and its variance against the paper's best.
 
 The generic tests (test_distance_samplers.py) cover normalisation, chi-square,
 bias, robustness and consistency for every technique, fitted_product included.
@@ -11,7 +11,10 @@ Tolerances:
   relative (both are the density to 1e-12 before float32 rounding; the
   generic test allows 2e-3, for techniques with iterative inversions);
 - variance: the issue's figures, exactly as stated (relative variances by
-  quadrature of (f - I p)^2 / p, deterministic).
+  quadrature of (f - I p)^2 / p, deterministic);
+- the fit: interior node values within 1e-3 relative of rho . T computed in
+  float64 NumPy at the same nodes (float32 values, exp to 2.3e-4), knots within
+  1e-9 of the mass (1e-5 for point emitters, whose knots use a polynomial atan).
 """
 
 import numpy as np
@@ -88,3 +91,108 @@ def test_fitted_product_wins_every_thick_configuration(variance_ratios):
     assert thick.sum() >= 8
     assert np.all(variance_ratios[thick] < 1.0), np.round(variance_ratios[thick], 3)
     assert np.median(variance_ratios[thick]) <= 0.05, np.round(variance_ratios[thick], 3)
+
+
+# --- the fit itself: node values and knots against float64 NumPy at the nodes -----------------
+
+import warp as wp  # noqa: E402
+
+from configs import config_arrays  # noqa: E402
+from reference import Config  # noqa: E402
+from warpmedia.sampling.fitted import FIT_BINS, NODE_COUNT, build_fit  # noqa: E402
+from warpmedia.sampling.frame import make_frame  # noqa: E402
+from warpmedia.sampling.host import make_inputs  # noqa: E402
+
+wp.config.enable_backward = False
+
+
+@wp.kernel
+def fit_of_rows(
+    origin: wp.array(dtype=wp.vec3),
+    direction: wp.array(dtype=wp.vec3),
+    tmin: wp.array(dtype=float),
+    tmax: wp.array(dtype=float),
+    light_position: wp.array(dtype=wp.vec3),
+    light_normal: wp.array(dtype=wp.vec3),
+    sigma_t: wp.array(dtype=float),
+    g: wp.array(dtype=float),
+    knots: wp.array2d(dtype=wp.float64),
+    values: wp.array2d(dtype=wp.float64),
+    frame: wp.array2d(dtype=wp.float64),
+):
+    i = wp.tid()
+    ray, light, medium = make_inputs(i, origin, direction, tmin, tmax, light_position, light_normal, sigma_t, g)
+    fr = make_frame(ray, light, medium)
+    fit = build_fit(fr)
+    for j in range(NODE_COUNT):
+        knots[i, j] = fit.m[j]
+        values[i, j] = fit.v[j]
+    frame[i, 0] = fr.s_lo
+    frame[i, 1] = fr.s_hi
+    frame[i, 2] = fr.dist
+    frame[i, 3] = fr.a
+    frame[i, 4] = fr.b
+    frame[i, 5] = fr.sigma_t
+    frame[i, 6] = fr.g
+
+
+def fits_of(configs):
+    arrays = config_arrays(configs)
+    order = ("origin", "direction", "tmin", "tmax", "light_position", "light_normal", "sigma_t", "g")
+    inputs = [wp.array(arrays[k].astype(np.float32), dtype=wp.vec3 if arrays[k].ndim == 2 else float) for k in order]
+    n = len(configs)
+    knots = wp.zeros((n, NODE_COUNT), dtype=wp.float64)
+    values = wp.zeros((n, NODE_COUNT), dtype=wp.float64)
+    frame = wp.zeros((n, 7), dtype=wp.float64)
+    wp.launch(fit_of_rows, dim=n, inputs=[*inputs, knots, values, frame])
+    return knots.numpy(), values.numpy(), frame.numpy()
+
+
+def nodes_expected(row):
+    """Knots (N's mass from the start, or the angle for a point emitter) and rho . T at nodes evenly spaced in tan(theta / 2)."""
+    s_lo, s_hi, dist, a, b, sigma_t, g = row
+    tau_lo = s_lo / (dist + np.hypot(dist, s_lo))
+    tau_hi = 1.0 if np.isinf(s_hi) else s_hi / (dist + np.hypot(dist, s_hi))
+    theta = 2.0 * np.arctan(tau_lo + (tau_hi - tau_lo) * np.arange(NODE_COUNT) / FIT_BINS)
+    if a == 0.0 and b == 0.0:
+        knots = theta - theta[0]
+    else:
+        knots = a * (np.sin(theta) - np.sin(theta[0])) - b * (np.cos(theta) - np.cos(theta[0]))
+    s = dist * np.tan(theta)
+    r = np.hypot(dist, s)
+    # s + r, the optical path's varying part, without cancellation behind the closest point
+    path = np.where(s >= 0.0, s + r, dist * dist / np.maximum(r - s, 1e-300))
+    exponent = -sigma_t * (path - path[0])
+    beta = 2.0 * g / (1.0 + g * g)
+    return knots, (1.0 + beta * np.sin(theta)) ** -1.5 * np.exp(exponent), exponent
+
+
+def far_segment():
+    """A closed segment from 10 to 1e8 light distances past the closest point, where 1 - tau_hi is 1e-7 of 1 - tau_lo."""
+    normal = np.array([0.0, 1.0, 0.3]) / np.hypot(1.0, 0.3)  # N grows toward the far end: no end correction there
+    return Config(np.array([0.0, 0.0, 10.0]), np.array([0.0, 0.0, 1.0]), 0.0, 1e8 - 10.0, np.array([0.0, 1.0, 0.0]), normal, 1e-8, 0.3).as_float32()
+
+
+def test_node_values_and_knots_match_float64_at_the_nodes():
+    """Interior nodes (the end values carry end_shifts' corrections): values to 1e-3 (float32, a polynomial
+    exp to 2.3e-4), knots to 1e-9 of the mass for a lamp and 1e-5 for a point emitter (a polynomial atan)."""
+    point_emitters = [Config(c.origin, c.direction, c.tmin, c.tmax, c.light_position, np.zeros(3), c.sigma_t, c.g, c.label) for c in BATTERY[:16]]
+    configs = BATTERY + point_emitters + [far_segment()]
+    knots, values, frame = fits_of(configs)
+    for i, cfg in enumerate(configs):
+        want_knots, want_values, exponent = nodes_expected(frame[i])
+        interior = slice(1, FIT_BINS)
+        knot_tol = 1e-5 if np.all(cfg.light_normal == 0.0) else 1e-9
+        np.testing.assert_allclose(knots[i, interior], want_knots[interior], rtol=0, atol=knot_tol * knots[i, FIT_BINS], err_msg=f"knots, {cfg.label}")
+        kept = exponent[interior] > -14.0  # below -15 a node's value is e^-15 rho
+        got = values[i, interior][kept] / values[i, 1]
+        want = want_values[interior][kept] / want_values[1]
+        np.testing.assert_allclose(got, want, rtol=1e-3, err_msg=f"values, {cfg.label}")
+
+
+def test_far_segment_last_node_is_rho_t_at_the_end():
+    """1 - tau_hi from the segment's end, not as 1 - tau_lo - 10 steps, which cancels in float32 here."""
+    knots, values, frame = fits_of([far_segment()])
+    _, want, exponent = nodes_expected(frame[0])
+    assert -3.0 < exponent[FIT_BINS] < -0.5, "the configuration should put an optical depth of order 1 on the segment"
+    np.testing.assert_allclose(values[0, FIT_BINS] / values[0, 1], want[FIT_BINS] / want[1], rtol=1e-3)

@@ -352,14 +352,22 @@ def build_fit(fr: SegmentFrame) -> ProductFit:
         fit.mass = normal_mass_between(fit, parts)
     if not (fit.mass > zero):
         return fit
-    tau_step = wp.max(tau_hi - tau_lo, zero) * FIT_STEP
-    # path_tau(s_lo) = s_lo + r0, or D^2 / (r0 - s_lo) where that sum cancels; 2 D / (1 - tau_lo) = D + path_tau(s_lo)
+    # path_tau(s_lo) = s_lo + r0, or D^2 / (r0 - s_lo) where that sum cancels; 2 D / (1 - tau) = D + path_tau(s),
+    # which keeps 1 - tau from cancelling as tau nears 1 (s >> D)
     path_lo = fr.s_lo + r0
     one_less_lo = one - tau_lo
     if fr.s_lo < zero:
         path_lo = fr.dist * fr.dist / (r0 - fr.s_lo)
     else:
-        one_less_lo = two * fr.dist / (fr.dist + path_lo)  # 1 - tau_lo cancels as tau_lo nears 1
+        one_less_lo = two * fr.dist / (fr.dist + path_lo)
+    one_less_hi = zero
+    tau_span = one_less_lo
+    if not open_end:
+        one_less_hi = one - tau_hi
+        if fr.s_hi > zero:
+            one_less_hi = two * fr.dist / (fr.dist + fr.s_hi + r1)
+        tau_span = wp.max(tau_hi - tau_lo, zero)
+    tau_step = tau_span * FIT_STEP
     fit.m[0] = zero
     if fr.isotropic == 0:
         # m_j = a (sin_j - sin_lo) - b (cos_j - cos_lo) = 2 d_j (A + B tau_j) / ((1 + tau_j^2) (1 + tau_lo^2)),
@@ -405,12 +413,17 @@ def build_fit(fr: SegmentFrame) -> ProductFit:
     # T falls to 0 at infinity only within an angle ~ sigma_t D of pi/2: an open end's node takes
     # the value half a step before it, or the last piece would halve the density it spans
     last = wp.where(open_end, wp.float32(FIT_BINS) - wp.float32(0.5), wp.float32(FIT_BINS))
+    # a closed segment's last node takes 1 - tau_hi as computed above: 1 - tau_lo - 10 step cancels
+    # in float32 once (1 - tau_hi) / (1 - tau_lo) is below 1e-7
+    one_less_last = wp.where(open_end, fma32(-step32, last, one_less32), wp.float32(one_less_hi))
     values = node_values32()
     for j in range(NODE_COUNT):
         mult = NODE_MULT32[j]
+        one_less = fma32(-step32, mult, one_less32)
         if j == FIT_BINS:
             mult = last
-        values[j] = factor_at_tau(fma32(step32, mult, tau_lo32), rate_step32 * mult, fma32(-step32, mult, one_less32), beta2)
+            one_less = one_less_last
+        values[j] = factor_at_tau(fma32(step32, mult, tau_lo32), rate_step32 * mult, one_less, beta2)
     # every node value is positive: rho >= 2^-1.5 and T >= e^-15 as exp_nodes takes it
     for j in range(NODE_COUNT):
         fit.v[j] = wp.float64(values[j])
