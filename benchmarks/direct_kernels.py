@@ -10,23 +10,13 @@ now inlined into the kernel (``registry.py``), and the two columns of
 ``sampling.md`` should agree.
 """
 
-import numpy as np
 import warp as wp
 
 import warpmedia.sampling as ws
-from configs import config_arrays
+from configs import battery_inputs  # noqa: F401  (the benchmarks take it from here with the kernels)
 from warpmedia.sampling.host import make_inputs
 
 wp.config.enable_backward = False
-
-INPUT_ORDER = ("origin", "direction", "tmin", "tmax", "light_position", "light_normal", "sigma_t", "g")
-
-
-def battery_inputs(configs, n):
-    """Warp arrays of the configurations repeated to n rows, in the kernels' argument order."""
-    rows = np.arange(n) % len(configs)
-    arrays = {k: v[rows] for k, v in config_arrays(configs).items()}
-    return [wp.array(arrays[k].astype(np.float32), dtype=wp.vec3 if arrays[k].ndim == 2 else float) for k in INPUT_ORDER]
 
 
 def sample_kernel(sample):

@@ -1,8 +1,12 @@
 """Randomised single-scattering configurations, covering the edge cases of sampling-math.md section 5."""
 
 import numpy as np
+import warp as wp
 
 from reference import Config
+
+# the order of a sampler kernel's configuration arguments (make_inputs in warpmedia/sampling/host.py)
+INPUT_ORDER = ("origin", "direction", "tmin", "tmax", "light_position", "light_normal", "sigma_t", "g")
 
 
 def _unit(v):
@@ -111,6 +115,13 @@ def config_arrays(configs):
         sigma_t=np.array([c.sigma_t for c in configs]),
         g=np.array([c.g for c in configs]),
     )
+
+
+def battery_inputs(configs, n):
+    """Warp arrays of the configurations repeated to n rows, in a sampler kernel's argument order."""
+    rows = np.arange(n) % len(configs)
+    arrays = {k: v[rows] for k, v in config_arrays(configs).items()}
+    return [wp.array(arrays[k].astype(np.float32), dtype=wp.vec3 if arrays[k].ndim == 2 else float) for k in INPUT_ORDER]
 
 
 def repeat_config(cfg, n):

@@ -97,7 +97,7 @@ def test_fitted_product_wins_every_thick_configuration(variance_ratios):
 
 import warp as wp  # noqa: E402
 
-from configs import config_arrays  # noqa: E402
+from configs import battery_inputs  # noqa: E402
 from reference import Config  # noqa: E402
 from warpmedia.sampling.fitted import FIT_BINS, NODE_COUNT, build_fit  # noqa: E402
 from warpmedia.sampling.frame import make_frame  # noqa: E402
@@ -137,10 +137,8 @@ def fit_of_rows(
 
 
 def fits_of(configs):
-    arrays = config_arrays(configs)
-    order = ("origin", "direction", "tmin", "tmax", "light_position", "light_normal", "sigma_t", "g")
-    inputs = [wp.array(arrays[k].astype(np.float32), dtype=wp.vec3 if arrays[k].ndim == 2 else float) for k in order]
     n = len(configs)
+    inputs = battery_inputs(configs, n)
     knots = wp.zeros((n, NODE_COUNT), dtype=wp.float64)
     values = wp.zeros((n, NODE_COUNT), dtype=wp.float64)
     frame = wp.zeros((n, 7), dtype=wp.float64)

@@ -371,8 +371,8 @@ def build_fit(fr: SegmentFrame) -> ProductFit:
     fit.m[0] = zero
     if fr.isotropic == 0:
         # m_j = a (sin_j - sin_lo) - b (cos_j - cos_lo) = 2 d_j (A + B tau_j) / ((1 + tau_j^2) (1 + tau_lo^2)),
-        # d_j = tau_j - tau_lo = j tau_step: free of cancellation however short the range;
-        # 1 / (1 + tau_lo^2) = (D + r0) / (2 r0)
+        # d_j = tau_j - tau_lo = j tau_step: free of cancellation however short the range.
+        # 1 + tau_lo^2 = 2 r0 / (D + r0), so the factor 2 / (1 + tau_lo^2) needs no division of its own
         iq_lo2 = (fr.dist + r0) * inv_r0
         mass_a = fma64(fr.b, tau_lo, fr.a) * iq_lo2
         mass_b = fma64(-fr.a, tau_lo, fr.b) * iq_lo2
