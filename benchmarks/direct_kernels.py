@@ -13,7 +13,6 @@ now inlined into the kernel (``registry.py``), and the two columns of
 import warp as wp
 
 import warpmedia.sampling as ws
-from configs import battery_inputs  # noqa: F401  (the benchmarks take it from here with the kernels)
 from warpmedia.sampling.host import make_inputs
 
 wp.config.enable_backward = False

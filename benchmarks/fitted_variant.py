@@ -39,9 +39,10 @@ def measure(bins):
     wp.config.quiet = True
     import samplerstats
     import warpmedia.sampling as ws
+    from configs import battery_inputs
+    from direct_kernels import direct_sample_kernels
     from fitted_battery import fitted_battery
     from sampler_battery import BATTERY
-    from direct_kernels import battery_inputs, direct_sample_kernels
 
     samplerstats.FIT_BINS = bins  # the quadrature's breakpoints follow the variant's nodes
     relvar = [samplerstats.relative_variance_exact("fitted_product", c) for c in fitted_battery()]

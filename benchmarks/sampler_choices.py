@@ -49,7 +49,8 @@ def measure(patch):
             setattr(mod, name, value)
     import warpmedia.sampling as ws
     from configs import repeat_config
-    from direct_kernels import battery_inputs, direct_sample_kernels
+    from configs import battery_inputs
+    from direct_kernels import direct_sample_kernels
     from reference import integrand
     from sampler_battery import BATTERY
     from samplerstats import reference, relative_variance_exact

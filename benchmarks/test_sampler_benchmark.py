@@ -16,7 +16,8 @@ import pytest
 import warp as wp
 
 import warpmedia.sampling as ws
-from direct_kernels import battery_inputs, direct_sample_kernels
+from configs import battery_inputs
+from direct_kernels import direct_sample_kernels
 from sampler_battery import BATTERY
 from samplerstats import relative_variance_exact
 from warpmedia.sampling.host import sample_distance_kernel

@@ -19,12 +19,18 @@ Tolerances:
 
 import numpy as np
 import pytest
+import warp as wp
 
 import warpmedia.sampling as ws
-from configs import repeat_config
+from configs import battery_inputs, repeat_config
 from fitted_battery import PAPER_PRACTICAL, fitted_battery
-from reference import lit_interval
+from reference import Config, lit_interval
 from samplerstats import integrate_t, kinks_of, pdf_of, relative_variance_exact
+from warpmedia.sampling.fitted import FIT_BINS, NODE_COUNT, build_fit
+from warpmedia.sampling.frame import make_frame
+from warpmedia.sampling.host import make_inputs
+
+wp.config.enable_backward = False
 
 BATTERY = fitted_battery()
 
@@ -94,16 +100,6 @@ def test_fitted_product_wins_every_thick_configuration(variance_ratios):
 
 
 # --- the fit itself: node values and knots against float64 NumPy at the nodes -----------------
-
-import warp as wp  # noqa: E402
-
-from configs import battery_inputs  # noqa: E402
-from reference import Config  # noqa: E402
-from warpmedia.sampling.fitted import FIT_BINS, NODE_COUNT, build_fit  # noqa: E402
-from warpmedia.sampling.frame import make_frame  # noqa: E402
-from warpmedia.sampling.host import make_inputs  # noqa: E402
-
-wp.config.enable_backward = False
 
 
 @wp.kernel
