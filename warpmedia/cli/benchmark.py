@@ -48,8 +48,8 @@ def scene_key(scene_path, resolution, max_depth, camera, seconds):
     return h.hexdigest()[:24]
 
 
-def reference_image(scene, scene_path, resolution, max_depth, camera, seconds, progress=None, seed=12345):
-    """The cached reference of a scene, rendered now if it is missing. Returns (image, spp, cached)."""
+def reference_image(scene, scene_path, resolution, max_depth, camera, seconds, progress=None, seed=12345, announce=None):
+    """The cached reference of a scene, rendered now if it is missing (``announce()`` first). Returns (image, spp, cached)."""
     from warpmedia.io import read_exr, write_exr
     from warpmedia.render import Renderer
 
@@ -57,6 +57,8 @@ def reference_image(scene, scene_path, resolution, max_depth, camera, seconds, p
     if os.path.exists(path):
         img, header = read_exr(path)
         return img, int(header.get("warpmedia:spp", 0)), True
+    if announce is not None:
+        announce()
     r = Renderer(scene, technique=REFERENCE_TECHNIQUE, max_depth=max_depth, seed=seed, resolution=resolution)
     r.render(spp=None, time_budget=seconds, progress=progress)
     os.makedirs(os.path.dirname(path), exist_ok=True)
@@ -139,6 +141,7 @@ def run_benchmark(args, load_scene, init_warp, bad_input):
     """The ``warpmedia benchmark`` command."""
     import sys
 
+    from warpmedia.cli.progress import ProgressBar
     from warpmedia.render import resolve_technique
 
     techniques = [t.strip() for t in args.techniques.split(",") if t.strip()]
@@ -152,8 +155,14 @@ def run_benchmark(args, load_scene, init_warp, bad_input):
     scene = load_scene(args.scene, args.camera)
     init_warp()
     ref_seconds = args.reference_time or 20.0 * args.time
-    sys.stderr.write(f"reference: {REFERENCE_TECHNIQUE} for {ref_seconds:.0f} s (cached in {cache_dir()})\n")
-    reference, ref_spp, cached = reference_image(scene, args.scene, args.resolution, args.max_depth, args.camera, ref_seconds, progress=True)
+    bar = ProgressBar(label="reference")
+    try:
+        reference, ref_spp, cached = reference_image(
+            scene, args.scene, args.resolution, args.max_depth, args.camera, ref_seconds, progress=bar,
+            announce=lambda: sys.stderr.write(f"reference: rendering {REFERENCE_TECHNIQUE} for {ref_seconds:.0f} s first, once (cached in {cache_dir()})\n"),
+        )
+    finally:
+        bar.close()
     sys.stderr.write(f"reference: {ref_spp} spp{' (from the cache)' if cached else ''}\n")
     rows = equal_time(scene, techniques, args.time, reference, resolution=args.resolution, max_depth=args.max_depth)
     print(f"{os.path.basename(args.scene)}: {args.time:g} s per technique, reference {ref_spp} spp of {REFERENCE_TECHNIQUE}")

@@ -2,20 +2,29 @@
 
 Bad input (a missing or corrupt file, a stage without a camera, invalid media,
 an unknown technique, an unwritable output) gets one line on stderr and exit
-status 2. Ctrl-C during a render writes what was rendered so far and exits 130.
+status 2. Every output is reserved (its temporary file created) before the
+render and renamed into place only when all are written. Ctrl-C exits 130 at
+any moment: before a frame's first pass with nothing written, after it with
+the image so far (``interrupt.py``). Warp and USD are imported only by the
+commands that need them, so ``--help`` is instant.
 """
 
 import argparse
-import contextlib
 import os
+import re
 import sys
 import time
 import warnings
 
+from .interrupt import EXIT_INTERRUPTED, Interrupts
+
 EXIT_BAD_INPUT = 2
-EXIT_INTERRUPTED = 130
 # warpmedia.render.DEFAULT_TECHNIQUE, spelled out so that --help needs no Warp import (a test keeps them equal)
 DEFAULT_TECHNIQUE = "fitted_product"
+DEFAULT_SPP = 64
+# a kernel load that takes longer than this is reported as a compile
+COMPILE_NOTICE_SECONDS = 1.0
+INTERRUPTS = Interrupts()
 
 
 class BadInput(Exception):
@@ -27,30 +36,10 @@ def fail(message, status=EXIT_BAD_INPUT):
     return status
 
 
-@contextlib.contextmanager
-def quiet_native_stderr():
-    """Silence what Warp's native library prints while it looks for a GPU driver."""
-    try:
-        saved = os.dup(2)
-    except OSError:
-        yield
-        return
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(devnull, 2)
-        yield
-    finally:
-        os.dup2(saved, 2)
-        os.close(saved)
-        os.close(devnull)
-
-
 def init_warp():
-    import warp as wp
+    from warpmedia.render.runtime import init_warp as init
 
-    wp.config.log_level = wp.LOG_WARNING if hasattr(wp, "LOG_WARNING") else 30
-    with quiet_native_stderr():
-        wp.init()
+    init()
 
 
 def parse_resolution(text):
@@ -90,6 +79,41 @@ class Parser(argparse.ArgumentParser):
         self.exit(EXIT_BAD_INPUT, f"warpmedia: error: {message} (see {self.prog} --help)\n")
 
 
+def parse_frames(text):
+    """A:B[:STEP] -> the list of frames from A to B inclusive."""
+    m = re.fullmatch(r"\s*(-?\d+):(-?\d+)(?::(\d+))?\s*", text)
+    if not m:
+        raise argparse.ArgumentTypeError(f"frames must look like 1:24 or 1:24:2, got {text!r}")
+    first, last, step = int(m.group(1)), int(m.group(2)), int(m.group(3) or 1)
+    if step <= 0 or last < first:
+        raise argparse.ArgumentTypeError(f"frames must run forward with a positive step, got {text!r}")
+    return list(range(first, last + 1, step))
+
+
+def parse_frame(text):
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a frame is a USD time code (a number), got {text!r}") from None
+
+
+FRAME_FIELD = re.compile(r"#+")
+DEFAULT_FRAME_FIELD = "####"
+
+
+def frame_path(pattern, frame):
+    """``pattern`` with its run of '#' replaced by the zero-padded frame (one run of '####' added before the extension if none)."""
+    runs = FRAME_FIELD.findall(os.path.basename(pattern))
+    if len(runs) > 1:
+        raise BadInput(f"{pattern}: more than one run of '#' for the frame number")
+    if not runs:
+        root, ext = os.path.splitext(pattern)
+        pattern = f"{root}.{DEFAULT_FRAME_FIELD}{ext}"
+    head, name = os.path.split(pattern)
+    run = FRAME_FIELD.search(name)
+    return os.path.join(head, name[: run.start()] + f"{frame:0{len(run.group())}d}" + name[run.end():])
+
+
 def build_parser():
     p = Parser(
         prog="warpmedia",
@@ -103,12 +127,14 @@ def build_parser():
         "render",
         help="render a USD stage to an OpenEXR image",
         description="Render a USD stage to a linear float32 OpenEXR image. Shows a progress bar and ends "
-        "with a one-line summary. Ctrl-C stops after the current pass and writes the image so far.",
+        "with a one-line summary, the kernel compile time apart from the render time. Every output is "
+        "reserved before rendering and written only when all can be. Ctrl-C stops after the current "
+        "pass and writes the image so far (before the first pass: nothing), exit status 130.",
     )
     r.add_argument("scene", metavar="SCENE", help="the USD stage (.usd, .usda, .usdc, .usdz)")
-    r.add_argument("-o", "--output", metavar="OUT.exr", required=True, help="the EXR file to write (atomically)")
+    r.add_argument("-o", "--output", metavar="OUT.exr", required=True, help="the EXR file to write (atomically); with --frames, a pattern such as out/fog.####.exr")
     budget = r.add_mutually_exclusive_group()
-    budget.add_argument("--spp", type=positive_int, metavar="N", help="samples per pixel (default 64)")
+    budget.add_argument("--spp", type=positive_int, metavar="N", help=f"samples per pixel (default {DEFAULT_SPP})")
     budget.add_argument("--time", type=positive_float, metavar="SECONDS", help="render passes for this long instead")
     r.add_argument("--technique", default=DEFAULT_TECHNIQUE, metavar="NAME", help=f"distance sampling technique, or mis:NAME (default {DEFAULT_TECHNIQUE}; 'product' is the paper's choice; see 'warpmedia techniques')")
     r.add_argument("--max-depth", type=positive_int, default=1, metavar="K", help="scattering and bounce vertices per path (default 1: single scattering)")
@@ -116,7 +142,14 @@ def build_parser():
     r.add_argument("--camera", metavar="PRIM_PATH", help="the camera prim to render from")
     r.add_argument("--threads", type=positive_int, metavar="K", help="worker threads (default: every core)")
     r.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0)")
-    r.add_argument("--preview", metavar="OUT.png", help="also write a tone-mapped sRGB preview")
+    frames = r.add_mutually_exclusive_group()
+    frames.add_argument("--frame", type=parse_frame, metavar="F", help="render at USD time code F (default: the stage's start time code when anything is animated)")
+    frames.add_argument(
+        "--frames", type=parse_frames, metavar="A:B[:STEP]",
+        help="render frames A to B (every STEP-th) to OUT with its run of '#' replaced by the zero-padded frame "
+        "number (out/fog.####.exr -> out/fog.0001.exr); without '#', '.####' goes before the extension",
+    )
+    r.add_argument("--preview", metavar="OUT.png", help="also write a tone-mapped sRGB preview (with --frames, a pattern as for -o)")
     r.add_argument("--half", action="store_true", help="write half floats instead of float32")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -129,18 +162,20 @@ def build_parser():
     )
     c.add_argument("reference", metavar="REF.exr")
     c.add_argument("image", metavar="IMG.exr")
-    c.add_argument("--heatmap", metavar="OUT.png", help="write a map of the per-pixel SMAPE term")
+    c.add_argument("--heatmap", metavar="OUT.png", help="write a colour map of the per-pixel SMAPE term, with its scale (needs matplotlib: pip install 'warpmedia[plot]')")
 
     b = sub.add_parser(
         "benchmark",
         help="equal-time comparison of techniques on a stage",
         description="Render the stage for the same wall-clock time with each technique and print spp, SMAPE, "
-        "relMSE and FLIP against a long reference render (cached).",
+        "relMSE and FLIP against a long reference render. The reference is rendered first, for 20 x --time "
+        "seconds unless --reference-time says otherwise (200 s for --time 10), with a progress bar, and is "
+        "cached (in $WARPMEDIA_CACHE or ~/.cache/warpmedia), so later runs on the same stage and settings skip it.",
     )
     b.add_argument("scene", metavar="SCENE")
     b.add_argument("--time", type=positive_float, default=10.0, metavar="SECONDS", help="seconds per technique (default 10)")
     b.add_argument("--techniques", default=f"equiangular,point_normal,product,{DEFAULT_TECHNIQUE}", metavar="A,B,C", help="comma-separated technique names")
-    b.add_argument("--reference-time", type=positive_float, metavar="SECONDS", help="seconds for the reference render (default 20 x --time)")
+    b.add_argument("--reference-time", type=positive_float, metavar="SECONDS", help="seconds for the reference render (default 20 x --time; cached)")
     b.add_argument("--resolution", type=parse_resolution, metavar="WxH")
     b.add_argument("--camera", metavar="PRIM_PATH")
     b.add_argument("--max-depth", type=positive_int, default=1, metavar="K")
@@ -153,18 +188,40 @@ def _version():
     return __version__
 
 
-def print_warnings(caught):
-    for w in caught:
-        sys.stderr.write(f"warpmedia: warning: {w.message}\n")
+class WarningPrinter:
+    """Prints the loader's warnings on stderr, each message once (a sequence of frames repeats them)."""
+
+    def __init__(self):
+        self.seen = set()
+
+    def __call__(self, caught):
+        for w in caught:
+            text = str(w.message)
+            if text not in self.seen:
+                self.seen.add(text)
+                sys.stderr.write(f"warpmedia: warning: {text}\n")
 
 
-def load_scene(path, camera):
+print_warnings = WarningPrinter()
+
+
+def open_scene(path):
+    """The USD stage at ``path``; BadInput naming the file if it cannot be read."""
+    from warpmedia.usd import SceneError, open_stage
+
+    try:
+        return open_stage(path)
+    except SceneError as e:
+        raise BadInput(str(e)) from None
+
+
+def load_scene(path_or_stage, camera, time=None):
     from warpmedia.usd import SceneError, load_usd
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            scene = load_usd(path, camera=camera)
+            scene = load_usd(path_or_stage, camera=camera, time=time)
         except SceneError as e:
             print_warnings(caught)
             raise BadInput(str(e)) from None
@@ -172,29 +229,97 @@ def load_scene(path, camera):
     return scene
 
 
+def reserve(paths):
+    """PendingOutputs of ``paths``, registered for removal on Ctrl-C; BadInput naming the path that cannot be written."""
+    from warpmedia.io import OutputError, PendingOutputs
+
+    try:
+        outputs = PendingOutputs(paths)
+    except OutputError as e:
+        raise BadInput(str(e)) from None
+    INTERRUPTS.pending.append(outputs)
+    return outputs
+
+
+def output_plan(args):
+    """[(frame or None, exr path, preview path or None)] of a render command."""
+    if args.frames is None:
+        return [(args.frame, args.output, args.preview)]
+    return [(f, frame_path(args.output, f), frame_path(args.preview, f) if args.preview else None) for f in args.frames]
+
+
 def cmd_render(args):
-    from warpmedia.io import OutputError, check_writable, tonemap_srgb, write_exr, write_png
-    from warpmedia.render import Renderer, resolve_technique
+    plan = output_plan(args)
+    pending = [reserve([p for p in (exr, png) if p]) for _, exr, png in plan]
+    try:
+        return render_frames(args, plan, pending)
+    finally:
+        for outputs in pending:
+            outputs.discard()
+
+
+def render_frames(args, plan, pending):
+    INTERRUPTS.pause_at("import")
+    from warpmedia.render import resolve_technique
 
     try:
         resolve_technique(args.technique)
     except ValueError as e:
         raise BadInput(str(e)) from None
-    for path in filter(None, (args.output, args.preview)):
-        try:
-            check_writable(path)
-        except OutputError as e:
-            raise BadInput(str(e)) from None
-    scene = load_scene(args.scene, args.camera)
+    INTERRUPTS.pause_at("load")
+    stage = open_scene(args.scene)
     init_warp()
+    for (frame, exr, png), outputs in zip(plan, pending):
+        INTERRUPTS.keep = False
+        scene = load_scene(stage, args.camera, time=frame)
+        renderer = render_frame(args, scene, label=None if args.frames is None else f"frame {frame}")
+        write_frame(args, renderer, frame, outputs, exr, png)
+        if renderer.interrupted:
+            return EXIT_INTERRUPTED
+    return 0
+
+
+def render_frame(args, scene, label=None):
+    """A Renderer that has rendered ``scene`` as the arguments say (or until Ctrl-C after its first pass)."""
+    from warpmedia.cli.progress import ProgressBar
+    from warpmedia.render import Renderer
+
     try:
         renderer = Renderer(scene, technique=args.technique, max_depth=args.max_depth, seed=args.seed, threads=args.threads, resolution=args.resolution)
     except ValueError as e:
         raise BadInput(f"{args.scene}: {e}") from None
-    spp = None if args.time else (args.spp or 64)
-    started = time.perf_counter()
-    renderer.render(spp=spp, time_budget=args.time, progress=not args.quiet)
-    elapsed = time.perf_counter() - started
+    INTERRUPTS.pause_at("compile")
+    compile_kernel(renderer)
+    bar = None if args.quiet else ProgressBar(label=label or "")
+
+    def progress(*state):
+        INTERRUPTS.keep = True  # a pass is done: Ctrl-C now stops after the current pass
+        if bar is not None:
+            bar(*state)
+        INTERRUPTS.pause_at("pass")
+
+    spp = None if args.time else (args.spp or DEFAULT_SPP)
+    try:
+        renderer.render(spp=spp, time_budget=args.time, progress=progress, stop=INTERRUPTS.stop)
+    finally:
+        if bar is not None:
+            bar.close()
+    if renderer.spp == 0 and renderer.interrupted:
+        INTERRUPTS.exit_now()  # interrupted before its first pass ended: nothing to keep
+    return renderer
+
+
+def compile_kernel(renderer):
+    """Load the render kernel, saying so when it must be compiled (the first render after an install)."""
+    if renderer.needs_compile():
+        sys.stderr.write("compiling kernels (first run only)...\n")
+        sys.stderr.flush()
+    renderer.compile()
+
+
+def write_frame(args, renderer, frame, outputs, exr, png):
+    from warpmedia.io import OutputError, tonemap_srgb
+
     if renderer.nonfinite_samples:
         sys.stderr.write(f"warpmedia: warning: {renderer.nonfinite_samples} samples were not finite and were dropped\n")
     attributes = {
@@ -204,26 +329,37 @@ def cmd_render(args):
         "warpmedia:seed": int(args.seed),
         "warpmedia:max_depth": int(args.max_depth),
         "warpmedia:render_seconds": float(renderer.timings["render"]),
+        "warpmedia:compile_seconds": float(renderer.timings["compile"]),
         "warpmedia:interrupted": int(renderer.interrupted),
         "warpmedia:scene": os.path.abspath(args.scene),
     }
+    if frame is not None:
+        attributes["warpmedia:frame"] = float(frame)
     image = renderer.image
+    INTERRUPTS.deferred = True
     try:
-        write_exr(args.output, image, attributes, half=args.half)
-        if args.preview:
-            write_png(args.preview, tonemap_srgb(image))
+        outputs.write_exr(exr, image, attributes, half=args.half)
+        if png:
+            outputs.write_png(png, tonemap_srgb(image))
+        outputs.commit()
     except OutputError as e:
         raise BadInput(str(e)) from None
+    finally:
+        INTERRUPTS.deferred = False
+    INTERRUPTS.pending.remove(outputs)
     state = "interrupted after" if renderer.interrupted else "rendered"
+    compiled = renderer.timings["compile"]
     sys.stderr.write(
-        f"{args.output}: {state} {renderer.spp} spp in {elapsed:.1f} s ({renderer.samples_per_second / 1e6:.2f} M samples/s, "
-        f"{args.technique}, {renderer.width}x{renderer.height})\n"
+        f"{exr}: {state} {renderer.spp} spp in {renderer.timings['render']:.1f} s ({renderer.samples_per_second / 1e6:.2f} M samples/s, "
+        f"{args.technique}, {renderer.width}x{renderer.height}); kernels {'compiled' if compiled > COMPILE_NOTICE_SECONDS else 'loaded'} in {compiled:.1f} s\n"
     )
-    return EXIT_INTERRUPTED if renderer.interrupted else 0
+    if INTERRUPTS.stop.is_set() and not renderer.interrupted:
+        # Ctrl-C came while the last pass ended or the files were written: they are kept, and the command stops here
+        renderer.interrupted = True
 
 
 def cmd_techniques(args):
-    from warpmedia.render.renderer import ANISOTROPIC_PRODUCT, ISOTROPIC_PRODUCT
+    from warpmedia.render.techniques import ANISOTROPIC_PRODUCT, ISOTROPIC_PRODUCT
     from warpmedia.sampling import TECHNIQUE_INFO, TECHNIQUES
 
     rows = [("product", "T_T*N | B_T(T_rho*N)", f"the paper's choice: {ISOTROPIC_PRODUCT} in isotropic media, {ANISOTROPIC_PRODUCT} otherwise")]
@@ -237,24 +373,36 @@ def cmd_techniques(args):
 
 
 def cmd_compare(args):
-    from warpmedia.io import OutputError, error_heatmap, mse, read_exr, relmse, smape, write_png
+    from warpmedia.io import OutputError, mse, read_exr, relmse, smape
 
+    heatmap = reserve([args.heatmap]) if args.heatmap else None
     try:
-        ref, _ = read_exr(args.reference)
-        img, _ = read_exr(args.image)
-    except OutputError as e:
-        raise BadInput(str(e)) from None
-    if ref.shape != img.shape:
-        raise BadInput(f"{args.image}: size {img.shape[1]}x{img.shape[0]} differs from {args.reference}'s {ref.shape[1]}x{ref.shape[0]}")
-    print(f"SMAPE  {smape(ref, img):.6f}")
-    print(f"relMSE {relmse(ref, img):.6g}")
-    print(f"MSE    {mse(ref, img):.6g}")
-    if args.heatmap:
+        if heatmap is not None:
+            try:
+                from warpmedia.io.heatmap import save_heatmap  # before any work: matplotlib may be missing
+            except ImportError as e:
+                raise BadInput(str(e)) from None
         try:
-            write_png(args.heatmap, error_heatmap(ref, img))
+            ref, _ = read_exr(args.reference)
+            img, _ = read_exr(args.image)
         except OutputError as e:
             raise BadInput(str(e)) from None
-    return 0
+        if ref.shape != img.shape:
+            raise BadInput(f"{args.image}: size {img.shape[1]}x{img.shape[0]} differs from {args.reference}'s {ref.shape[1]}x{ref.shape[0]}")
+        print(f"SMAPE  {smape(ref, img):.6f}")
+        print(f"relMSE {relmse(ref, img):.6g}")
+        print(f"MSE    {mse(ref, img):.6g}")
+        if heatmap is not None:
+            try:
+                title = f"{os.path.basename(args.image)} against {os.path.basename(args.reference)}"
+                heatmap.write_with(args.heatmap, lambda tmp: save_heatmap(tmp, ref, img, title))
+                heatmap.commit()
+            except OutputError as e:
+                raise BadInput(str(e)) from None
+        return 0
+    finally:
+        if heatmap is not None:
+            heatmap.discard()
 
 
 def cmd_benchmark(args):
@@ -267,6 +415,8 @@ COMMANDS = {"render": cmd_render, "techniques": cmd_techniques, "compare": cmd_c
 
 
 def main(argv=None):
+    INTERRUPTS.install()
+    INTERRUPTS.pause_at("start")
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
@@ -277,8 +427,7 @@ def main(argv=None):
     except BadInput as e:
         return fail(str(e))
     except KeyboardInterrupt:
-        sys.stderr.write("warpmedia: interrupted\n")
-        return EXIT_INTERRUPTED
+        INTERRUPTS.exit_now()
     except Exception as e:  # noqa: BLE001 - a bug: one line, unless asked for the traceback
         if os.environ.get("WARPMEDIA_DEBUG"):
             raise

@@ -9,13 +9,17 @@ def luminance(image):
     return np.asarray(image, dtype=np.float64) @ LUMINANCE
 
 
-def smape(reference, image):
-    """Mean over pixels of |Y_ref - Y| / (Y_ref + Y) on luminance, counting 0 where both are 0."""
+def smape_terms(reference, image):
+    """|Y_ref - Y| / (Y_ref + Y) per pixel, on luminance, 0 where both are 0."""
     a, b = luminance(reference), luminance(image)
     den = a + b
     with np.errstate(divide="ignore", invalid="ignore"):
-        per_pixel = np.where(den > 0, np.abs(a - b) / den, 0.0)
-    return float(per_pixel.mean())
+        return np.where(den > 0, np.abs(a - b) / den, 0.0)
+
+
+def smape(reference, image):
+    """Mean over pixels of |Y_ref - Y| / (Y_ref + Y) on luminance, counting 0 where both are 0."""
+    return float(smape_terms(reference, image).mean())
 
 
 def mse(reference, image):
@@ -32,9 +36,6 @@ def relmse(reference, image, epsilon=1e-2):
 
 def error_heatmap(reference, image):
     """An (H, W, 3) uint8 map of the per-pixel SMAPE term: black 0, through red and yellow, to white 1."""
-    a, b = luminance(reference), luminance(image)
-    den = a + b
-    with np.errstate(divide="ignore", invalid="ignore"):
-        e = np.clip(np.where(den > 0, np.abs(a - b) / den, 0.0), 0.0, 1.0)
+    e = np.clip(smape_terms(reference, image), 0.0, 1.0)
     rgb = np.stack([np.clip(3 * e, 0, 1), np.clip(3 * e - 1, 0, 1), np.clip(3 * e - 2, 0, 1)], axis=-1)
     return np.round(rgb * 255).astype(np.uint8)

@@ -1,7 +1,9 @@
 """EXR and PNG output. Every file is written to a temporary file beside it, then renamed over it.
 
 A failed or interrupted write therefore never leaves a truncated file, and
-never changes an existing one.
+never changes an existing one. ``PendingOutputs`` does the same for several
+files at once (a render's EXR and preview): all are reserved before the render
+and renamed into place only when all are written.
 """
 
 import os
@@ -30,27 +32,99 @@ def check_writable(path):
         raise OutputError(f"{path}: file is not writable")
 
 
-def _atomic_write(path, write):
-    """Call write(temporary path), then rename the result over ``path``."""
-    path = os.fspath(path)
+class PendingOutputs:
+    """Every output of a render, reserved before it starts and renamed into place only when all are written.
+
+    Creating each output's temporary file in its target directory finds what
+    cannot be written (a missing directory, a read-only or pseudo file system)
+    before any rendering. ``commit`` renames the temporaries over their targets
+    once every one is written; ``discard`` (or any failure) removes them and
+    leaves existing files untouched.
+    """
+
+    def __init__(self, paths):
+        self.targets = [os.fspath(p) for p in paths]
+        self.temporaries = {}
+        self.written = set()
+        try:
+            if len(set(map(os.path.abspath, self.targets))) != len(self.targets):
+                raise OutputError(f"{self.targets[0]}: the same file is given for two outputs")
+            for path in self.targets:
+                self.temporaries[path] = _reserve(path)
+        except BaseException:
+            self.discard()
+            raise
+
+    def write_exr(self, path, image, attributes=None, half=False):
+        self._write(path, lambda tmp: _write_exr_file(tmp, image, attributes, half))
+
+    def write_png(self, path, rgb8):
+        self._write(path, lambda tmp: _write_png_file(tmp, rgb8))
+
+    def write_with(self, path, write):
+        """Write ``path``'s temporary with ``write(temporary_path)``."""
+        self._write(path, write)
+
+    def _write(self, path, write):
+        path = os.fspath(path)
+        tmp = self.temporaries[path]
+        try:
+            write(tmp)
+        except OSError as e:
+            raise OutputError(f"{path}: cannot write: {e.strerror or e}") from None
+        self.written.add(path)
+
+    def commit(self):
+        """Rename every temporary into place; all must have been written."""
+        missing = [p for p in self.targets if p not in self.written]
+        if missing:
+            raise RuntimeError(f"outputs not written: {', '.join(missing)}")
+        try:
+            for path in self.targets:
+                _set_mode(self.temporaries[path], path)
+            for path in self.targets:
+                os.replace(self.temporaries[path], path)
+                del self.temporaries[path]
+        except OSError as e:
+            self.discard()
+            raise OutputError(f"{path}: cannot write: {e.strerror or e}") from None
+
+    def discard(self):
+        """Remove the temporaries that are left (safe to call at any time, from a signal handler too)."""
+        for path, tmp in list(self.temporaries.items()):
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
+            self.temporaries.pop(path, None)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.discard()
+
+
+def _reserve(path):
+    """Create the temporary file of ``path`` in its directory, or raise OutputError saying why not."""
     check_writable(path)
     directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=directory)
-    os.close(fd)
     try:
-        write(tmp)
-        # mkstemp makes the file private; give it the mode a plain open() would
-        if os.path.exists(path):
-            os.chmod(tmp, os.stat(path).st_mode & 0o777)
-        else:
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+        fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=directory)
+    except OSError as e:
+        raise OutputError(f"{path}: cannot create a file in {directory}: {e.strerror or e}") from None
+    os.close(fd)
+    return tmp
+
+
+def _set_mode(tmp, path):
+    # mkstemp makes the file private; give it the mode a plain open() would, or the mode of the file it replaces
+    if os.path.exists(path):
+        os.chmod(tmp, os.stat(path).st_mode & 0o777)
+    else:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
 
 
 def write_exr(path, image, attributes=None, half=False):
@@ -58,20 +132,23 @@ def write_exr(path, image, attributes=None, half=False):
 
     ``attributes`` is a dict of extra header attributes (str, int or float values).
     """
+    shape = np.shape(image)
+    if len(shape) != 3 or shape[2] != 3:
+        raise ValueError(f"an EXR image must be (H, W, 3), got {shape}")
+    with PendingOutputs([path]) as outputs:
+        outputs.write_exr(path, image, attributes, half)
+        outputs.commit()
+
+
+def _write_exr_file(tmp, image, attributes, half):
     import OpenEXR
 
     img = np.ascontiguousarray(np.asarray(image, dtype=np.float16 if half else np.float32))
-    if img.ndim != 3 or img.shape[2] != 3:
-        raise ValueError(f"an EXR image must be (H, W, 3), got {img.shape}")
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
     for key, value in (attributes or {}).items():
         header[key] = value if isinstance(value, (int, float, str)) else str(value)
-
-    def write(tmp):
-        with OpenEXR.File(header, {"RGB": img}) as f:
-            f.write(tmp)
-
-    _atomic_write(path, write)
+    with OpenEXR.File(header, {"RGB": img}) as f:
+        f.write(tmp)
 
 
 def read_exr(path):
@@ -116,13 +193,15 @@ def _png_bytes(rgb8):
 
 def write_png(path, rgb8):
     """Write an (H, W, 3) uint8 image as a PNG file."""
-    rgb8 = np.ascontiguousarray(np.asarray(rgb8, dtype=np.uint8))
-    if rgb8.ndim != 3 or rgb8.shape[2] != 3:
-        raise ValueError(f"a PNG image must be (H, W, 3), got {rgb8.shape}")
-    data = _png_bytes(rgb8)
+    shape = np.shape(rgb8)
+    if len(shape) != 3 or shape[2] != 3:
+        raise ValueError(f"a PNG image must be (H, W, 3), got {shape}")
+    with PendingOutputs([path]) as outputs:
+        outputs.write_png(path, rgb8)
+        outputs.commit()
 
-    def write(tmp):
-        with open(tmp, "wb") as f:
-            f.write(data)
 
-    _atomic_write(path, write)
+def _write_png_file(tmp, rgb8):
+    data = _png_bytes(np.ascontiguousarray(np.asarray(rgb8, dtype=np.uint8)))
+    with open(tmp, "wb") as f:
+        f.write(data)

@@ -1,9 +1,30 @@
-"""The volumetric path tracer: scene description, kernels and the multi-threaded host loop."""
+"""The volumetric path tracer: scene description, upload, kernels, and the pass loop.
 
-from .renderer import DEFAULT_TECHNIQUE, PRODUCT, Renderer, medium_at, render, resolve_technique, technique_names
-from .scene import Camera, DiskLight, DistantLight, Medium, Mesh, PointLight, RectLight, Scene, SphereLight, Spot, rect_light
+Names load on first use, so that ``warpmedia.render.scene`` (NumPy only) imports without Warp.
+"""
 
-__all__ = [
-    "Camera", "DiskLight", "DistantLight", "Medium", "Mesh", "PointLight", "RectLight", "Renderer", "Scene",
-    "SphereLight", "Spot", "DEFAULT_TECHNIQUE", "PRODUCT", "medium_at", "rect_light", "render", "resolve_technique", "technique_names",
-]
+import importlib
+
+_EXPORTS = {
+    **{name: "warpmedia.render.scene" for name in (
+        "Camera", "DiskLight", "DistantLight", "Medium", "Mesh", "PointLight", "RectLight", "Scene", "SphereLight", "Spot", "rect_light",
+    )},
+    **{name: "warpmedia.render.techniques" for name in ("DEFAULT_TECHNIQUE", "PRODUCT", "resolve_technique", "technique_names")},
+    "medium_at": "warpmedia.render.upload",
+    "Renderer": "warpmedia.render.renderer",
+    "render": "warpmedia.render.renderer",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name):
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'warpmedia.render' has no attribute {name!r}")
+    value = getattr(importlib.import_module(_EXPORTS[name]), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_EXPORTS))

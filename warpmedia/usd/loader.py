@@ -41,22 +41,59 @@ def _import_pxr():
 
 
 def open_stage(path):
-    """Open a USD layer, or raise SceneError naming the file."""
+    """Open a USD layer, or raise SceneError naming the file and, for a syntax error, the line and column."""
     Usd, *_, Tf = _import_pxr()
     path = os.fspath(path)
     if not os.path.exists(path):
         raise SceneError(f"{path}: no such file")
     if not os.path.isfile(path):
         raise SceneError(f"{path}: not a file")
+    not_usd = _not_usd_reason(path)
+    if not_usd:
+        raise SceneError(f"{path}: cannot read USD layer: {not_usd}")
     try:
         stage = Usd.Stage.Open(path)
     except Tf.ErrorException as e:
-        first = str(e).strip().splitlines()
-        detail = next((line.strip() for line in first if line.strip()), "unreadable layer")
-        raise SceneError(f"{path}: cannot read USD layer: {detail}") from None
+        raise SceneError(f"{path}: cannot read USD layer: {_usd_error_detail(str(e))}") from None
     if stage is None:
         raise SceneError(f"{path}: cannot read USD layer")
     return stage
+
+
+# the first bytes of each USD format: text (usda), binary crate (usdc), zip package (usdz)
+_USD_MAGIC = {b"#usda": "text", b"PXR-USDC": "crate", b"PK\x03\x04": "usdz"}
+
+
+def _not_usd_reason(path):
+    """Why the file is not USD at all, judged from its first bytes (None when it may be)."""
+    ext = os.path.splitext(path)[1].lower()
+    if ext not in (".usd", ".usda", ".usdc", ".usdz"):
+        return None  # another file format plugin may read it
+    with open(path, "rb") as f:
+        head = f.read(512)
+    if not head:
+        return "the file is empty"
+    if any(head.startswith(magic) for magic in _USD_MAGIC):
+        return None
+    try:
+        head.decode("utf-8")
+    except UnicodeDecodeError:
+        return "not a USD file: binary data that is not a USD crate (no 'PXR-USDC' signature)"
+    return "not a USD file: text without the '#usda 1.0' header line"
+
+
+def _usd_error_detail(message):
+    """The useful part of a Tf error: 'line L, column C: what' for syntax errors, without pxr's C++ names and files."""
+    import re
+
+    quoted = re.findall(r"file \S+ : '(.*?)'(?=\s*(?:\n\s*Error in|$))", message, re.S)
+    parts = [q.strip() for q in quoted if q.strip() and not q.startswith("Failed to open layer")] or [q.strip() for q in quoted]
+    detail = parts[0] if parts else message.strip().splitlines()[-1].strip()
+    detail = re.sub(r"pxrInternal_v[0-9_]+__pxrReserved__::(\w+::)*", "", detail)
+    syntax = re.match(r"(.*?):(\d+):(\d+): (.*)", detail, re.S)
+    if syntax:
+        return f"syntax error at line {syntax.group(2)}, column {syntax.group(3)}: {' '.join(syntax.group(4).split())}"
+    return " ".join(detail.split()) or "unreadable layer"
 
 
 def load_usd(path_or_stage, camera=None, time=None):
