@@ -9,8 +9,9 @@ far is written, and the command exits 130. While outputs are renamed into
 place, SIGINT waits for that to finish.
 
 For the tests, which send a real SIGINT at known moments:
-``WARPMEDIA_TEST_PAUSE_AT=start|import|load|compile|pass`` makes the command
-print ``warpmedia: test pause at MOMENT`` on stderr and wait there, and
+``WARPMEDIA_TEST_PAUSE_AT=MOMENT[:N]`` (start, import, load, compile, pass; the
+N-th time, default the first) makes the command print ``warpmedia: test pause
+at MOMENT`` on stderr and wait there, and
 ``WARPMEDIA_TEST_MARKERS=1`` prints ``warpmedia: test at MOMENT`` at each one
 without waiting.
 """
@@ -32,6 +33,7 @@ class Interrupts:
         self.keep = False  # a pass of the current frame is done: stop after the pass instead of exiting
         self.deferred = False  # outputs are being renamed into place: do not exit in the middle
         self.pending = []  # PendingOutputs whose temporaries an immediate exit removes
+        self.reached = {}  # moment -> times reached (for the test pauses)
 
     def install(self):
         signal.signal(signal.SIGINT, self._on_sigint)
@@ -56,7 +58,9 @@ class Interrupts:
         if os.environ.get("WARPMEDIA_TEST_MARKERS"):
             sys.stderr.write(f"warpmedia: test at {moment}\n")
             sys.stderr.flush()
-        if os.environ.get("WARPMEDIA_TEST_PAUSE_AT") != moment:
+        self.reached[moment] = self.reached.get(moment, 0) + 1
+        wanted, _, nth = os.environ.get("WARPMEDIA_TEST_PAUSE_AT", "").partition(":")
+        if wanted != moment or self.reached[moment] != int(nth or 1):
             return
         sys.stderr.write(f"warpmedia: test pause at {moment}\n")
         sys.stderr.flush()

@@ -1,0 +1,358 @@
+"""The command fails safe for a new user (issue 16): every output guarded, Ctrl-C at any moment, clean messages.
+
+Every test runs the real command in a subprocess. Ctrl-C is a real SIGINT,
+sent at moments the command announces on stderr (``WARPMEDIA_TEST_PAUSE_AT``
+waits there, ``WARPMEDIA_TEST_MARKERS`` only says so), and each test checks
+the exit status, stderr and the checksums of the files in the output folder.
+"""
+
+import hashlib
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from pxr import Sdf, Usd, UsdLux
+
+from warpmedia.io import read_exr, write_exr
+
+ROOT = os.path.join(os.path.dirname(__file__), "..")
+SCENE = os.path.join(ROOT, "scenes", "isotropic_fog.usda")
+SMALL = ("--resolution", "16x12", "--spp", "2")
+# long enough that a render which is not stopped would make its test time out
+ENDLESS = ("--resolution", "32x24", "--spp", "1000000")
+MARKER_TIMEOUT = 60
+
+
+def command(*args):
+    return [sys.executable, "-m", "warpmedia", *map(str, args)]
+
+
+def run(*args, env=None, timeout=120):
+    return subprocess.run(command(*args), capture_output=True, text=True, timeout=timeout, env={**os.environ, **(env or {})})
+
+
+def start(*args, env=None):
+    return subprocess.Popen(command(*args), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env={**os.environ, **(env or {})})
+
+
+def wait_for(proc, text):
+    """Read the child's stderr up to a line containing ``text``; returns what was read."""
+    seen, deadline = "", time.time() + MARKER_TIMEOUT
+    while time.time() < deadline:
+        line = proc.stderr.readline()
+        if not line:
+            break
+        seen += line
+        if text in line:
+            return seen
+    proc.kill()
+    raise AssertionError(f"{text!r} never came; stderr so far: {seen!r}")
+
+
+def interrupt(proc, seen_before=""):
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    return seen_before + err
+
+
+def checksums(folder):
+    """{name: sha256} of every file in ``folder`` (temporaries included: there must be none)."""
+    return {name: hashlib.sha256((folder / name).read_bytes()).hexdigest() for name in sorted(os.listdir(folder))}
+
+
+def one_error_line(result, *needles):
+    assert result.returncode == 2, (result.returncode, result.stderr)
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("warpmedia: error:"), result.stderr
+    for needle in needles:
+        assert needle in lines[0], (needle, lines[0])
+    return lines[0]
+
+
+@pytest.fixture
+def existing(tmp_path):
+    """An output folder holding an earlier render, out.exr, that a failed or early-interrupted run must not touch."""
+    write_exr(tmp_path / "out.exr", np.full((2, 2, 3), 7.0, dtype=np.float32))
+    return tmp_path
+
+
+# ---------------------------------------------------------------------------
+# outputs: found unwritable before rendering; nothing changes unless all can be written
+# ---------------------------------------------------------------------------
+
+
+def test_an_output_that_cannot_hold_files_is_found_before_rendering():
+    # /proc exists and passes every permission check, yet no file can be created in it
+    t0 = time.perf_counter()
+    r = run("render", SCENE, "-o", "/proc/x.exr", *ENDLESS)
+    elapsed = time.perf_counter() - t0
+    one_error_line(r, "/proc/x.exr", "cannot create a file")
+    assert elapsed < 30, "the render ran"  # it would run for hours; the issue's bound (2 s) is the report's figure
+
+
+def test_an_unwritable_preview_leaves_the_existing_exr_untouched(existing):
+    before = checksums(existing)
+    one_error_line(run("render", SCENE, "-o", existing / "out.exr", "--preview", "/proc/x.png", *ENDLESS), "/proc/x.png")
+    assert checksums(existing) == before
+
+
+def test_both_outputs_are_written_together(tmp_path):
+    r = run("render", SCENE, "-o", tmp_path / "a.exr", "--preview", tmp_path / "a.png", *SMALL, "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert sorted(os.listdir(tmp_path)) == ["a.exr", "a.png"]  # and no temporaries left
+
+
+# ---------------------------------------------------------------------------
+# Ctrl-C at any moment: exit 130, no traceback; nothing written before the first pass, the image after it
+# ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("moment", ["start", "import", "load", "compile"])
+def test_ctrl_c_before_the_first_pass_exits_130_silently_and_writes_nothing(existing, moment):
+    before = checksums(existing)
+    proc = start("render", SCENE, "-o", existing / "out.exr", "--preview", existing / "out.png", *ENDLESS, env={"WARPMEDIA_TEST_PAUSE_AT": moment})
+    seen = wait_for(proc, f"test pause at {moment}")
+    err = interrupt(proc, seen)
+    assert proc.returncode == 130, err
+    assert err.strip() == f"warpmedia: test pause at {moment}", err
+    assert checksums(existing) == before
+
+
+@pytest.fixture(scope="module")
+def slow_stage(tmp_path_factory):
+    """A stage of a 200 000-point mesh: USD takes about a second to parse it, and the loader as long again."""
+    path = str(tmp_path_factory.mktemp("slow") / "slow.usda")
+    k = 450
+    ys, xs = np.mgrid[0:k, 0:k]
+    points = ", ".join(f"({x}, {y}, -10)" for x, y in zip(xs.ravel(), ys.ravel()))
+    i = np.arange(k * k).reshape(k, k)
+    quads = np.stack([i[:-1, :-1], i[:-1, 1:], i[1:, 1:], i[1:, :-1]], -1).ravel()
+    with open(path, "w") as f:
+        f.write('#usda 1.0\ndef Camera "Cam"\n{\n}\ndef Mesh "Big"\n{\n')
+        f.write(f"    int[] faceVertexCounts = [{', '.join(['4'] * (len(quads) // 4))}]\n")
+        f.write(f"    int[] faceVertexIndices = [{', '.join(map(str, quads))}]\n")
+        f.write(f"    point3f[] points = [{points}]\n}}\n")
+    return path
+
+
+@pytest.mark.parametrize("delay", [0.2, 1.0])
+def test_ctrl_c_while_usd_parses_exits_130_silently(existing, slow_stage, delay):
+    # no pause: the signal lands inside USD's own parser (C++) or the loader, whichever runs then
+    before = checksums(existing)
+    proc = start("render", slow_stage, "-o", existing / "out.exr", *ENDLESS, env={"WARPMEDIA_TEST_MARKERS": "1"})
+    wait_for(proc, "test at load")
+    time.sleep(delay)
+    err = interrupt(proc)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err and "test at pass" not in err, err
+    assert checksums(existing) == before
+
+
+def test_ctrl_c_after_the_first_pass_writes_the_partial_image(existing):
+    proc = start("render", SCENE, "-o", existing / "out.exr", "--preview", existing / "out.png", *ENDLESS, env={"WARPMEDIA_TEST_PAUSE_AT": "pass"})
+    seen = wait_for(proc, "test pause at pass")
+    err = interrupt(proc, seen)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    img, header = read_exr(existing / "out.exr")
+    assert header["warpmedia:interrupted"] == 1 and header["warpmedia:spp"] == 1  # the first pass is 1 spp
+    assert img.shape == (24, 32, 3) and np.all(np.isfinite(img)) and img.max() > 0
+    assert (existing / "out.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert sorted(os.listdir(existing)) == ["out.exr", "out.png"]
+    assert re.search(r"out\.exr: interrupted after 1 spp", err), err
+
+
+# ---------------------------------------------------------------------------
+# USD that cannot be read: one line, the file, what is wrong; line and column for syntax errors
+# ---------------------------------------------------------------------------
+
+SYNTAX_ERROR = '#usda 1.0\n(\n    doc = "x"\n)\n\ndef Xform "A" {\n    double3 xformOp:translate = (0, 0, \n}\n'
+
+
+@pytest.mark.parametrize(
+    "name, content, needles",
+    [
+        ("notes.usd", b"hello world\nthis is text\n", ("text without the '#usda 1.0' header",)),
+        ("noise.usd", bytes(np.random.default_rng(1).integers(0, 256, 2000, dtype=np.uint8)), ("binary data", "not a USD crate")),
+        ("typo.usda", SYNTAX_ERROR.encode(), ("syntax error at line 8, column 1",)),
+    ],
+)
+def test_unreadable_usd_is_one_clean_line(tmp_path, name, content, needles):
+    path = tmp_path / name
+    path.write_bytes(content)
+    line = one_error_line(run("render", path, "-o", tmp_path / "o.exr"), name, "cannot read USD layer", *needles)
+    assert "pxrInternal" not in line and "/opt/USD" not in line and ".cpp" not in line and "Error in" not in line
+
+
+# ---------------------------------------------------------------------------
+# first run, start-up, library output
+# ---------------------------------------------------------------------------
+
+
+def test_the_first_render_says_it_compiles_and_keeps_compile_time_apart(tmp_path):
+    # an empty Warp kernel cache, as after an install
+    env = {"WARP_CACHE_PATH": str(tmp_path / "warp-cache")}
+    args = ("render", SCENE, "-o", tmp_path / "o.exr", "--resolution", "8x6", "--spp", "1", "--technique", "uniform", "--quiet")
+    cold = run(*args, env=env, timeout=300)
+    assert cold.returncode == 0, cold.stderr
+    assert cold.stderr.splitlines()[0] == "compiling kernels (first run only)..."
+    assert re.search(r"rendered 1 spp in \d+\.\d s .*; kernels compiled in \d+\.\d s$", cold.stderr.strip()), cold.stderr
+    _, header = read_exr(tmp_path / "o.exr")
+    assert header["warpmedia:compile_seconds"] > 10 * header["warpmedia:render_seconds"]
+    warm = run(*args, env=env)
+    assert warm.returncode == 0 and "compiling" not in warm.stderr and "kernels loaded in" in warm.stderr, warm.stderr
+
+
+@pytest.mark.parametrize("args", [("--help",), ("render", "--help"), ("benchmark", "--help")])
+def test_help_imports_neither_warp_nor_usd(args):
+    r = subprocess.run([sys.executable, "-X", "importtime", "-m", "warpmedia", *args], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and "usage: warpmedia" in r.stdout
+    imported = {line.split("|")[-1].strip() for line in r.stderr.splitlines() if line.startswith("import time:")}
+    assert not {m for m in imported if m.split(".")[0] in ("warp", "pxr", "OpenEXR", "numpy")}, sorted(imported)
+
+
+def test_python_dash_m_warpmedia_is_the_command():
+    r = run("techniques")
+    assert r.returncode == 0 and "fitted_product" in r.stdout and "mis:NAME" in r.stdout
+    assert run("--version").stdout.startswith("warpmedia ")
+
+
+LIBRARY_RENDER = f"""
+import warpmedia as wm
+image = wm.render(wm.load_usd({SCENE!r}), spp=1, resolution=(8, 6))
+assert image.shape == (6, 8, 3)
+"""
+
+
+def test_library_use_is_quiet_unless_asked():
+    quiet = subprocess.run([sys.executable, "-c", LIBRARY_RENDER], capture_output=True, text=True, timeout=120)
+    assert quiet.returncode == 0, quiet.stderr
+    assert quiet.stdout == "" and quiet.stderr == "", (quiet.stdout, quiet.stderr)
+    verbose = subprocess.run([sys.executable, "-c", LIBRARY_RENDER], capture_output=True, text=True, timeout=120, env={**os.environ, "WARPMEDIA_VERBOSE": "1"})
+    assert verbose.returncode == 0 and "Warp " in verbose.stdout and "Module " in verbose.stdout, verbose.stdout
+
+
+# ---------------------------------------------------------------------------
+# compare --heatmap, benchmark, the progress bar, the README's command
+# ---------------------------------------------------------------------------
+
+
+def test_heatmap_is_a_colour_map_with_a_scale(tmp_path):
+    plt_image = pytest.importorskip("matplotlib.image")
+    ref = np.ones((24, 32, 3), dtype=np.float32)
+    img = ref * np.linspace(1.0, 3.0, 32, dtype=np.float32)[None, :, None]  # SMAPE terms 0 to 0.5, left to right
+    write_exr(tmp_path / "ref.exr", ref)
+    write_exr(tmp_path / "img.exr", img)
+    r = run("compare", tmp_path / "ref.exr", tmp_path / "img.exr", "--heatmap", tmp_path / "heat.png")
+    assert r.returncode == 0, r.stderr
+    png = plt_image.imread(str(tmp_path / "heat.png"))[..., :3]
+    h, w, _ = png.shape
+    assert h > 24 and w > 32  # a figure, not the bare 32x24 map
+    # the colour bar at the right: a ramp of many colours from top to bottom (the bare map had none)
+    bar = png[:, 2 * w // 3:].reshape(-1, 3)
+    assert len({tuple(c) for c in np.round(bar * 255).astype(int)}) > 100
+
+
+def test_heatmap_without_matplotlib_names_the_package(tmp_path):
+    write_exr(tmp_path / "ref.exr", np.ones((2, 2, 3), dtype=np.float32))
+    blocked = "import sys; sys.modules['matplotlib'] = None; from warpmedia.cli.main import main; sys.exit(main(sys.argv[1:]))"
+    r = subprocess.run([sys.executable, "-c", blocked, "compare", str(tmp_path / "ref.exr"), str(tmp_path / "ref.exr"), "--heatmap", str(tmp_path / "h.png")], capture_output=True, text=True, timeout=60)
+    one_error_line(r, "matplotlib", "warpmedia[plot]")
+    assert sorted(os.listdir(tmp_path)) == ["ref.exr"]
+
+
+def test_benchmark_says_it_renders_a_cached_reference_first_and_shows_its_progress(tmp_path):
+    help_text = " ".join(run("benchmark", "--help").stdout.split())
+    assert "20 x --time" in help_text and "cached" in help_text
+    args = ("benchmark", SCENE, "--time", "0.2", "--reference-time", "0.6", "--techniques", "fitted_product", "--resolution", "16x12")
+    env = {"WARPMEDIA_CACHE": str(tmp_path)}
+    first = run(*args, env=env)
+    assert first.returncode == 0, first.stderr
+    assert "reference: rendering fitted_product for 1 s first" in first.stderr
+    assert re.search(r"^reference \[[#-]+\] \d+ spp", first.stderr, re.M), first.stderr
+    second = run(*args, env=env)
+    assert "(from the cache)" in second.stderr and "reference: rendering" not in second.stderr
+
+
+def test_the_progress_bar_fits_a_60_column_terminal(tmp_path):
+    r = run("render", SCENE, "-o", tmp_path / "o.exr", "--resolution", "32x24", "--spp", "64", env={"COLUMNS": "60"})
+    assert r.returncode == 0, r.stderr
+    bars = [s for s in re.split(r"[\r\n]", r.stderr) if " spp " in s and "M samples/s" in s and ":" not in s]
+    assert bars and all(len(s) < 60 for s in bars), [len(s) for s in bars]
+
+
+def test_the_readme_render_command_writes_into_an_ignored_folder():
+    with open(os.path.join(ROOT, "README.md")) as f:
+        command_line = next(line for line in f.read().splitlines() if "warpmedia render scenes/" in line)
+    outputs = re.findall(r"(?:-o|--preview) (\S+)", command_line)
+    assert len(outputs) == 2 and all(p.startswith("out/") for p in outputs), command_line
+    assert "mkdir -p out" in command_line
+    for p in outputs:
+        assert subprocess.run(["git", "check-ignore", "-q", p], cwd=ROOT).returncode == 0, f"{p} is not ignored"
+
+
+# ---------------------------------------------------------------------------
+# frames (issue 19's flags): --frame F, --frames A:B[:STEP] to OUT.####.exr
+# ---------------------------------------------------------------------------
+
+
+@pytest.fixture
+def animated_lamp(tmp_path):
+    """The gallery's isotropic fog, its lamp's intensity 20 at time 1, 40 at time 2, 80 at time 3."""
+    path = str(tmp_path / "animated.usda")
+    stage = Usd.Stage.CreateNew(path)
+    stage.GetRootLayer().subLayerPaths.append(os.path.abspath(SCENE))
+    intensity = UsdLux.RectLight(stage.GetPrimAtPath("/World/Lamp")).GetIntensityAttr()
+    for t, v in ((1, 20.0), (2, 40.0), (3, 80.0)):
+        intensity.Set(v, Usd.TimeCode(t))
+    stage.SetStartTimeCode(1)
+    stage.SetEndTimeCode(3)
+    stage.GetRootLayer().Save()
+    assert Sdf.Layer.FindOrOpen(path) is not None
+    return path
+
+
+def test_frames_render_a_sequence_with_the_frame_in_each_header(tmp_path, animated_lamp):
+    r = run("render", animated_lamp, "-o", tmp_path / "seq.##.exr", "--frames", "1:3:2", *SMALL, "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert sorted(os.listdir(tmp_path)) == ["animated.usda", "seq.01.exr", "seq.03.exr"]
+    one, h1 = read_exr(tmp_path / "seq.01.exr")
+    three, h3 = read_exr(tmp_path / "seq.03.exr")
+    assert h1["warpmedia:frame"] == 1 and h3["warpmedia:frame"] == 3
+    # the same samples lit four times as brightly: radiance is linear in the lamp's intensity
+    lit = one > 1e-6
+    np.testing.assert_allclose(three[lit] / one[lit], 4.0, rtol=1e-4)
+
+
+def test_frame_renders_at_that_time_code(tmp_path, animated_lamp):
+    assert run("render", animated_lamp, "-o", tmp_path / "f1.exr", "--frame", "1", *SMALL, "--quiet").returncode == 0
+    r = run("render", animated_lamp, "-o", tmp_path / "f2.exr", "--frame", "2", *SMALL, "--quiet")
+    assert r.returncode == 0, r.stderr
+    a, _ = read_exr(tmp_path / "f1.exr")
+    b, header = read_exr(tmp_path / "f2.exr")
+    assert header["warpmedia:frame"] == 2
+    lit = a > 1e-6
+    np.testing.assert_allclose(b[lit] / a[lit], 2.0, rtol=1e-4)
+
+
+def test_a_frame_pattern_without_hashes_gets_four_before_the_extension(tmp_path, animated_lamp):
+    r = run("render", animated_lamp, "-o", tmp_path / "shot.exr", "--preview", tmp_path / "shot.png", "--frames", "2:2", *SMALL, "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert sorted(os.listdir(tmp_path)) == ["animated.usda", "shot.0002.exr", "shot.0002.png"]
+
+
+def test_frames_guard_every_output_and_ctrl_c_keeps_the_finished_frames(tmp_path, animated_lamp):
+    one_error_line(run("render", animated_lamp, "-o", tmp_path / "a.#.##.exr", "--frames", "1:2"), "more than one run of '#'")
+    proc = start("render", animated_lamp, "-o", tmp_path / "seq.#.exr", "--frames", "1:3", *ENDLESS[:2], "--spp", "2",
+                 env={"WARPMEDIA_TEST_PAUSE_AT": "compile:2"})
+    # frame 1 compiles, renders and is written; the pause at frame 2's compile is where Ctrl-C comes
+    seen = wait_for(proc, "seq.1.exr: rendered")
+    seen += wait_for(proc, "test pause at compile")
+    err = interrupt(proc, seen)
+    assert proc.returncode == 130, err
+    assert sorted(os.listdir(tmp_path)) == ["animated.usda", "seq.1.exr"]
