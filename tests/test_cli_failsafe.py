@@ -123,6 +123,20 @@ def test_ctrl_c_before_the_first_pass_exits_130_silently_and_writes_nothing(exis
     assert checksums(existing) == before
 
 
+def test_ctrl_c_during_a_real_compile_exits_at_once(existing):
+    # an empty Warp kernel cache: the render kernel takes seconds to compile, and Ctrl-C must not wait for it
+    before = checksums(existing)
+    env = {"WARP_CACHE_PATH": str(existing / ".." / "cold-cache")}
+    proc = start("render", SCENE, "-o", existing / "out.exr", *ENDLESS, "--technique", "uniform", env=env)
+    wait_for(proc, "compiling kernels (first run only)...")
+    time.sleep(1.0)
+    signalled = time.perf_counter()
+    err = interrupt(proc)
+    assert proc.returncode == 130, err
+    assert time.perf_counter() - signalled < 4.0, "it waited for the compile"
+    assert "Traceback" not in err and checksums(existing) == before
+
+
 @pytest.fixture(scope="module")
 def slow_stage(tmp_path_factory):
     """A stage of a 200 000-point mesh: USD takes about a second to parse it, and the loader as long again."""

@@ -53,6 +53,25 @@ class Interrupts:
         finally:
             os._exit(EXIT_INTERRUPTED)
 
+    def run(self, work):
+        """``work()`` in a worker thread, the main thread waiting: a Ctrl-C during a long native call
+        (a kernel compile holds the main thread until it returns) then acts at once. Returns its result."""
+        outcome = {}
+
+        def target():
+            try:
+                outcome["value"] = work()
+            except BaseException as e:  # noqa: BLE001 - handed back to the main thread
+                outcome["error"] = e
+
+        worker = threading.Thread(target=target, name="warpmedia-work", daemon=True)
+        worker.start()
+        while worker.is_alive():
+            worker.join(0.05)
+        if "error" in outcome:
+            raise outcome["error"]
+        return outcome["value"]
+
     def pause_at(self, moment):
         """For the tests: say where the command is, and wait here when ``WARPMEDIA_TEST_PAUSE_AT`` names this moment."""
         if os.environ.get("WARPMEDIA_TEST_MARKERS"):

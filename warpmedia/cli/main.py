@@ -285,7 +285,7 @@ def render_frame(args, scene, label=None):
     from warpmedia.render import Renderer
 
     try:
-        renderer = Renderer(scene, technique=args.technique, max_depth=args.max_depth, seed=args.seed, threads=args.threads, resolution=args.resolution)
+        renderer = INTERRUPTS.run(lambda: Renderer(scene, technique=args.technique, max_depth=args.max_depth, seed=args.seed, threads=args.threads, resolution=args.resolution))
     except ValueError as e:
         raise BadInput(f"{args.scene}: {e}") from None
     INTERRUPTS.pause_at("compile")
@@ -314,7 +314,7 @@ def compile_kernel(renderer):
     if renderer.needs_compile():
         sys.stderr.write("compiling kernels (first run only)...\n")
         sys.stderr.flush()
-    renderer.compile()
+    INTERRUPTS.run(renderer.compile)
 
 
 def write_frame(args, renderer, frame, outputs, exr, png):
