@@ -267,11 +267,11 @@ def render_frames(args, plan, pending):
     except ValueError as e:
         raise BadInput(str(e)) from None
     INTERRUPTS.pause_at("load")
-    stage = open_scene(args.scene)
+    stage = INTERRUPTS.run(lambda: open_scene(args.scene))
     init_warp()
     for (frame, exr, png), outputs in zip(plan, pending):
         INTERRUPTS.keep = False
-        scene = load_scene(stage, args.camera, time=frame)
+        scene = INTERRUPTS.run(lambda: load_scene(stage, args.camera, time=frame))
         renderer = render_frame(args, scene, label=None if args.frames is None else f"frame {frame}")
         write_frame(args, renderer, frame, outputs, exr, png)
         if renderer.interrupted:
