@@ -84,12 +84,8 @@ def equal_time(scene, techniques, seconds, reference, resolution=None, max_depth
     """Render each technique for ``seconds`` and compare with ``reference``: a list of result dicts.
 
     The techniques take turns, ``slice_seconds`` at a time, until each has had
-    ``seconds`` of rendering. On a shared machine a neighbour's load then falls
-    on every technique alike: run one after another, each for its whole budget,
-    whichever ran during a burst lost samples to it (in the report of
-    2026-12-14, run that way, ``mis:product`` reached 11% more samples than
-    ``fitted_product`` on mesh_light_box, although its time per sample, taken
-    in turn, is 4% longer).
+    ``seconds`` of rendering, so that on a shared machine a neighbour's load
+    falls on every technique alike, not on whichever ran during a burst.
     """
     from warpmedia.io import relmse, smape
     from warpmedia.render import Renderer
