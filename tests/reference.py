@@ -1,7 +1,7 @@
 """Independent reference computations for the sampler tests.
 
 Nothing here imports warpmedia. The single-scattering integrand is written from
-its definition in ``shared/design/sampling-math.md`` section 1, with plain
+its definition in ``docs/sampling-math.md`` section 1, with plain
 vector algebra in float64, and integrated by an adaptive, vectorised
 Gauss-Kronrod (7, 15) rule in the angle theta, where every integrand of these
 tests is bounded.

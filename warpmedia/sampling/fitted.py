@@ -1,149 +1,32 @@
 """fitted_product: point-normal sampling warped by a piecewise-linear fit of rho . T.
 
-The target is rho . T . N+ over the lit range, where the paper's products expand
-rho and T in Taylor series at the closest point and fall back to plain N in the
-tail. Here the base is point-normal N (equi-angular for a point emitter) and the
-warp is a fit in the base's primary space, composed as in Hart et al. 2020:
+The target is rho . T . N+ over the lit range. Where the paper's products expand
+rho and T in Taylor series at the closest point and leave the tail to plain N,
+this fits rho . T on the whole lit range, in the primary space of the base N
+(equi-angular for a point emitter), composed as in Hart et al. 2020:
 
 1. ``build_fit``: FIT_BINS + 1 nodes evenly spaced in tau = tan(theta / 2) =
-   s / (D + r) over the actual lit range; at each node, rho . T (relative to
-   its value at the range's start) and the base's mass coordinate m (N's
-   integral from the start). Both are rational in the node's tau, so the nodes
-   need no angle, no series and no rotation. w(m) is the line through the node
-   values on each piece: positive by construction (every node value is), and
+   s / (D + r); at each, rho . T relative to its value at the range's start, and
+   N's mass coordinate m. Both are rational in tau, so no node waits on an
+   angle. w(m) is the line through the node values on each piece: positive, and
    its CDF is a quadratic per piece.
-2. ``fit_invert`` draws m from w by solving that quadratic; ``draw_to_s`` maps m
-   through N's inverse CDF (a quadratic in tan of the half angle: no trig).
-3. The density is p_N(t) . w(m(t)) / integral of w, exact for what the sampler
-   does: the pdf function rebuilds the same fit and evaluates m(t) in closed form.
-   The knots m_j need not be exactly N's mass at the nodes (for a point emitter
-   they come from a polynomial atan): w is whatever line the knots and values
-   define, and sampler and pdf share it.
+2. ``fit_invert`` draws m from w by that quadratic; ``draw_to_s`` maps m through
+   N's inverse CDF (a quadratic in tan of the half angle: no trig).
+3. The density is p_N(t) w(m(t)) / integral of w, exact for what the sampler
+   does: the pdf function rebuilds the same fit. Node values (float32,
+   polynomial exp) and a point emitter's knots (polynomial atan) only shape the
+   proposal, never the exactness of the pdf.
 
-Choices, measured on the 48 configurations of ``tests/fitted_battery.py``
-(sigma_t D from 0.001 to 10, g from -0.9 to 0.9, every light orientation; ratio:
-relative variance against the best of the paper's practical techniques, chosen
-per configuration; cost: ns per sample against ``equiangular`` on the sampler
-benchmark's lamp battery, each in a kernel of its own as the renderer calls it;
-``python -m pytest benchmarks --full`` regenerates
-``benchmarks/results/fitted.md``):
+The code is written for latency: a sample is one chain of dependent square
+roots, divisions and polynomials, so the node loop is branch-free, in float32
+where only the proposal's shape depends on it, with fused multiply-adds
+(``fused.py``). The math is in docs/sampling-math.md (section 3.6); why 10
+pieces, tau-spaced nodes and the end corrections, with the variants measured
+and dropped, is in docs/decisions.md. Figures: benchmarks/results/fitted.md.
 
-- Nodes evenly spaced in tau (2026-12-14, second session): 140 to 117 ns per
-  sample (equiangular 62), 2.2x to 1.9x, with the battery's median ratio 0.0144
-  and 90th percentile 0.89 (0.0137 and 0.93 with nodes even in theta). In
-  theta, the nodes waited on the range's angle (a division and an atan), a
-  series for the step's rotation and two compositions; in tau, a node is
-  tau_lo + j step, and its optical depth from the start is
-  -2 sigma_t D d_j / ((1 - tau_lo)(1 - tau_j)), one division from tau with no
-  sine or cosine (s + r = D (1 + tau) / (1 - tau)). Even in tau the nodes are up
-  to twice as dense in theta toward the ends at +-pi/2, where T falls fastest
-  on open segments and rho peaks for strong back scattering. With them: N at
-  the end nodes for the end corrections scaled by (1 + tau^2), which their
-  ratios ignore, so without divisions; 1 / (1 + tau_lo^2) = (D + r0) / (2 r0);
-  exp as a quintic's 8th power (2.3e-4) rather than a 7th-degree one's 16th;
-  no floor on the node values (exp_nodes keeps them above e^-15 rho); and the
-  first piece's sum from the unshifted end value, which takes the end
-  correction off the chain. These last three only paid together (each alone
-  within 1 ns, all three 130 to 123 ns, before the divisions went).
-- A subnormal float32 in the node pass costs a microcode assist. Where the
-  first node's exponent was not exactly 0 but a rounding residue (about 1e-8),
-  the exp polynomial's fourth power was subnormal: one configuration of the 24
-  in the sampler benchmark cost 220 ns instead of 135. The exponent is now kept
-  below -1e-6.
-- FIT_BINS = 10 pieces. With nodes even in theta: median ratio 0.0137, 90th
-  percentile 0.93, cost 2.2x; until 2026-12-14 (cost 2.6x for every count): 7 pieces: 0.052, 1.56; 8:
-  0.031, 1.15; 9: 0.020, 1.08; 11: 0.0093, 0.75; 12: 0.0067, 0.65. Ten is the
-  fewest that meets the variance figures. The cost is mostly fixed, so no
-  piece count comes near the issue's 2x (2 pieces cost 2.1x, measured before
-  the latency work below).
-- The cost is latency. A kernel in which each sample waits on the one before
-  it costs within 4% of one with independent samples, so what counts is the
-  chain of dependent operations, not their number. Shortened on 2026-12-14,
-  163 to 140 ns per sample (equiangular 63): the light's plane in make_frame
-  without D's square root and a division by it (-8 ns); the span that spaces
-  the nodes from the whole angle's tangent, which needs no r, with N's mass
-  still from the half angle's, off the chain; the piece's quadratic without
-  clamps on excess = target - cum[j] (>= 0 by the piece count); exp(y / 16)^16
-  on [-15, 0], a squaring fewer; the sampler's density to first order in the
-  rounding step from the draw's own values; and the base's discriminant as
-  Q + P R in the fit's root R. Measured and dropped: compositions as two
-  independent multiply-adds, node cosines and sines as two multiply-adds, both
-  forms of tan + sec divided and then chosen, the piece sums as prefix sums by
-  doubling, the step multiples by products instead of sums, no floor on the
-  node values, D^2 from the frame's dot product, the step's factor folded into
-  the atan (each slower, or within 1 ns), and -mcmodel=small (the code did not
-  change: Warp's loader sets the code model).
-- Fused multiply-adds (``fused.py``) in the exp and rotation polynomials, the
-  atan, the node positions, the piece sums and both inversions: 184 to 163 ns
-  per sample (equiangular 62). Warp writes one C++ statement per operation, so
-  clang never fuses a multiply and an add by itself, and this code is one long
-  chain of them. Measured and dropped with them: fma in the compositions, the
-  end corrections and the half-angle sums (no change), each node's rotation by
-  its own series instead of compositions (178 ns: more work, and the work
-  counts as well as the chain), series for 1 to 5 steps so that compositions
-  are one deep, the step's factor folded into the atan's coefficients (each
-  within 2 ns), a node pass without rho for g = 0 (no change in renders), and
-  compiler flags (-ffp-contract=fast, -mprefer-vector-width=512,
-  a deeper SLP search: none beat Warp's defaults; a module's own flags replace
-  Warp's inlining thresholds and cost 2x everywhere).
-- Before the fused multiply-adds, by elimination (2026-12-14, of 184 ns; equiangular 62):
-  the frame 15 ns, the fit 127 (rho . T at the nodes about 30, the rotations
-  about 15, the end corrections 8, the piece sums 7; the other 65 or so, not
-  taken apart, the lit range's angle and mass, which the nodes wait on, and
-  the nodes' positions), the two inversions and the
-  density at the sample 42, about what point_normal spends on its own. Most of
-  it is one chain of dependent square roots, divisions and polynomials. (Until
-  2026-12-13 costs were timed through the by-id kernel, whose overhead made
-  this 2.1x; see ``benchmarks/direct_kernels.py``.)
-- The node loop is three passes, each the same code at every node: angles and
-  mass coordinates, then rho . T, then the pieces. One pass that did all three
-  per node cost 196 ns against 184, since clang's SLP pass vectorised less of
-  it. Also measured and dropped: one division per end correction instead of a
-  shared one, rotations for 2 and 4 steps by composition instead of series,
-  the draw's piece chosen by a running selection instead of an index, the
-  density at the sample by series about the draw's own values (twice, the
-  second time with the draw's terms computed off the rounding's chain), the
-  node loop (rotations, positions, values) in float32 so that it could
-  vectorise wider, and all helpers inlined: each within 2%, inside the noise.
-- Nodes evenly spaced in an angle rather than in m: rho and T are smooth in
-  theta. Until the change to tau (above), even steps in theta were rotations by
-  one angle, got by a short series and composition instead of a sin and cos
-  per node. Nodes evenly spaced in tan(beta / 2), beta the angle from the
-  range's middle, were measured before the latency work: 176 ns against 163,
-  and 169 with the divisions taken out; tan(theta / 2), from the closest point,
-  measured after it, cost 117 against 140.
-- End corrections (``end_shifts``): where N vanishes at an end of the lit range
-  (the light's plane), m grows like (theta - theta_end)^2, so a smooth rho . T is
-  a square root in m there; shifting the end node toward its neighbour by the
-  least-squares amount cut the median ratio by 12% in the NumPy prototypes
-  (on a battery of their own, not the one above).
-- Since the latency work the piece count barely changes the cost (7, 8
-  and 10 pieces: 140, 137 to 138 and 138 to 140 ns in one session; 2
-  pieces 108, 4 pieces 124, i.e. 1.97x, 6 pieces 130, 12 pieces 146, but 4
-  pieces leave the battery's 90th percentile at 6.5 and 6 at 2.0), and
-  neither did the node-spacing angle without D's square root (D^2 from the
-  frame, D multiplied in at the end). Node values shifted against the
-  curvature, toward the least-squares line on each piece, raised the
-  battery's 90th percentile to 2.8 and more: the relative variance punishes a
-  proposal that falls short of the target, which a chord of a convex
-  function never does.
-- In renders, camera segments lit by a distant light (no light point to
-  build N on) are not sampled here: see ``warpmedia/render/distant.py``.
-- Tried in NumPy prototypes and dropped: piecewise-cubic fits (PCHIP, Hermite) in
-  m, whose CDF needs a Newton solve per sample (10 PCHIP pieces: 3x lower
-  variance than 10 linear ones, at the cost of an iterative inversion); denser
-  nodes toward one end ("split" placements: 8 split pieces matched 10 even ones,
-  but they need two rotation angles); the geometric-mean piece mass.
-- Node values in float32 with polynomial exp (2.3e-4), and for a point emitter
-  knots from a polynomial atan (5e-6): they shape the proposal and never the
-  exactness of the pdf, since sampler and pdf build the same fit.
-- Open segments: T falls to 0 only within an angle of about sigma_t D of
-  pi / 2, so the last node takes the value half a step before the end.
-
-Where it loses: configurations where the paper's Taylor products are already
-near exact (relative variance 1e-8: thin, weakly anisotropic media) and a
-10-piece linear fit leaves 1e-7 to 1e-5; and open segments in thin media,
-where T drops inside the last piece.
+Where it loses: where the paper's Taylor products are already near exact (thin,
+weakly anisotropic media), and open segments in thin media, where T drops
+inside the last piece.
 """
 
 import warp as wp
