@@ -10,14 +10,17 @@ import subprocess
 import sys
 import time
 
+from warpmedia.sampling import tabulated, taylor
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 
+# the defaults' labels read the package's own constants, so that they cannot drift from the code
 VARIANTS = [
-    ("taylor order 6 (default)", {}),
+    (f"taylor order {taylor.TAYLOR_ORDER} (default)", {}),
     ("taylor order 4", {"taylor.TAYLOR_ORDER": 4}),
-    ("newton tolerance 1e-9 (default)", {}),
+    (f"newton tolerance {taylor.NEWTON_TOLERANCE.value:.0e} (default)".replace("e-0", "e-"), {}),
     ("newton tolerance 1e-3 (about 10 bits)", {"taylor.NEWTON_TOLERANCE": 1e-3}),
-    ("table 64 bins (default)", {}),
+    (f"table {tabulated.TABLE_BINS} bins (default)", {}),
     ("table 16 bins", {"tabulated.TABLE_BINS": 16}),
     ("table 128 bins", {"tabulated.TABLE_BINS": 128}),
 ]
@@ -35,7 +38,6 @@ def measure(patch):
     import warp as wp
 
     wp.config.quiet = True
-    from warpmedia.sampling import tabulated, taylor
 
     for key, value in patch.items():
         module, name = key.split(".")

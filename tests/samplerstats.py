@@ -14,8 +14,9 @@ LATTICE_LIMIT = 2_000_000
 
 TABLE_BINS = 64  # tabulated_product's table: its nodes are kinks of its pdf
 FIT_BINS = 10  # fitted_product's pieces: their ends are kinks of its pdf
-# fitted_product spaces its nodes with a polynomial atan (error 6e-4 rad): each node
-# is bracketed by breakpoints this far either side, so that a kink falls in a tiny panel
+# fitted_product's nodes are even in tan(theta / 2); a point emitter's knots come from a
+# polynomial atan (5e-6 relative). Each node is bracketed by breakpoints this far either
+# side (radians), so that a kink falls in a tiny panel however the knot is rounded
 FIT_NODE_SLACK = 1.5e-3
 
 
@@ -31,7 +32,7 @@ def kinks_of(technique, cfg):
     th_hi = np.pi / 2 if np.isinf(hi) else np.arctan2(hi - delta, dist)
     if technique == "tabulated_product":
         return np.linspace(th_lo, th_hi, TABLE_BINS + 1)
-    nodes = np.linspace(th_lo, th_hi, FIT_BINS + 1)[1:-1]
+    nodes = 2.0 * np.arctan(np.linspace(np.tan(th_lo / 2), np.tan(th_hi / 2), FIT_BINS + 1))[1:-1]
     return np.sort(np.concatenate([nodes - FIT_NODE_SLACK, nodes, nodes + FIT_NODE_SLACK]))
 
 

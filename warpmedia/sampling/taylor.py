@@ -16,18 +16,15 @@ this two-piece mixture.
 
 Choices left open by the paper, and what they are here:
 
-- **Order 6**, as in the reference code. ``TAYLOR_ORDER`` cuts it down for
-  experiments (the higher coefficients are zeroed).
+- **Order 6**, as in the reference code (``TAYLOR_ORDER``, lower for experiments).
 - **Cut-offs**: the paper's fits, theta_c = exp(0.210824 - 0.15974 k) with
   k = sigma_t D for T, and a quartic in g for rho. Both polynomials are positive
   on [-pi/2, theta_c] for every k >= 0 and every |g| < 1 (``tests/test_taylor.py``
   checks this on a dense grid), so P . N is a density there without clamping.
-- **Inversion**: the CDF of P . N is C1 cos + C2 sin in closed form; it is
-  inverted by Halley's method (G' and G'' are at hand) inside a bisection
-  bracket, starting from the point linear in theta, and stops when the CDF is within
-  ``NEWTON_TOLERANCE`` (3e-8) of its target: half a float32 step of u, so
-  the inversion adds no more error than rounding u does. The reference
-  code's 10 bits leave a bias of about 7e-4 (benchmarks/results/sampling.md).
+- **Inversion**: the CDF of P . N is C1 cos + C2 sin in closed form
+  (docs/sampling-math.md, section 3.4), inverted by Halley's method inside a
+  bisection bracket until it is within ``NEWTON_TOLERANCE`` (3e-8) of its target:
+  half a float32 step of u, so it adds no more error than rounding u does.
 
 Where the light is an isotropic point (n = 0), or for ``with_normal = 0``, the N
 factor is 1 and the pieces are P alone and equi-angular.
