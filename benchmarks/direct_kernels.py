@@ -1,19 +1,15 @@
 """Kernels that call one technique's sampler directly, as the renderer and a user's kernel do.
 
-Costs are measured here, one kernel per technique. The host API's by-id kernel
-(``sample_distance_kernel``) is timed beside them: until 2026-12-13 its switch
-over every technique was compiled as one function of its own, which clang
-built unevenly, adding 55 ns per sample to ``equiangular``, 68 ns to
-``point_normal`` and nothing to ``bezier_tr_taylor_phase_normal``; ratios taken
-through it flattered every technique slower than equiangular. The switch is
-now inlined into the kernel (``registry.py``), and the two columns of
-``sampling.md`` should agree.
+Costs are measured here, one kernel per technique, and the host API's by-id
+kernel (``sample_distance_kernel``) beside them: the two columns of
+``sampling.md`` agree since the by-id switch is inlined (docs/decisions.md,
+"Costs through the by-id kernel").
 """
 
 import warp as wp
 
 import warpmedia.sampling as ws
-from warpmedia.sampling.host import make_inputs
+from warpmedia.sampling.host import SegmentRows, segment_row
 
 wp.config.enable_backward = False
 
@@ -22,21 +18,9 @@ def sample_kernel(sample):
     """A kernel writing (t, pdf) of the Warp function ``sample`` for each row of the inputs."""
 
     @wp.kernel
-    def sample_rows(
-        origin: wp.array(dtype=wp.vec3),
-        direction: wp.array(dtype=wp.vec3),
-        tmin: wp.array(dtype=float),
-        tmax: wp.array(dtype=float),
-        light_position: wp.array(dtype=wp.vec3),
-        light_normal: wp.array(dtype=wp.vec3),
-        sigma_t: wp.array(dtype=float),
-        g: wp.array(dtype=float),
-        u: wp.array(dtype=float),
-        out_t: wp.array(dtype=float),
-        out_pdf: wp.array(dtype=float),
-    ):
+    def sample_rows(rows: SegmentRows, u: wp.array(dtype=float), out_t: wp.array(dtype=float), out_pdf: wp.array(dtype=float)):
         i = wp.tid()
-        ray, light, medium = make_inputs(i, origin, direction, tmin, tmax, light_position, light_normal, sigma_t, g)
+        ray, light, medium = segment_row(rows, i)
         ds = sample(ray, light, medium, u[i])
         out_t[i] = ds.t
         out_pdf[i] = ds.pdf

@@ -57,7 +57,7 @@ def measure(bins):
     for _ in range(7):
         for name in ("equiangular", "fitted_product"):
             t0 = time.perf_counter()
-            wp.launch(kernels[name], dim=n, inputs=[*inputs, u, *out])
+            wp.launch(kernels[name], dim=n, inputs=[inputs, u, *out])
             wp.synchronize()
             best[name] = min(best.get(name, np.inf), time.perf_counter() - t0)
     return {"bins": bins, "package": os.path.dirname(ws.__file__), "relvar": relvar, "cost": best["fitted_product"] / best["equiangular"]}

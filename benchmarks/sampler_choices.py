@@ -80,11 +80,11 @@ def measure(patch):
     uu = wp.array(np.random.default_rng(0).random(n).astype(np.float32))
     outputs = [wp.zeros(n, dtype=float), wp.zeros(n, dtype=float)]
     for name in kinds:
-        wp.launch(kernels[name], dim=1000, inputs=[*inputs, uu, *outputs])
+        wp.launch(kernels[name], dim=1000, inputs=[inputs, uu, *outputs])
     for _ in range(5):
         for name in kinds:
             t0 = time.perf_counter()
-            wp.launch(kernels[name], dim=n, inputs=[*inputs, uu, *outputs])
+            wp.launch(kernels[name], dim=n, inputs=[inputs, uu, *outputs])
             wp.synchronize()
             out[name]["seconds"] = min(out[name].get("seconds", np.inf), time.perf_counter() - t0)
     return out

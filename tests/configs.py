@@ -1,12 +1,10 @@
 """Randomised single-scattering configurations, covering the edge cases of sampling-math.md section 5."""
 
 import numpy as np
-import warp as wp
 
 from reference import Config
+from warpmedia.sampling.host import segment_rows
 
-# the order of a sampler kernel's configuration arguments (make_inputs in warpmedia/sampling/host.py)
-INPUT_ORDER = ("origin", "direction", "tmin", "tmax", "light_position", "light_normal", "sigma_t", "g")
 
 
 def _unit(v):
@@ -117,11 +115,10 @@ def config_arrays(configs):
     )
 
 
-def battery_inputs(configs, n):
-    """Warp arrays of the configurations repeated to n rows, in a sampler kernel's argument order."""
+def battery_inputs(configs, n, device="cpu"):
+    """The configurations repeated to n rows, as a sampler kernel's ``SegmentRows`` (warpmedia/sampling/host.py)."""
     rows = np.arange(n) % len(configs)
-    arrays = {k: v[rows] for k, v in config_arrays(configs).items()}
-    return [wp.array(arrays[k].astype(np.float32), dtype=wp.vec3 if arrays[k].ndim == 2 else float) for k in INPUT_ORDER]
+    return segment_rows({k: v[rows] for k, v in config_arrays(configs).items()}, device)
 
 
 def repeat_config(cfg, n):

@@ -36,10 +36,10 @@ def kinks_of(technique, cfg):
     return np.sort(np.concatenate([nodes - FIT_NODE_SLACK, nodes, nodes + FIT_NODE_SLACK]))
 
 
-def pdf_of(technique, cfg):
+def pdf_of(technique, cfg, device="cpu"):
     def f(t):
         t32 = np.asarray(t, dtype=np.float32)
-        return ws.pdf_distance(technique, t=t32, **repeat_config(cfg, len(t32))).astype(np.float64)
+        return ws.pdf_distance(technique, t=t32, device=device, **repeat_config(cfg, len(t32))).astype(np.float64)
 
     return f
 
@@ -144,7 +144,7 @@ def support_of(technique, cfg):
     return lit_interval(cfg)
 
 
-def pdf_integral(technique, cfg):
+def pdf_integral(technique, cfg, device="cpu"):
     """The integral of the pdf over the technique's support.
 
     The support's ends are exact here: a float32 t that rounds across an end
@@ -152,18 +152,18 @@ def pdf_integral(technique, cfg):
     over a whole float32 step.
     """
     lo, hi = support_of(technique, cfg)
-    return integrate_t(cfg, pdf_of(technique, cfg), lo, hi, kinks_of(technique, cfg))
+    return integrate_t(cfg, pdf_of(technique, cfg, device), lo, hi, kinks_of(technique, cfg))
 
 
-def sample(technique, cfg, n, seed):
+def sample(technique, cfg, n, seed, device="cpu"):
     u = np.random.default_rng(seed).random(n)
-    t, p = ws.sample_distance(technique, u=u, **repeat_config(cfg, n))
+    t, p = ws.sample_distance(technique, u=u, device=device, **repeat_config(cfg, n))
     return t, p
 
 
-def estimate(technique, cfg, n, seed):
+def estimate(technique, cfg, n, seed, device="cpu"):
     """Samples of f(t)/p(t) (0 where p = 0), with the t and p they came from."""
-    t, p = sample(technique, cfg, n, seed)
+    t, p = sample(technique, cfg, n, seed, device)
     f = integrand(cfg, t.astype(np.float64))
     weights = np.where(p > 0, f / np.where(p > 0, p, 1.0), 0.0)
     return weights, t, p
@@ -188,16 +188,16 @@ def float32_bias_bound(cfg):
     return (ulp / max(hi - lo, 1e-30)) ** 2 + 1e-6
 
 
-def chi_square_pvalue(technique, cfg, n, seed, bins=40):
+def chi_square_pvalue(technique, cfg, n, seed, bins=40, device="cpu"):
     """Chi-square p-value of n samples against the technique's own pdf, on bins equal in theta."""
-    t, p = sample(technique, cfg, n, seed)
+    t, p = sample(technique, cfg, n, seed, device)
     t = t.astype(np.float64)[p > 0]
     delta, dist, _ = theta_breakpoints(cfg)
     th_lo = np.arctan2(cfg.tmin - delta, dist)
     th_hi = np.pi / 2 if np.isinf(cfg.tmax) else np.arctan2(cfg.tmax - delta, dist)
     edges_t = delta + dist * np.tan(np.linspace(th_lo, th_hi, bins + 1))
     edges_t[0], edges_t[-1] = cfg.tmin, cfg.tmax
-    f = pdf_of(technique, cfg)
+    f = pdf_of(technique, cfg, device)
     expected = integrate_bins(cfg, f, edges_t, kinks_of(technique, cfg))
     observed = np.histogram(t, bins=edges_t)[0].astype(np.float64)
     expected = expected / expected.sum() * len(t)
@@ -221,9 +221,9 @@ def chi_square_pvalue(technique, cfg, n, seed, bins=40):
     return float(stats.chi2.sf(chi2, len(obs_m) - 1)), len(obs_m)
 
 
-def relative_variance_exact(technique, cfg):
+def relative_variance_exact(technique, cfg, device="cpu"):
     """Var[f/p] / E[f/p]^2 by quadrature of (f - I p)^2 / p, which has no cancellation. inf if p = 0 where f > 0."""
-    pdf = pdf_of(technique, cfg)
+    pdf = pdf_of(technique, cfg, device)
     ref = reference(cfg)
 
     def spread(t):

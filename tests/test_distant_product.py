@@ -85,18 +85,19 @@ def two_piece_kernel(
 
 
 @pytest.fixture(scope="module")
-def two_piece_results():
+def two_piece_results(device):
     n_samples = 200_000
     us = np.random.default_rng(7).random(n_samples)
     points = np.linspace(-0.05, 1.05, 1101)
     shape = (len(CONFIGS), n_samples)
-    out = [wp.zeros(shape, dtype=wp.float64) for _ in range(2)] + [wp.zeros((len(CONFIGS), len(points)), dtype=wp.float64) for _ in range(2)]
+    out = [wp.zeros(shape, dtype=wp.float64, device=device) for _ in range(2)]
+    out += [wp.zeros((len(CONFIGS), len(points)), dtype=wp.float64, device=device) for _ in range(2)]
     wp.launch(
         two_piece_kernel,
         dim=(len(CONFIGS), n_samples),
-        inputs=[wp.array(CONFIGS, dtype=wp.float64), wp.array(us, dtype=wp.float64), wp.array(points, dtype=wp.float64)],
+        inputs=[wp.array(a, dtype=wp.float64, device=device) for a in (CONFIGS, us, points)],
         outputs=out,
-        device="cpu",
+        device=device,
     )
     drawn, drawn_cdf, density, cdf = (a.numpy() for a in out)
     return us, points, drawn, drawn_cdf, density, cdf
@@ -188,9 +189,9 @@ def test_fog_box_reference_is_converged():
 
 
 @pytest.fixture(scope="module")
-def fog_box_renders():
+def fog_box_renders(device):
     scene = fog_box_scene()
-    return {t: seeds_mean_and_error(scene, range(16), 32, technique=t) for t in ("fitted_product", "transmittance")}
+    return {t: seeds_mean_and_error(scene, range(16), 32, technique=t, device=device) for t in ("fitted_product", "transmittance")}
 
 
 @pytest.mark.parametrize("technique", ["fitted_product", "transmittance"])
@@ -235,8 +236,8 @@ def distant_draws_kernel(
         wp.atomic_add(mass, i, quad_w[k] * (ray.tmax - ray.tmin) * distant.pdf_distant_product(scene, ray, medium, toward, start_outward, none, t))
 
 
-def test_product_sampler_density_is_normalised_and_is_the_pdf_at_the_sample():
-    renderer = Renderer(fog_box_scene())
+def test_product_sampler_density_is_normalised_and_is_the_pdf_at_the_sample(device):
+    renderer = Renderer(fog_box_scene(), device=device)
     rng = np.random.default_rng(3)
     n_rays = 24
     origins = rng.uniform(-1.9, 1.9, (n_rays, 3))
@@ -248,25 +249,25 @@ def test_product_sampler_density_is_normalised_and_is_the_pdf_at_the_sample():
     xs, wq = gauss(32)
     quad = np.concatenate([(p + xs) / 8 for p in range(8)])
     quad_w = np.tile(wq / 8, 8)
-    sampled = wp.zeros((n_rays, len(us)), dtype=float)
-    again = wp.zeros((n_rays, len(us)), dtype=float)
-    mass = wp.zeros(n_rays, dtype=float)
+    sampled = wp.zeros((n_rays, len(us)), dtype=float, device=device)
+    again = wp.zeros((n_rays, len(us)), dtype=float, device=device)
+    mass = wp.zeros(n_rays, dtype=float, device=device)
     wp.launch(
         distant_draws_kernel,
         dim=(n_rays, len(us)),
         inputs=[
             renderer.scene.data,
-            wp.array(origins, dtype=wp.vec3),
-            wp.array(dirs, dtype=wp.vec3),
-            wp.array(spans, dtype=wp.vec2),
+            wp.array(origins, dtype=wp.vec3, device=device),
+            wp.array(dirs, dtype=wp.vec3, device=device),
+            wp.array(spans, dtype=wp.vec2, device=device),
             wp.vec3(*(-TRAVEL)),
             wp.vec3(0.0, 0.0, 0.0),
-            wp.array(us, dtype=float),
-            wp.array(quad, dtype=float),
-            wp.array(quad_w, dtype=float),
+            wp.array(us, dtype=float, device=device),
+            wp.array(quad, dtype=float, device=device),
+            wp.array(quad_w, dtype=float, device=device),
         ],
         outputs=[sampled, again, mass],
-        device="cpu",
+        device=device,
     )
     np.testing.assert_allclose(sampled.numpy(), again.numpy(), rtol=1e-6)
     np.testing.assert_allclose(mass.numpy(), 1.0, rtol=2e-5)
@@ -307,14 +308,14 @@ def distant_robustness_kernel(
     span_out[i] = wp.vec2(ray.tmin, ray.tmax)
 
 
-def test_product_sampler_is_robust_over_a_million_segments():
+def test_product_sampler_is_robust_over_a_million_segments(device):
     """Segments from 1e-7 to 5 long (and empty ones), sigma_t from 1e-4 to 1e3, grazing lights and rays."""
-    renderer = Renderer(fog_box_scene())
+    renderer = Renderer(fog_box_scene(), device=device)
     n = 1_000_000
-    t = wp.zeros(n, dtype=float)
-    pdf = wp.zeros(n, dtype=float)
-    span = wp.zeros(n, dtype=wp.vec2)
-    wp.launch(distant_robustness_kernel, dim=n, inputs=[renderer.scene.data, 11], outputs=[t, pdf, span], device="cpu")
+    t = wp.zeros(n, dtype=float, device=device)
+    pdf = wp.zeros(n, dtype=float, device=device)
+    span = wp.zeros(n, dtype=wp.vec2, device=device)
+    wp.launch(distant_robustness_kernel, dim=n, inputs=[renderer.scene.data, 11], outputs=[t, pdf, span], device=device)
     t, pdf, span = t.numpy(), pdf.numpy(), span.numpy()
     assert np.all(np.isfinite(t)) and np.all(np.isfinite(pdf))
     assert np.all((t >= span[:, 0]) & (t <= span[:, 1]))

@@ -28,7 +28,7 @@ from reference import Config, lit_interval
 from samplerstats import integrate_t, kinks_of, pdf_of, relative_variance_exact
 from warpmedia.sampling.fitted import FIT_BINS, NODE_COUNT, build_fit
 from warpmedia.sampling.frame import make_frame
-from warpmedia.sampling.host import make_inputs
+from warpmedia.sampling.host import SegmentRows, segment_row
 
 wp.config.enable_backward = False
 
@@ -47,26 +47,26 @@ def test_the_battery_spans_the_issue_ranges():
 
 
 @pytest.mark.parametrize("index", [0, 2, 3, 9, 28, 47])
-def test_sampled_t_is_the_inverse_cdf(index):
+def test_sampled_t_is_the_inverse_cdf(index, device):
     cfg = BATTERY[index]
     lo, _ = lit_interval(cfg)
     u = np.array([0.03, 0.2, 0.5, 0.77, 0.96])
-    t, p = ws.sample_distance("fitted_product", u=u, **repeat_config(cfg, len(u)))
+    t, p = ws.sample_distance("fitted_product", u=u, device=device, **repeat_config(cfg, len(u)))
     assert np.all(p > 0)
-    pdf = pdf_of("fitted_product", cfg)
+    pdf = pdf_of("fitted_product", cfg, device)
     kinks = kinks_of("fitted_product", cfg)
     cdf = np.array([integrate_t(cfg, pdf, lo, float(ti), kinks) for ti in t.astype(np.float64)])
     np.testing.assert_allclose(cdf, u, atol=1e-5, err_msg=cfg.label)
 
 
-def test_sampled_pdf_is_the_pdf_function_at_the_sampled_t():
+def test_sampled_pdf_is_the_pdf_function_at_the_sampled_t(device):
     # the sampler evaluates its density from the draw's own values (fitted_density_at's short path),
     # the pdf function from t alone
     for cfg in BATTERY:
         n = 4000
         u = np.random.default_rng(11).random(n)
-        t, p = ws.sample_distance("fitted_product", u=u, **repeat_config(cfg, n))
-        q = ws.pdf_distance("fitted_product", t=t, **repeat_config(cfg, n))
+        t, p = ws.sample_distance("fitted_product", u=u, device=device, **repeat_config(cfg, n))
+        q = ws.pdf_distance("fitted_product", t=t, device=device, **repeat_config(cfg, n))
         assert np.all((p > 0) == (q > 0)), cfg.label
         ok = p > 0
         rel = np.abs(q[ok].astype(np.float64) - p[ok]) / p[ok]
@@ -74,11 +74,11 @@ def test_sampled_pdf_is_the_pdf_function_at_the_sampled_t():
 
 
 @pytest.fixture(scope="module")
-def variance_ratios():
+def variance_ratios(device):
     ratios = []
     for cfg in BATTERY:
-        fitted = relative_variance_exact("fitted_product", cfg)
-        best = min(relative_variance_exact(t, cfg) for t in PAPER_PRACTICAL)
+        fitted = relative_variance_exact("fitted_product", cfg, device)
+        best = min(relative_variance_exact(t, cfg, device) for t in PAPER_PRACTICAL)
         ratios.append(fitted / best)
     return np.array(ratios)
 
@@ -104,20 +104,13 @@ def test_fitted_product_wins_every_thick_configuration(variance_ratios):
 
 @wp.kernel
 def fit_of_rows(
-    origin: wp.array(dtype=wp.vec3),
-    direction: wp.array(dtype=wp.vec3),
-    tmin: wp.array(dtype=float),
-    tmax: wp.array(dtype=float),
-    light_position: wp.array(dtype=wp.vec3),
-    light_normal: wp.array(dtype=wp.vec3),
-    sigma_t: wp.array(dtype=float),
-    g: wp.array(dtype=float),
+    rows: SegmentRows,
     knots: wp.array2d(dtype=wp.float64),
     values: wp.array2d(dtype=wp.float64),
     frame: wp.array2d(dtype=wp.float64),
 ):
     i = wp.tid()
-    ray, light, medium = make_inputs(i, origin, direction, tmin, tmax, light_position, light_normal, sigma_t, g)
+    ray, light, medium = segment_row(rows, i)
     fr = make_frame(ray, light, medium)
     fit = build_fit(fr)
     for j in range(NODE_COUNT):
@@ -132,13 +125,12 @@ def fit_of_rows(
     frame[i, 6] = fr.g
 
 
-def fits_of(configs):
+def fits_of(configs, device):
     n = len(configs)
-    inputs = battery_inputs(configs, n)
-    knots = wp.zeros((n, NODE_COUNT), dtype=wp.float64)
-    values = wp.zeros((n, NODE_COUNT), dtype=wp.float64)
-    frame = wp.zeros((n, 7), dtype=wp.float64)
-    wp.launch(fit_of_rows, dim=n, inputs=[*inputs, knots, values, frame])
+    knots = wp.zeros((n, NODE_COUNT), dtype=wp.float64, device=device)
+    values = wp.zeros((n, NODE_COUNT), dtype=wp.float64, device=device)
+    frame = wp.zeros((n, 7), dtype=wp.float64, device=device)
+    wp.launch(fit_of_rows, dim=n, inputs=[battery_inputs(configs, n, device), knots, values, frame], device=device)
     return knots.numpy(), values.numpy(), frame.numpy()
 
 
@@ -167,12 +159,12 @@ def far_segment():
     return Config(np.array([0.0, 0.0, 10.0]), np.array([0.0, 0.0, 1.0]), 0.0, 1e8 - 10.0, np.array([0.0, 1.0, 0.0]), normal, 1e-8, 0.3).as_float32()
 
 
-def test_node_values_and_knots_match_float64_at_the_nodes():
+def test_node_values_and_knots_match_float64_at_the_nodes(device):
     """Interior nodes (the end values carry end_shifts' corrections): values to 1e-3 (float32, a polynomial
     exp to 2.3e-4), knots to 1e-9 of the mass for a lamp and 1e-5 for a point emitter (a polynomial atan)."""
     point_emitters = [Config(c.origin, c.direction, c.tmin, c.tmax, c.light_position, np.zeros(3), c.sigma_t, c.g, c.label) for c in BATTERY[:16]]
     configs = BATTERY + point_emitters + [far_segment()]
-    knots, values, frame = fits_of(configs)
+    knots, values, frame = fits_of(configs, device)
     for i, cfg in enumerate(configs):
         want_knots, want_values, exponent = nodes_expected(frame[i])
         interior = slice(1, FIT_BINS)
@@ -184,9 +176,9 @@ def test_node_values_and_knots_match_float64_at_the_nodes():
         np.testing.assert_allclose(got, want, rtol=1e-3, err_msg=f"values, {cfg.label}")
 
 
-def test_far_segment_last_node_is_rho_t_at_the_end():
+def test_far_segment_last_node_is_rho_t_at_the_end(device):
     """1 - tau_hi from the segment's end, not as 1 - tau_lo - 10 steps, which cancels in float32 here."""
-    knots, values, frame = fits_of([far_segment()])
+    knots, values, frame = fits_of([far_segment()], device)
     _, want, exponent = nodes_expected(frame[0])
     assert -3.0 < exponent[FIT_BINS] < -0.5, "the configuration should put an optical depth of order 1 on the segment"
     np.testing.assert_allclose(values[0, FIT_BINS] / values[0, 1], want[FIT_BINS] / want[1], rtol=1e-3)

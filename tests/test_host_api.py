@@ -17,15 +17,15 @@ def test_techniques_tuple_has_every_name_of_the_paper():
     )
 
 
-def test_rows_broadcast_and_any_float_dtype_works():
+def test_rows_broadcast_and_any_float_dtype_works(device):
     u = np.linspace(0.1, 0.9, 5, dtype=np.float16)
-    t, p = ws.sample_distance("equiangular", u=u, **GOOD)
+    t, p = ws.sample_distance("equiangular", u=u, device=device, **GOOD)
     assert t.shape == (5,) and p.shape == (5,) and t.dtype == np.float32
     assert np.all(np.diff(t) > 0), "a technique's inverse CDF is monotone in u"
     origin = np.zeros((5, 3), dtype=np.float64)
-    t2, p2 = ws.sample_distance("equiangular", **{**GOOD, "origin": origin}, u=u.astype(np.float64))
+    t2, p2 = ws.sample_distance("equiangular", **{**GOOD, "origin": origin}, u=u.astype(np.float64), device=device)
     np.testing.assert_array_equal(t, t2)
-    q = ws.pdf_distance("equiangular", t=t, **GOOD)
+    q = ws.pdf_distance("equiangular", t=t, device=device, **GOOD)
     np.testing.assert_allclose(q, p, rtol=1e-6)
 
 

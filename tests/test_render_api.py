@@ -19,14 +19,14 @@ def small_scene(resolution=(16, 12)):
     return wm.Scene(camera=cam, meshes=[floor], lights=[light], media=[wm.Medium(0.05, 0.2, 0.3)], global_medium=0)
 
 
-def test_render_returns_linear_float32_of_the_requested_resolution():
-    img = wm.render(small_scene(), spp=2, resolution=(20, 10))
+def test_render_returns_linear_float32_of_the_requested_resolution(device):
+    img = wm.render(small_scene(), spp=2, resolution=(20, 10), device=device)
     assert img.shape == (10, 20, 3) and img.dtype == np.float32
     assert np.all(np.isfinite(img)) and img.max() > 0
 
 
-def test_renderer_exposes_spp_and_timings():
-    r = wm.Renderer(small_scene(), technique="mis:point_normal")
+def test_renderer_exposes_spp_and_timings(device):
+    r = wm.Renderer(small_scene(), technique="mis:point_normal", device=device)
     r.render(spp=3)
     r.render(spp=2)
     assert r.spp == 5
@@ -41,8 +41,8 @@ def test_unknown_technique_lists_valid_names():
     assert "product" in msg and "point_normal" in msg and "mis:" in msg
 
 
-def test_time_budget_stops_at_the_pass_that_crosses_it():
-    r = wm.Renderer(small_scene((64, 48)), technique="equiangular")
+def test_time_budget_stops_at_the_pass_that_crosses_it(device):
+    r = wm.Renderer(small_scene((64, 48)), technique="equiangular", device=device)
     r.compile()
     t0 = time.perf_counter()
     r.render(spp=None, time_budget=0.5)
@@ -56,15 +56,15 @@ def test_time_budget_stops_at_the_pass_that_crosses_it():
     assert elapsed < 0.5 + 3.0
 
 
-def test_progress_callback_sees_every_pass():
+def test_progress_callback_sees_every_pass(device):
     calls = []
-    wm.render(small_scene(), spp=8, progress=lambda done, target, elapsed, sps, budget: calls.append((done, target)))
+    wm.render(small_scene(), spp=8, progress=lambda done, target, elapsed, sps, budget: calls.append((done, target)), device=device)
     assert calls and calls[-1] == (8, 8)
     assert [c[0] for c in calls] == sorted(c[0] for c in calls)
 
 
-def test_ctrl_c_keeps_the_passes_done():
-    r = wm.Renderer(small_scene((96, 72)), technique="product", max_depth=4)
+def test_ctrl_c_keeps_the_passes_done(device):
+    r = wm.Renderer(small_scene((96, 72)), technique="product", max_depth=4, device=device)
     r.compile()
 
     def interrupt():

@@ -52,6 +52,7 @@ def open_medium_reference(light, g, n_pixel=3, n_light=8):
     return 4.0 * (per_ray.reshape(H, W, -1) @ pw)
 
 
+@pytest.mark.slow  # a check of the test's own quadrature, not of the renderer
 def test_open_medium_reference_is_converged():
     """The quadrature reference itself: finer rules agree, and so does the adaptive 1-D rule."""
     _, light = open_medium_scene(0.7)
@@ -66,10 +67,10 @@ def test_open_medium_reference_is_converged():
 
 
 @pytest.mark.parametrize("g", [0.0, 0.7, -0.7])
-def test_rect_light_in_infinite_medium_matches_quadrature(g):
+def test_rect_light_in_infinite_medium_matches_quadrature(g, device):
     scene, light = open_medium_scene(g)
     ref = open_medium_reference(light, g)
-    mean, se = seeds_mean_and_error(scene, range(16), 64, technique="product")
+    mean, se = seeds_mean_and_error(scene, range(16), 64, technique="product", device=device)
     for c in range(3):
         assert_within(mean[..., c], ref, se[..., c], what=f"g={g}")
     assert np.all(ref > 0)
@@ -93,18 +94,24 @@ def mixed_scene():
     return wm.Scene(camera=cam, meshes=[floor, fog_box], lights=lights, media=media, global_medium=0)
 
 
-TECHNIQUES_TO_COMPARE = ("product", "mis:product", "mis:equiangular") + tuple(t for t in wm.sampling.TECHNIQUES if t != "equiangular")
+# every render technique is a Warp module of its own, compiled on first use: the default run renders
+# with the default technique, the paper's recommendation and one MIS mix (the CLI's tests use it too);
+# the slow tier with every other technique
+TECHNIQUES_TO_COMPARE = ("fitted_product", "product", "mis:point_normal")
+SLOW_TECHNIQUES = ("mis:product", "mis:equiangular") + tuple(
+    t for t in wm.sampling.TECHNIQUES if t not in ("equiangular",) + TECHNIQUES_TO_COMPARE
+)
 
 
 @pytest.fixture(scope="module")
-def equiangular_image():
-    return seeds_mean_and_error(mixed_scene(), range(100, 116), 16, technique="equiangular")
+def equiangular_image(device):
+    return seeds_mean_and_error(mixed_scene(), range(100, 116), 16, technique="equiangular", device=device)
 
 
-@pytest.mark.parametrize("technique", TECHNIQUES_TO_COMPARE)
-def test_every_technique_converges_to_the_same_image(technique, equiangular_image):
+@pytest.mark.parametrize("technique", [*TECHNIQUES_TO_COMPARE, *(pytest.param(t, marks=pytest.mark.slow) for t in SLOW_TECHNIQUES)])
+def test_every_technique_converges_to_the_same_image(technique, equiangular_image, device):
     ref, ref_se = equiangular_image
-    mean, se = seeds_mean_and_error(mixed_scene(), range(200, 216), 16, technique=technique)
+    mean, se = seeds_mean_and_error(mixed_scene(), range(200, 216), 16, technique=technique, device=device)
     assert_within(mean, ref, np.sqrt(se**2 + ref_se**2), what=technique)
 
 
@@ -120,12 +127,12 @@ def pixel_average(f, eye, target, fov, width, height):
     return f(dirs) @ pw
 
 
-def test_emitter_through_a_slab():
+def test_emitter_through_a_slab(device):
     cam = wm.Camera.look_at([0, 0, 0], [0, 0, -1], fov_x_deg=30, resolution=(8, 6))
     emitter = quad_mesh([0, 0, -4], [5, 0, 0], [0, 5, 0], emission=(2.0, 2.0, 2.0), albedo=(0, 0, 0), name="emitter")
     slab = box_mesh([-5, -5, -2.5], [5, 5, -1.5], interior_medium=0, name="slab")
     scene = wm.Scene(camera=cam, meshes=[emitter, slab], media=[wm.Medium(SLAB_SIGMA_A, 0.0)])
-    mean, se = seeds_mean_and_error(scene, range(4), 64)
+    mean, se = seeds_mean_and_error(scene, range(4), 64, device=device)
     for c in range(3):
         ref = pixel_average(lambda d: 2.0 * np.exp(-SLAB_SIGMA_A[c] / np.abs(d[..., 2])), [0, 0, 0], [0, 0, -1], 30, 8, 6)
         assert_within(mean[..., c], ref, se[..., c], floor=1e-5, what=f"channel {c}")
@@ -136,13 +143,13 @@ def test_emitter_through_a_slab():
 # ---------------------------------------------------------------------------
 
 
-def test_lambert_plane_under_rect_light_matches_irradiance_quadrature():
+def test_lambert_plane_under_rect_light_matches_irradiance_quadrature(device):
     eye, target = np.array([0.0, 3.0, 2.0]), np.array([0.0, 0.0, 0.0])
     cam = wm.Camera.look_at(eye, target, fov_x_deg=40, resolution=(10, 8))
     floor = quad_mesh([0, 0, 0], [4, 0, 0], [0, 0, -4], albedo=(0.5, 0.5, 0.5))
     light = wm.rect_light([0.3, 1.0, -0.2], 0.8, 0.5, [0.2, -1.0, 0.1], radiance=[3.0, 3.0, 3.0])
     scene = wm.Scene(camera=cam, meshes=[floor], lights=[light])
-    mean, se = seeds_mean_and_error(scene, range(16), 32)
+    mean, se = seeds_mean_and_error(scene, range(16), 32, device=device)
 
     def radiance(dirs):
         t = -eye[1] / dirs[..., 1]
@@ -159,9 +166,9 @@ def test_lambert_plane_under_rect_light_matches_irradiance_quadrature():
 # ---------------------------------------------------------------------------
 
 
-def test_one_and_two_threads_give_identical_images():
-    one = wm.render(mixed_scene(), spp=8, seed=3, threads=1, max_depth=3)
-    two = wm.render(mixed_scene(), spp=8, seed=3, threads=2, max_depth=3)
+def test_one_and_two_threads_give_identical_images(device):
+    one = wm.render(mixed_scene(), spp=8, seed=3, threads=1, max_depth=3, device=device)
+    two = wm.render(mixed_scene(), spp=8, seed=3, threads=2, max_depth=3, device=device)
     assert np.array_equal(one, two)
     assert one.max() > 0
 
@@ -171,15 +178,15 @@ def test_one_and_two_threads_give_identical_images():
 # ---------------------------------------------------------------------------
 
 
-def test_furnace_albedo_one_medium_in_an_emitting_enclosure():
+def test_furnace_albedo_one_medium_in_an_emitting_enclosure(device):
     """Black walls of radiance 1 around a non-absorbing medium: the radiance is 1 everywhere."""
     walls = icosphere(1.0, 2, inward=True, albedo=(0, 0, 0), emission=(1.0, 1.0, 1.0), name="walls")
     cam = wm.Camera.look_at([0.0, 0.0, 0.0], [0.0, 0.0, -1.0], fov_x_deg=60, resolution=(6, 4))
     scene = wm.Scene(camera=cam, meshes=[walls], media=[wm.Medium(0.0, [1.5, 1.0, 0.6], 0.5)], global_medium=0)
-    mean, se = seeds_mean_and_error(scene, range(16), 32, max_depth=200)
+    mean, se = seeds_mean_and_error(scene, range(16), 32, max_depth=200, device=device)
     assert_within(mean, np.ones_like(mean), se, what="furnace")
     # single scattering alone misses part of it: the test can tell max_depth apart
-    single = wm.render(scene, spp=128, max_depth=1)
+    single = wm.render(scene, spp=128, max_depth=1, device=device)
     assert single[..., 0].mean() < 0.95
 
 
@@ -192,36 +199,36 @@ def absorbing(sigma):
     return wm.Medium(sigma, 0.0)
 
 
-def test_two_disjoint_boxes_in_front_of_an_emitter():
+def test_two_disjoint_boxes_in_front_of_an_emitter(device):
     cam = wm.Camera.look_at([0, 0, 0], [0, 0, -1], fov_x_deg=20, resolution=(6, 4))
     emitter = quad_mesh([0, 0, -6], [5, 0, 0], [0, 5, 0], emission=(1.0, 1.0, 1.0), albedo=(0, 0, 0))
     near = box_mesh([-3, -3, -2.0], [3, 3, -1.5], interior_medium=0)
     far = box_mesh([-3, -3, -4.5], [3, 3, -3.5], interior_medium=1)
     scene = wm.Scene(camera=cam, meshes=[emitter, near, far], media=[absorbing([0.5, 1.0, 2.0]), absorbing([0.25, 0.25, 0.25])])
-    mean, se = seeds_mean_and_error(scene, range(4), 32)
+    mean, se = seeds_mean_and_error(scene, range(4), 32, device=device)
     for c, s in enumerate([0.5, 1.0, 2.0]):
         ref = pixel_average(lambda d: np.exp(-(s * 0.5 + 0.25 * 1.0) / np.abs(d[..., 2])), [0, 0, 0], [0, 0, -1], 20, 6, 4)
         assert_within(mean[..., c], ref, se[..., c], floor=1e-5, what=f"channel {c}")
 
 
-def test_camera_inside_a_bounded_medium():
+def test_camera_inside_a_bounded_medium(device):
     cam = wm.Camera.look_at([0, 0, 0], [0, 0, -1], fov_x_deg=20, resolution=(6, 4))
     emitter = quad_mesh([0, 0, -6], [5, 0, 0], [0, 5, 0], emission=(1.0, 1.0, 1.0), albedo=(0, 0, 0))
     around = box_mesh([-2, -2, -2], [2, 2, 2], interior_medium=0)
     scene = wm.Scene(camera=cam, meshes=[emitter, around], media=[absorbing(0.4)])
     assert medium_at(scene, [0, 0, 0]) == 0
-    mean, se = seeds_mean_and_error(scene, range(4), 32)
+    mean, se = seeds_mean_and_error(scene, range(4), 32, device=device)
     ref = pixel_average(lambda d: np.exp(-0.4 * 2.0 / np.abs(d[..., 2])), [0, 0, 0], [0, 0, -1], 20, 6, 4)
     assert_within(mean[..., 0], ref, se[..., 0], floor=1e-5, what="camera inside")
 
 
-def test_scattering_box_seen_from_outside_and_inside_agree_with_a_global_medium_of_the_same_extent():
+def test_scattering_box_seen_from_outside_and_inside_agree_with_a_global_medium_of_the_same_extent(device):
     """A camera inside a box of fog that encloses everything sees what a global medium shows."""
     lights = [wm.rect_light([0.0, 1.0, -2.0], 0.5, 0.5, [0.0, -1.0, 0.0], radiance=[5.0, 5.0, 5.0])]
     cam = wm.Camera.look_at([0, 0, 0], [0, 0, -1], fov_x_deg=40, resolution=(8, 6))
     fog = wm.Medium(0.1, 0.4, 0.3)
     bounded = wm.Scene(camera=cam, meshes=[box_mesh([-50, -50, -50], [50, 50, 50], interior_medium=0)], lights=lights, media=[fog])
     glob = wm.Scene(camera=cam, lights=lights, media=[fog], global_medium=0)
-    a, sa = seeds_mean_and_error(bounded, range(16), 32)
-    b, sb = seeds_mean_and_error(glob, range(16, 32), 32)
+    a, sa = seeds_mean_and_error(bounded, range(16), 32, device=device)
+    b, sb = seeds_mean_and_error(glob, range(16, 32), 32, device=device)
     assert_within(a, b, np.sqrt(sa**2 + sb**2), what="bounded vs global")

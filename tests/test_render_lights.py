@@ -4,7 +4,7 @@ import numpy as np
 import warp as wp
 
 import warpmedia as wm
-from warpmedia.render import device
+from warpmedia.render import device as render_device
 from render_reference import gauss, pixel_rays
 from render_scenes import quad_mesh
 from test_render_correctness import assert_within, seeds_mean_and_error
@@ -22,15 +22,15 @@ def plane_radiance(irradiance):
     return ALBEDO / np.pi * e @ pw
 
 
-def render_floor(lights, spp=32):
+def render_floor(lights, device, spp=32):
     cam = wm.Camera.look_at(EYE, TARGET, fov_x_deg=FOV, resolution=(W, H))
     floor = quad_mesh([0, 0, 0], [5, 0, 0], [0, 0, -5], albedo=(ALBEDO,) * 3)
-    return seeds_mean_and_error(wm.Scene(camera=cam, meshes=[floor], lights=lights), range(16), spp)
+    return seeds_mean_and_error(wm.Scene(camera=cam, meshes=[floor], lights=lights), range(16), spp, device=device)
 
 
-def test_sphere_light_closed_form():
+def test_sphere_light_closed_form(device):
     c, r, L = np.array([0.4, 1.2, -0.3]), 0.3, 2.0
-    mean, se = render_floor([wm.SphereLight(c, r, [L, L, L])])
+    mean, se = render_floor([wm.SphereLight(c, r, [L, L, L])], device)
 
     def irradiance(x):
         d = c - x
@@ -49,10 +49,10 @@ def test_sphere_light_closed_form():
     assert_within(mean[..., 0][clear], ref[clear], se[..., 0][clear], what="sphere light")
 
 
-def test_disk_light_matches_quadrature():
+def test_disk_light_matches_quadrature(device):
     c, n, radius, L = np.array([-0.3, 1.0, 0.2]), np.array([0.2, -1.0, 0.1]), 0.4, 3.0
     n = n / np.linalg.norm(n)
-    mean, se = render_floor([wm.DiskLight(c, n, radius, [L, L, L])])
+    mean, se = render_floor([wm.DiskLight(c, n, radius, [L, L, L])], device)
     # polar Gauss points on the disk
     rs, rw = gauss(16, 0.0, radius)
     ph, pwt = gauss(32, 0.0, 2 * np.pi)
@@ -73,22 +73,22 @@ def test_disk_light_matches_quadrature():
     assert_within(mean[..., 0], plane_radiance(irradiance), se[..., 0], what="disk light")
 
 
-def test_distant_light_closed_form():
+def test_distant_light_closed_form(device):
     direction = np.array([0.3, -1.0, -0.2])
     direction /= np.linalg.norm(direction)
     angle, L = 10.0, 5.0
-    mean, se = render_floor([wm.DistantLight(direction, [L, L, L], angle_deg=angle)], spp=16)
+    mean, se = render_floor([wm.DistantLight(direction, [L, L, L], angle_deg=angle)], device, spp=16)
     half = np.radians(angle / 2)
     # a cone of half-angle a, fully above the horizon, at theta0 from the normal: E = L pi sin^2(a) cos(theta0)
     e = L * np.pi * np.sin(half) ** 2 * (-direction[1])
     assert_within(mean[..., 0], plane_radiance(lambda x: np.full(len(x), e)), se[..., 0], floor=1e-5, what="distant light")
 
 
-def test_spot_cone_cuts_the_plane_lighting_at_its_angle():
+def test_spot_cone_cuts_the_plane_lighting_at_its_angle(device):
     """A point light whose cone of 35 degrees points straight down lights only the disc beneath it."""
     p, intensity, cone = np.array([0.0, 1.5, 0.0]), 4.0, 35.0
     spot = wm.Spot(axis=[0.0, -1.0, 0.0], cone_angle_deg=cone)
-    mean, se = render_floor([wm.PointLight(p, [intensity] * 3, spot=spot)], spp=16)
+    mean, se = render_floor([wm.PointLight(p, [intensity] * 3, spot=spot)], device, spp=16)
 
     def irradiance(x):
         d = p - x
@@ -112,10 +112,10 @@ def test_spot_cone_cuts_the_plane_lighting_at_its_angle():
 def cone_interval_kernel(o: wp.array(dtype=wp.vec3), d: wp.array(dtype=wp.vec3), apex: wp.array(dtype=wp.vec3),
                          axis: wp.array(dtype=wp.vec3), angle: wp.array(dtype=float), out: wp.array(dtype=wp.vec2)):
     i = wp.tid()
-    out[i] = device.cone_interval(o[i], d[i], apex[i], axis[i], angle[i], 0.0, 10.0)
+    out[i] = render_device.cone_interval(o[i], d[i], apex[i], axis[i], angle[i], 0.0, 10.0)
 
 
-def test_cone_interval_matches_a_brute_force_scan():
+def test_cone_interval_matches_a_brute_force_scan(device):
     rng = np.random.default_rng(4)
     n = 4000
     unit = lambda v: v / np.linalg.norm(v, axis=1, keepdims=True)  # noqa: E731
@@ -124,18 +124,21 @@ def test_cone_interval_matches_a_brute_force_scan():
     apex = rng.normal(size=(n, 3)) * 0.5
     axis = unit(rng.normal(size=(n, 3)))
     angle = rng.uniform(0.05, 1.5, n)
-    out = wp.zeros(n, dtype=wp.vec2)
-    arr = lambda a: wp.array(a.astype(np.float32), dtype=wp.vec3)  # noqa: E731
-    wp.launch(cone_interval_kernel, dim=n, inputs=[arr(o), arr(d), arr(apex), arr(axis), wp.array(angle.astype(np.float32)), out])
+    out = wp.zeros(n, dtype=wp.vec2, device=device)
+    arr = lambda a: wp.array(a.astype(np.float32), dtype=wp.vec3, device=device)  # noqa: E731
+    inputs = [arr(o), arr(d), arr(apex), arr(axis), wp.array(angle.astype(np.float32), device=device), out]
+    wp.launch(cone_interval_kernel, dim=n, inputs=inputs, device=device)
     got = out.numpy()
     t = np.linspace(0, 10, 20001)
-    x = o[:, None, :] + t[None, :, None] * d[:, None, :] - apex[:, None, :]
-    inside = np.einsum("ntk,nk->nt", x, axis) >= np.linalg.norm(x, axis=2) * np.cos(angle)[:, None]
     step = t[1] - t[0]
-    for i in range(n):
-        ts = t[inside[i]]
-        lo, hi = got[i]
-        if len(ts) <= 2:
-            assert not (hi - lo > 2 * step), i
-            continue
-        assert abs(ts[0] - lo) <= 2 * step and abs(ts[-1] - hi) <= 2 * step, (i, ts[0], ts[-1], lo, hi)
+    for rows in np.array_split(np.arange(n), 16):  # the scan in blocks: 4000 x 20001 points at once is 2 GB
+        x = o[rows, None, :] + t[None, :, None] * d[rows, None, :] - apex[rows, None, :]
+        inside = np.einsum("ntk,nk->nt", x, axis[rows]) >= np.linalg.norm(x, axis=2) * np.cos(angle[rows])[:, None]
+        count = inside.sum(axis=1)
+        first = t[np.argmax(inside, axis=1)]
+        last = t[len(t) - 1 - np.argmax(inside[:, ::-1], axis=1)]
+        lo, hi = got[rows, 0], got[rows, 1]
+        few = count <= 2
+        assert not np.any(few & (hi - lo > 2 * step)), rows[few & (hi - lo > 2 * step)]
+        bad = ~few & ((np.abs(first - lo) > 2 * step) | (np.abs(last - hi) > 2 * step))
+        assert not bad.any(), [(i, lo_, hi_) for i, lo_, hi_ in zip(rows[bad], lo[bad], hi[bad])][:5]

@@ -27,12 +27,13 @@ def coefficients_kernel(
     window[i, 1] = taylor.cutoff_phase(wp.abs(g[i]))
 
 
-def warp_coefficients(k, g):
+def warp_coefficients(k, g, device):
     n = len(k)
-    tr = wp.zeros((n, 7), dtype=wp.float64)
-    ph = wp.zeros((n, 7), dtype=wp.float64)
-    win = wp.zeros((n, 2), dtype=wp.float64)
-    wp.launch(coefficients_kernel, dim=n, inputs=[wp.array(k, dtype=wp.float64), wp.array(g, dtype=wp.float64), tr, ph, win])
+    tr = wp.zeros((n, 7), dtype=wp.float64, device=device)
+    ph = wp.zeros((n, 7), dtype=wp.float64, device=device)
+    win = wp.zeros((n, 2), dtype=wp.float64, device=device)
+    inputs = [wp.array(k, dtype=wp.float64, device=device), wp.array(g, dtype=wp.float64, device=device), tr, ph, win]
+    wp.launch(coefficients_kernel, dim=n, inputs=inputs, device=device)
     return tr.numpy(), ph.numpy(), win.numpy()
 
 
@@ -44,29 +45,29 @@ def cauchy_taylor(f, order, radius=0.5, points=256):
 
 
 @pytest.mark.parametrize("k", [0.0, 0.05, 0.7, 2.0, 5.0, 12.0])
-def test_transmittance_coefficients_match_the_expansion(k):
+def test_transmittance_coefficients_match_the_expansion(k, device):
     expected = cauchy_taylor(lambda z: np.exp(-k * (np.tan(z) + 1 / np.cos(z) - 1)), ORDER)
-    got = warp_coefficients(np.array([k]), np.array([0.0]))[0][0]
+    got = warp_coefficients(np.array([k]), np.array([0.0]), device)[0][0]
     np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-12 * max(1.0, k**ORDER))
 
 
 @pytest.mark.parametrize("g", [-0.95, -0.5, 0.0, 0.3, 0.9, 0.99])
-def test_phase_coefficients_match_the_expansion(g):
+def test_phase_coefficients_match_the_expansion(g, device):
     beta = 2 * g / (1 + g * g)
     # the nearest singularity is at |theta| ~ pi/2: a circle of radius 0.5 is inside the disc of convergence
     expected = cauchy_taylor(lambda z: (1 + beta * np.sin(z)) ** -1.5, ORDER)
-    got = warp_coefficients(np.array([0.0]), np.array([g]))[1][0]
+    got = warp_coefficients(np.array([0.0]), np.array([g]), device)[1][0]
     np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-12)
 
 
-def test_polynomials_are_positive_on_their_windows():
+def test_polynomials_are_positive_on_their_windows(device):
     """P . N must be a density wherever the technique uses it: P > 0 on the whole window."""
     ks = np.concatenate([[0.0], np.geomspace(1e-4, 1e4, 4000)])
     gs = np.concatenate([np.linspace(-0.9999, 0.9999, 4001)])
     n = max(len(ks), len(gs))
     k = np.resize(ks, n)
     g = np.resize(gs, n)
-    tr, ph, win = warp_coefficients(k, g)
+    tr, ph, win = warp_coefficients(k, g, device)
     theta = np.linspace(-np.pi / 2, np.pi / 2, 2001)
     powers = theta[None, :] ** np.arange(7)[:, None]
     for i in range(n):
@@ -81,8 +82,8 @@ def test_polynomials_are_positive_on_their_windows():
         assert p.min() > 0, f"rho polynomial not positive for g = {g[i]}"
 
 
-def test_cutoffs_are_the_papers_fits():
-    _, _, win = warp_coefficients(np.array([0.0, 1.0, 10.0]), np.array([0.0, 0.5, 0.9]))
+def test_cutoffs_are_the_papers_fits(device):
+    _, _, win = warp_coefficients(np.array([0.0, 1.0, 10.0]), np.array([0.0, 0.5, 0.9]), device)
     np.testing.assert_allclose(win[:, 0], np.exp(0.210824 - 0.15974 * np.array([0.0, 1.0, 10.0])), rtol=1e-12)
     g = np.array([0.0, 0.5, 0.9])
     fit = 18.8217 - 93.8831 * g + 184.173 * g**2 - 160.212 * g**3 + 51.7683 * g**4

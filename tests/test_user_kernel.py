@@ -5,6 +5,7 @@ import warp as wp
 
 import warpmedia.sampling as ws
 from configs import config_arrays, config_battery
+from warpmedia.sampling.host import SegmentRows, segment_row, segment_rows
 from reference import integrand, is_lit
 from samplerstats import reference
 
@@ -39,35 +40,26 @@ def single_scatter_kernel(
 @wp.kernel
 def by_id_kernel(
     technique: int,
-    origin: wp.array(dtype=wp.vec3),
-    direction: wp.array(dtype=wp.vec3),
-    tmin: wp.array(dtype=float),
-    tmax: wp.array(dtype=float),
-    light_position: wp.array(dtype=wp.vec3),
-    light_normal: wp.array(dtype=wp.vec3),
-    sigma_t: wp.array(dtype=float),
-    g: wp.array(dtype=float),
+    rows: SegmentRows,
     u: wp.array(dtype=float),
     out_t: wp.array(dtype=float),
     out_pdf: wp.array(dtype=float),
 ):
     i = wp.tid()
-    ray = ws.RaySegment(origin=origin[i], direction=direction[i], tmin=tmin[i], tmax=tmax[i])
-    light = ws.LightPoint(position=light_position[i], normal=light_normal[i])
-    medium = ws.MediumParams(sigma_t=sigma_t[i], g=g[i])
+    ray, light, medium = segment_row(rows, i)
     ds = ws.sample_distance_by_id(technique, ray, light, medium, u[i])
     out_t[i] = ds.t
     out_pdf[i] = ws.pdf_distance_by_id(technique, ray, light, medium, ds.t)
 
 
-def test_user_kernel_estimates_single_scattering():
+def test_user_kernel_estimates_single_scattering(device):
     o = wp.vec3(0.0, 0.0, 0.0)
     w = wp.vec3(0.0, 0.0, 1.0)
     p = wp.vec3(0.0, 1.5, 3.0)
     n = wp.vec3(0.0, -0.5, -0.8660254)
     count = 200_000
-    outs = [wp.zeros(count, dtype=float) for _ in range(4)]
-    wp.launch(single_scatter_kernel, dim=count, inputs=[o, w, 10.0, p, n, 0.7, 7, *outs])
+    outs = [wp.zeros(count, dtype=float, device=device) for _ in range(4)]
+    wp.launch(single_scatter_kernel, dim=count, inputs=[o, w, 10.0, p, n, 0.7, 7, *outs], device=device)
     t, pdf, pdf_again, u = (a.numpy() for a in outs)
 
     # the kernel's own pdf call agrees with the sample's pdf
@@ -75,7 +67,7 @@ def test_user_kernel_estimates_single_scattering():
     # and so does the host API, from the same uniform numbers
     kw = dict(origin=np.zeros(3), direction=[0, 0, 1.0], tmin=0.0, tmax=10.0, light_position=[0, 1.5, 3.0],
               light_normal=np.array([0.0, -0.5, -0.8660254], dtype=np.float32), sigma_t=np.full(count, 0.7), g=0.0)
-    t_host, pdf_host = ws.sample_distance("point_normal", u=u, **kw)
+    t_host, pdf_host = ws.sample_distance("point_normal", u=u, device=device, **kw)
     np.testing.assert_array_equal(t, t_host)
     np.testing.assert_array_equal(pdf, pdf_host)
 
@@ -88,18 +80,17 @@ def test_user_kernel_estimates_single_scattering():
     assert abs(weights.mean() - ref) <= 6 * se
 
 
-def test_dispatch_by_id_matches_each_named_function():
+def test_dispatch_by_id_matches_each_named_function(device):
     configs = [c for c in config_battery(seed=5, per_kind=2) if is_lit(c)]
     arrays = config_arrays(configs)
     n = len(configs)
     u = np.random.default_rng(3).random(n).astype(np.float32)
-    wa = {k: wp.array(v.astype(np.float32), dtype=wp.vec3 if v.ndim == 2 else float) for k, v in arrays.items()}
-    order = ("origin", "direction", "tmin", "tmax", "light_position", "light_normal", "sigma_t", "g")
+    rows = segment_rows(arrays, device)
     for tid, name in enumerate(ws.TECHNIQUES):
-        out_t = wp.zeros(n, dtype=float)
-        out_pdf = wp.zeros(n, dtype=float)
-        wp.launch(by_id_kernel, dim=n, inputs=[tid, *[wa[k] for k in order], wp.array(u), out_t, out_pdf])
-        t_named, p_named = ws.sample_distance(name, u=u, **arrays)
+        out_t = wp.zeros(n, dtype=float, device=device)
+        out_pdf = wp.zeros(n, dtype=float, device=device)
+        wp.launch(by_id_kernel, dim=n, inputs=[tid, rows, wp.array(u, device=device), out_t, out_pdf], device=device)
+        t_named, p_named = ws.sample_distance(name, u=u, device=device, **arrays)
         np.testing.assert_array_equal(out_t.numpy(), t_named, err_msg=name)
         np.testing.assert_array_equal(out_pdf.numpy(), p_named, err_msg=name)
     assert ws.technique_id("point_normal") == ws.TECHNIQUES.index("point_normal")

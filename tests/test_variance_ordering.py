@@ -27,40 +27,45 @@ FORWARD = lamp_config(0.9, 60.0)
 FORWARD_OPEN = lamp_config(0.9, 60.0, tmax=np.inf)
 
 
+CASES = {"isotropic": ISOTROPIC, "forward": FORWARD, "forward_open": FORWARD_OPEN}
+
+
 @pytest.fixture(scope="module")
-def variances():
-    out = {}
-    for name, cfg in (("isotropic", ISOTROPIC), ("forward", FORWARD), ("forward_open", FORWARD_OPEN)):
-        out[name] = {t: relative_variance_exact(t, cfg) for t in ws.TECHNIQUES}
-    return out
+def variance(device):
+    """variance(case, technique): the exact relative variance, computed once, when a test first asks."""
+    cache = {}
+
+    def of(case, technique):
+        if (case, technique) not in cache:
+            cache[case, technique] = relative_variance_exact(technique, CASES[case], device)
+        return cache[case, technique]
+
+    return of
 
 
-def test_point_normal_beats_equiangular_when_the_cosine_varies(variances):
-    v = variances["isotropic"]
-    assert v["point_normal"] < 0.5 * v["equiangular"]
+def test_point_normal_beats_equiangular_when_the_cosine_varies(variance):
+    assert variance("isotropic", "point_normal") < 0.5 * variance("isotropic", "equiangular")
 
 
-def test_taylor_transmittance_beats_point_normal(variances):
-    v = variances["isotropic"]
-    assert v["taylor_tr_normal"] < 0.5 * v["point_normal"]
+def test_taylor_transmittance_beats_point_normal(variance):
+    assert variance("isotropic", "taylor_tr_normal") < 0.5 * variance("isotropic", "point_normal")
 
 
-def test_taylor_phase_beats_point_normal_forward_scattering(variances):
+def test_taylor_phase_beats_point_normal_forward_scattering(variance):
     for case in ("forward", "forward_open"):
-        v = variances[case]
-        assert v["taylor_phase_normal"] < 0.5 * v["point_normal"], case
+        assert variance(case, "taylor_phase_normal") < 0.5 * variance(case, "point_normal"), case
 
 
-def test_bezier_transmittance_warp_of_taylor_phase_is_at_most_0_7_equiangular(variances):
+def test_bezier_transmittance_warp_of_taylor_phase_is_at_most_0_7_equiangular(variance):
     for case in ("forward", "forward_open"):
-        v = variances[case]
-        assert v["bezier_tr_taylor_phase_normal"] <= 0.7 * v["equiangular"], case
+        assert variance(case, "bezier_tr_taylor_phase_normal") <= 0.7 * variance(case, "equiangular"), case
 
 
-def test_the_oracle_is_lowest(variances):
-    for case, v in variances.items():
+def test_the_oracle_is_lowest(variance):
+    for case in CASES:
         # among the paper's techniques: fitted_product goes beyond the paper, and may beat a 64-bin table
-        others = {t: x for t, x in v.items() if t in ws.PAPER_TECHNIQUES and t != "tabulated_product"}
+        others = {t: variance(case, t) for t in ws.PAPER_TECHNIQUES if t != "tabulated_product"}
         best = min(others, key=others.get)
-        assert v["tabulated_product"] < others[best], f"{case}: {best} has {others[best]:.3g}"
-        assert np.isfinite(v["tabulated_product"]) and v["tabulated_product"] >= 0
+        oracle = variance(case, "tabulated_product")
+        assert oracle < others[best], f"{case}: {best} has {others[best]:.3g}"
+        assert np.isfinite(oracle) and oracle >= 0

@@ -21,41 +21,52 @@ UNIT_TOLERANCE = 1.0e-4
 wp.set_module_options({"enable_backward": False})
 
 
+SEGMENT_FIELDS = ("origin", "direction", "tmin", "tmax", "light_position", "light_normal", "sigma_t", "g")
+_VECTOR_ARGS = ("origin", "direction", "light_position", "light_normal")
+
+
+@wp.struct
+class SegmentRows:
+    """A sampler kernel's per-row inputs: row i is one ray segment, light point and medium (the host API's arguments)."""
+
+    origin: wp.array(dtype=wp.vec3)
+    direction: wp.array(dtype=wp.vec3)
+    tmin: wp.array(dtype=float)
+    tmax: wp.array(dtype=float)
+    light_position: wp.array(dtype=wp.vec3)
+    light_normal: wp.array(dtype=wp.vec3)
+    sigma_t: wp.array(dtype=float)
+    g: wp.array(dtype=float)
+
+
 @wp.func
-def make_inputs(
-    i: int,
-    origin: wp.array(dtype=wp.vec3),
-    direction: wp.array(dtype=wp.vec3),
-    tmin: wp.array(dtype=float),
-    tmax: wp.array(dtype=float),
-    light_position: wp.array(dtype=wp.vec3),
-    light_normal: wp.array(dtype=wp.vec3),
-    sigma_t: wp.array(dtype=float),
-    g: wp.array(dtype=float),
-):
-    ray = RaySegment(origin=origin[i], direction=direction[i], tmin=tmin[i], tmax=tmax[i])
-    light = LightPoint(position=light_position[i], normal=light_normal[i])
-    medium = MediumParams(sigma_t=sigma_t[i], g=g[i])
+def segment_row(rows: SegmentRows, i: int):
+    """Row i of ``rows`` as the samplers' arguments (ray, light, medium)."""
+    ray = RaySegment(origin=rows.origin[i], direction=rows.direction[i], tmin=rows.tmin[i], tmax=rows.tmax[i])
+    light = LightPoint(position=rows.light_position[i], normal=rows.light_normal[i])
+    medium = MediumParams(sigma_t=rows.sigma_t[i], g=rows.g[i])
     return ray, light, medium
+
+
+def segment_rows(arrays, device="cpu"):
+    """A :class:`SegmentRows` from arrays keyed by its field names: (N, 3) vectors and (N,) scalars, as float32."""
+    rows = SegmentRows()
+    for name in SEGMENT_FIELDS:
+        value = np.ascontiguousarray(arrays[name], dtype=np.float32)
+        setattr(rows, name, wp.array(value, dtype=wp.vec3 if name in _VECTOR_ARGS else float, device=device))
+    return rows
 
 
 @wp.kernel
 def sample_distance_kernel(
     technique: int,
-    origin: wp.array(dtype=wp.vec3),
-    direction: wp.array(dtype=wp.vec3),
-    tmin: wp.array(dtype=float),
-    tmax: wp.array(dtype=float),
-    light_position: wp.array(dtype=wp.vec3),
-    light_normal: wp.array(dtype=wp.vec3),
-    sigma_t: wp.array(dtype=float),
-    g: wp.array(dtype=float),
+    rows: SegmentRows,
     u: wp.array(dtype=float),
     out_t: wp.array(dtype=float),
     out_pdf: wp.array(dtype=float),
 ):
     i = wp.tid()
-    ray, light, medium = make_inputs(i, origin, direction, tmin, tmax, light_position, light_normal, sigma_t, g)
+    ray, light, medium = segment_row(rows, i)
     ds = sample_distance_by_id(technique, ray, light, medium, u[i])
     out_t[i] = ds.t
     out_pdf[i] = ds.pdf
@@ -64,24 +75,15 @@ def sample_distance_kernel(
 @wp.kernel
 def pdf_distance_kernel(
     technique: int,
-    origin: wp.array(dtype=wp.vec3),
-    direction: wp.array(dtype=wp.vec3),
-    tmin: wp.array(dtype=float),
-    tmax: wp.array(dtype=float),
-    light_position: wp.array(dtype=wp.vec3),
-    light_normal: wp.array(dtype=wp.vec3),
-    sigma_t: wp.array(dtype=float),
-    g: wp.array(dtype=float),
+    rows: SegmentRows,
     t: wp.array(dtype=float),
     out_pdf: wp.array(dtype=float),
 ):
     i = wp.tid()
-    ray, light, medium = make_inputs(i, origin, direction, tmin, tmax, light_position, light_normal, sigma_t, g)
+    ray, light, medium = segment_row(rows, i)
     out_pdf[i] = pdf_distance_by_id(technique, ray, light, medium, t[i])
 
 
-_VECTOR_ARGS = ("origin", "direction", "light_position", "light_normal")
-_SCALAR_ARGS = ("tmin", "tmax", "sigma_t", "g")
 
 
 def _rows(name, value, width):
@@ -134,20 +136,6 @@ def _prepare(technique, values, last_name):
     return tech, n, arrays
 
 
-def _to_warp(arrays, device):
-    out = {}
-    for name, a in arrays.items():
-        if a.ndim == 2:
-            out[name] = wp.array(np.ascontiguousarray(a, dtype=np.float32), dtype=wp.vec3, device=device)
-        else:
-            out[name] = wp.array(np.ascontiguousarray(a, dtype=np.float32), dtype=float, device=device)
-    return out
-
-
-def _ordered(arrays):
-    return [arrays[k] for k in ("origin", "direction", "tmin", "tmax", "light_position", "light_normal", "sigma_t", "g")]
-
-
 def sample_distance(technique, origin, direction, tmin, tmax, light_position, light_normal, sigma_t, g, u, device="cpu"):
     """Draw one distance per row with ``technique``; returns float32 arrays ``(t, pdf)``.
 
@@ -163,10 +151,10 @@ def sample_distance(technique, origin, direction, tmin, tmax, light_position, li
     if not np.all((arrays["u"] >= 0.0) & (arrays["u"] <= 1.0)):
         raise ValueError("u must lie in [0, 1]")
     arrays["u"] = np.minimum(arrays["u"].astype(np.float32), np.float32(1.0 - 2.0**-24))
-    wa = _to_warp(arrays, device)
+    u = wp.array(arrays["u"], dtype=float, device=device)
     out_t = wp.zeros(n, dtype=float, device=device)
     out_pdf = wp.zeros(n, dtype=float, device=device)
-    wp.launch(sample_distance_kernel, dim=n, inputs=[tech, *_ordered(wa), wa["u"], out_t, out_pdf], device=device)
+    wp.launch(sample_distance_kernel, dim=n, inputs=[tech, segment_rows(arrays, device), u, out_t, out_pdf], device=device)
     return out_t.numpy(), out_pdf.numpy()
 
 
@@ -177,10 +165,10 @@ def pdf_distance(technique, origin, direction, tmin, tmax, light_position, light
         light_normal=light_normal, sigma_t=sigma_t, g=g, t=t,
     )
     tech, n, arrays = _prepare(technique, values, "t")
-    wa = _to_warp(arrays, device)
+    t = wp.array(np.ascontiguousarray(arrays["t"], dtype=np.float32), dtype=float, device=device)
     out_pdf = wp.zeros(n, dtype=float, device=device)
-    wp.launch(pdf_distance_kernel, dim=n, inputs=[tech, *_ordered(wa), wa["t"], out_pdf], device=device)
+    wp.launch(pdf_distance_kernel, dim=n, inputs=[tech, segment_rows(arrays, device), t, out_pdf], device=device)
     return out_pdf.numpy()
 
 
-__all__ = ["TECHNIQUES", "sample_distance", "pdf_distance"]
+__all__ = ["TECHNIQUES", "SegmentRows", "pdf_distance", "sample_distance", "segment_row", "segment_rows"]
