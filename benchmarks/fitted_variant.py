@@ -1,33 +1,55 @@
 """One fitted_product variant, measured in its own process: ``python fitted_variant.py BINS``.
 
-FIT_BINS sizes Warp vector types, so a variant is a copy of the package with
-the constant changed, imported from a temporary folder. Prints one JSON
-object: the relative variance of each configuration of the fitted battery, and
-the cost per sample against equiangular on the sampler benchmark's lamp battery, each in its own
-kernel (``direct_kernels.py``).
+The variant is ``warpmedia.sampling.fitted.fitted_variant(BINS)``: the technique
+built with BINS pieces, as a module of its own beside the default. Prints one
+JSON object: the relative variance of each configuration of the fitted battery
+(by quadrature of the variant's own pdf), and the cost per sample against
+equiangular on the sampler benchmark's lamp battery, each in its own kernel
+(``direct_kernels.py``). A process per variant keeps each measurement's
+compiled modules and caches its own.
 """
 
 import json
 import os
-import re
-import shutil
 import sys
-import tempfile
 import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 
 
-def package_copy(bins, folder):
-    shutil.copytree(os.path.join(ROOT, "warpmedia"), os.path.join(folder, "warpmedia"), ignore=shutil.ignore_patterns("__pycache__"))
-    path = os.path.join(folder, "warpmedia", "sampling", "fitted.py")
-    with open(path) as f:
-        source = f.read()
-    source, count = re.subn(r"^FIT_BINS = \d+$", f"FIT_BINS = {bins}", source, flags=re.M)
-    assert count == 1, "fitted.py must define FIT_BINS once"
-    with open(path, "w") as f:
-        f.write(source)
+def pdf_rows_kernel(pdf):
+    """A kernel writing the Warp pdf function ``pdf`` at t for each row of a SegmentRows."""
+    import warp as wp
+
+    from warpmedia.sampling.host import SegmentRows, segment_row
+
+    @wp.kernel
+    def pdf_rows(rows: SegmentRows, t: wp.array(dtype=float), out: wp.array(dtype=float)):
+        i = wp.tid()
+        ray, light, medium = segment_row(rows, i)
+        out[i] = pdf(ray, light, medium, t[i])
+
+    return pdf_rows
+
+
+def variant_pdf_distance(kernel):
+    """A stand-in for ``warpmedia.sampling.pdf_distance`` that evaluates the variant's pdf (rows broadcast)."""
+    import numpy as np
+    import warp as wp
+
+    from warpmedia.sampling.host import SEGMENT_FIELDS, VECTOR_FIELDS, segment_rows
+
+    def pdf_distance(technique, t, device="cpu", **arrays):
+        assert technique == "fitted_product"
+        n = len(t)
+        rows = {k: np.broadcast_to(np.asarray(arrays[k], dtype=np.float64), (n, 3) if k in VECTOR_FIELDS else (n,)) for k in SEGMENT_FIELDS}
+        out = wp.zeros(n, dtype=float, device=device)
+        t32 = wp.array(np.asarray(t, dtype=np.float32), dtype=float, device=device)
+        wp.launch(kernel, dim=n, inputs=[segment_rows(rows, device), t32, out], device=device)
+        return out.numpy()
+
+    return pdf_distance
 
 
 def measure(bins):
@@ -40,19 +62,23 @@ def measure(bins):
     import samplerstats
     import warpmedia.sampling as ws
     from configs import battery_inputs
-    from direct_kernels import direct_sample_kernels
+    from direct_kernels import sample_kernel
     from fitted_battery import fitted_battery
     from sampler_battery import BATTERY
+    from warpmedia.sampling.fitted import fitted_variant
 
+    variant = fitted_variant(bins)
     samplerstats.FIT_BINS = bins  # the quadrature's breakpoints follow the variant's nodes
-    relvar = [samplerstats.relative_variance_exact("fitted_product", c) for c in fitted_battery()]
+    pdf_distance = variant_pdf_distance(pdf_rows_kernel(variant.pdf_fitted_product))
+    relvar = [samplerstats.relative_variance_exact("fitted_product", c, pdf_distance=pdf_distance) for c in fitted_battery()]
 
     configs = [c for group in BATTERY.values() for c in group]
     n = 400_000
     inputs = battery_inputs(configs, n)
     u = wp.array(np.random.default_rng(1).random(n).astype(np.float32))
     out = [wp.zeros(n, dtype=float), wp.zeros(n, dtype=float)]
-    kernels = direct_sample_kernels(("equiangular", "fitted_product"))
+    # both kernels built before the first launch: a kernel added to a loaded module recompiles it
+    kernels = {"equiangular": sample_kernel(ws.technique_functions("equiangular")[0]), "fitted_product": sample_kernel(variant.sample_fitted_product)}
     best = {}
     for _ in range(7):
         for name in ("equiangular", "fitted_product"):
@@ -60,15 +86,11 @@ def measure(bins):
             wp.launch(kernels[name], dim=n, inputs=[inputs, u, *out])
             wp.synchronize()
             best[name] = min(best.get(name, np.inf), time.perf_counter() - t0)
-    return {"bins": bins, "package": os.path.dirname(ws.__file__), "relvar": relvar, "cost": best["fitted_product"] / best["equiangular"]}
+    return {"bins": bins, "module": variant.__name__, "relvar": relvar, "cost": best["fitted_product"] / best["equiangular"]}
 
 
 def main():
-    bins = int(sys.argv[1])
-    with tempfile.TemporaryDirectory() as folder:
-        package_copy(bins, folder)
-        sys.path.insert(0, folder)
-        print(json.dumps(measure(bins)))
+    print(json.dumps(measure(int(sys.argv[1]))))
 
 
 if __name__ == "__main__":

@@ -36,10 +36,13 @@ def kinks_of(technique, cfg):
     return np.sort(np.concatenate([nodes - FIT_NODE_SLACK, nodes, nodes + FIT_NODE_SLACK]))
 
 
-def pdf_of(technique, cfg, device="cpu"):
+def pdf_of(technique, cfg, device="cpu", pdf_distance=None):
+    """The technique's pdf on cfg as a function of float64 t, through the host API (or a stand-in with its signature)."""
+    pdf_distance = pdf_distance or ws.pdf_distance
+
     def f(t):
         t32 = np.asarray(t, dtype=np.float32)
-        return ws.pdf_distance(technique, t=t32, device=device, **repeat_config(cfg, len(t32))).astype(np.float64)
+        return pdf_distance(technique, t=t32, device=device, **repeat_config(cfg, len(t32))).astype(np.float64)
 
     return f
 
@@ -221,9 +224,9 @@ def chi_square_pvalue(technique, cfg, n, seed, bins=40, device="cpu"):
     return float(stats.chi2.sf(chi2, len(obs_m) - 1)), len(obs_m)
 
 
-def relative_variance_exact(technique, cfg, device="cpu"):
+def relative_variance_exact(technique, cfg, device="cpu", pdf_distance=None):
     """Var[f/p] / E[f/p]^2 by quadrature of (f - I p)^2 / p, which has no cancellation. inf if p = 0 where f > 0."""
-    pdf = pdf_of(technique, cfg, device)
+    pdf = pdf_of(technique, cfg, device, pdf_distance)
     ref = reference(cfg)
 
     def spread(t):

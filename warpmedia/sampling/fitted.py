@@ -29,6 +29,9 @@ weakly anisotropic media), and open segments in thin media, where T drops
 inside the last piece.
 """
 
+import importlib.util
+import sys
+
 import warp as wp
 
 from .basic import angle_span, no_sample
@@ -36,7 +39,9 @@ from .fused import fma32, fma64
 from .frame import F64_HALF_PI, F64_INF, SegmentFrame, dist_to_light, hg_beta, in_support, make_frame, support_point, to_ray_t
 from .types import DistanceSample, LightPoint, MediumParams, RaySegment
 
-FIT_BINS = 10
+# the piece count. It sizes Warp vector types, so another count is another module: ``fitted_variant``
+# builds one (for the benchmark that measures the count) by running this file again with VARIANT_FIT_BINS set
+FIT_BINS = globals().get("VARIANT_FIT_BINS", 10)
 NODE_COUNT = FIT_BINS + 1  # a plain constant: Warp unrolls range(NODE_COUNT), not range(FIT_BINS + 1)
 FIT_STEP = wp.constant(wp.float64(1.0 / FIT_BINS))
 # a rounding step of t below this fraction of the distance to the light moves x to first order
@@ -541,3 +546,19 @@ def pdf_fitted_product(ray: RaySegment, light: LightPoint, medium: MediumParams,
     if not (fit.cum_total > wp.float64(0.0)):
         return wp.float32(0.0)
     return wp.float32(fitted_density_at(fr, fit, t, no_draw()))
+
+
+def fitted_variant(bins):
+    """This module built with ``bins`` pieces instead of FIT_BINS, as a Python and Warp module of its own.
+
+    Its ``sample_fitted_product`` and ``pdf_fitted_product`` can be called from any kernel, beside the
+    technique's default, which is unchanged. For benchmarks (``benchmarks/fitted_variant.py``).
+    """
+    name = f"{__name__}_{int(bins)}_pieces"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, __file__)
+        module = importlib.util.module_from_spec(spec)
+        module.VARIANT_FIT_BINS = int(bins)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+    return sys.modules[name]

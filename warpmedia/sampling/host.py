@@ -22,7 +22,7 @@ wp.set_module_options({"enable_backward": False})
 
 
 SEGMENT_FIELDS = ("origin", "direction", "tmin", "tmax", "light_position", "light_normal", "sigma_t", "g")
-_VECTOR_ARGS = ("origin", "direction", "light_position", "light_normal")
+VECTOR_FIELDS = ("origin", "direction", "light_position", "light_normal")
 
 
 @wp.struct
@@ -53,7 +53,7 @@ def segment_rows(arrays, device="cpu"):
     rows = SegmentRows()
     for name in SEGMENT_FIELDS:
         value = np.ascontiguousarray(arrays[name], dtype=np.float32)
-        setattr(rows, name, wp.array(value, dtype=wp.vec3 if name in _VECTOR_ARGS else float, device=device))
+        setattr(rows, name, wp.array(value, dtype=wp.vec3 if name in VECTOR_FIELDS else float, device=device))
     return rows
 
 
@@ -105,7 +105,7 @@ def _prepare(technique, values, last_name):
     tech = technique_id(technique)
     arrays = {}
     for name, value in values.items():
-        arrays[name] = _rows(name, value, 3 if name in _VECTOR_ARGS else 1)
+        arrays[name] = _rows(name, value, 3 if name in VECTOR_FIELDS else 1)
     lengths = {name: len(a) for name, a in arrays.items()}
     n = max(lengths.values())
     bad = {name: m for name, m in lengths.items() if m not in (1, n)}
@@ -128,7 +128,7 @@ def _prepare(technique, values, last_name):
     lengths3 = np.linalg.norm(arrays["direction"], axis=1)
     if not np.all(np.abs(lengths3 - 1.0) <= UNIT_TOLERANCE):
         raise ValueError("direction must be unit length (|direction| = 1 within 1e-4)")
-    for name in _VECTOR_ARGS:
+    for name in VECTOR_FIELDS:
         if not np.all(np.isfinite(arrays[name])):
             raise ValueError(f"{name} must be finite")
     if not np.all(np.isfinite(arrays[last_name])):
@@ -171,4 +171,4 @@ def pdf_distance(technique, origin, direction, tmin, tmax, light_position, light
     return out_pdf.numpy()
 
 
-__all__ = ["TECHNIQUES", "SegmentRows", "pdf_distance", "sample_distance", "segment_row", "segment_rows"]
+__all__ = ["SEGMENT_FIELDS", "TECHNIQUES", "VECTOR_FIELDS", "SegmentRows", "pdf_distance", "sample_distance", "segment_row", "segment_rows"]
