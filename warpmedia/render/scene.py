@@ -2,7 +2,9 @@
 
 A :class:`Scene` holds a camera, triangle meshes with Lambert materials (some of
 them emissive, some of them the boundaries of media), analytic lights and
-homogeneous media. Everything is in world space and in scene units.
+homogeneous media. Everything is in world space and in scene units. Meshes and
+dome lights also carry what the kernels cannot shade yet (shading normals, uvs,
+colours, textures, dome lights), read in full for the kernel work to come.
 
 Conventions, as USD renderers have them:
 
@@ -105,6 +107,23 @@ class Mesh:
     front (a mesh light when non-zero). With ``interior_medium`` set to an index
     into ``Scene.media``, the mesh is instead the transparent boundary of that
     medium.
+
+    The optional fields below describe shading the kernels do not use yet; the
+    renderer reads only the ones above. Each per-corner attribute is indexed as
+    USD's indexed primvars are: ``values[indices[t, k]]`` is its value at corner
+    ``k`` of triangle ``t``, which covers every interpolation (constant, uniform,
+    vertex, varying, faceVarying). ``albedo`` and ``emission`` are then the
+    stand-in constants the renderer uses meanwhile (means of those values).
+
+    - ``normals`` (K, 3) world-space unit shading normals, ``normal_indices`` (T, 3);
+    - ``uvs`` (K, 2) texture coordinates (primvar ``st``), ``uv_indices`` (T, 3);
+    - ``colors`` (K, 3) displayColor, ``color_indices`` (T, 3);
+    - ``textures``: shader input name ("diffuseColor", "emissiveColor",
+      "opacity") -> :class:`Texture`;
+    - ``opacity`` and ``opacity_threshold`` (UsdPreviewSurface): a cut-out where
+      opacity < threshold, once the kernels do cut-outs;
+    - ``subdivision``: the mesh's subdivisionScheme ("none" when it is flat);
+    - ``instances``: how many instances of one prototype this mesh holds.
     """
 
     vertices: np.ndarray
@@ -113,6 +132,17 @@ class Mesh:
     emission: tuple = (0.0, 0.0, 0.0)
     interior_medium: int = None
     name: str = "mesh"
+    normals: np.ndarray = None
+    normal_indices: np.ndarray = None
+    uvs: np.ndarray = None
+    uv_indices: np.ndarray = None
+    colors: np.ndarray = None
+    color_indices: np.ndarray = None
+    textures: dict = field(default_factory=dict)
+    opacity: float = 1.0
+    opacity_threshold: float = 0.0
+    subdivision: str = "none"
+    instances: int = 1
 
     def __post_init__(self):
         self.vertices = np.asarray(self.vertices, dtype=np.float64).reshape(-1, 3)
@@ -121,6 +151,16 @@ class Mesh:
             raise ValueError(f"{self.name}: triangle indices out of range")
         self.albedo = np.broadcast_to(np.asarray(self.albedo, dtype=np.float64), (3,)).copy()
         self.emission = np.broadcast_to(np.asarray(self.emission, dtype=np.float64), (3,)).copy()
+        for values, indices, width in (("normals", "normal_indices", 3), ("uvs", "uv_indices", 2), ("colors", "color_indices", 3)):
+            v, i = getattr(self, values), getattr(self, indices)
+            if v is None:
+                continue
+            v = np.asarray(v, dtype=np.float64).reshape(-1, width)
+            i = np.asarray(i, dtype=np.int64).reshape(-1, 3)
+            if len(i) != len(self.triangles) or (len(i) and (i.min() < 0 or i.max() >= len(v))):
+                raise ValueError(f"{self.name}: {indices} must give one index into {values} per triangle corner")
+            setattr(self, values, v)
+            setattr(self, indices, i)
 
     @property
     def is_emissive(self):
@@ -207,6 +247,47 @@ class DistantLight:
 LIGHT_TYPES = (RectLight, DiskLight, SphereLight, PointLight, DistantLight)
 
 
+@dataclass
+class Texture:
+    """A UsdUVTexture feeding one shader input, as authored; the kernels do not sample it yet.
+
+    ``file`` is the resolved path; ``channels`` the output read ("rgb", "r", "a", ...).
+    ``scale``/``bias``/``fallback`` are RGBA. ``st_transform`` is the 3x3 matrix of
+    a UsdTransform2d applied to (s, t, 1) as a row vector (identity without one).
+    ``mean`` is the texture's mean value after colour-space decoding, scale and
+    bias (None when no image library could read it): the renderer's stand-in.
+    """
+
+    file: str
+    channels: str = "rgb"
+    wrap_s: str = "useMetadata"
+    wrap_t: str = "useMetadata"
+    scale: np.ndarray = field(default_factory=lambda: np.ones(4))
+    bias: np.ndarray = field(default_factory=lambda: np.zeros(4))
+    fallback: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 0.0, 1.0]))
+    source_color_space: str = "auto"
+    st_primvar: str = "st"
+    st_transform: np.ndarray = field(default_factory=lambda: np.eye(3))
+    mean: np.ndarray = None
+    name: str = "texture"
+
+
+@dataclass
+class DomeLight:
+    """A UsdLux DomeLight: radiance ``radiance`` from every direction, times ``texture_file`` if set.
+
+    ``to_world`` orients the map (USD row-vector layout); ``texture_format`` is
+    UsdLux's inputs:texture:format ("automatic", "latlong", ...). Not rendered yet:
+    kept in ``Scene.dome_lights``, apart from ``Scene.lights``.
+    """
+
+    radiance: np.ndarray
+    texture_file: str = None
+    texture_format: str = "automatic"
+    to_world: np.ndarray = field(default_factory=lambda: np.eye(4))
+    name: str = "dome light"
+
+
 def rect_light(center, width, height, normal, radiance, up=None, name="rect light", spot=None):
     """A rect light of the given size, emitting toward ``normal``; ``up`` orients its height."""
     n = _unit(normal, f"{name}: normal")
@@ -226,6 +307,8 @@ class Scene:
     lights: list = field(default_factory=list)
     media: list = field(default_factory=list)
     global_medium: int = None
+    dome_lights: list = field(default_factory=list)
+    time: float = None  # the USD time code the scene was read at (None: the default time)
 
     def validate(self):
         for light in self.lights:

@@ -1,19 +1,44 @@
-"""Read a USD stage into a :class:`warpmedia.Scene`, as ``shared/design/usd-conventions.md`` describes.
+"""Read a USD stage into a :class:`warpmedia.Scene`, as ``docs/usd.md`` describes.
 
 ``load_usd(path_or_stage, camera=None, time=None)`` reads UsdGeom cameras and
 geometry, UsdPreviewSurface materials, UsdLux lights and homogeneous media in
 the MaterialX ``ND_anisotropic_vdf`` convention. Bad input raises
 :class:`SceneError`, whose message names the file or the prim path. Whatever
-the loader skips or approximates it reports as a :class:`SceneWarning`.
+the loader skips or approximates it reports as a :class:`SceneWarning`, once
+per kind, with a count and one prim.
+
+Geometry is read once per prototype (native instances, PointInstancer
+prototypes, nested instancers) and placed by pxr's own transforms, all
+instances at once (one matmul). A mesh becomes one Scene mesh per material
+bound to it or to its GeomSubsets. What the kernels cannot shade yet (normals,
+uvs, per-point colours, textures, dome lights) is read into the Scene in full
+and rendered by a stand-in constant, with a warning.
 """
 
 import math
 import os
 import warnings
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..render.scene import Camera, DiskLight, DistantLight, Medium, Mesh, PointLight, RectLight, Scene, SphereLight, Spot
+from ..render.scene import Camera, DiskLight, DistantLight, DomeLight, Medium, Mesh, PointLight, RectLight, Scene, SphereLight, Spot
+from .geometry import (  # noqa: F401 - fan_triangulate and the gprim meshes are part of this module's interface
+    INTERPOLATIONS,
+    corner_indices,
+    cube_mesh,
+    cylinder_mesh,
+    element_count,
+    fan_corners,
+    fan_triangulate,
+    plane_mesh,
+    sphere_mesh,
+    transform_normals,
+    transform_points,
+    vertex_normals,
+    winding_number,
+)
+from .shading import SURFACE_INPUTS, PrimvarSource, TextureSource, Value, have_image_library, resolve_input
 
 MEDIUM_SHADER_ID = "ND_anisotropic_vdf"
 DEFAULT_WIDTH = 640
@@ -60,7 +85,13 @@ def open_stage(path):
 
 
 def load_usd(path_or_stage, camera=None, time=None):
-    """Build a Scene from a USD stage (a path or a Usd.Stage), seen from ``camera`` (a prim path)."""
+    """Build a Scene from a USD stage (a path or a Usd.Stage), seen from ``camera`` (a prim path), at ``time``.
+
+    ``time`` is a USD time code. With None, the stage's startTimeCode is used if
+    anything in it is animated, else the default time; ``scene.time`` records the
+    time code used (None for the default). Warnings are gathered during the
+    load and given once per kind at the end, with a count and one prim.
+    """
     Usd = _import_pxr()[0]
     if isinstance(path_or_stage, Usd.Stage):
         stage = path_or_stage
@@ -68,22 +99,96 @@ def load_usd(path_or_stage, camera=None, time=None):
     else:
         stage = open_stage(path_or_stage)
         where = os.fspath(path_or_stage)
-    return _StageReader(stage, where, camera, time).read()
+    log = WarningLog(where)
+    scene = _StageReader(stage, where, camera, time, log).read()
+    log.flush()
+    return scene
+
+
+class WarningLog:
+    """Loader warnings, one per kind: the first prim, and how many prims had the same one."""
+
+    def __init__(self, where):
+        self.where = where
+        self.kinds = {}  # (message, noun) -> [count, first prim path]
+
+    def add(self, path, message, noun="prims", count=1):
+        entry = self.kinds.setdefault((message, noun), [0, None if path is None else str(path)])
+        entry[0] += count
+
+    def flush(self):
+        for (message, noun), (count, example) in self.kinds.items():
+            if example is None:
+                text = f"{self.where}: {message}"
+            elif count == 1:
+                text = f"{self.where}: {example}: {message}"
+            else:
+                text = f"{self.where}: {count} {noun}: {message} (e.g. {example})"
+            _warn(text)
+        self.kinds.clear()
+
+
+def authored(values):
+    """Float32 values as authored: the shortest repr that reads back the same float32 (0.05, not 0.0500000007)."""
+    values = np.atleast_1d(np.asarray(values, dtype=np.float32))
+    text = [np.format_float_positional(v, unique=True, trim="-") for v in values]
+    return text[0] if len(text) == 1 else "(" + ", ".join(text) + ")"
+
+
+@dataclass
+class _Geometry:
+    """A mesh or gprim in its own space, read once and shared by all its instances."""
+
+    points: np.ndarray  # (V, 3)
+    triangles: np.ndarray  # (T, 3) point indices
+    corners: np.ndarray  # (T, 3) positions in faceVertexIndices
+    face: np.ndarray  # (T,) the face each triangle comes from
+    n_faces: int
+    subdivision: str = "none"
+    normals: tuple = None  # (values (K, 3), indices (T, 3))
+    uvs: tuple = None  # (values (K, 2), indices (T, 3)) of primvar st
+    subsets: list = field(default_factory=list)  # (name, face indices) of the materialBind family
+    primvars: dict = field(default_factory=dict)  # name -> (values (K, d), indices (T, 3), interpolation) or None
+    sizes: tuple = None  # (points, faces, corners): the element counts of each interpolation
+    skinned: bool = False
+
+
+@dataclass
+class _Draw:
+    """Every instance of one geometry under one set of materials: drawn as one Scene.Mesh per material."""
+
+    prim: object
+    geometry: _Geometry
+    material: object
+    subset_materials: tuple
+    inherited_color: tuple
+    frames: list = field(default_factory=list)  # (n, 4, 4) local-to-world arrays
 
 
 class _StageReader:
-    def __init__(self, stage, where, camera_path, time):
+    def __init__(self, stage, where, camera_path, time, log):
         self.Usd, self.UsdGeom, self.UsdLux, self.UsdShade, self.UsdRender, self.UsdVol, _ = _import_pxr()
+        from pxr import UsdSkel
+
+        self.UsdSkel = UsdSkel
         self.stage = stage
         self.where = where
+        self.log = log
         self.camera_path = camera_path
-        self.time = self.Usd.TimeCode.Default() if time is None else self.Usd.TimeCode(float(time))
+        self.time, self.time_value = self.choose_time(time)
+        self.xforms = self.UsdGeom.XformCache(self.time)
         self.meters_per_unit = float(self.UsdGeom.GetStageMetersPerUnit(stage))
         self.up_axis = str(self.UsdGeom.GetStageUpAxis(stage))
-        self.meshes, self.lights, self.media = [], [], []
+        self.meshes, self.lights, self.media, self.dome_lights = [], [], [], []
         self.medium_index = {}  # material path -> index into self.media
         self.global_medium = None
         self.cameras = []
+        self.geometries = {}  # prim path (in its prototype, for instance proxies) -> _Geometry or None
+        self.draws = {}  # (geometry, materials, inherited colour) -> _Draw
+        self.sources = {}  # material path -> {input: source}
+        self.texture_means = {}  # image file -> mean RGBA or None
+        self.detached_prototypes = set()  # prototypes outside their instancer, drawn only through it
+        self.camera_prim = None
 
     # -- helpers ----------------------------------------------------------
 
@@ -91,13 +196,12 @@ class _StageReader:
         path = prim.GetPath() if hasattr(prim, "GetPath") else prim
         return SceneError(f"{self.where}: {path}: {message}")
 
-    def warn(self, prim, message):
+    def warn(self, prim, message, noun="prims", count=1):
         path = prim.GetPath() if hasattr(prim, "GetPath") else prim
-        _warn(f"{self.where}: {path}: {message}")
+        self.log.add(path, message, noun, count)
 
     def world(self, prim):
-        m = self.UsdGeom.Xformable(prim).ComputeLocalToWorldTransform(self.time)
-        return np.array(m, dtype=np.float64).reshape(4, 4)
+        return np.array(self.xforms.GetLocalToWorldTransform(prim), dtype=np.float64).reshape(4, 4)
 
     def get(self, attr, default=None):
         if not attr or not attr.IsValid():
@@ -105,26 +209,33 @@ class _StageReader:
         value = attr.Get(self.time)
         return default if value is None else value
 
+    def choose_time(self, time):
+        """(Usd.TimeCode, float or None): ``time``; else startTimeCode if the stage is animated; else the default."""
+        Usd = self.Usd
+        if time is not None:
+            return Usd.TimeCode(float(time)), float(time)
+        first = None
+        for layer in self.stage.GetUsedLayers():
+            samples = layer.ListAllTimeSamples()
+            if samples:
+                first = min(samples) if first is None else min(first, min(samples))
+        if first is None:
+            return Usd.TimeCode.Default(), None
+        start = float(self.stage.GetStartTimeCode()) if self.stage.HasAuthoredMetadata("startTimeCode") else float(first)
+        return Usd.TimeCode(start), start
+
     # -- traversal ----------------------------------------------------------
 
     def read(self):
-        Usd, UsdGeom, UsdLux, UsdVol = self.Usd, self.UsdGeom, self.UsdLux, self.UsdVol
-        it = iter(Usd.PrimRange(self.stage.GetPseudoRoot(), Usd.TraverseInstanceProxies()))
-        for prim in it:
-            if prim.IsPseudoRoot():
-                continue
-            if prim.IsA(UsdGeom.Imageable):
-                img = UsdGeom.Imageable(prim)
-                if img.ComputeVisibility(self.time) == UsdGeom.Tokens.invisible:
-                    it.PruneChildren()
-                    continue
-                if img.ComputePurpose() in (UsdGeom.Tokens.guide, UsdGeom.Tokens.proxy):
-                    it.PruneChildren()
-                    continue
-            self.read_prim(prim)
+        self.find_detached_prototypes()
+        self.walk(self.stage.GetPseudoRoot(), None)
+        self.emit_draws()
         self.check_media()
         camera = self.choose_camera()
-        scene = Scene(camera=camera, meshes=self.meshes, lights=self.lights, media=self.media, global_medium=self.global_medium)
+        self.check_lights()
+        scene = Scene(
+            camera=camera, meshes=self.meshes, lights=self.lights, media=self.media, global_medium=self.global_medium, dome_lights=self.dome_lights, time=self.time_value
+        )
         scene.meters_per_unit = self.meters_per_unit
         scene.up_axis = self.up_axis
         try:
@@ -132,19 +243,98 @@ class _StageReader:
         except ValueError as e:
             raise SceneError(f"{self.where}: {e}") from None
 
+    def find_detached_prototypes(self):
+        """Prototypes that are not beneath their PointInstancer: they are drawn only as its instances."""
+        UsdGeom = self.UsdGeom
+        for prim in self.stage.Traverse():
+            if prim.IsA(UsdGeom.PointInstancer):
+                for target in UsdGeom.PointInstancer(prim).GetPrototypesRel().GetForwardedTargets():
+                    if not target.HasPrefix(prim.GetPath()):
+                        self.detached_prototypes.add(target)
+
+    def hidden(self, prim):
+        """Invisible, or of guide or proxy purpose: pruned with everything beneath it (both are inherited)."""
+        UsdGeom = self.UsdGeom
+        if not prim.IsA(UsdGeom.Imageable):
+            return False
+        img = UsdGeom.Imageable(prim)
+        if img.GetVisibilityAttr().Get(self.time) == UsdGeom.Tokens.invisible:
+            return True
+        return img.GetPurposeAttr().Get() in (UsdGeom.Tokens.guide, UsdGeom.Tokens.proxy)
+
+    def walk(self, root, frames):
+        """Read ``root``'s subtree. ``frames`` (N, 4, 4) place root's space in the world N times (None: the stage itself)."""
+        Usd, UsdGeom = self.Usd, self.UsdGeom
+        it = iter(Usd.PrimRange(root, Usd.TraverseInstanceProxies()))
+        for prim in it:
+            if prim.IsPseudoRoot():
+                continue
+            if self.hidden(prim) or (frames is None and prim.GetPath() in self.detached_prototypes):
+                it.PruneChildren()
+                continue
+            if prim.IsA(UsdGeom.PointInstancer):
+                it.PruneChildren()
+                self.read_instancer(prim, root, frames)
+            elif prim.IsA(UsdGeom.Mesh) or any(prim.IsA(t) for t in (UsdGeom.Cube, UsdGeom.Sphere, UsdGeom.Plane, UsdGeom.Cylinder, UsdGeom.Cone)):
+                self.read_surface(prim, root, frames)
+            elif frames is None:
+                self.read_prim(prim)
+            elif prim.IsA(UsdGeom.Camera) or prim.HasAPI(self.UsdLux.LightAPI) or prim.IsA(self.UsdVol.Volume):
+                self.warn(prim, f"a {prim.GetTypeName()} inside a PointInstancer prototype is not instanced: skipped")
+            elif prim.IsA(UsdGeom.Gprim):
+                self.warn(prim, f"{prim.GetTypeName()} geometry is not supported: skipped")
+
+    def frames_of(self, prim, root, frames):
+        """(N, 4, 4) local-to-world matrices of ``prim``, one per placement of ``root``."""
+        if frames is None:
+            return self.world(prim)[None]
+        relative = np.array(self.xforms.ComputeRelativeTransform(prim, root)[0], dtype=np.float64).reshape(4, 4)
+        return np.matmul(relative, frames)
+
+    def read_instancer(self, prim, root, frames):
+        """A PointInstancer: each prototype's subtree, placed by pxr's instance transforms (masked by invisible/inactiveIds)."""
+        UsdGeom = self.UsdGeom
+        instancer = UsdGeom.PointInstancer(prim)
+        prototypes = instancer.GetPrototypesRel().GetForwardedTargets()
+        proto_indices = self.get(instancer.GetProtoIndicesAttr())
+        if not prototypes or proto_indices is None or not len(proto_indices):
+            if not prototypes:
+                self.warn(prim, "a PointInstancer without prototypes: skipped")
+            return
+        transforms = instancer.ComputeInstanceTransformsAtTime(self.time, self.time)
+        proto_indices = np.array(proto_indices, dtype=np.int64)
+        mask = instancer.ComputeMaskAtTime(self.time)
+        if mask is not None and len(mask):
+            proto_indices = proto_indices[np.array(mask, dtype=bool)]
+        if len(transforms) != len(proto_indices) or (len(proto_indices) and (proto_indices.min() < 0 or proto_indices.max() >= len(prototypes))):
+            self.warn(prim, "a PointInstancer whose protoIndices, positions or prototypes do not agree: skipped")
+            return
+        if not len(transforms):
+            return
+        transforms = np.array(transforms, dtype=np.float64).reshape(-1, 4, 4)
+        placements = self.frames_of(prim, root, frames)
+        for k, path in enumerate(prototypes):
+            chosen = transforms[proto_indices == k]
+            proto = self.stage.GetPrimAtPath(path)
+            if not len(chosen):
+                continue
+            if not proto or not proto.IsActive():
+                self.warn(prim, f"prototype {path} does not exist: its instances are skipped")
+                continue
+            # every instance of the prototype, in every placement of the instancer
+            self.walk(proto, np.matmul(chosen[:, None], placements[None]).reshape(-1, 4, 4))
+
     def read_prim(self, prim):
-        UsdGeom, UsdLux, UsdVol, UsdRender = self.UsdGeom, self.UsdLux, self.UsdVol, self.UsdRender
+        UsdGeom, UsdLux, UsdVol = self.UsdGeom, self.UsdLux, self.UsdVol
         type_name = str(prim.GetTypeName())
         if prim.IsA(UsdGeom.Camera):
             self.cameras.append(prim)
         elif prim.IsA(UsdLux.RectLight) or prim.IsA(UsdLux.DiskLight) or prim.IsA(UsdLux.SphereLight) or prim.IsA(UsdLux.DistantLight):
             self.read_light(prim)
-        elif prim.HasAPI(UsdLux.LightAPI) and not prim.IsA(UsdGeom.Mesh) and prim.IsA(UsdGeom.Imageable):
+        elif prim.IsA(UsdLux.DomeLight) or type_name == "DomeLight_1":
+            self.read_dome(prim)
+        elif prim.HasAPI(UsdLux.LightAPI) and prim.IsA(UsdGeom.Imageable):
             self.warn(prim, f"{type_name} lights are not supported: skipped")
-        elif prim.IsA(UsdGeom.Mesh):
-            self.read_mesh(prim)
-        elif prim.IsA(UsdGeom.Cube) or prim.IsA(UsdGeom.Sphere) or prim.IsA(UsdGeom.Plane) or prim.IsA(UsdGeom.Cylinder) or prim.IsA(UsdGeom.Cone):
-            self.read_gprim(prim)
         elif prim.IsA(UsdVol.Volume):
             self.read_volume(prim)
         elif prim.IsA(UsdGeom.Gprim):
@@ -192,6 +382,10 @@ class _StageReader:
         if not (focal > 0 and h_ap > 0 and v_ap > 0):
             raise SceneError(f"{self.where}: {prim.GetPath()}: focal length and apertures must be positive")
         near, far = self.get(cam.GetClippingRangeAttr(), (1.0, 1.0e6))
+        if not cam.GetClippingRangeAttr().HasAuthoredValue() and self.point_in_medium(self.world(prim)[3, :3]):
+            # USD's fallback near plane (1 unit) would cut the first unit of the medium off every camera ray
+            self.warn(prim, f"the camera sits in a medium and has no authored clippingRange: near plane 0 used, not USD's fallback {authored(near)}, so the medium starts at the lens")
+            near = 0.0
         if cam.GetFStopAttr().HasAuthoredValue() and float(self.get(cam.GetFStopAttr(), 0.0)) > 0:
             self.warn(prim, "depth of field (fStop) is not supported: rendered as a pinhole")
         conform = "expandAperture"
@@ -332,43 +526,368 @@ class _StageReader:
             if prim.HasAPI(UsdLux.ShapingAPI):
                 self.warn(prim, "ShapingAPI on a distant light is not supported: ignored")
 
-    # -- geometry and materials ----------------------------------------------------------
+    def read_dome(self, prim):
+        """A DomeLight, kept in Scene.dome_lights for the kernel work to come; not rendered yet."""
+        light = self.UsdLux.DomeLight(prim)
+        texture = self.get(light.GetTextureFileAttr())
+        path = (texture.resolvedPath or texture.path) if texture is not None and texture.path else None
+        radiance = self.emitted(prim, self.UsdLux.LightAPI(prim), 1.0)
+        fmt = str(self.get(light.GetTextureFormatAttr(), "automatic"))
+        self.dome_lights.append(DomeLight(radiance, path, fmt, self.world(prim), str(prim.GetPath())))
+        self.warn(prim, "DomeLights are not rendered yet: the dome is kept in Scene.dome_lights but lights nothing", "dome lights")
+
+    def point_in_medium(self, point):
+        """Whether ``point`` lies in the global medium or inside a medium boundary (by its winding number)."""
+        if self.global_medium is not None:
+            return True
+        return any(m.interior_medium is not None and winding_number(m.vertices[m.triangles], point) > 0.5 for m in self.meshes)
+
+    def check_lights(self):
+        """A stage that nothing lights renders black: say so."""
+        if self.lights or any(m.is_emissive for m in self.meshes):
+            return
+        if self.dome_lights:
+            self.warn(self.dome_lights[0].name, "the stage is lit only by dome lights, which are not rendered yet: the image will be black")
+        else:
+            self.warn(None, "the stage has no lights (no UsdLux light, no emissive surface): the image will be black")
+
+    # -- geometry ----------------------------------------------------------
+
+    def read_surface(self, prim, root, frames):
+        """Queue one placement (or N) of a mesh or gprim; its geometry is read once per prototype prim."""
+        key = str(prim.GetPrimInPrototype().GetPath()) if prim.IsInstanceProxy() else str(prim.GetPath())
+        if key not in self.geometries:
+            self.geometries[key] = self.read_geometry(prim)
+        geometry = self.geometries[key]
+        if geometry is None:
+            return
+        material = self.bound_material(prim)
+        subset_materials = tuple(self.bound_material(prim.GetChild(name)) for name, _ in geometry.subsets)
+        inherited = None
+        if "displayColor" not in geometry.primvars:
+            primvar = self.UsdGeom.PrimvarsAPI(prim).FindPrimvarWithInheritance("displayColor")
+            value = primvar.Get(self.time) if primvar and primvar.HasValue() else None
+            if value is not None and len(value):
+                inherited = tuple(float(c) for c in value[0])
+        draw_key = (key, _path(material), tuple(_path(m) for m in subset_materials), inherited, prim.HasAPI(self.UsdLux.MeshLightAPI))
+        draw = self.draws.get(draw_key)
+        if draw is None:
+            draw = self.draws[draw_key] = _Draw(prim, geometry, material, subset_materials, inherited)
+        draw.frames.append(self.frames_of(prim, root, frames))
+
+    def read_geometry(self, prim):
+        UsdGeom = self.UsdGeom
+        if prim.IsA(UsdGeom.Mesh):
+            geometry = self.read_mesh(prim)
+        else:
+            geometry = self.read_gprim(prim)
+        if geometry is None:
+            return None
+        if not len(geometry.triangles):
+            self.warn(prim, "no triangles: skipped")
+            return None
+        return geometry
+
+    def read_mesh(self, prim):
+        UsdGeom = self.UsdGeom
+        mesh = UsdGeom.Mesh(prim)
+        points = self.get(mesh.GetPointsAttr())
+        counts = self.get(mesh.GetFaceVertexCountsAttr())
+        indices = self.get(mesh.GetFaceVertexIndicesAttr())
+        if points is None or counts is None or indices is None:
+            self.warn(prim, "mesh without points or faces: skipped")
+            return None
+        points = np.array(points, dtype=np.float64).reshape(-1, 3)
+        counts = np.array(counts, dtype=np.int64)
+        indices = np.array(indices, dtype=np.int64)
+        if counts.sum() != len(indices):
+            raise self.error(prim, f"faceVertexCounts sum to {counts.sum()} but there are {len(indices)} faceVertexIndices")
+        if len(indices) and (indices.min() < 0 or indices.max() >= len(points)):
+            raise self.error(prim, "faceVertexIndices out of range of points")
+        if np.any(counts < 3):
+            self.warn(prim, f"{int(np.sum(counts < 3))} faces with fewer than 3 vertices: skipped")
+        corners, face = fan_corners(counts)
+        holes = self.get(mesh.GetHoleIndicesAttr())
+        if holes is not None and len(holes):
+            keep = ~np.isin(face, np.array(holes, dtype=np.int64))
+            corners, face = corners[keep], face[keep]
+        if self.get(mesh.GetOrientationAttr(), "rightHanded") == UsdGeom.Tokens.leftHanded:
+            corners = corners[:, ::-1].copy()
+        triangles = indices[corners].reshape(-1, 3)
+        scheme = str(self.get(mesh.GetSubdivisionSchemeAttr(), "catmullClark"))
+        geometry = _Geometry(points, triangles, corners, face, len(counts), subdivision=scheme)
+        sizes = (len(points), len(counts), len(indices))
+        if scheme != "none":
+            # USD ignores authored normals on subdivision surfaces; their limit surface is smooth
+            geometry.normals = (vertex_normals(points, triangles), triangles.copy())
+        else:
+            primvar = self.UsdGeom.PrimvarsAPI(prim).GetPrimvar("normals")
+            if primvar and primvar.HasValue():
+                geometry.normals = self.primvar_by_corner(prim, primvar, geometry, sizes, 3)
+            elif mesh.GetNormalsAttr().HasValue():
+                values = self.get(mesh.GetNormalsAttr())
+                geometry.normals = self.by_corner(prim, "normals", values, str(mesh.GetNormalsInterpolation()), None, geometry, sizes, 3)
+            if geometry.normals is not None:
+                geometry.normals = (_unit_rows(geometry.normals[0]), geometry.normals[1])
+        primvars = self.UsdGeom.PrimvarsAPI(prim)
+        for name, width in (("st", 2), ("displayColor", 3), ("displayOpacity", 1)):
+            primvar = primvars.GetPrimvar(name)
+            if primvar and primvar.HasValue():
+                read = self.primvar_by_corner(prim, primvar, geometry, sizes, width)
+                if name == "st":
+                    geometry.uvs = read
+                else:
+                    geometry.primvars[name] = None if read is None else read + (str(primvar.GetInterpolation()),)
+        geometry.sizes = sizes
+        for subset in self.UsdShade.MaterialBindingAPI(prim).GetMaterialBindSubsets():
+            if str(self.get(subset.GetElementTypeAttr(), "face")) != "face":
+                continue
+            faces = np.array(self.get(subset.GetIndicesAttr(), []), dtype=np.int64)
+            if len(faces) and (faces.min() < 0 or faces.max() >= len(counts)):
+                self.warn(subset.GetPrim(), "GeomSubset indices out of range of the mesh's faces: the out-of-range ones are ignored")
+                faces = faces[(faces >= 0) & (faces < len(counts))]
+            geometry.subsets.append((subset.GetPrim().GetName(), faces))
+        geometry.skinned = prim.HasAPI(self.UsdSkel.BindingAPI) and bool(self.UsdSkel.BindingAPI(prim).GetJointIndicesPrimvar())
+        return geometry
+
+    def primvar_by_corner(self, prim, primvar, geometry, sizes, width):
+        indices = primvar.GetIndices(self.time) if primvar.IsIndexed() else None
+        return self.by_corner(prim, primvar.GetPrimvarName(), primvar.Get(self.time), str(primvar.GetInterpolation()), indices, geometry, sizes, width)
+
+    def by_corner(self, prim, name, values, interpolation, indices, geometry, sizes, width):
+        """(values (K, width), indices (T, 3)) of a primvar for each triangle corner; None (warned) if malformed."""
+        if values is None:
+            return None
+        if interpolation not in INTERPOLATIONS:
+            self.warn(prim, f"{name} has an unknown interpolation {interpolation}: ignored")
+            return None
+        values = np.array(values, dtype=np.float64).reshape(-1, width)
+        n_points, n_faces, n_corners = sizes
+        expected = element_count(interpolation, n_points, n_faces, n_corners)
+        elements = np.arange(len(values)) if indices is None else np.array(indices, dtype=np.int64)
+        if len(elements) < expected or (len(elements) and (elements.min() < 0 or elements.max() >= len(values))):
+            self.warn(prim, f"{name} has {len(elements)} {'indices' if indices is not None else 'values'} for {interpolation} interpolation where {expected} are needed: ignored")
+            return None
+        return values, elements[corner_indices(interpolation, geometry.triangles, geometry.corners, geometry.face)]
+
+    def read_gprim(self, prim):
+        UsdGeom = self.UsdGeom
+        if prim.IsA(UsdGeom.Cube):
+            v, t = cube_mesh(float(self.get(UsdGeom.Cube(prim).GetSizeAttr(), 2.0)))
+        elif prim.IsA(UsdGeom.Sphere):
+            v, t = sphere_mesh(float(self.get(UsdGeom.Sphere(prim).GetRadiusAttr(), 1.0)))
+        elif prim.IsA(UsdGeom.Plane):
+            p = UsdGeom.Plane(prim)
+            v, t = plane_mesh(float(self.get(p.GetWidthAttr(), 2.0)), float(self.get(p.GetLengthAttr(), 2.0)), str(self.get(p.GetAxisAttr(), "Z")))
+        elif prim.IsA(UsdGeom.Cylinder):
+            c = UsdGeom.Cylinder(prim)
+            v, t = cylinder_mesh(float(self.get(c.GetRadiusAttr(), 1.0)), float(self.get(c.GetHeightAttr(), 2.0)), str(self.get(c.GetAxisAttr(), "Z")), apex=False)
+        else:
+            c = UsdGeom.Cone(prim)
+            v, t = cylinder_mesh(float(self.get(c.GetRadiusAttr(), 1.0)), float(self.get(c.GetHeightAttr(), 2.0)), str(self.get(c.GetAxisAttr(), "Z")), apex=True)
+        if self.get(UsdGeom.Gprim(prim).GetOrientationAttr()) == UsdGeom.Tokens.leftHanded:
+            t = t[:, ::-1]
+        t = np.ascontiguousarray(t, dtype=np.int64)
+        geometry = _Geometry(np.asarray(v, dtype=np.float64), t, np.arange(t.size).reshape(-1, 3), np.arange(len(t)), len(t))
+        geometry.sizes = (len(v), len(t), t.size)
+        for name, width in (("displayColor", 3), ("displayOpacity", 1)):
+            primvar = UsdGeom.PrimvarsAPI(prim).GetPrimvar(name)
+            if primvar and primvar.HasValue():
+                if str(primvar.GetInterpolation()) != "constant":
+                    self.warn(prim, f"{primvar.GetInterpolation()} {name} on an implicit gprim (it has no faces of its own): its first value is used")
+                value = np.array(primvar.ComputeFlattened(self.time), dtype=np.float64).reshape(-1, width)[:1]
+                geometry.primvars[name] = (value, np.zeros_like(t), "constant")
+        return geometry
+
+    # -- materials ----------------------------------------------------------
 
     def bound_material(self, prim):
-        material, _ = self.UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial()
+        if not prim:
+            return None
+        material, _ = self.UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial(self.UsdShade.Tokens.full)
         return material if material and material.GetPrim().IsValid() else None
 
-    def surface(self, prim, material):
-        """(albedo, emission) from a UsdPreviewSurface, 0.5 grey without a material."""
-        grey = np.full(3, 0.5)
+    def surface_sources(self, material):
+        """{input: source} of a material's UsdPreviewSurface (cached per material); None for an unbound mesh."""
         if material is None:
-            return grey, np.zeros(3)
+            return None
+        path = _path(material)
+        if path in self.sources:
+            return self.sources[path]
         shader = material.ComputeSurfaceSource()[0]
-        if not shader or not shader.GetPrim().IsValid():
-            return grey, np.zeros(3)
-        shader_id = shader.GetIdAttr().Get() if shader.GetIdAttr() else None
-        if shader_id != "UsdPreviewSurface":
-            self.warn(shader.GetPrim(), f"surface shader {shader_id} is not supported: 0.5 grey used")
-            return grey, np.zeros(3)
+        sources = {}
+        if shader and shader.GetPrim().IsValid():
+            shader_id = shader.GetIdAttr().Get() if shader.GetIdAttr() else None
+            if shader_id != "UsdPreviewSurface":
+                self.warn(shader.GetPrim(), f"surface shader {shader_id} is not supported: 0.5 grey used")
+                sources = {"diffuseColor": Value(np.full(3, 0.5))}
+            else:
+                for name, default in SURFACE_INPUTS.items():
+                    source, problem = resolve_input(shader, name, default, self.time, self.texture_means)
+                    if problem:
+                        self.warn(shader.GetPrim(), f"inputs:{name}: {problem}: its own value is used")
+                    sources[name] = source
+                threshold = shader.GetInput("opacityThreshold")
+                sources["opacityThreshold"] = float(threshold.Get(self.time) or 0.0) if threshold else 0.0
+                for name, neutral in (("metallic", 0.0), ("clearcoat", 0.0)):
+                    inp = shader.GetInput(name)
+                    if inp and (inp.HasConnectedSource() or (inp.GetAttr().HasAuthoredValue() and float(inp.Get(self.time)) != neutral)):
+                        self.warn(shader.GetPrim(), f"inputs:{name} is not supported (Lambert surfaces only): ignored")
+        else:
+            sources = {"diffuseColor": Value(np.full(3, 0.5))}
+        self.sources[path] = sources
+        return sources
 
-        def value(name, default):
-            inp = shader.GetInput(name)
-            if not inp:
-                return np.array(default, dtype=np.float64)
-            if inp.HasConnectedSource():
-                self.warn(shader.GetPrim(), f"inputs:{name} is connected (textures are not supported): its own value is used")
-            v = inp.Get(self.time)
-            return np.array(default if v is None else v, dtype=np.float64)
+    def evaluate(self, prim, name, source, draw, triangles, mesh):
+        """The stand-in constant of a surface input on these triangles; records what the kernels will need."""
+        geometry = draw.geometry
+        if isinstance(source, Value):
+            return source.value
+        if isinstance(source, TextureSource):
+            mesh.textures[name] = source.texture
+            if source.readable:
+                self.warn(prim, "textures are rendered as their mean colour until textured shading lands", "meshes")
+            elif not source.texture.file:
+                self.warn(source.shader, "a UsdUVTexture without a file: its fallback is used")
+            else:
+                stand_in = "its fallback" if source.fallback_authored else "the input's own value"
+                if not os.path.isfile(source.texture.file):
+                    self.warn(source.shader, f"texture file {source.texture.file} not found: {stand_in} is used", "textures")
+                elif not have_image_library():
+                    self.warn(source.shader, "textures cannot be read without OpenImageIO (pip install warpmedia[textures]): the fallback, or the input's own value, is used", "textures")
+                else:
+                    self.warn(source.shader, f"texture file {source.texture.file} cannot be read: {stand_in} is used", "textures")
+            return source.texture.mean
+        if isinstance(source, PrimvarSource):
+            read = geometry.primvars.get(source.name)
+            if read is None and source.name == "displayColor" and draw.inherited_color is not None:
+                return np.array(draw.inherited_color)
+            if read is None:
+                return source.fallback
+            values, indices, interpolation = read
+            if source.name == "displayColor" and values.shape[1] == 3:
+                mesh.colors, mesh.color_indices = values, indices[triangles]
+            if interpolation == "constant":
+                return values[0]
+            word = {"uniform": "per-face", "vertex": "per-vertex", "varying": "per-vertex", "faceVarying": "per-corner"}[interpolation]
+            self.warn(prim, f"{word} {source.name} averaged per mesh until textured shading lands", "meshes")
+            return values[indices[triangles]].reshape(-1, values.shape[1]).mean(axis=0)
+        return None
 
-        albedo = np.clip(value("diffuseColor", (0.18, 0.18, 0.18)), 0.0, 1.0)
-        emission = value("emissiveColor", (0.0, 0.0, 0.0))
-        if np.any(emission < 0):
-            raise self.error(shader.GetPrim(), "emissiveColor must be non-negative")
-        for name, neutral in (("metallic", 0.0), ("opacity", 1.0), ("clearcoat", 0.0)):
-            inp = shader.GetInput(name)
-            if inp and inp.GetAttr().HasAuthoredValue() and float(inp.Get(self.time)) != neutral:
-                self.warn(shader.GetPrim(), f"inputs:{name} is not supported (Lambert surfaces only): ignored")
-        return albedo, emission
+    def shade(self, mesh, draw, material, triangles):
+        """Set a Scene.Mesh's albedo, emission, opacity and shading records from its material (or displayColor)."""
+        prim = draw.prim
+        sources = self.surface_sources(material)
+        if sources is None:  # an unbound mesh shows its displayColor
+            sources = {"diffuseColor": PrimvarSource("displayColor", np.full(3, 0.5), ""), "opacity": PrimvarSource("displayOpacity", np.ones(1), "")}
+        albedo = self.evaluate(prim, "diffuseColor", sources.get("diffuseColor", Value(np.full(3, 0.5))), draw, triangles, mesh)
+        emission = self.evaluate(prim, "emissiveColor", sources.get("emissiveColor", Value(np.zeros(3))), draw, triangles, mesh)
+        opacity = self.evaluate(prim, "opacity", sources.get("opacity", Value(np.ones(1))), draw, triangles, mesh)
+        mesh.albedo = np.clip(np.broadcast_to(np.asarray(albedo, dtype=np.float64), (3,)), 0.0, 1.0)
+        mesh.emission = np.broadcast_to(np.asarray(emission, dtype=np.float64), (3,)).copy()
+        if np.any(mesh.emission < 0):
+            raise self.error(prim if material is None else material.GetPrim(), f"emissiveColor must be non-negative, got {authored(mesh.emission)}")
+        mesh.opacity = float(np.asarray(opacity, dtype=np.float64).reshape(-1)[0])
+        mesh.opacity_threshold = float(sources.get("opacityThreshold", 0.0))
+        varying_opacity = "opacity" in mesh.textures or isinstance(sources.get("opacity"), PrimvarSource) and draw.geometry.primvars.get("displayOpacity") is not None
+        where = prim if material is None else material.GetPrim()
+        if mesh.opacity_threshold > 0 and (varying_opacity or mesh.opacity < mesh.opacity_threshold):
+            self.warn(where, "opacity cut-outs (opacityThreshold) are not supported yet: rendered opaque", "materials")
+        elif mesh.opacity < 1 or (varying_opacity and mesh.opacity_threshold <= 0):
+            self.warn(where, "partial opacity is not supported: rendered opaque", "materials")
+
+    # -- from draws to Scene meshes ----------------------------------------------------------
+
+    def emit_draws(self):
+        for draw in self.draws.values():
+            frames = np.concatenate(draw.frames)
+            mirrored = np.linalg.det(frames[:, :3, :3]) < 0
+            for flip in (False, True):
+                chosen = frames[mirrored == flip]
+                if len(chosen):
+                    self.emit(draw, chosen, flip)
+
+    def emit(self, draw, frames, flip):
+        """Scene meshes for every instance of a draw: one per bound material, each transformed with one matmul."""
+        geometry = draw.geometry
+        tri_material = np.full(len(geometry.triangles), -1)
+        if geometry.subsets:
+            face_subset = np.full(geometry.n_faces, -1)
+            for k, (_, faces) in enumerate(geometry.subsets):
+                face_subset[faces] = k
+            tri_subset = face_subset[geometry.face]
+            materials = [draw.material] + list(draw.subset_materials)
+            # a subset without a binding of its own shows the mesh's material
+            tri_material = np.where(tri_subset >= 0, tri_subset, -1)
+            resolved = np.array([_path(draw.subset_materials[k]) if draw.subset_materials[k] is not None else _path(draw.material) for k in range(len(geometry.subsets))] + [_path(draw.material)], dtype=object)
+            names = resolved[tri_material]  # index -1 takes the mesh's own
+            by_material = {}
+            for path in dict.fromkeys(names.tolist()):
+                by_material[path] = np.nonzero(names == path)[0]
+            material_of = {_path(m): m for m in materials if m is not None}
+            parts = [(material_of.get(path), triangles) for path, triangles in by_material.items()]
+        else:
+            parts = [(draw.material, np.arange(len(geometry.triangles)))]
+        for material, triangles in parts:
+            self.emit_part(draw, frames, flip, material, triangles, len(parts) > 1)
+
+    def emit_part(self, draw, frames, flip, material, triangles, split):
+        geometry, prim = draw.geometry, draw.prim
+        used, local_tris = np.unique(geometry.triangles[triangles], return_inverse=True)
+        local_tris = local_tris.reshape(-1, 3)
+        n = len(frames)
+        vertices = transform_points(geometry.points[used], frames).reshape(-1, 3)
+        tris = (local_tris[None] + (np.arange(n) * len(used))[:, None, None]).reshape(-1, 3)
+        order = slice(None, None, -1) if flip else slice(None)
+        name = str(prim.GetPath()) + (f":{material.GetPrim().GetName()}" if split and material is not None else "")
+        if n > 1:
+            name += f" (x{n} instances)"
+        medium = self.medium(material) if material is not None else None
+        light_api = self.UsdLux.MeshLightAPI(prim) if prim.HasAPI(self.UsdLux.MeshLightAPI) else None
+        if medium is not None:
+            if material.ComputeSurfaceSource()[0]:
+                self.warn(material.GetPrim(), "a medium material's surface shader is not supported: the boundary is index-matched")
+            if light_api is not None:
+                self.warn(prim, "MeshLightAPI on a medium boundary is not supported: it does not emit")
+            tris = self.checked_boundary(prim, vertices, tris[:, order])
+            self.meshes.append(Mesh(vertices, tris, interior_medium=medium, name=name, instances=n))
+            return
+        mesh = Mesh(vertices, tris[:, order], name=name, subdivision=geometry.subdivision, instances=n)
+        if geometry.subdivision != "none":
+            # USD ignores authored normals on subdivision surfaces; their limit surface is smooth
+            self.warn(prim, "subdivision surfaces are rendered as their control meshes (faceted); smooth vertex normals are kept for shading", "meshes", n)
+        if geometry.skinned:
+            self.warn(prim, "UsdSkel skinning is not supported: skinned meshes are rendered in their rest pose", "meshes", n)
+        if geometry.normals is not None:
+            values, indices = geometry.normals
+            mesh.normals = transform_normals(values, frames).reshape(-1, 3)
+            mesh.normal_indices = (indices[triangles][None] + (np.arange(n) * len(values))[:, None, None]).reshape(-1, 3)[:, order]
+        if geometry.uvs is not None:
+            mesh.uvs, indices = geometry.uvs
+            mesh.uv_indices = np.tile(indices[triangles], (n, 1))[:, order]
+        self.shade(mesh, draw, material, triangles)
+        if mesh.colors is not None:
+            mesh.color_indices = np.tile(mesh.color_indices, (n, 1))[:, order]
+        if light_api is not None:
+            one = Mesh(vertices[: len(used)], local_tris)
+            mesh.emission = self.emitted(prim, self.UsdLux.LightAPI(prim), float(one.triangle_areas().sum()))
+            if material is None:
+                mesh.albedo = np.zeros(3)
+        mesh.__post_init__()  # checks the shading records' shapes
+        self.meshes.append(mesh)
+
+    def checked_boundary(self, prim, vertices, triangles):
+        """A medium boundary must be closed with outward normals: warn otherwise, and turn inward ones out."""
+        edges = np.sort(np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]]), axis=1)
+        _, counts = np.unique(edges, axis=0, return_counts=True)
+        if np.any(counts != 2):
+            self.warn(prim, "medium boundary is not a closed mesh: media may leak")
+        v = vertices[triangles]
+        volume = np.sum(np.einsum("ij,ij->i", v[:, 0], np.cross(v[:, 1], v[:, 2]))) / 6.0
+        if volume < 0:
+            self.warn(prim, "medium boundary normals point inward: turned outward")
+            return triangles[:, ::-1]
+        return triangles
 
     def medium(self, material):
         """The index of the material's medium, or None if it has no volume output."""
@@ -400,105 +919,14 @@ class _StageReader:
         g_input = shader.GetInput("anisotropy")
         g = float(g_input.Get(self.time)) if g_input and g_input.Get(self.time) is not None else 0.0
         if np.any(absorption < 0) or np.any(scattering < 0):
-            raise self.error(shader.GetPrim(), f"negative medium coefficients (absorption {absorption.tolist()}, scattering {scattering.tolist()})")
+            raise self.error(shader.GetPrim(), f"negative medium coefficients (absorption {authored(absorption)}, scattering {authored(scattering)})")
         if not abs(g) < 1.0:
-            raise self.error(shader.GetPrim(), f"anisotropy must satisfy |g| < 1, got {g}")
+            raise self.error(shader.GetPrim(), f"anisotropy must satisfy |g| < 1, got {authored(g)}")
         # coefficients are per metre; positions are in scene units
         medium = Medium(absorption * self.meters_per_unit, scattering * self.meters_per_unit, g, name=path)
         self.media.append(medium)
         self.medium_index[path] = len(self.media) - 1
         return self.medium_index[path]
-
-    def add_geometry(self, prim, vertices, triangles):
-        """World-space triangles of a gprim, with the material bound to it."""
-        if not len(triangles):
-            self.warn(prim, "no triangles: skipped")
-            return
-        m = self.world(prim)
-        world = vertices @ m[:3, :3] + m[3, :3]
-        if np.linalg.det(m[:3, :3]) < 0:
-            triangles = triangles[:, ::-1]  # a mirroring transform turns the winding over
-        material = self.bound_material(prim)
-        name = str(prim.GetPath())
-        medium = self.medium(material) if material is not None else None
-        light_api = self.UsdLux.MeshLightAPI(prim) if prim.HasAPI(self.UsdLux.MeshLightAPI) else None
-        if medium is not None:
-            if material.ComputeSurfaceSource()[0]:
-                self.warn(material.GetPrim(), "a medium material's surface shader is not supported: the boundary is index-matched")
-            if light_api is not None:
-                self.warn(prim, "MeshLightAPI on a medium boundary is not supported: it does not emit")
-            triangles = self.checked_boundary(prim, world, triangles)
-            self.meshes.append(Mesh(world, triangles, interior_medium=medium, name=name))
-            return
-        albedo, emission = self.surface(prim, material)
-        if light_api is not None:
-            areas = Mesh(world, triangles).triangle_areas()
-            lapi = self.UsdLux.LightAPI(prim)
-            emission = self.emitted(prim, lapi, float(areas.sum()))
-            if material is None:
-                albedo = np.zeros(3)
-        self.meshes.append(Mesh(world, triangles, albedo=albedo, emission=emission, name=name))
-
-    def checked_boundary(self, prim, vertices, triangles):
-        """A medium boundary must be closed with outward normals: warn otherwise, and turn inward ones out."""
-        edges = np.sort(np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]]), axis=1)
-        _, counts = np.unique(edges, axis=0, return_counts=True)
-        if np.any(counts != 2):
-            self.warn(prim, "medium boundary is not a closed mesh: media may leak")
-        v = vertices[triangles]
-        volume = np.sum(np.einsum("ij,ij->i", v[:, 0], np.cross(v[:, 1], v[:, 2]))) / 6.0
-        if volume < 0:
-            self.warn(prim, "medium boundary normals point inward: turned outward")
-            return triangles[:, ::-1]
-        return triangles
-
-    def read_mesh(self, prim):
-        UsdGeom = self.UsdGeom
-        mesh = UsdGeom.Mesh(prim)
-        points = self.get(mesh.GetPointsAttr())
-        counts = self.get(mesh.GetFaceVertexCountsAttr())
-        indices = self.get(mesh.GetFaceVertexIndicesAttr())
-        if points is None or counts is None or indices is None:
-            self.warn(prim, "mesh without points or faces: skipped")
-            return
-        points = np.array(points, dtype=np.float64).reshape(-1, 3)
-        counts = np.array(counts, dtype=np.int64)
-        indices = np.array(indices, dtype=np.int64)
-        if counts.sum() != len(indices):
-            raise self.error(prim, f"faceVertexCounts sum to {counts.sum()} but there are {len(indices)} faceVertexIndices")
-        if len(indices) and (indices.min() < 0 or indices.max() >= len(points)):
-            raise self.error(prim, "faceVertexIndices out of range of points")
-        scheme = self.get(mesh.GetSubdivisionSchemeAttr(), "catmullClark")
-        if mesh.GetSubdivisionSchemeAttr().HasAuthoredValue() and scheme != "none":
-            self.warn(prim, f"subdivisionScheme {scheme} is rendered as its control mesh (none)")
-        holes = self.get(mesh.GetHoleIndicesAttr())
-        if holes is not None and len(holes):
-            self.warn(prim, "holeIndices are not supported: holes are filled")
-        if np.any(counts < 3):
-            self.warn(prim, f"{int(np.sum(counts < 3))} faces with fewer than 3 vertices: skipped")
-        triangles = fan_triangulate(counts, indices)
-        if self.get(mesh.GetOrientationAttr(), "rightHanded") == UsdGeom.Tokens.leftHanded:
-            triangles = triangles[:, ::-1]
-        self.add_geometry(prim, points, triangles)
-
-    def read_gprim(self, prim):
-        UsdGeom = self.UsdGeom
-        if prim.IsA(UsdGeom.Cube):
-            v, t = cube_mesh(float(self.get(UsdGeom.Cube(prim).GetSizeAttr(), 2.0)))
-        elif prim.IsA(UsdGeom.Sphere):
-            v, t = sphere_mesh(float(self.get(UsdGeom.Sphere(prim).GetRadiusAttr(), 1.0)))
-        elif prim.IsA(UsdGeom.Plane):
-            p = UsdGeom.Plane(prim)
-            v, t = plane_mesh(float(self.get(p.GetWidthAttr(), 2.0)), float(self.get(p.GetLengthAttr(), 2.0)), str(self.get(p.GetAxisAttr(), "Z")))
-        elif prim.IsA(UsdGeom.Cylinder):
-            c = UsdGeom.Cylinder(prim)
-            v, t = cylinder_mesh(float(self.get(c.GetRadiusAttr(), 1.0)), float(self.get(c.GetHeightAttr(), 2.0)), str(self.get(c.GetAxisAttr(), "Z")), apex=False)
-        else:
-            c = UsdGeom.Cone(prim)
-            v, t = cylinder_mesh(float(self.get(c.GetRadiusAttr(), 1.0)), float(self.get(c.GetHeightAttr(), 2.0)), str(self.get(c.GetAxisAttr(), "Z")), apex=True)
-        if self.UsdGeom.Gprim(prim).GetOrientationAttr().Get(self.time) == UsdGeom.Tokens.leftHanded:
-            t = t[:, ::-1]
-        self.add_geometry(prim, v, t)
 
     def read_volume(self, prim):
         vol = self.UsdVol.Volume(prim)
@@ -524,82 +952,16 @@ class _StageReader:
             self.warn(self.media[self.global_medium].name, "the same medium is both global and bounded")
 
 
-# ---------------------------------------------------------------------------
-# tessellation
-# ---------------------------------------------------------------------------
 
 
-def fan_triangulate(counts, indices):
-    """Triangles (T, 3) of polygons given by faceVertexCounts / faceVertexIndices, by fans."""
-    tris = []
-    start = 0
-    for n in counts:
-        n = int(n)
-        if n >= 3:
-            face = indices[start : start + n]
-            tris.append(np.stack([np.full(n - 2, face[0]), face[1:-1], face[2:]], axis=1))
-        start += n
-    return np.concatenate(tris).astype(np.int64) if tris else np.zeros((0, 3), dtype=np.int64)
+def _path(material):
+    """A material's path; inside a native instance, its path in the prototype (so instances share it)."""
+    if material is None:
+        return None
+    prim = material.GetPrim()
+    return str(prim.GetPrimInPrototype().GetPath() if prim.IsInstanceProxy() else prim.GetPath())
 
 
-def cube_mesh(size):
-    h = size / 2.0
-    v = np.array([[x, y, z] for x in (-h, h) for y in (-h, h) for z in (-h, h)])
-    t = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1], [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
-    return v, t
-
-
-def _axis_frame(axis):
-    """Rows mapping local (u, v, along) to the gprim's axis convention."""
-    if axis == "X":
-        return np.array([[0, 1, 0], [0, 0, 1], [1, 0, 0]], dtype=np.float64)
-    if axis == "Y":
-        return np.array([[0, 0, 1], [1, 0, 0], [0, 1, 0]], dtype=np.float64)
-    return np.eye(3)
-
-
-def sphere_mesh(radius, rings=32, segments=64):
-    theta = np.linspace(0, np.pi, rings + 1)
-    phi = np.linspace(0, 2 * np.pi, segments, endpoint=False)
-    st, ct = np.sin(theta)[1:-1], np.cos(theta)[1:-1]
-    ring = np.stack([st[:, None] * np.cos(phi), st[:, None] * np.sin(phi), np.broadcast_to(ct[:, None], (rings - 1, segments))], axis=-1).reshape(-1, 3)
-    v = np.concatenate([[[0, 0, 1]], ring, [[0, 0, -1]]]) * radius
-    tris = []
-    for j in range(segments):
-        k = (j + 1) % segments
-        tris.append([0, 1 + j, 1 + k])
-        last = 1 + (rings - 2) * segments
-        tris.append([len(v) - 1, last + k, last + j])
-    for r in range(rings - 2):
-        a, b = 1 + r * segments, 1 + (r + 1) * segments
-        for j in range(segments):
-            k = (j + 1) % segments
-            tris += [[a + j, b + j, b + k], [a + j, b + k, a + k]]
-    return v, np.array(tris)
-
-
-def plane_mesh(width, length, axis):
-    u, w = width / 2.0, length / 2.0
-    v = np.array([[-u, -w, 0], [u, -w, 0], [u, w, 0], [-u, w, 0]]) @ _axis_frame(axis)
-    return v, np.array([[0, 1, 2], [0, 2, 3]])
-
-
-def cylinder_mesh(radius, height, axis, apex, segments=64):
-    phi = np.linspace(0, 2 * np.pi, segments, endpoint=False)
-    h = height / 2.0
-    circle = np.stack([radius * np.cos(phi), radius * np.sin(phi)], axis=1)
-    bottom = np.concatenate([circle, np.full((segments, 1), -h)], axis=1)
-    if apex:
-        v = np.concatenate([bottom, [[0, 0, h]], [[0, 0, -h]]])
-        top_i, bot_c = segments, segments + 1
-        tris = [[j, (j + 1) % segments, top_i] for j in range(segments)]
-    else:
-        top = np.concatenate([circle, np.full((segments, 1), h)], axis=1)
-        v = np.concatenate([bottom, top, [[0, 0, h]], [[0, 0, -h]]])
-        top_c, bot_c = 2 * segments, 2 * segments + 1
-        tris = []
-        for j in range(segments):
-            k = (j + 1) % segments
-            tris += [[j, k, segments + k], [j, segments + k, segments + j], [segments + j, segments + k, top_c]]
-    tris += [[(j + 1) % segments, j, bot_c] for j in range(segments)]
-    return v @ _axis_frame(axis), np.array(tris)
+def _unit_rows(v):
+    length = np.linalg.norm(v, axis=1, keepdims=True)
+    return v / np.where(length > 0, length, 1.0)

@@ -1,0 +1,232 @@
+"""UsdPreviewSurface inputs, resolved as UsdShade defines them, into sources the loader evaluates per mesh.
+
+An input's value comes from whatever produces it (``UsdShade.Utils.GetValueProducingAttributes``
+follows connections through node graphs): a connected input takes its
+source's output, never its own authored value. A source is one of
+
+- ``Value(v)``: a constant;
+- ``PrimvarSource(name, fallback)``: a ``UsdPrimvarReader_*`` (displayColor,
+  displayOpacity, any primvar), read from the mesh the material is bound to;
+- ``TextureSource(texture)``: a ``UsdUVTexture``, with its file, wrap modes,
+  scale, bias, fallback, colour space and the st primvar (possibly through a
+  ``UsdTransform2d``) kept in a :class:`warpmedia.render.scene.Texture`.
+
+The kernels cannot look textures or colours up per point yet, so a texture is
+rendered as its mean colour, read with OpenImageIO (the ``textures`` extra);
+without it, as the texture's authored fallback.
+"""
+
+import math
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..render.scene import Texture
+
+SURFACE_INPUTS = {"diffuseColor": (0.18, 0.18, 0.18), "emissiveColor": (0.0, 0.0, 0.0), "opacity": 1.0}
+
+
+@dataclass
+class Value:
+    value: np.ndarray
+
+
+@dataclass
+class PrimvarSource:
+    name: str
+    fallback: np.ndarray
+    shader: str
+
+
+@dataclass
+class TextureSource:
+    texture: Texture
+    shader: str
+    readable: bool  # the image library read the file; otherwise texture.mean is the stand-in fallback
+    fallback_authored: bool
+
+
+def _array(v):
+    return None if v is None else np.array(v, dtype=np.float64).reshape(-1)
+
+
+def _input_value(shader, name, time, default=None):
+    """An input's value as UsdShade resolves it: through interface connections, never a connected output."""
+    inp = shader.GetInput(name)
+    if not inp:
+        return default
+    for attr in _producers(inp):
+        if _is_output(attr):
+            return default
+        v = attr.Get(time)
+        return default if v is None else v
+    return default
+
+
+def _producers(inp):
+    from pxr import UsdShade
+
+    return UsdShade.Utils.GetValueProducingAttributes(inp)
+
+
+def _is_output(attr):
+    from pxr import UsdShade
+
+    return UsdShade.Utils.GetBaseNameAndType(attr.GetName())[1] == UsdShade.AttributeType.Output
+
+
+def resolve_input(shader, name, default, time, texture_means):
+    """The source of ``shader``'s input ``name``: Value, PrimvarSource or TextureSource; or (None, why)."""
+    from pxr import UsdShade
+
+    inp = shader.GetInput(name)
+    if not inp:
+        return Value(np.array(default, dtype=np.float64).reshape(-1)), None
+    attrs = _producers(inp)
+    if not attrs:
+        return Value(np.array(default, dtype=np.float64).reshape(-1)), None
+    attr = attrs[0]
+    if not _is_output(attr):
+        v = attr.Get(time)
+        return Value(np.array(default if v is None else v, dtype=np.float64).reshape(-1)), None
+    source = UsdShade.Shader(attr.GetPrim())
+    output = UsdShade.Utils.GetBaseNameAndType(attr.GetName())[0]
+    shader_id = str(source.GetIdAttr().Get()) if source.GetIdAttr() else ""
+    own = inp.Get(time)
+    if shader_id.startswith("UsdPrimvarReader_"):
+        varname = _input_value(source, "varname", time, "")
+        fallback = _array(_input_value(source, "fallback", time, None))
+        if fallback is None:
+            fallback = np.array(default, dtype=np.float64).reshape(-1)
+        return PrimvarSource(str(varname), fallback, str(source.GetPath())), None
+    if shader_id == "UsdUVTexture":
+        return texture_source(source, output, own, time, texture_means), None
+    return Value(np.array(default if own is None else own, dtype=np.float64).reshape(-1)), f"{shader_id or 'an unknown shader'} sources are not supported"
+
+
+def texture_source(source, output, own, time, texture_means):
+    """A TextureSource for a UsdUVTexture's ``output``, with its stand-in mean."""
+    asset = _input_value(source, "file", time, None)
+    path = ""
+    if asset is not None:
+        path = asset.resolvedPath or asset.path
+    fallback_input = source.GetInput("fallback")
+    fallback_authored = bool(fallback_input) and any(a.HasAuthoredValue() for a in _producers(fallback_input) if not _is_output(a))
+    texture = Texture(
+        file=path,
+        channels=output,
+        wrap_s=str(_input_value(source, "wrapS", time, "useMetadata")),
+        wrap_t=str(_input_value(source, "wrapT", time, "useMetadata")),
+        scale=np.array(_input_value(source, "scale", time, (1, 1, 1, 1)), dtype=np.float64),
+        bias=np.array(_input_value(source, "bias", time, (0, 0, 0, 0)), dtype=np.float64),
+        fallback=np.array(_input_value(source, "fallback", time, (0, 0, 0, 1)), dtype=np.float64),
+        source_color_space=str(_input_value(source, "sourceColorSpace", time, _input_value(source, "isSRGB", time, "auto"))),
+        name=str(source.GetPath()),
+    )
+    texture.st_primvar, texture.st_transform = st_source(source, time)
+    texels = texture_means.get(path) if path else None
+    if path and path not in texture_means:
+        texels = texture_means[path] = image_mean(path, texture.source_color_space)
+    if texels is not None:
+        texture.mean = pick_channels(texels * texture.scale + texture.bias, output)
+        return TextureSource(texture, str(source.GetPath()), True, fallback_authored)
+    if fallback_authored or own is None:
+        texture.mean = pick_channels(texture.fallback, output)
+    else:
+        texture.mean = np.array(own, dtype=np.float64).reshape(-1)
+    return TextureSource(texture, str(source.GetPath()), False, fallback_authored)
+
+
+def pick_channels(rgba, output):
+    rgba = np.asarray(rgba, dtype=np.float64)
+    index = {"r": [0], "g": [1], "b": [2], "a": [3], "rgb": [0, 1, 2]}.get(output, [0, 1, 2])
+    return rgba[index]
+
+
+def st_source(texture, time):
+    """(primvar name, 3x3 row-vector matrix) of a texture's st input: a primvar reader, maybe through a UsdTransform2d."""
+    from pxr import UsdShade
+
+    matrix = np.eye(3)
+    inp = texture.GetInput("st")
+    for _ in range(8):  # a chain of UsdTransform2d nodes, each applied after the one before
+        attrs = _producers(inp) if inp else []
+        if not attrs or not _is_output(attrs[0]):
+            return "st", matrix
+        node = UsdShade.Shader(attrs[0].GetPrim())
+        node_id = str(node.GetIdAttr().Get())
+        if node_id.startswith("UsdPrimvarReader_"):
+            return str(_input_value(node, "varname", time, "st")), matrix
+        if node_id != "UsdTransform2d":
+            return "st", matrix
+        matrix = transform2d(node, time) @ matrix  # the upstream transform is applied first
+        inp = node.GetInput("in")
+    return "st", matrix
+
+
+def transform2d(node, time):
+    """UsdTransform2d's matrix: scale, then rotate (degrees, counter-clockwise), then translate."""
+    sx, sy = _input_value(node, "scale", time, (1.0, 1.0))
+    angle = math.radians(float(_input_value(node, "rotation", time, 0.0)))
+    tx, ty = _input_value(node, "translation", time, (0.0, 0.0))
+    c, s = math.cos(angle), math.sin(angle)
+    scale = np.diag([sx, sy, 1.0])
+    rotate = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+    translate = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [tx, ty, 1.0]])
+    return scale @ rotate @ translate
+
+
+def srgb_to_linear(c):
+    c = np.asarray(c, dtype=np.float64)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def image_mean(path, color_space):
+    """The mean RGBA of an image file, decoded to linear values as UsdUVTexture's sourceColorSpace says.
+
+    None when OpenImageIO is missing or cannot read the file.
+    """
+    try:
+        import OpenImageIO as oiio
+    except ImportError:
+        return None
+    if not os.path.isfile(path):
+        return None
+    buf = oiio.ImageBuf(path)
+    if buf.has_error:
+        return None
+    spec = buf.spec()
+    eight_bit = spec.format == oiio.UINT8
+    pixels = buf.get_pixels(oiio.UINT8 if eight_bit else oiio.FLOAT)
+    if pixels is None or buf.has_error:
+        return None
+    pixels = np.asarray(pixels).reshape(-1, spec.nchannels)
+    srgb = color_space == "sRGB" or (color_space == "auto" and eight_bit and spec.nchannels in (3, 4))
+    srgb = srgb or (color_space == "auto" and "srgb" in str(spec.get_string_attribute("oiio:ColorSpace")).lower())
+    if eight_bit:
+        # a 256-entry table decodes 8-bit texels exactly, without a float copy of the image
+        table = np.arange(256, dtype=np.float64) / 255.0
+        colour_table = srgb_to_linear(table) if srgb else table
+        counts = [np.bincount(pixels[:, c], minlength=256) for c in range(spec.nchannels)]
+        colour_channels = 3 if spec.nchannels >= 3 else 1
+        means = [float(counts[c] @ (colour_table if c < colour_channels else table)) / len(pixels) for c in range(spec.nchannels)]
+    else:
+        means = pixels.astype(np.float64).mean(axis=0).tolist()
+        if srgb:
+            k = 3 if spec.nchannels >= 3 else 1
+            means[:k] = srgb_to_linear(pixels[:, :k].astype(np.float64)).mean(axis=0).tolist()
+    if spec.nchannels == 1:
+        return np.array([means[0]] * 3 + [1.0])
+    if spec.nchannels == 2:
+        return np.array([means[0]] * 3 + [means[1]])
+    rgba = means[:4] + [1.0] * (4 - min(len(means), 4))
+    return np.array(rgba[:4])
+
+
+def have_image_library():
+    try:
+        import OpenImageIO  # noqa: F401
+    except ImportError:
+        return False
+    return True
