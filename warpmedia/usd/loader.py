@@ -738,15 +738,18 @@ class _StageReader:
         self.sources[path] = sources
         return sources
 
-    def evaluate(self, prim, name, source, draw, triangles, mesh):
-        """The stand-in constant of a surface input on these triangles; records what the kernels will need."""
+    def evaluate(self, prim, name, source, draw, triangles, mesh, notes):
+        """The stand-in constant of a surface input on these triangles; records what the kernels will need.
+
+        ``notes`` gathers this mesh's approximations, warned once per mesh.
+        """
         geometry = draw.geometry
         if isinstance(source, Value):
             return source.value
         if isinstance(source, TextureSource):
             mesh.textures[name] = source.texture
             if source.readable:
-                self.warn(prim, "textures are rendered as their mean colour until textured shading lands", "meshes")
+                notes.add("textures are rendered as their mean colour until textured shading lands")
             elif not source.texture.file:
                 self.warn(source.shader, "a UsdUVTexture without a file: its fallback is used")
             else:
@@ -770,7 +773,7 @@ class _StageReader:
             if interpolation == "constant":
                 return values[0]
             word = {"uniform": "per-face", "vertex": "per-vertex", "varying": "per-vertex", "faceVarying": "per-corner"}[interpolation]
-            self.warn(prim, f"{word} {source.name} averaged per mesh until textured shading lands", "meshes")
+            notes.add(f"{word} {source.name} averaged per mesh until textured shading lands")
             return values[indices[triangles]].reshape(-1, values.shape[1]).mean(axis=0)
         return None
 
@@ -780,9 +783,12 @@ class _StageReader:
         sources = self.surface_sources(material)
         if sources is None:  # an unbound mesh shows its displayColor
             sources = {"diffuseColor": PrimvarSource("displayColor", np.full(3, 0.5), ""), "opacity": PrimvarSource("displayOpacity", np.ones(1), "")}
-        albedo = self.evaluate(prim, "diffuseColor", sources.get("diffuseColor", Value(np.full(3, 0.5))), draw, triangles, mesh)
-        emission = self.evaluate(prim, "emissiveColor", sources.get("emissiveColor", Value(np.zeros(3))), draw, triangles, mesh)
-        opacity = self.evaluate(prim, "opacity", sources.get("opacity", Value(np.ones(1))), draw, triangles, mesh)
+        notes = set()
+        albedo = self.evaluate(prim, "diffuseColor", sources.get("diffuseColor", Value(np.full(3, 0.5))), draw, triangles, mesh, notes)
+        emission = self.evaluate(prim, "emissiveColor", sources.get("emissiveColor", Value(np.zeros(3))), draw, triangles, mesh, notes)
+        opacity = self.evaluate(prim, "opacity", sources.get("opacity", Value(np.ones(1))), draw, triangles, mesh, notes)
+        for note in sorted(notes):
+            self.warn(prim, note, "meshes", mesh.instances)
         mesh.albedo = np.clip(np.broadcast_to(np.asarray(albedo, dtype=np.float64), (3,)), 0.0, 1.0)
         mesh.emission = np.broadcast_to(np.asarray(emission, dtype=np.float64), (3,)).copy()
         if np.any(mesh.emission < 0):
@@ -792,9 +798,9 @@ class _StageReader:
         varying_opacity = "opacity" in mesh.textures or isinstance(sources.get("opacity"), PrimvarSource) and draw.geometry.primvars.get("displayOpacity") is not None
         where = prim if material is None else material.GetPrim()
         if mesh.opacity_threshold > 0 and (varying_opacity or mesh.opacity < mesh.opacity_threshold):
-            self.warn(where, "opacity cut-outs (opacityThreshold) are not supported yet: rendered opaque", "materials")
+            self.warn(where, "opacity cut-outs (opacityThreshold) are not supported yet: rendered opaque", "meshes", mesh.instances)
         elif mesh.opacity < 1 or (varying_opacity and mesh.opacity_threshold <= 0):
-            self.warn(where, "partial opacity is not supported: rendered opaque", "materials")
+            self.warn(where, "partial opacity is not supported: rendered opaque", "meshes", mesh.instances)
 
     # -- from draws to Scene meshes ----------------------------------------------------------
 

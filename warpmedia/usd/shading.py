@@ -194,28 +194,33 @@ def image_mean(path, color_space):
     if not os.path.isfile(path):
         return None
     buf = oiio.ImageBuf(path)
-    if buf.has_error:
-        return None
     spec = buf.spec()
-    eight_bit = spec.format == oiio.UINT8
-    pixels = buf.get_pixels(oiio.UINT8 if eight_bit else oiio.FLOAT)
-    if pixels is None or buf.has_error:
+    if buf.has_error:
+        buf.geterror()  # read, so that OpenImageIO does not print it again
         return None
-    pixels = np.asarray(pixels).reshape(-1, spec.nchannels)
+    eight_bit = spec.format == oiio.UINT8
     srgb = color_space == "sRGB" or (color_space == "auto" and eight_bit and spec.nchannels in (3, 4))
     srgb = srgb or (color_space == "auto" and "srgb" in str(spec.get_string_attribute("oiio:ColorSpace")).lower())
-    if eight_bit:
-        # a 256-entry table decodes 8-bit texels exactly, without a float copy of the image
-        table = np.arange(256, dtype=np.float64) / 255.0
-        colour_table = srgb_to_linear(table) if srgb else table
-        counts = [np.bincount(pixels[:, c], minlength=256) for c in range(spec.nchannels)]
-        colour_channels = 3 if spec.nchannels >= 3 else 1
-        means = [float(counts[c] @ (colour_table if c < colour_channels else table)) / len(pixels) for c in range(spec.nchannels)]
+    colour_channels = 3 if spec.nchannels >= 3 else 1
+    if not srgb:
+        stats = oiio.ImageBufAlgo.computePixelStats(buf)
+        if buf.has_error:
+            buf.geterror()
+            return None
+        means = list(stats.avg)
     else:
-        means = pixels.astype(np.float64).mean(axis=0).tolist()
-        if srgb:
-            k = 3 if spec.nchannels >= 3 else 1
-            means[:k] = srgb_to_linear(pixels[:, :k].astype(np.float64)).mean(axis=0).tolist()
+        pixels = buf.get_pixels(oiio.UINT8 if eight_bit else oiio.FLOAT)
+        if pixels is None or buf.has_error:
+            buf.geterror()
+            return None
+        channels = np.ascontiguousarray(np.asarray(pixels).reshape(-1, spec.nchannels).T)
+        if eight_bit:
+            # a 256-entry table decodes 8-bit texels exactly, without a float copy of the image
+            table = np.arange(256, dtype=np.float64) / 255.0
+            decoded = srgb_to_linear(table)
+            means = [float(np.bincount(channels[c], minlength=256) @ (decoded if c < colour_channels else table)) / channels.shape[1] for c in range(spec.nchannels)]
+        else:
+            means = [float((srgb_to_linear(channels[c]) if c < colour_channels else channels[c]).mean()) for c in range(spec.nchannels)]
     if spec.nchannels == 1:
         return np.array([means[0]] * 3 + [1.0])
     if spec.nchannels == 2:
