@@ -1,0 +1,228 @@
+"""Materials as authored: GeomSubset bindings and strength, displayColor, primvars by interpolation, textures."""
+
+import numpy as np
+import pytest
+from pxr import Gf, Sdf, UsdGeom, UsdShade, Vt
+from usd_stages import bind, lit_stage, load, preview_material, quad_mesh
+
+from warpmedia.usd import shading
+
+
+def f32(v):
+    return np.array(v, dtype=np.float32).astype(np.float64)
+
+
+def test_geom_subsets_bind_one_material_per_face_and_binding_strength_overrides_them():
+    stage = lit_stage()
+    m = quad_mesh(stage, "/World/Strip", faces=3)
+    red, _ = preview_material(stage, "/Looks/Red", (1, 0, 0))
+    green, _ = preview_material(stage, "/Looks/Green", (0, 1, 0))
+    grey, _ = preview_material(stage, "/Looks/Grey", (0.3, 0.3, 0.3))
+    bind(m, grey)
+    for name, faces, mat in (("A", [2], red), ("B", [0], green)):
+        subset = UsdGeom.Subset.CreateGeomSubset(m, name, UsdGeom.Tokens.face, Vt.IntArray(faces), "materialBind")
+        bind(subset, mat)
+    scene, _ = load(stage)
+    by_colour = {tuple(mesh.albedo): mesh for mesh in scene.meshes}
+    assert set(by_colour) == {(1.0, 0.0, 0.0), (0.0, 1.0, 0.0), tuple(f32([0.3] * 3))}
+    # each part holds exactly its face's two triangles, at that face's place (face f spans x in [f, f+1])
+    for colour, face in (((1.0, 0.0, 0.0), 2), ((0.0, 1.0, 0.0), 0), (tuple(f32([0.3] * 3)), 1)):
+        part = by_colour[colour]
+        assert len(part.triangles) == 2
+        np.testing.assert_allclose(part.vertices[part.triangles].reshape(-1, 3)[:, 0].min(), face)
+        np.testing.assert_allclose(part.vertices[part.triangles].reshape(-1, 3)[:, 0].max(), face + 1)
+    # strongerThanDescendants on an ancestor wins over the subsets' own bindings
+    blue, _ = preview_material(stage, "/Looks/Blue", (0, 0, 1))
+    bind(stage.GetPrimAtPath("/World"), blue, UsdShade.Tokens.strongerThanDescendants)
+    scene, _ = load(stage)
+    assert len(scene.meshes) == 1 and tuple(scene.meshes[0].albedo) == (0.0, 0.0, 1.0)
+    assert len(scene.meshes[0].triangles) == 6
+
+
+def test_constant_display_color_is_the_albedo_exactly_and_is_inherited():
+    stage = lit_stage()
+    m = quad_mesh(stage, "/World/Lime")
+    m.CreateDisplayColorPrimvar(UsdGeom.Tokens.constant).Set([Gf.Vec3f(0.2, 0.8, 0.1)])
+    UsdGeom.Xform.Define(stage, "/World/Group")
+    UsdGeom.PrimvarsAPI(stage.GetPrimAtPath("/World/Group")).CreatePrimvar("displayColor", Sdf.ValueTypeNames.Color3fArray, UsdGeom.Tokens.constant).Set([Gf.Vec3f(0.7, 0.1, 0.4)])
+    quad_mesh(stage, "/World/Group/Child")
+    quad_mesh(stage, "/World/Plain")
+    scene, warns = load(stage)
+    albedo = {mesh.name: mesh.albedo for mesh in scene.meshes}
+    np.testing.assert_array_equal(albedo["/World/Lime"], f32([0.2, 0.8, 0.1]))
+    np.testing.assert_array_equal(albedo["/World/Group/Child"], f32([0.7, 0.1, 0.4]))
+    np.testing.assert_array_equal(albedo["/World/Plain"], [0.5, 0.5, 0.5])
+    assert not warns
+
+
+def test_vertex_display_color_is_kept_per_corner_averaged_as_a_stand_in_with_one_warning():
+    stage = lit_stage()
+    colours = [(1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 1, 1)]
+    for name in ("A", "B"):
+        m = quad_mesh(stage, f"/World/{name}")
+        m.CreateDisplayColorPrimvar(UsdGeom.Tokens.vertex).Set([Gf.Vec3f(*c) for c in colours])
+    scene, warns = load(stage)
+    mesh = scene.meshes[0]
+    # the quad's points are 0 (0,0) 1 (0,1) 2 (1,0) 3 (1,1), its face (0, 2, 3, 1): a fan of (0, 2, 3) and (0, 3, 1)
+    corner_points = [[0, 2, 3], [0, 3, 1]]
+    expected_corners = np.array(colours, dtype=np.float64)[corner_points]
+    np.testing.assert_array_equal(mesh.colors[mesh.color_indices], expected_corners)
+    np.testing.assert_allclose(mesh.albedo, expected_corners.reshape(-1, 3).mean(axis=0))
+    averaged = [w for w in warns if "per-vertex displayColor averaged" in w]
+    assert len(averaged) == 1 and "2 meshes" in averaged[0] and "/World/A" in averaged[0]
+
+
+@pytest.mark.parametrize("interpolation", ["constant", "uniform", "vertex", "faceVarying"])
+def test_indexed_st_primvar_of_every_interpolation_comes_back_per_corner(interpolation):
+    stage = lit_stage()
+    m = quad_mesh(stage, "/World/Strip", faces=2)  # 6 points, 2 faces, 8 corners
+    n = {"constant": 1, "uniform": 2, "vertex": 6, "faceVarying": 8}[interpolation]
+    values = [Gf.Vec2f(0.1 * k, 0.05 * k) for k in range(5)]
+    indices = [(3 * k + 1) % 5 for k in range(n)]
+    pv = UsdGeom.PrimvarsAPI(m).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, interpolation)
+    pv.Set(values)
+    pv.SetIndices(Vt.IntArray(indices))
+    scene, _ = load(stage)
+    mesh = scene.meshes[0]
+    # triangles (face, fan corners): face 0 is corners 0..3 on points (0,2,3,1); face 1 corners 4..7 on (2,4,5,3)
+    tri_face = [0, 0, 1, 1]
+    tri_corners = [[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7]]
+    face_points = [0, 2, 3, 1, 2, 4, 5, 3]
+    element = {
+        "constant": lambda t, c: 0,
+        "uniform": lambda t, c: tri_face[t],
+        "vertex": lambda t, c: face_points[c],
+        "faceVarying": lambda t, c: c,
+    }[interpolation]
+    expected = np.array([[values[indices[element(t, c)]] for c in tri_corners[t]] for t in range(4)], dtype=np.float64)
+    np.testing.assert_array_equal(mesh.uvs[mesh.uv_indices], expected)
+
+
+def test_authored_normals_are_transformed_to_world_by_the_inverse_transpose():
+    stage = lit_stage()
+    m = quad_mesh(stage, "/World/Tilted")
+    n = np.array([[0.0, 0.6, 0.8]] * 4)
+    m.CreateNormalsAttr([Gf.Vec3f(*v) for v in n])
+    m.SetNormalsInterpolation(UsdGeom.Tokens.faceVarying)
+    UsdGeom.Xformable(m).AddScaleOp().Set(Gf.Vec3f(1, 3, 1))
+    scene, _ = load(stage)
+    mesh = scene.meshes[0]
+    expected = n[0] / np.array([1, 3, 1])
+    expected /= np.linalg.norm(expected)
+    np.testing.assert_allclose(mesh.normals[mesh.normal_indices].reshape(-1, 3), np.tile(expected, (6, 1)), atol=1e-6)
+
+
+def test_subdivision_meshes_get_smooth_vertex_normals_and_one_counted_warning():
+    stage = lit_stage()
+    for k in range(5):
+        quad_mesh(stage, f"/World/S{k}", scheme=None)  # unauthored: catmullClark, USD's fallback
+    scene, warns = load(stage)
+    assert all(mesh.subdivision == "catmullClark" and mesh.normals is not None for mesh in scene.meshes)
+    np.testing.assert_allclose(scene.meshes[0].normals[scene.meshes[0].normal_indices].reshape(-1, 3), np.tile([0, 0, 1], (6, 1)))
+    sub = [w for w in warns if "subdivision" in w]
+    assert len(sub) == 1 and "5 meshes" in sub[0] and "/World/S0" in sub[0]
+
+
+def textured_stage(tmp_path, texels, file_name="tex.png", fallback=None, emissive_value=None, transform=False):
+    """A quad whose diffuseColor (or emissiveColor, if ``emissive_value``) reads a UsdUVTexture of ``texels``."""
+    stage = lit_stage()
+    m = quad_mesh(stage, "/World/Card")
+    path = tmp_path / file_name
+    if texels is not None:
+        import OpenImageIO as oiio
+
+        h, w, c = texels.shape
+        buf = oiio.ImageBuf(oiio.ImageSpec(w, h, c, oiio.UINT8))
+        buf.set_pixels(oiio.ROI(0, w, 0, h), texels.astype(np.uint8))
+        assert buf.write(str(path))
+    mat, surface = preview_material(stage, "/Looks/Tex")
+    tex = UsdShade.Shader.Define(stage, "/Looks/Tex/Image")
+    tex.CreateIdAttr("UsdUVTexture")
+    tex.CreateInput("file", Sdf.ValueTypeNames.Asset).Set(str(path))
+    tex.CreateInput("wrapS", Sdf.ValueTypeNames.Token).Set("clamp")
+    tex.CreateInput("scale", Sdf.ValueTypeNames.Float4).Set(Gf.Vec4f(0.5, 0.5, 0.5, 1))
+    tex.CreateInput("bias", Sdf.ValueTypeNames.Float4).Set(Gf.Vec4f(0.1, 0, 0, 0))
+    if fallback is not None:
+        tex.CreateInput("fallback", Sdf.ValueTypeNames.Float4).Set(Gf.Vec4f(*fallback))
+    reader = UsdShade.Shader.Define(stage, "/Looks/Tex/St")
+    reader.CreateIdAttr("UsdPrimvarReader_float2")
+    reader.CreateInput("varname", Sdf.ValueTypeNames.Token).Set("uv")
+    st_source = reader.ConnectableAPI(), "result"
+    if transform:
+        xf = UsdShade.Shader.Define(stage, "/Looks/Tex/Xf")
+        xf.CreateIdAttr("UsdTransform2d")
+        xf.CreateInput("in", Sdf.ValueTypeNames.Float2).ConnectToSource(*st_source)
+        xf.CreateInput("scale", Sdf.ValueTypeNames.Float2).Set(Gf.Vec2f(2, 3))
+        xf.CreateInput("rotation", Sdf.ValueTypeNames.Float).Set(90.0)
+        xf.CreateInput("translation", Sdf.ValueTypeNames.Float2).Set(Gf.Vec2f(0.5, 0.25))
+        st_source = xf.ConnectableAPI(), "result"
+    tex.CreateInput("st", Sdf.ValueTypeNames.Float2).ConnectToSource(*st_source)
+    tex.CreateOutput("rgb", Sdf.ValueTypeNames.Float3)
+    if emissive_value is not None:
+        surface.CreateInput("emissiveColor", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(*emissive_value))
+        surface.GetInput("emissiveColor").ConnectToSource(tex.ConnectableAPI(), "rgb")
+    else:
+        surface.GetInput("diffuseColor").ConnectToSource(tex.ConnectableAPI(), "rgb")
+    bind(m, mat)
+    return stage
+
+
+TEXELS = np.array([[[255, 0, 0], [0, 128, 0]], [[0, 0, 64], [200, 200, 200]]])
+
+
+def srgb_decoded_mean(texels):
+    c = texels.reshape(-1, 3) / 255.0
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4).mean(axis=0)
+
+
+def test_texture_stand_in_is_its_srgb_decoded_mean_with_scale_and_bias_and_all_fields_kept(tmp_path):
+    pytest.importorskip("OpenImageIO")
+    stage = textured_stage(tmp_path, TEXELS, transform=True)
+    scene, warns = load(stage)
+    mesh = scene.meshes[0]
+    expected = srgb_decoded_mean(TEXELS) * 0.5 + np.array([0.1, 0, 0])
+    np.testing.assert_allclose(mesh.albedo, expected, rtol=1e-6)
+    tex = mesh.textures["diffuseColor"]
+    assert (tex.file, tex.wrap_s, tex.wrap_t, tex.st_primvar, tex.source_color_space) == (str(tmp_path / "tex.png"), "clamp", "useMetadata", "uv", "auto")
+    # UsdTransform2d: scale (2, 3), then rotate 90 degrees counter-clockwise, then translate (0.5, 0.25)
+    np.testing.assert_allclose(np.array([1.0, 0.0, 1.0]) @ tex.st_transform, [0.5, 2.25, 1.0], atol=1e-6)
+    assert any("textures are rendered as their mean colour" in w for w in warns)
+
+
+def test_a_missing_texture_uses_its_fallback_else_the_input_value(tmp_path):
+    scene, warns = load(textured_stage(tmp_path, None, "missing.png", fallback=(0.2, 0.4, 0.6, 1)))
+    np.testing.assert_allclose(scene.meshes[0].albedo, f32([0.2, 0.4, 0.6]))
+    assert any("/Looks/Tex/Image" in w and "not found" in w for w in warns)
+    scene, _ = load(textured_stage(tmp_path, None, "missing.png"))
+    np.testing.assert_allclose(scene.meshes[0].albedo, f32([0.18] * 3))
+
+
+def test_without_openimageio_the_fallback_stands_in(tmp_path, monkeypatch):
+    pytest.importorskip("OpenImageIO")
+    stage = textured_stage(tmp_path, TEXELS, fallback=(0.3, 0.2, 0.1, 1))
+    monkeypatch.setattr(shading, "image_mean", lambda path, space: None)
+    monkeypatch.setattr("warpmedia.usd.loader.have_image_library", lambda: False)
+    scene, warns = load(stage)
+    np.testing.assert_allclose(scene.meshes[0].albedo, f32([0.3, 0.2, 0.1]))
+    assert any("without OpenImageIO" in w for w in warns)
+
+
+def test_a_connected_emissive_color_takes_the_texture_not_its_authored_value(tmp_path):
+    pytest.importorskip("OpenImageIO")
+    dark = np.full((2, 2, 3), 0)
+    scene, _ = load(textured_stage(tmp_path, dark, emissive_value=(1, 1, 1)))
+    mesh = scene.meshes[0]
+    # the texture is black: scale 0.5, bias (0.1, 0, 0), so the emission is (0.1, 0, 0), not white
+    np.testing.assert_allclose(mesh.emission, [0.1, 0.0, 0.0], atol=1e-7)
+    assert "emissiveColor" in mesh.textures
+
+
+def test_cut_outs_and_partial_opacity_warn_once_with_a_count():
+    stage = lit_stage()
+    cut, _ = preview_material(stage, "/Looks/Leaf", opacity=(Sdf.ValueTypeNames.Float, 0.2), opacityThreshold=(Sdf.ValueTypeNames.Float, 0.5))
+    for k in range(3):
+        bind(quad_mesh(stage, f"/World/Leaf{k}"), cut)
+    scene, warns = load(stage)
+    cut_warns = [w for w in warns if "cut-outs" in w]
+    assert len(cut_warns) == 1 and "3 meshes" in cut_warns[0] and "/Looks/Leaf" in cut_warns[0]
+    assert all(m.opacity == pytest.approx(0.2) and m.opacity_threshold == 0.5 for m in scene.meshes)
