@@ -140,3 +140,39 @@ def test_native_instances_share_one_geometry_and_mirrored_ones_keep_outward_wind
             centre = v.mean(axis=0)
             signed = np.einsum("ij,ij->i", tri[:, 0] - centre, np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]))
             assert np.all(signed > 0)  # every face's normal points away from the box's centre
+
+
+def test_skinned_meshes_are_posed_by_usdskel_at_the_load_time():
+    """One joint, bound at the identity, animated to a translation of (t, 2t, 0) and a 90 degree turn about Z at t = 1."""
+    from pxr import UsdSkel
+
+    stage = lit_stage()
+    root = UsdSkel.Root.Define(stage, "/Rig")
+    root.AddTranslateOp().Set(Gf.Vec3d(0, 0, -3))
+    skel = UsdSkel.Skeleton.Define(stage, "/Rig/Skel")
+    skel.CreateJointsAttr(["root"])
+    skel.CreateBindTransformsAttr([Gf.Matrix4d(1)])
+    skel.CreateRestTransformsAttr([Gf.Matrix4d(1)])
+    anim = UsdSkel.Animation.Define(stage, "/Rig/Skel/Anim")
+    anim.CreateJointsAttr(["root"])
+    for t in (0.0, 1.0):
+        anim.CreateTranslationsAttr().Set([Gf.Vec3f(t, 2 * t, 0)], t)
+        anim.CreateRotationsAttr().Set([Gf.Quatf(Gf.Rotation(Gf.Vec3d(0, 0, 1), 90.0 * t).GetQuat())], t)
+        anim.CreateScalesAttr().Set([Gf.Vec3h(1, 1, 1)], t)
+    UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets([anim.GetPath()])
+    mesh = UsdGeom.Mesh.Define(stage, "/Rig/Body")
+    points = [(1, 0, 0), (2, 0, 0), (2, 1, 0), (1, 1, 0)]
+    mesh.CreatePointsAttr(points)
+    mesh.CreateFaceVertexCountsAttr([4])
+    mesh.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
+    mesh.CreateSubdivisionSchemeAttr("none")
+    binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
+    binding.CreateSkeletonRel().SetTargets([skel.GetPath()])
+    binding.CreateJointIndicesPrimvar(constant=True, elementSize=1).Set([0])
+    binding.CreateJointWeightsPrimvar(constant=True, elementSize=1).Set([1.0])
+    binding.CreateGeomBindTransformAttr(Gf.Matrix4d(1))
+    scene, warns = load(stage, time=1.0)
+    # (x, y, z) -> (-y, x, z) + (1, 2, 0), then the SkelRoot's move by (0, 0, -3)
+    expected = np.array([(-y + 1, x + 2, z - 3) for x, y, z in points], dtype=np.float64)
+    np.testing.assert_allclose(np.sort(scene.meshes[0].vertices, axis=0), np.sort(expected, axis=0), atol=1e-6)
+    assert not any("rest pose" in w for w in warns)

@@ -1,4 +1,4 @@
-"""Read a USD stage into a :class:`warpmedia.Scene`, as ``docs/usd.md`` describes.
+"""Read a USD stage into a :class:`warpmedia.Scene`.
 
 ``load_usd(path_or_stage, camera=None, time=None)`` reads UsdGeom cameras and
 geometry, UsdPreviewSurface materials, UsdLux lights and homogeneous media in
@@ -13,6 +13,10 @@ instances at once (one matmul). A mesh becomes one Scene mesh per material
 bound to it or to its GeomSubsets. What the kernels cannot shade yet (normals,
 uvs, per-point colours, textures, dome lights) is read into the Scene in full
 and rendered by a stand-in constant, with a warning.
+
+A camera that sits in a medium with no authored clippingRange gets a near plane
+of 0, not USD's fallback of 1 unit, so that the fog starts at the lens as in a
+production renderer; the loader says so once, naming the camera.
 """
 
 import math
@@ -188,6 +192,7 @@ class _StageReader:
         self.sources = {}  # material path -> {input: source}
         self.texture_means = {}  # image file -> mean RGBA or None
         self.detached_prototypes = set()  # prototypes outside their instancer, drawn only through it
+        self.skinned = {}  # mesh path -> world-space points posed by UsdSkel
         self.camera_prim = None
 
     # -- helpers ----------------------------------------------------------
@@ -244,13 +249,48 @@ class _StageReader:
             raise SceneError(f"{self.where}: {e}") from None
 
     def find_detached_prototypes(self):
-        """Prototypes that are not beneath their PointInstancer: they are drawn only as its instances."""
-        UsdGeom = self.UsdGeom
+        """Prototypes that are not beneath their PointInstancer (drawn only as its instances), and skinned meshes."""
+        UsdGeom, UsdSkel = self.UsdGeom, self.UsdSkel
         for prim in self.stage.Traverse():
             if prim.IsA(UsdGeom.PointInstancer):
                 for target in UsdGeom.PointInstancer(prim).GetPrototypesRel().GetForwardedTargets():
                     if not target.HasPrefix(prim.GetPath()):
                         self.detached_prototypes.add(target)
+            elif prim.IsA(UsdSkel.Root):
+                self.pose_skinned_meshes(UsdSkel.Root(prim))
+
+    def pose_skinned_meshes(self, root):
+        """World-space points of the meshes a SkelRoot skins, posed at the load's time by UsdSkel (linear blend skinning)."""
+        UsdSkel, Usd = self.UsdSkel, self.Usd
+        if not hasattr(self, "skel_cache"):
+            self.skel_cache = UsdSkel.Cache()
+        self.skel_cache.Populate(root, Usd.PrimDefaultPredicate)
+        for binding in self.skel_cache.ComputeSkelBindings(root, Usd.PrimDefaultPredicate):
+            skeleton = binding.GetSkeleton()
+            query = self.skel_cache.GetSkelQuery(skeleton)
+            transforms = query.ComputeSkinningTransforms(self.time) if query else None
+            if transforms is None:
+                self.warn(skeleton.GetPrim(), "a skeleton whose pose cannot be computed: its meshes are in their rest pose")
+                continue
+            skel_world = self.world(skeleton.GetPrim())
+            for target in binding.GetSkinningTargets():
+                mesh = target.GetPrim()
+                if not mesh.IsA(self.UsdGeom.Mesh):
+                    continue
+                points = self.UsdGeom.Mesh(mesh).GetPointsAttr().Get(self.time)
+                if points is None:
+                    continue
+                if target.HasBlendShapes():
+                    self.warn(mesh, "UsdSkel blend shapes are not applied: the skinned pose has none", "meshes")
+                if target.IsRigidlyDeformed():
+                    rigid = np.array(target.ComputeSkinnedTransform(transforms, self.time), dtype=np.float64).reshape(4, 4)
+                    world = np.array(points, dtype=np.float64) @ rigid[:3, :3] + rigid[3, :3]
+                elif target.ComputeSkinnedPoints(transforms, points, self.time):
+                    world = np.array(points, dtype=np.float64)  # in skeleton space
+                else:
+                    self.warn(mesh, "UsdSkel could not skin this mesh: rendered in its rest pose", "meshes")
+                    continue
+                self.skinned[mesh.GetPath()] = world @ skel_world[:3, :3] + skel_world[3, :3]
 
     def hidden(self, prim):
         """Invisible, or of guide or proxy purpose: pruned with everything beneath it (both are inherited)."""
@@ -555,7 +595,7 @@ class _StageReader:
 
     def read_surface(self, prim, root, frames):
         """Queue one placement (or N) of a mesh or gprim; its geometry is read once per prototype prim."""
-        key = str(prim.GetPrimInPrototype().GetPath()) if prim.IsInstanceProxy() else str(prim.GetPath())
+        key = str(prim.GetPrimInPrototype().GetPath()) if prim.IsInstanceProxy() and prim.GetPath() not in self.skinned else str(prim.GetPath())
         if key not in self.geometries:
             self.geometries[key] = self.read_geometry(prim)
         geometry = self.geometries[key]
@@ -573,7 +613,7 @@ class _StageReader:
         draw = self.draws.get(draw_key)
         if draw is None:
             draw = self.draws[draw_key] = _Draw(prim, geometry, material, subset_materials, inherited)
-        draw.frames.append(self.frames_of(prim, root, frames))
+        draw.frames.append(np.eye(4)[None] if prim.GetPath() in self.skinned else self.frames_of(prim, root, frames))
 
     def read_geometry(self, prim):
         UsdGeom = self.UsdGeom
@@ -598,6 +638,9 @@ class _StageReader:
             self.warn(prim, "mesh without points or faces: skipped")
             return None
         points = np.array(points, dtype=np.float64).reshape(-1, 3)
+        skinned = self.skinned.get(prim.GetPath())
+        if skinned is not None and len(skinned) == len(points):
+            points = skinned  # already posed and in world space
         counts = np.array(counts, dtype=np.int64)
         indices = np.array(indices, dtype=np.int64)
         if counts.sum() != len(indices):
@@ -627,7 +670,10 @@ class _StageReader:
             elif mesh.GetNormalsAttr().HasValue():
                 values = self.get(mesh.GetNormalsAttr())
                 geometry.normals = self.by_corner(prim, "normals", values, str(mesh.GetNormalsInterpolation()), None, geometry, sizes, 3)
-            if geometry.normals is not None:
+            if geometry.normals is not None and skinned is not None:
+                # authored normals are of the rest pose: the posed surface's smooth normals stand in for skinned ones
+                geometry.normals = (vertex_normals(points, triangles), triangles.copy())
+            elif geometry.normals is not None:
                 geometry.normals = (_unit_rows(geometry.normals[0]), geometry.normals[1])
         primvars = self.UsdGeom.PrimvarsAPI(prim)
         for name, width in (("st", 2), ("displayColor", 3), ("displayOpacity", 1)):
@@ -647,7 +693,7 @@ class _StageReader:
                 self.warn(subset.GetPrim(), "GeomSubset indices out of range of the mesh's faces: the out-of-range ones are ignored")
                 faces = faces[(faces >= 0) & (faces < len(counts))]
             geometry.subsets.append((subset.GetPrim().GetName(), faces))
-        geometry.skinned = prim.HasAPI(self.UsdSkel.BindingAPI) and bool(self.UsdSkel.BindingAPI(prim).GetJointIndicesPrimvar())
+        geometry.skinned = prim.GetPath() not in self.skinned and prim.HasAPI(self.UsdSkel.BindingAPI) and bool(self.UsdSkel.BindingAPI(prim).GetJointIndicesPrimvar())
         return geometry
 
     def primvar_by_corner(self, prim, primvar, geometry, sizes, width):
@@ -863,7 +909,7 @@ class _StageReader:
             # USD ignores authored normals on subdivision surfaces; their limit surface is smooth
             self.warn(prim, "subdivision surfaces are rendered as their control meshes (faceted); smooth vertex normals are kept for shading", "meshes", n)
         if geometry.skinned:
-            self.warn(prim, "UsdSkel skinning is not supported: skinned meshes are rendered in their rest pose", "meshes", n)
+            self.warn(prim, "a mesh with joint influences outside any SkelRoot is not skinned: rendered in its rest pose", "meshes", n)
         if geometry.normals is not None:
             values, indices = geometry.normals
             mesh.normals = transform_normals(values, frames).reshape(-1, 3)
