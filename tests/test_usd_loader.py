@@ -51,6 +51,7 @@ def xform(prim, translate=(0, 0, 0), rotate=(0, 0, 0), scale=(1, 1, 1)):
 def test_mesh_is_fan_triangulated_and_transformed_with_rotation_and_non_uniform_scale():
     stage = stage_with_camera()
     m = UsdGeom.Mesh.Define(stage, "/Quad")
+    m.CreateSubdivisionSchemeAttr("none")  # a flat mesh: no refinement
     m.CreatePointsAttr([(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0), (0.5, 1.5, 0)])
     m.CreateFaceVertexCountsAttr([5])
     m.CreateFaceVertexIndicesAttr([0, 1, 2, 4, 3])
@@ -70,6 +71,7 @@ def test_left_handed_orientation_flips_the_winding():
     stage = stage_with_camera()
     for name, orient in (("/R", "rightHanded"), ("/L", "leftHanded")):
         m = UsdGeom.Mesh.Define(stage, name)
+        m.CreateSubdivisionSchemeAttr("none")
         m.CreatePointsAttr([(0, 0, 0), (1, 0, 0), (0, 1, 0)])
         m.CreateFaceVertexCountsAttr([3])
         m.CreateFaceVertexIndicesAttr([0, 1, 2])
@@ -202,6 +204,7 @@ def test_color_temperature_multiplies_the_colour():
 def test_mesh_light_api_emits_from_the_mesh():
     stage = stage_with_camera()
     m = UsdGeom.Mesh.Define(stage, "/Panel")
+    m.CreateSubdivisionSchemeAttr("none")  # a flat mesh: no refinement
     m.CreatePointsAttr([(0, 0, 0), (2, 0, 0), (2, 1, 0), (0, 1, 0)])
     m.CreateFaceVertexCountsAttr([4])
     m.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
@@ -306,6 +309,7 @@ def test_bounded_medium_on_a_gprim_and_the_boundary_warnings():
     mat = mg.medium_material(stage, "/Smoke", (0.1, 0.1, 0.1), (1, 1, 1), 0.0)
     mg.bind(cube, mat)
     sheet = UsdGeom.Mesh.Define(stage, "/Sheet")
+    sheet.CreateSubdivisionSchemeAttr("none")  # a flat mesh: no refinement
     sheet.CreatePointsAttr([(0, 0, 0), (1, 0, 0), (0, 1, 0)])
     sheet.CreateFaceVertexCountsAttr([3])
     sheet.CreateFaceVertexIndicesAttr([0, 1, 2])

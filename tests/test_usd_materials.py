@@ -112,15 +112,48 @@ def test_authored_normals_are_transformed_to_world_by_the_inverse_transpose():
     np.testing.assert_allclose(mesh.normals[mesh.normal_indices].reshape(-1, 3), np.tile(expected, (6, 1)), atol=1e-6)
 
 
-def test_subdivision_meshes_get_smooth_vertex_normals_and_one_counted_warning():
+def test_subdivision_meshes_are_refined_with_smooth_normals_and_one_counted_warning():
     stage = lit_stage()
     for k in range(5):
-        quad_mesh(stage, f"/World/S{k}", scheme=None)  # unauthored: catmullClark, USD's fallback
+        m = quad_mesh(stage, f"/World/S{k}", scheme=None)  # unauthored: catmullClark, USD's fallback
+        pv = UsdGeom.PrimvarsAPI(m).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.faceVarying)
+        pv.Set([Gf.Vec2f(0, 0), Gf.Vec2f(1, 0), Gf.Vec2f(1, 1), Gf.Vec2f(0, 1)])
     scene, warns = load(stage)
-    assert all(mesh.subdivision == "catmullClark" and mesh.normals is not None for mesh in scene.meshes)
-    np.testing.assert_allclose(scene.meshes[0].normals[scene.meshes[0].normal_indices].reshape(-1, 3), np.tile([0, 0, 1], (6, 1)))
+    mesh = scene.meshes[0]
+    assert all(m.subdivision == "catmullClark" and m.normals is not None for m in scene.meshes)
+    # two levels: 16 quads, 32 triangles; a flat quad stays flat, its corners stay put (edgeAndCorner)
+    assert len(mesh.triangles) == 32
+    np.testing.assert_allclose(mesh.vertices[:, 2], 0.0)
+    np.testing.assert_allclose(mesh.vertices.min(axis=0), [0, 0, 0])
+    np.testing.assert_allclose(mesh.vertices.max(axis=0), [1, 1, 0])
+    np.testing.assert_allclose(mesh.normals[mesh.normal_indices].reshape(-1, 3), np.tile([0, 0, 1], (96, 1)))
+    # the face-varying uvs refine bilinearly: on this unit quad they equal the positions' (x, y)
+    corners = mesh.vertices[mesh.triangles].reshape(-1, 3)[:, :2]
+    np.testing.assert_allclose(mesh.uvs[mesh.uv_indices].reshape(-1, 2), corners, atol=1e-7)
     sub = [w for w in warns if "subdivision" in w]
-    assert len(sub) == 1 and "5 meshes" in sub[0] and "/World/S0" in sub[0]
+    assert len(sub) == 1 and "5 meshes" in sub[0] and "/World/S0" in sub[0] and "refined 2 levels" in sub[0]
+
+
+def test_catmull_clark_moves_a_cube_s_corners_to_five_ninths():
+    """One level on a closed cube of half-size 1: each corner goes to (F + 2R + (n - 3) P) / n = 5/9 of the way."""
+    from warpmedia.usd.geometry import catmull_clark
+
+    points = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=np.float64)
+    faces = [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]]
+    new, counts, indices, _, parent = catmull_clark(points, [4] * 6, sum(faces, []))
+    np.testing.assert_allclose(new[:8], points * 5 / 9)
+    assert len(new) == 8 + 12 + 6 and len(counts) == 24 and np.all(np.bincount(parent) == 4)
+    # edge points of a closed cube: (a + b + f0 + f1) / 4, e.g. the edge (0, 1) along z at x = y = -1
+    np.testing.assert_allclose(new[8:20][np.all(np.isclose(new[8:20][:, :2], [-0.75, -0.75]), axis=1)], [[-0.75, -0.75, 0.0]])
+
+
+def test_subdivision_beyond_the_face_budget_keeps_the_control_mesh(monkeypatch):
+    monkeypatch.setattr("warpmedia.usd.loader.SUBDIVISION_FACE_BUDGET", 3)
+    stage = lit_stage()
+    quad_mesh(stage, "/World/Big", scheme="catmullClark")
+    scene, warns = load(stage)
+    assert len(scene.meshes[0].triangles) == 2
+    assert any("too large to refine" in w for w in warns)
 
 
 def textured_stage(tmp_path, texels, file_name="tex.png", fallback=None, emissive_value=None, transform=False):

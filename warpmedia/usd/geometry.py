@@ -151,3 +151,75 @@ def winding_number(triangles, point):
     det = np.einsum("ij,ij->i", a, np.cross(b, c))
     den = la * lb * lc + np.einsum("ij,ij->i", a, b) * lc + np.einsum("ij,ij->i", a, c) * lb + np.einsum("ij,ij->i", b, c) * la
     return float(np.sum(2.0 * np.arctan2(det, den)) / (4.0 * np.pi))
+
+
+# ---------------------------------------------------------------------------
+# Catmull-Clark refinement
+# ---------------------------------------------------------------------------
+
+
+def catmull_clark(points, counts, indices, face_varying=(), sharp_corners=True):
+    """One level of Catmull-Clark refinement of a polygon mesh, vectorised over corners.
+
+    ``points`` (V, d) may carry vertex-interpolated primvars as extra columns: the
+    rules are linear, so they refine with the positions. ``face_varying`` arrays
+    (one row per corner) are refined bilinearly within each face. Boundaries
+    follow USD's fallback interpolateBoundary, edgeAndCorner: boundary edges
+    refine as curves of their own, and with ``sharp_corners`` a boundary vertex
+    with a single face stays put. Creases and non-manifold vertices keep their
+    positions (no sharpness rules).
+
+    Returns (points, counts, indices, face_varying, parent): every new face is a
+    quad, ``parent`` the old face it lies in.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    counts = np.asarray(counts, dtype=np.int64)
+    indices = np.asarray(indices, dtype=np.int64)
+    n_v, n_f, n_c = len(points), len(counts), len(indices)
+    starts = np.cumsum(counts) - counts
+    face = np.repeat(np.arange(n_f), counts)
+    local = np.arange(n_c) - starts[face]
+    nxt = starts[face] + (local + 1) % counts[face]
+    prv = starts[face] + (local - 1) % counts[face]
+    v, vn = indices, indices[nxt]
+
+    def scatter_mean(target, keys, values, n):
+        total = np.zeros((n,) + values.shape[1:])
+        np.add.at(total, keys, values)
+        count = np.bincount(keys, minlength=n).astype(np.float64)
+        return total / np.maximum(count, 1.0).reshape((-1,) + (1,) * (values.ndim - 1)), count
+
+    face_points, _ = scatter_mean(None, face, points[v], n_f)
+    pairs = np.stack([np.minimum(v, vn), np.maximum(v, vn)], axis=1)
+    edges, edge_of_corner = np.unique(pairs, axis=0, return_inverse=True)
+    edge_of_corner = edge_of_corner.reshape(-1)
+    n_e = len(edges)
+    faces_on_edge = np.bincount(edge_of_corner, minlength=n_e)
+    boundary = faces_on_edge == 1
+    midpoint = 0.5 * (points[edges[:, 0]] + points[edges[:, 1]])
+    mean_face, _ = scatter_mean(None, edge_of_corner, face_points[face], n_e)
+    edge_points = np.where(boundary[:, None], midpoint, 0.5 * (midpoint + mean_face))
+
+    # vertex points: (F + 2R + (n - 3) P) / n inside; 3/4 P + 1/8 of its two boundary neighbours on a boundary
+    f_avg, faces_at = scatter_mean(None, v, face_points[face], n_v)
+    edge_ends = np.concatenate([edges[:, 0], edges[:, 1]])
+    r_avg, valence = scatter_mean(None, edge_ends, np.concatenate([midpoint, midpoint]), n_v)
+    boundary_ends = np.concatenate([edges[boundary, 0], edges[boundary, 1]])
+    boundary_others = np.concatenate([edges[boundary, 1], edges[boundary, 0]])
+    b_sum = np.zeros_like(points)
+    np.add.at(b_sum, boundary_ends, points[boundary_others])
+    b_count = np.bincount(boundary_ends, minlength=n_v)
+    n = np.maximum(valence, 1.0)[:, None]
+    vertex_points = (f_avg + 2.0 * r_avg + (n - 3.0) * points) / n
+    vertex_points = np.where((b_count == 2)[:, None], 0.75 * points + 0.125 * b_sum, vertex_points)
+    keep = (b_count > 2) | (valence == 0) | ((b_count == 2) & (faces_at == 1) & sharp_corners) | ((b_count > 0) & (b_count != 2))
+    vertex_points = np.where(keep[:, None], points, vertex_points)
+
+    new_points = np.concatenate([vertex_points, edge_points, face_points])
+    quads = np.stack([v, n_v + edge_of_corner, n_v + n_e + face, n_v + edge_of_corner[prv]], axis=1)
+    refined_fv = []
+    for data in face_varying:
+        data = np.asarray(data, dtype=np.float64)
+        centre, _ = scatter_mean(None, face, data, n_f)
+        refined_fv.append(np.stack([data, 0.5 * (data + data[nxt]), centre[face], 0.5 * (data + data[prv])], axis=1).reshape(-1, data.shape[1]))
+    return new_points, np.full(n_c, 4, dtype=np.int64), quads.reshape(-1), refined_fv, face

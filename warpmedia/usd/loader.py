@@ -29,6 +29,7 @@ import numpy as np
 from ..render.scene import Camera, DiskLight, DistantLight, DomeLight, Medium, Mesh, PointLight, RectLight, Scene, SphereLight, Spot
 from .geometry import (  # noqa: F401 - fan_triangulate and the gprim meshes are part of this module's interface
     INTERPOLATIONS,
+    catmull_clark,
     corner_indices,
     cube_mesh,
     cylinder_mesh,
@@ -46,6 +47,9 @@ from .shading import SURFACE_INPUTS, PrimvarSource, TextureSource, Value, have_i
 
 MEDIUM_SHADER_ID = "ND_anisotropic_vdf"
 DEFAULT_WIDTH = 640
+# subdivision surfaces are refined while all their instances together stay within this many faces
+SUBDIVISION_FACE_BUDGET = 400_000
+MAX_SUBDIVISION_LEVEL = 2
 CONFORM_POLICIES = ("expandAperture", "cropAperture", "adjustApertureWidth", "adjustApertureHeight")
 
 
@@ -154,7 +158,9 @@ class _Geometry:
     subsets: list = field(default_factory=list)  # (name, face indices) of the materialBind family
     primvars: dict = field(default_factory=dict)  # name -> (values (K, d), indices (T, 3), interpolation) or None
     sizes: tuple = None  # (points, faces, corners): the element counts of each interpolation
-    skinned: bool = False
+    skinned: bool = False  # joint influences, but no SkelRoot to pose them
+    level: int = 0  # Catmull-Clark refinements applied
+    raw: tuple = None  # the authored polygons, kept to refine a subdivision surface later
 
 
 @dataclass
@@ -193,6 +199,7 @@ class _StageReader:
         self.texture_means = {}  # image file -> mean RGBA or None
         self.detached_prototypes = set()  # prototypes outside their instancer, drawn only through it
         self.skinned = {}  # mesh path -> world-space points posed by UsdSkel
+        self.refined = {}  # (geometry, level) -> refined geometry
         self.camera_prim = None
 
     # -- helpers ----------------------------------------------------------
@@ -629,6 +636,7 @@ class _StageReader:
         return geometry
 
     def read_mesh(self, prim):
+        """A mesh's control geometry (level 0); subdivision surfaces are refined later, once their instance count is known."""
         UsdGeom = self.UsdGeom
         mesh = UsdGeom.Mesh(prim)
         points = self.get(mesh.GetPointsAttr())
@@ -649,52 +657,135 @@ class _StageReader:
             raise self.error(prim, "faceVertexIndices out of range of points")
         if np.any(counts < 3):
             self.warn(prim, f"{int(np.sum(counts < 3))} faces with fewer than 3 vertices: skipped")
-        corners, face = fan_corners(counts)
         holes = self.get(mesh.GetHoleIndicesAttr())
-        if holes is not None and len(holes):
-            keep = ~np.isin(face, np.array(holes, dtype=np.int64))
+        holes = np.array(holes, dtype=np.int64) if holes is not None and len(holes) else None
+        left_handed = self.get(mesh.GetOrientationAttr(), "rightHanded") == UsdGeom.Tokens.leftHanded
+        scheme = str(self.get(mesh.GetSubdivisionSchemeAttr(), "catmullClark"))
+        raw = (points, counts, indices, holes, left_handed, scheme, skinned is not None)
+        return self.mesh_geometry(prim, raw, 0)
+
+    def refinable_primvars(self, prim, sizes):
+        """{name: (flattened values, interpolation, width)} of the primvars refined with a subdivision surface."""
+        out = {}
+        n_points, n_faces, n_corners = sizes
+        for name, width in (("st", 2), ("displayColor", 3), ("displayOpacity", 1)):
+            primvar = self.UsdGeom.PrimvarsAPI(prim).GetPrimvar(name)
+            if not primvar or not primvar.HasValue():
+                continue
+            interpolation = str(primvar.GetInterpolation())
+            values = primvar.ComputeFlattened(self.time)
+            if values is None or interpolation not in INTERPOLATIONS:
+                continue
+            values = np.array(values, dtype=np.float64).reshape(-1, width)
+            if len(values) < element_count(interpolation, n_points, n_faces, n_corners):
+                self.warn(prim, f"primvars:{name} has {len(values)} values for {interpolation} interpolation where {element_count(interpolation, n_points, n_faces, n_corners)} are needed: ignored")
+                continue
+            out[name] = (values, interpolation, width)
+        return out
+
+    def mesh_geometry(self, prim, raw, level):
+        """Triangles, normals, primvars by corner and subsets of a mesh, after ``level`` Catmull-Clark refinements."""
+        points, counts, indices, holes, left_handed, scheme, skinned = raw
+        n_faces = len(counts)
+        origin = np.arange(n_faces)  # the authored face each face lies in
+        refined = {}
+        if level:
+            primvars = self.refinable_primvars(prim, (len(points), n_faces, len(indices)))
+            face_of_corner = np.repeat(np.arange(n_faces), counts)
+            if holes is not None:  # hole faces are dropped before refining: their edges become boundaries
+                keep = ~np.isin(origin, holes)
+                corner_keep = keep[face_of_corner]
+                counts, indices, origin = counts[keep], indices[corner_keep], origin[keep]
+                primvars = {k: (v[corner_keep] if i == "faceVarying" else v, i, w) for k, (v, i, w) in primvars.items()}
+                holes = None
+            columns = [points] + [v for v, i, _ in primvars.values() if i in ("vertex", "varying")]
+            stacked = np.concatenate(columns, axis=1)
+            face_varying = [v for v, i, _ in primvars.values() if i == "faceVarying"]
+            for _ in range(level):
+                stacked, counts, indices, face_varying, parent = catmull_clark(stacked, counts, indices, face_varying)
+                origin = origin[parent]
+            points, at = stacked[:, :3], 3
+            fv = iter(face_varying)
+            for name, (values, interpolation, width) in primvars.items():
+                if interpolation in ("vertex", "varying"):
+                    refined[name] = (stacked[:, at : at + width], interpolation)
+                    at += width
+                elif interpolation == "faceVarying":
+                    refined[name] = (next(fv), interpolation)
+                else:
+                    refined[name] = (values, interpolation)
+        corners, face = fan_corners(counts)
+        face = origin[face]
+        if holes is not None:
+            keep = ~np.isin(face, holes)
             corners, face = corners[keep], face[keep]
-        if self.get(mesh.GetOrientationAttr(), "rightHanded") == UsdGeom.Tokens.leftHanded:
+        if left_handed:
             corners = corners[:, ::-1].copy()
         triangles = indices[corners].reshape(-1, 3)
-        scheme = str(self.get(mesh.GetSubdivisionSchemeAttr(), "catmullClark"))
-        geometry = _Geometry(points, triangles, corners, face, len(counts), subdivision=scheme)
-        sizes = (len(points), len(counts), len(indices))
-        if scheme != "none":
-            # USD ignores authored normals on subdivision surfaces; their limit surface is smooth
+        geometry = _Geometry(points, triangles, corners, face, n_faces, subdivision=scheme, level=level, raw=raw)
+        sizes = (len(points), n_faces, len(indices))
+        geometry.sizes = sizes
+        if scheme != "none" or (skinned and self.authored_normals(prim)):
+            # USD ignores authored normals on subdivision surfaces, whose limit surface is smooth; a skinned mesh's
+            # authored normals are of its rest pose, so the posed surface's smooth normals stand in for both
             geometry.normals = (vertex_normals(points, triangles), triangles.copy())
         else:
+            mesh = self.UsdGeom.Mesh(prim)
             primvar = self.UsdGeom.PrimvarsAPI(prim).GetPrimvar("normals")
             if primvar and primvar.HasValue():
                 geometry.normals = self.primvar_by_corner(prim, primvar, geometry, sizes, 3)
             elif mesh.GetNormalsAttr().HasValue():
                 values = self.get(mesh.GetNormalsAttr())
                 geometry.normals = self.by_corner(prim, "normals", values, str(mesh.GetNormalsInterpolation()), None, geometry, sizes, 3)
-            if geometry.normals is not None and skinned is not None:
-                # authored normals are of the rest pose: the posed surface's smooth normals stand in for skinned ones
-                geometry.normals = (vertex_normals(points, triangles), triangles.copy())
-            elif geometry.normals is not None:
+            if geometry.normals is not None:
                 geometry.normals = (_unit_rows(geometry.normals[0]), geometry.normals[1])
         primvars = self.UsdGeom.PrimvarsAPI(prim)
         for name, width in (("st", 2), ("displayColor", 3), ("displayOpacity", 1)):
-            primvar = primvars.GetPrimvar(name)
-            if primvar and primvar.HasValue():
+            if level:
+                if name not in refined:
+                    continue
+                values, interpolation = refined[name]
+                read = self.by_corner(prim, name, values, interpolation, None, geometry, sizes, width)
+            else:
+                primvar = primvars.GetPrimvar(name)
+                if not primvar or not primvar.HasValue():
+                    continue
+                interpolation = str(primvar.GetInterpolation())
                 read = self.primvar_by_corner(prim, primvar, geometry, sizes, width)
-                if name == "st":
-                    geometry.uvs = read
-                else:
-                    geometry.primvars[name] = None if read is None else read + (str(primvar.GetInterpolation()),)
-        geometry.sizes = sizes
+            if name == "st":
+                geometry.uvs = read
+            else:
+                geometry.primvars[name] = None if read is None else read + (interpolation,)
         for subset in self.UsdShade.MaterialBindingAPI(prim).GetMaterialBindSubsets():
             if str(self.get(subset.GetElementTypeAttr(), "face")) != "face":
                 continue
             faces = np.array(self.get(subset.GetIndicesAttr(), []), dtype=np.int64)
-            if len(faces) and (faces.min() < 0 or faces.max() >= len(counts)):
+            if len(faces) and (faces.min() < 0 or faces.max() >= n_faces):
                 self.warn(subset.GetPrim(), "GeomSubset indices out of range of the mesh's faces: the out-of-range ones are ignored")
-                faces = faces[(faces >= 0) & (faces < len(counts))]
+                faces = faces[(faces >= 0) & (faces < n_faces)]
             geometry.subsets.append((subset.GetPrim().GetName(), faces))
-        geometry.skinned = prim.GetPath() not in self.skinned and prim.HasAPI(self.UsdSkel.BindingAPI) and bool(self.UsdSkel.BindingAPI(prim).GetJointIndicesPrimvar())
+        geometry.skinned = not skinned and prim.HasAPI(self.UsdSkel.BindingAPI) and bool(self.UsdSkel.BindingAPI(prim).GetJointIndicesPrimvar())
         return geometry
+
+    def authored_normals(self, prim):
+        primvar = self.UsdGeom.PrimvarsAPI(prim).GetPrimvar("normals")
+        return bool(primvar and primvar.HasValue()) or self.UsdGeom.Mesh(prim).GetNormalsAttr().HasValue()
+
+    def refine(self, draw, instances):
+        """A subdivision surface's geometry refined to the deepest level that keeps its placed faces within budget."""
+        geometry = draw.geometry
+        if geometry.raw is None or geometry.subdivision not in ("catmullClark", "loop"):
+            return geometry
+        faces = len(geometry.raw[1]) * instances
+        level = 0
+        while level < MAX_SUBDIVISION_LEVEL and faces * 4 ** (level + 1) <= SUBDIVISION_FACE_BUDGET:
+            level += 1
+        if level == 0:
+            return geometry
+        key = (id(geometry), level)
+        if key not in self.refined:
+            self.refined[key] = self.mesh_geometry(draw.prim, geometry.raw, level)
+        return self.refined[key]
 
     def primvar_by_corner(self, prim, primvar, geometry, sizes, width):
         indices = primvar.GetIndices(self.time) if primvar.IsIndexed() else None
@@ -853,6 +944,7 @@ class _StageReader:
     def emit_draws(self):
         for draw in self.draws.values():
             frames = np.concatenate(draw.frames)
+            draw.geometry = self.refine(draw, len(frames))
             mirrored = np.linalg.det(frames[:, :3, :3]) < 0
             for flip in (False, True):
                 chosen = frames[mirrored == flip]
@@ -905,9 +997,12 @@ class _StageReader:
             self.meshes.append(Mesh(vertices, tris, interior_medium=medium, name=name, instances=n))
             return
         mesh = Mesh(vertices, tris[:, order], name=name, subdivision=geometry.subdivision, instances=n)
-        if geometry.subdivision != "none":
-            # USD ignores authored normals on subdivision surfaces; their limit surface is smooth
-            self.warn(prim, "subdivision surfaces are rendered as their control meshes (faceted); smooth vertex normals are kept for shading", "meshes", n)
+        if geometry.subdivision != "none" and geometry.level:
+            self.warn(prim, f"subdivision surfaces are refined {geometry.level} levels by Catmull-Clark, not to their limit (creases and corners are not sharpened)", "meshes", n)
+        elif geometry.subdivision != "none":
+            self.warn(prim, "subdivision surfaces too large to refine are rendered as their control meshes (faceted); smooth vertex normals are kept for shading", "meshes", n)
+        if geometry.subdivision == "loop":
+            self.warn(prim, "the loop subdivision scheme is refined by Catmull-Clark's rules", "meshes", n)
         if geometry.skinned:
             self.warn(prim, "a mesh with joint influences outside any SkelRoot is not skinned: rendered in its rest pose", "meshes", n)
         if geometry.normals is not None:
