@@ -27,7 +27,8 @@ PREVIEWS = os.path.join(RESULTS, "usd_assets")
 RESOLUTION = (320, 240)
 FOCAL, H_AP, V_AP = 35.0, 36.0, 27.0
 
-# name, stage, the repository's own picture of it, view direction (x, up, toward the viewer)
+# name, stage, the repository's own picture of it, view direction (x, up, toward the viewer), the prim to frame
+FRAME = {"StandardShaderBall": "/standard_shader_ball_scene/shader_ball", "RelationshipEncapsulationTests": "/World"}
 ASSETS = [
     ("OpenChessSet", "full_assets/OpenChessSet/chess_set.usda", "full_assets/OpenChessSet/teaser.png", (0.2, 0.7, 1.0)),
     ("Teapot", "full_assets/Teapot/Teapot.usd", "full_assets/Teapot/screenshots/UtahTeapot.png", (0.5, 0.35, 1.0)),
@@ -52,7 +53,7 @@ def build_layout(root):
         os.chdir(cwd)
 
 
-def overlay(path):
+def overlay(path, frame=None):
     """An in-memory stage: the asset as a sublayer, and our camera, rect light and fog over it."""
     from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdShade, UsdVol
 
@@ -63,7 +64,7 @@ def overlay(path):
     mpu = UsdGeom.GetStageMetersPerUnit(asset)
     time_code = asset.GetStartTimeCode() if asset.HasAuthoredMetadata("startTimeCode") else Usd.TimeCode.Default()
     cache = UsdGeom.BBoxCache(time_code, [UsdGeom.Tokens.default_, UsdGeom.Tokens.render])
-    box = cache.ComputeWorldBound(asset.GetPseudoRoot()).ComputeAlignedRange()
+    box = cache.ComputeWorldBound(asset.GetPrimAtPath(frame) if frame else asset.GetPseudoRoot()).ComputeAlignedRange()
     lo, hi = np.array(box.GetMin()), np.array(box.GetMax())
     centre, size = (lo + hi) / 2, float(np.linalg.norm(hi - lo))
     stage = Usd.Stage.CreateInMemory()
@@ -163,7 +164,7 @@ def run(root, spp, only):
         if not os.path.isfile(path):
             rows.append((name, None, f"not found: {rel}"))
             continue
-        stage, centre, size, up, mpu, mods = overlay(path)
+        stage, centre, size, up, mpu, mods = overlay(path, FRAME.get(name))
         dress(stage, centre, size, up, mpu, view, mods)
         where = stage.GetRootLayer().identifier
         with warnings.catch_warnings(record=True) as caught:
