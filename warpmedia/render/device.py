@@ -1,7 +1,9 @@
 """Device-side scene data and the building blocks of the integrator, as Warp functions.
 
-Nothing here depends on the distance-sampling technique: the kernels in
-``kernels.py`` are generated per technique and call these functions.
+The scene's structs, the pixel's random-number stream, the camera, surface
+queries against the BVH, lights (sampling, cones, visibility) and the phase
+function. The medium walk is in ``medium.py``, the estimator's steps in
+``integrator.py``; nothing here depends on the distance-sampling technique.
 
 Random numbers: a uint32 state passed to a ``@wp.func`` does not advance in the
 caller, so functions that consume random numbers take the state and return the
@@ -23,6 +25,11 @@ LIGHT_TRIANGLE = wp.constant(5)
 
 # how many medium boundaries a ray may cross before it is given up
 MAX_CROSSINGS = 64
+# rays leave a surface this far along, relative to the scene's size (SceneData.epsilon)
+RAY_EPSILON = 1.0e-5
+# cone_interval needs a cone narrower than a half-space (pi / 2); the camera segments of wider
+# spots are sampled whole, and cone_factor gives their unlit part zero weight
+SPOT_CLIP_MAX_ANGLE = wp.constant(1.5)
 INV_PI = wp.constant(0.3183098861837907)
 TWO_PI = wp.constant(6.283185307179586)
 FLOAT_INF = wp.constant(float("inf"))
@@ -242,41 +249,6 @@ def is_boundary(scene: SceneData, material: wp.int32) -> wp.bool:
     return scene.mat_medium[material] >= 0
 
 
-@wp.func
-def segment_transmittance(scene: SceneData, medium: wp.int32, length: float) -> wp.vec3:
-    if medium < 0:
-        return wp.vec3(1.0, 1.0, 1.0)
-    st = scene.media[medium].sigma_t
-    if length >= FLOAT_INF:
-        return wp.vec3(wp.where(st[0] > 0.0, 0.0, 1.0), wp.where(st[1] > 0.0, 0.0, 1.0), wp.where(st[2] > 0.0, 0.0, 1.0))
-    return wp.vec3(wp.exp(-st[0] * length), wp.exp(-st[1] * length), wp.exp(-st[2] * length))
-
-
-@wp.func
-def shadow_transmittance(scene: SceneData, x: wp.vec3, medium: wp.int32, d: wp.vec3, dist: float) -> wp.vec3:
-    """RGB transmittance from x toward d over dist (inf for a distant light): 0 if an opaque surface blocks it."""
-    zero = wp.vec3(0.0, 0.0, 0.0)
-    reach = dist * (1.0 - 2.0 * scene.epsilon)  # stop short of the light's own surface
-    if occluded(scene, x, d, reach):
-        return zero
-    tr = wp.vec3(1.0, 1.0, 1.0)
-    pos = x
-    remaining = reach
-    med = medium
-    gap = float(0.0)  # the stretch of the new medium skipped by the last offset
-    for crossing in range(MAX_CROSSINGS):
-        h = boundary_hit(scene, pos, d, remaining)
-        if h.t >= FLOAT_INF:
-            return wp.cw_mul(tr, segment_transmittance(scene, med, gap + remaining))
-        tr = wp.cw_mul(tr, segment_transmittance(scene, med, gap + h.t))
-        med = medium_after_crossing(scene, h)
-        hit_point = pos + d * h.t
-        gap = offset_length(scene, hit_point)
-        pos = hit_point + d * gap
-        remaining = remaining - h.t - gap
-    return zero
-
-
 # ---------------------------------------------------------------------------
 # lights
 # ---------------------------------------------------------------------------
@@ -309,7 +281,7 @@ def sample_cone(axis: wp.vec3, cos_max: float, u1: float, u2: float) -> wp.vec3:
     c = 1.0 - u1 * (1.0 - cos_max)
     s = wp.sqrt(wp.max(0.0, 1.0 - c * c))
     phi = TWO_PI * u2
-    wx, wy = ws.phase.frame_from(axis)
+    wx, wy = ws.frame_from(axis)
     return wp.normalize(wx * (s * wp.cos(phi)) + wy * (s * wp.sin(phi)) + axis * c)
 
 
@@ -460,20 +432,13 @@ def sample_light_from(light: Light, x: wp.vec3, u1: float, u2: float) -> LightSa
 
 
 @wp.func
-def emitted_toward(ls: LightSample, x: wp.vec3) -> wp.vec4:
-    """(unit direction from x to the light, distance, geometric factor G / pdf) for a light sample.
-
-    G is the light cosine over r^2 for area lights, 1/r^2 for a point light, and
-    1 for a distant light (whose pdf is per solid angle). Zero when x is behind
-    the emitting side.
-    """
+def direction_to_light(ls: LightSample, x: wp.vec3):
+    """The unit direction from x to a light sample, and its distance (+inf for a distant light)."""
     if ls.distant != 0:
-        return wp.vec4(ls.direction[0], ls.direction[1], ls.direction[2], FLOAT_INF)
+        return ls.direction, FLOAT_INF
     to_light = ls.position - x
-    dist2 = wp.dot(to_light, to_light)
-    dist = wp.sqrt(dist2)
-    d = to_light / dist
-    return wp.vec4(d[0], d[1], d[2], dist)
+    dist = wp.sqrt(wp.dot(to_light, to_light))
+    return to_light / dist, dist
 
 
 @wp.func
@@ -567,58 +532,11 @@ def phase_value(scene: SceneData, medium: wp.int32, light_dir: wp.vec3, view_dir
 
 
 @wp.func
-def light_seen_from(scene: SceneData, x: wp.vec3, rng: wp.uint32):
-    """Next-event estimation's light sample at x: a light picked by power and a point on it.
-
-    Returns (sample, unit direction to it, distance, G / pdf, pick probability, advanced RNG).
-    G / pdf is 0 where nothing is lit, also in a scene without lights; the three
-    random numbers are drawn either way, so that the path's later draws do not move.
-    """
-    state = rng
-    u_pick = wp.randf(state)
-    u1 = wp.randf(state)
-    u2 = wp.randf(state)
-    if scene.light_count == 0:
-        return LightSample(), wp.vec3(0.0, 0.0, 1.0), 0.0, 0.0, 1.0, state
-    index = pick_light(scene, u_pick)
-    ls = sample_light_from(scene.lights[index], x, u1, u2)
-    dd = emitted_toward(ls, x)
-    d = wp.vec3(dd[0], dd[1], dd[2])
-    return ls, d, dd[3], light_geometry(ls, d, dd[3]), light_pick_probability(scene, index), state
-
-
-@wp.func
-def direct_at_medium(scene: SceneData, x: wp.vec3, medium: wp.int32, view_dir: wp.vec3, rng: wp.uint32):
-    """Next-event estimate of in-scattered light at x (without sigma_s), and the advanced RNG."""
-    zero = wp.vec3(0.0, 0.0, 0.0)
-    ls, d, dist, geometry, pick, state = light_seen_from(scene, x, rng)
-    if geometry <= 0.0:
-        return zero, state
-    tr = shadow_transmittance(scene, x, medium, d, dist)
-    weight = geometry * phase_value(scene, medium, d, view_dir) / pick
-    return wp.cw_mul(tr, ls.radiance) * weight, state
-
-
-@wp.func
-def direct_at_surface(scene: SceneData, x: wp.vec3, n: wp.vec3, albedo: wp.vec3, medium: wp.int32, rng: wp.uint32):
-    """Next-event estimate of reflected light at a Lambert surface point (n faces the viewer)."""
-    zero = wp.vec3(0.0, 0.0, 0.0)
-    ls, d, dist, geometry, pick, state = light_seen_from(scene, x, rng)
-    cos_s = wp.dot(n, d)
-    if cos_s <= 0.0 or geometry <= 0.0:
-        return zero, state
-    start = offset_along(scene, x, n)
-    tr = shadow_transmittance(scene, start, medium, d, dist)
-    weight = geometry * cos_s * INV_PI / pick
-    return wp.cw_mul(wp.cw_mul(tr, ls.radiance), albedo) * weight, state
-
-
-@wp.func
 def cosine_direction(n: wp.vec3, u1: float, u2: float) -> wp.vec3:
     """A direction about n with density cos / pi."""
     d = ws.lights.concentric_disk(u1, u2)
     z = wp.sqrt(wp.max(0.0, 1.0 - d[0] * d[0] - d[1] * d[1]))
-    wx, wy = ws.phase.frame_from(n)
+    wx, wy = ws.frame_from(n)
     return wp.normalize(wx * d[0] + wy * d[1] + n * z)
 
 

@@ -22,14 +22,6 @@ measures the light's transmittance exactly. A share ``DEFENSIVE_SHARE`` of the
 samples is plain free flight, so that wherever the fit is wrong (a concave
 boundary, nested media, an occluder it does not see) the weights stay within
 1 / DEFENSIVE_SHARE of free flight's.
-
-Measured on ``distant_cloud`` (160 x 120, 5 s each at equal time, the two
-taking turns; 2026-12-14), against free flight: three rays (the ends and the
-middle, depth piecewise linear): SMAPE 0.78x, relMSE 1.1x, time per sample
-1.37x. The ends alone (a ray where an end does not face the light, depth
-linear): SMAPE 0.90x at 1.2x. One ray as above: SMAPE 0.73x to 0.77x, relMSE
-0.86x to 0.98x, time per sample 1.08x to 1.13x, with a defensive share of 0.1
-or 0.2 (0.1 kept). The final figures are in benchmarks/results/REPORT.md.
 """
 
 import warp as wp
@@ -115,7 +107,7 @@ def sample_distant_product(
     uu = wp.float64(u)
     t = float(0.0)
     if uu < DEFENSIVE_SHARE:
-        t = ws.sample_transmittance(ray, no_light, medium, wp.min(wp.float32(uu / DEFENSIVE_SHARE), 0.99999994)).t
+        t = ws.sample_transmittance(ray, no_light, medium, wp.min(wp.float32(uu / DEFENSIVE_SHARE), ws.ONE_MINUS_EPSILON)).t
     else:
         drawn = ws.sample_two_piece_exponential(fit, (uu - DEFENSIVE_SHARE) / (wp.float64(1.0) - DEFENSIVE_SHARE))
         t = wp.min(wp.max(wp.float32(drawn), ray.tmin), ray.tmax)

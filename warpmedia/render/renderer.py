@@ -196,7 +196,7 @@ class DeviceScene:
         cam_medium = medium_at(scene, scene.camera.to_world[3, :3])
         data.camera_medium = -1 if cam_medium is None else int(cam_medium)
         data.light_count = self.light_count
-        data.epsilon = 1.0e-5
+        data.epsilon = dev.RAY_EPSILON
         data.camera = self._camera(scene.camera)
         data.width = self.width
         data.height = self.height

@@ -20,26 +20,7 @@ and its sample, pdf and cdf) and the NumPy host API
 (``sample_distance``, ``pdf_distance``).
 """
 
-from .basic import (
-    pdf_equiangular,
-    pdf_equiangular_clamped,
-    pdf_point_normal,
-    pdf_transmittance,
-    pdf_uniform,
-    sample_equiangular,
-    sample_equiangular_clamped,
-    sample_point_normal,
-    sample_transmittance,
-    sample_uniform,
-)
-from .bezier import (
-    pdf_bezier_phase_taylor_tr_normal,
-    pdf_bezier_tr_taylor_phase,
-    pdf_bezier_tr_taylor_phase_normal,
-    sample_bezier_phase_taylor_tr_normal,
-    sample_bezier_tr_taylor_phase,
-    sample_bezier_tr_taylor_phase_normal,
-)
+from . import registry as _registry
 from .exponential import (
     TwoPieceExponential,
     cdf_two_piece_exponential,
@@ -47,10 +28,9 @@ from .exponential import (
     sample_two_piece_exponential,
     two_piece_exponential,
 )
-from .fitted import pdf_fitted_product, sample_fitted_product
 from .host import pdf_distance, sample_distance
 from .lights import sample_disk, sample_mesh, sample_rect, sample_sphere, sample_triangle
-from .phase import hg_eval, hg_sample, hg_sample_cos
+from .phase import frame_from, hg_eval, hg_sample, hg_sample_cos
 from .registry import (
     PAPER_TECHNIQUES,
     TECHNIQUE_INFO,
@@ -60,11 +40,10 @@ from .registry import (
     technique_functions,
     technique_id,
 )
-from .tabulated import pdf_tabulated_product, sample_tabulated_product
-from .taylor import (
-    pdf_taylor_phase_normal,
-    pdf_taylor_tr_normal,
-    sample_taylor_phase_normal,
-    sample_taylor_tr_normal,
-)
-from .types import AreaSample, DistanceSample, LightPoint, MediumParams, RaySegment
+from .types import ONE_MINUS_EPSILON, AreaSample, DistanceSample, LightPoint, MediumParams, RaySegment
+
+# every technique's sample_<name> and pdf_<name>, from the one table
+for _technique in _registry.TECHNIQUE_INFO.values():
+    globals()[f"sample_{_technique.name}"] = _technique.sample
+    globals()[f"pdf_{_technique.name}"] = _technique.pdf
+del _technique

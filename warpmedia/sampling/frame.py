@@ -10,7 +10,7 @@ plane cuts the ray. In float32 that cancellation would make the returned pdf
 differ from the true density by up to 1e-3 on short segments, a bias a careful
 test detects. On the CPU float64 arithmetic costs about the same as float32.
 
-Notation (see ``shared/design/sampling-math.md``)::
+Notation::
 
     delta = w . (p - o)         ray parameter of the point closest to the light
     D     = |o + delta w - p|   distance from the ray to the light point
@@ -21,11 +21,11 @@ Notation (see ``shared/design/sampling-math.md``)::
 
 import warp as wp
 
+from .phase import frame_from
 from .types import LightPoint, MediumParams, RaySegment
 
 F64_INF = wp.constant(wp.float64(float("inf")))
 F64_HALF_PI = wp.constant(wp.float64(1.5707963267948966))
-F64_PI = wp.constant(wp.float64(3.141592653589793))
 
 # A light point closer to the ray line than this fraction of its distance is
 # moved off the line: the theta parameterisation needs D > 0.
@@ -51,16 +51,6 @@ class SegmentFrame:
     lit: wp.int32
     sigma_t: wp.float64
     g: wp.float64
-
-
-@wp.func
-def orthogonal_unit(w: wp.vec3d) -> wp.vec3d:
-    """A unit vector orthogonal to the unit vector w (Duff et al. 2017)."""
-    sign = wp.float64(1.0)
-    if w[2] < wp.float64(0.0):
-        sign = wp.float64(-1.0)
-    k = wp.float64(-1.0) / (sign + w[2])
-    return wp.vec3d(wp.float64(1.0) + sign * w[0] * w[0] * k, sign * w[0] * w[1] * k, -sign * w[0])
 
 
 @wp.func
@@ -91,7 +81,8 @@ def make_frame(ray: RaySegment, light: LightPoint, medium: MediumParams) -> Segm
         fr.a = a_dist / dist
     else:
         dist = floor
-        fr.a = wp.dot(n, orthogonal_unit(w))
+        off_line, unused = frame_from(w)
+        fr.a = wp.dot(n, off_line)
         a_dist = fr.a * dist
     fr.dist = dist
     fr.b = wp.dot(n, w)
@@ -126,25 +117,6 @@ def make_frame(ray: RaySegment, light: LightPoint, medium: MediumParams) -> Segm
 def dist_to_light(fr: SegmentFrame, s: wp.float64) -> wp.float64:
     """r = |x(s) - p|."""
     return wp.sqrt(fr.dist * fr.dist + s * s)
-
-
-@wp.func
-def light_cosine(fr: SegmentFrame, s: wp.float64) -> wp.float64:
-    """N(s) = n . (x - p) / |x - p|, the emitter's cosine toward x(s); 1 for a point emitter."""
-    if fr.isotropic != 0:
-        return wp.float64(1.0)
-    return (fr.a * fr.dist + fr.b * s) / dist_to_light(fr, s)
-
-
-@wp.func
-def theta_of(fr: SegmentFrame, s: wp.float64) -> wp.float64:
-    return wp.atan2(s, fr.dist)
-
-
-@wp.func
-def dtheta_ds(fr: SegmentFrame, s: wp.float64) -> wp.float64:
-    """The Jacobian d theta / d s = D / r^2 that turns a theta-density into a t-density."""
-    return fr.dist / (fr.dist * fr.dist + s * s)
 
 
 @wp.func
@@ -193,11 +165,6 @@ def to_ray_t(fr: SegmentFrame, s: wp.float64, ray: RaySegment) -> wp.float32:
     """The float32 ray parameter of s, kept inside [tmin, tmax]."""
     t = wp.float32(fr.delta + s)
     return wp.min(wp.max(t, ray.tmin), ray.tmax)
-
-
-@wp.func
-def to_frame_s(fr: SegmentFrame, t: wp.float32) -> wp.float64:
-    return wp.float64(t) - fr.delta
 
 
 @wp.func

@@ -81,7 +81,6 @@ def pdf_distance_kernel(
 
 
 _VECTOR_ARGS = ("origin", "direction", "light_position", "light_normal")
-_SCALAR_ARGS = ("tmin", "tmax", "sigma_t", "g")
 
 
 def _rows(name, value, width):

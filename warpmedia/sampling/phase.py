@@ -5,6 +5,8 @@ the direction the light travelled before scattering and the one it travels
 after, so g > 0 scatters forward (cos_theta near 1).
 """
 
+from typing import Any
+
 import warp as wp
 
 INV_FOUR_PI = wp.constant(0.07957747154594767)
@@ -27,15 +29,16 @@ def hg_sample_cos(g: float, u: float) -> float:
 
 
 @wp.func
-def frame_from(wz: wp.vec3):
-    """Two unit vectors that complete the unit vector wz to an orthonormal basis."""
-    sign = 1.0
-    if wz[2] < 0.0:
-        sign = -1.0
-    k = -1.0 / (sign + wz[2])
+def frame_from(wz: Any):
+    """Two unit vectors that complete the unit vector wz (vec3 or vec3d) to an orthonormal basis (Duff et al. 2017)."""
+    one = type(wz[2])(1.0)
+    sign = one
+    if wz[2] < type(wz[2])(0.0):
+        sign = -one
+    k = -one / (sign + wz[2])
     b = wz[0] * wz[1] * k
-    wx = wp.vec3(1.0 + sign * wz[0] * wz[0] * k, sign * b, -sign * wz[0])
-    wy = wp.vec3(b, sign + wz[1] * wz[1] * k, -wz[1])
+    wx = type(wz)(one + sign * wz[0] * wz[0] * k, sign * b, -sign * wz[0])
+    wy = type(wz)(b, sign + wz[1] * wz[1] * k, -wz[1])
     return wx, wy
 
 

@@ -1,4 +1,4 @@
-"""The structs of the public Warp API.
+"""The structs and constants of the public Warp API.
 
 Every distance sampler takes a :class:`RaySegment`, a :class:`LightPoint` and a
 :class:`MediumParams`, plus one uniform number, and returns a
@@ -7,6 +7,10 @@ filled in any user kernel.
 """
 
 import warp as wp
+
+# the largest float32 below 1 (pbrt's OneMinusEpsilon): uniform numbers are kept below it, so that
+# the samplers' inverse CDFs never see u = 1
+ONE_MINUS_EPSILON = wp.constant(1.0 - 2.0**-24)
 
 
 @wp.struct

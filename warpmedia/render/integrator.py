@@ -1,0 +1,289 @@
+"""The steps of the estimator that do not depend on the distance-sampling technique.
+
+``kernels.py`` assembles them, per technique, into the render kernel. A camera
+sample is: the camera ray (``camera_ray``); the medium walk along it
+(``medium.py``), with a single-scattering estimate per medium segment (a light
+picked by power, the part of the segment it can reach: ``lit_interval``, a
+distance from the technique, weighed by ``in_scattered``); emitters seen
+directly (``clip_to_seen_light``); direct light where the ray ends on a surface
+(``shade_camera_hit``); and for max_depth > 1 the path continued from a
+free-flight vertex drawn along the camera ray (``continue_path``).
+
+The path's later vertices come from ``free_flight`` (spectral MIS over RGB)
+with next-event estimation (``direct_at_medium``, ``direct_at_surface``) at
+each, HG and Lambert sampling, and Russian roulette. The first vertex gets no
+next-event estimate: the single-scattering estimates already count those paths.
+"""
+
+import warp as wp
+
+import warpmedia.sampling as ws
+
+from .device import (
+    FLOAT_INF,
+    INV_PI,
+    MAX_CROSSINGS,
+    SPOT_CLIP_MAX_ANGLE,
+    Hit,
+    Light,
+    LightSample,
+    SceneData,
+    camera_clip,
+    camera_ray_direction,
+    cone_interval,
+    cosine_direction,
+    direction_to_light,
+    first_visible_light,
+    light_geometry,
+    light_pick_probability,
+    max3,
+    mean3,
+    offset_along,
+    phase_value,
+    pick_light,
+    sample_light_from,
+)
+from .medium import (
+    SEGMENT_ESCAPE,
+    SEGMENT_SURFACE,
+    MediumSegment,
+    begin_free_flight,
+    flight_through,
+    segment_transmittance,
+    shadow_transmittance,
+    walk_begin,
+    walk_next_segment,
+)
+
+VERTEX_ESCAPED = wp.constant(-1)
+VERTEX_MEDIUM = wp.constant(0)
+VERTEX_SURFACE = wp.constant(1)
+
+
+@wp.struct
+class PathVertex:
+    """Where a free flight ended: a scattering point, a surface point, or nowhere (escaped)."""
+
+    kind: wp.int32
+    position: wp.vec3
+    direction: wp.vec3  # the direction the path arrived along
+    medium: wp.int32  # the medium the path is in at this vertex
+    normal: wp.vec3  # surfaces: geometric normal, turned toward the arriving path
+    albedo: wp.vec3
+    weight: wp.vec3  # transmittance x (sigma_s at a scattering point) / sampling density
+
+
+@wp.func
+def facing_normal(h: Hit) -> wp.vec3:
+    """The hit's geometric normal, turned toward the ray that arrived."""
+    return wp.where(h.front != 0, h.normal, -h.normal)
+
+
+@wp.func
+def scattering_vertex(scene: SceneData, position: wp.vec3, direction: wp.vec3, medium: wp.int32, tr: wp.vec3) -> PathVertex:
+    """A free flight's scattering vertex, tr the transmittance to it: weight T sigma_s / mean(sigma_t T)."""
+    m = scene.media[medium]
+    v = PathVertex()
+    v.kind = VERTEX_MEDIUM
+    v.position = position
+    v.direction = direction
+    v.medium = medium
+    v.weight = wp.cw_mul(tr, m.sigma_s) / mean3(wp.cw_mul(tr, m.sigma_t))
+    return v
+
+
+@wp.func
+def surface_vertex(scene: SceneData, seg: MediumSegment, direction: wp.vec3, tr: wp.vec3) -> PathVertex:
+    """A free flight's vertex on the opaque surface that ends ``seg``: weight T / mean(T)."""
+    v = PathVertex()
+    v.kind = VERTEX_SURFACE
+    v.position = seg.end_point
+    v.direction = direction
+    v.medium = seg.medium
+    v.normal = facing_normal(seg.hit)
+    v.albedo = scene.mat_albedo[seg.hit.material]
+    v.weight = tr / mean3(tr)
+    return v
+
+
+@wp.func
+def free_flight(scene: SceneData, o: wp.vec3, d: wp.vec3, medium: wp.int32, rng: wp.uint32):
+    """Trace a path ray to its next vertex, the distance drawn with spectral MIS over RGB (``FreeFlight``)."""
+    flight, state = begin_free_flight(rng)
+    escaped = PathVertex()
+    escaped.kind = VERTEX_ESCAPED
+    tr = wp.vec3(1.0, 1.0, 1.0)
+    walk = walk_begin(scene, o, d, 0.0, FLOAT_INF, medium, 0)
+    for crossing in range(MAX_CROSSINGS):
+        seg, walk = walk_next_segment(scene, walk)
+        length = seg.gap + seg.reach
+        if seg.medium >= 0:
+            scattered, t, flight = flight_through(scene, flight, seg.medium, length)
+            if scattered:
+                tr_t = wp.cw_mul(tr, segment_transmittance(scene, seg.medium, t))
+                return scattering_vertex(scene, seg.start + d * (t - seg.gap), d, seg.medium, tr_t), state
+        if seg.kind == SEGMENT_ESCAPE:
+            return escaped, state
+        tr = wp.cw_mul(tr, segment_transmittance(scene, seg.medium, length))
+        if seg.kind == SEGMENT_SURFACE:
+            return surface_vertex(scene, seg, d, tr), state
+    return escaped, state
+
+
+# ---------------------------------------------------------------------------
+# next-event estimation
+# ---------------------------------------------------------------------------
+
+
+@wp.func
+def light_seen_from(scene: SceneData, x: wp.vec3, rng: wp.uint32):
+    """Next-event estimation's light sample at x: a light picked by power and a point on it.
+
+    Returns (sample, unit direction to it, distance, G / pdf, pick probability, advanced RNG).
+    G / pdf is 0 where nothing is lit, also in a scene without lights; the three
+    random numbers are drawn either way, so that the path's later draws do not move.
+    """
+    state = rng
+    u_pick = wp.randf(state)
+    u1 = wp.randf(state)
+    u2 = wp.randf(state)
+    if scene.light_count == 0:
+        return LightSample(), wp.vec3(0.0, 0.0, 1.0), 0.0, 0.0, 1.0, state
+    index = pick_light(scene, u_pick)
+    ls = sample_light_from(scene.lights[index], x, u1, u2)
+    d, dist = direction_to_light(ls, x)
+    return ls, d, dist, light_geometry(ls, d, dist), light_pick_probability(scene, index), state
+
+
+@wp.func
+def direct_at_medium(scene: SceneData, x: wp.vec3, medium: wp.int32, view_dir: wp.vec3, rng: wp.uint32):
+    """Next-event estimate of in-scattered light at x (without sigma_s), and the advanced RNG."""
+    zero = wp.vec3(0.0, 0.0, 0.0)
+    ls, d, dist, geometry, pick, state = light_seen_from(scene, x, rng)
+    if geometry <= 0.0:
+        return zero, state
+    tr = shadow_transmittance(scene, x, medium, d, dist)
+    weight = geometry * phase_value(scene, medium, d, view_dir) / pick
+    return wp.cw_mul(tr, ls.radiance) * weight, state
+
+
+@wp.func
+def direct_at_surface(scene: SceneData, x: wp.vec3, n: wp.vec3, albedo: wp.vec3, medium: wp.int32, rng: wp.uint32):
+    """Next-event estimate of reflected light at a Lambert surface point (n faces the viewer)."""
+    zero = wp.vec3(0.0, 0.0, 0.0)
+    ls, d, dist, geometry, pick, state = light_seen_from(scene, x, rng)
+    cos_s = wp.dot(n, d)
+    if cos_s <= 0.0 or geometry <= 0.0:
+        return zero, state
+    start = offset_along(scene, x, n)
+    tr = shadow_transmittance(scene, start, medium, d, dist)
+    weight = geometry * cos_s * INV_PI / pick
+    return wp.cw_mul(wp.cw_mul(tr, ls.radiance), albedo) * weight, state
+
+
+# ---------------------------------------------------------------------------
+# the camera ray
+# ---------------------------------------------------------------------------
+
+
+@wp.func
+def camera_ray(scene: SceneData, px: float, py: float):
+    """The camera ray through film position (px, py): origin, unit direction, and the t of its near and far clips."""
+    cam = scene.camera
+    d = camera_ray_direction(cam, scene.width, scene.height, px, py)
+    t_far = camera_clip(cam, d, cam.far)
+    t_near = wp.min(camera_clip(cam, d, cam.near), t_far)
+    return cam.origin, d, t_near, t_far
+
+
+@wp.func
+def clip_to_seen_light(scene: SceneData, seg: MediumSegment, d: wp.vec3):
+    """The segment cut where the camera ray first sees an area light, and that light's index (-1: none)."""
+    seen = first_visible_light(scene, seg.start, d, seg.t1 - seg.start_t)
+    index = int(seen[1])
+    clipped = seg
+    if index >= 0:
+        clipped.t1 = seg.start_t + seen[0]
+        clipped.end_outward = wp.vec3(0.0, 0.0, 0.0)
+    return clipped, index
+
+
+@wp.func
+def lit_interval(o: wp.vec3, d: wp.vec3, light: Light, ls: LightSample, t0: float, t1: float) -> wp.vec2:
+    """The part of [t0, t1] that a light sample can reach: all of it, or a spot's cone (empty when its ends cross)."""
+    if light.cone_angle >= 0.0 and light.cone_angle < SPOT_CLIP_MAX_ANGLE:
+        return cone_interval(o, d, ls.position, light.spot_axis, light.cone_angle, t0, t1)
+    return wp.vec2(t0, t1)
+
+
+@wp.func
+def in_scattered(scene: SceneData, o: wp.vec3, d: wp.vec3, seg: MediumSegment, ls: LightSample, pick: float, ds: ws.DistanceSample) -> wp.vec3:
+    """The single-scattering estimate at o + ds.t d: light from ``ls`` through its shadow ray, then to the camera.
+
+    ``pick``: the probability of having picked the light; the camera's transmittance runs from the segment's start.
+    """
+    zero = wp.vec3(0.0, 0.0, 0.0)
+    m = scene.media[seg.medium]
+    x = o + d * ds.t
+    to_light, dist = direction_to_light(ls, x)
+    geometry = light_geometry(ls, to_light, dist)
+    if geometry <= 0.0:
+        return zero
+    tr_light = shadow_transmittance(scene, x, seg.medium, to_light, dist)
+    tr_camera = segment_transmittance(scene, seg.medium, ds.t - seg.t0)
+    weight = geometry * phase_value(scene, seg.medium, to_light, -d) / (ds.pdf * pick)
+    return wp.cw_mul(wp.cw_mul(wp.cw_mul(tr_camera, m.sigma_s), tr_light), ls.radiance) * weight
+
+
+@wp.func
+def shade_camera_hit(scene: SceneData, seg: MediumSegment, beta: wp.vec3, radiance: wp.vec3, rng: wp.uint32):
+    """The radiance with the camera ray's opaque hit added: its emission (front side) and its direct light."""
+    state = rng
+    total = radiance
+    if seg.hit.front != 0:
+        total = total + wp.cw_mul(beta, scene.mat_emission[seg.hit.material])
+    albedo = scene.mat_albedo[seg.hit.material]
+    direct, state = direct_at_surface(scene, seg.end_point, facing_normal(seg.hit), albedo, seg.medium, state)
+    return total + wp.cw_mul(beta, direct), state
+
+
+# ---------------------------------------------------------------------------
+# paths of more than one vertex
+# ---------------------------------------------------------------------------
+
+
+@wp.func
+def continue_path(scene: SceneData, first: PathVertex, throughput: wp.vec3, max_depth: int, rng: wp.uint32):
+    """Radiance of the paths through ``first`` with 2 to max_depth vertices (next-event estimation from the second)."""
+    state = rng
+    total = wp.vec3(0.0, 0.0, 0.0)
+    beta = throughput
+    v = first
+    for depth in range(2, max_depth + 1):
+        origin = v.position
+        u1 = wp.randf(state)
+        u2 = wp.randf(state)
+        d = wp.vec3()
+        if v.kind == VERTEX_MEDIUM:
+            d = ws.hg_sample(v.direction, scene.media[v.medium].g, u1, u2)
+        else:
+            d = cosine_direction(v.normal, u1, u2)
+            beta = wp.cw_mul(beta, v.albedo)
+            origin = offset_along(scene, v.position, v.normal)
+        nxt, state = free_flight(scene, origin, d, v.medium, state)
+        if nxt.kind == VERTEX_ESCAPED:
+            break
+        beta = wp.cw_mul(beta, nxt.weight)
+        if nxt.kind == VERTEX_MEDIUM:
+            direct, state = direct_at_medium(scene, nxt.position, nxt.medium, -d, state)
+            total = total + wp.cw_mul(beta, direct)
+        else:
+            direct, state = direct_at_surface(scene, nxt.position, nxt.normal, nxt.albedo, nxt.medium, state)
+            total = total + wp.cw_mul(beta, direct)
+        if depth >= 3:
+            survive = wp.clamp(max3(beta), 0.05, 0.95)
+            if wp.randf(state) >= survive:
+                break
+            beta = beta / survive
+        v = nxt
+    return total, state
