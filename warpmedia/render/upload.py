@@ -16,8 +16,6 @@ LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
 # the parity ray of medium_at: the diagonal, tilted off it, so that it misses the edges and vertices of boxes
 PARITY_DIRECTION = np.array([0.5773502691896258, 0.5773502691896257, 0.5773502691896259]) + np.array([1e-3, -2e-3, 3e-3])
 PARITY_DIRECTION /= np.linalg.norm(PARITY_DIRECTION)
-# the offset of rays leaving a surface (SceneData.epsilon)
-RAY_EPSILON = 1.0e-5
 
 
 def sampler_sigma_t(sigma_t, mode):
@@ -180,7 +178,7 @@ class DeviceScene:
         cam_medium = medium_at(scene, scene.camera.to_world[3, :3], device=device)
         data.camera_medium = -1 if cam_medium is None else int(cam_medium)
         data.light_count = self.light_count
-        data.epsilon = RAY_EPSILON
+        data.epsilon = dev.RAY_EPSILON
         data.camera = self._camera(scene.camera)
         data.width = self.width
         data.height = self.height
