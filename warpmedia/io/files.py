@@ -25,7 +25,9 @@ def check_writable(path):
     if os.path.isdir(path):
         raise OutputError(f"{path}: is a directory")
     if not os.path.isdir(directory):
-        raise OutputError(f"{path}: directory {directory} does not exist")
+        if os.path.exists(directory):
+            raise OutputError(f"{path}: {directory} is not a directory")
+        raise OutputError(f"{path}: directory {directory} does not exist (create it first: mkdir -p {os.path.dirname(path) or '.'})")
     if not os.access(directory, os.W_OK | os.X_OK):
         raise OutputError(f"{path}: directory {directory} is not writable")
     if os.path.exists(path) and not os.access(path, os.W_OK):
