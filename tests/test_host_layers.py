@@ -14,6 +14,13 @@ from warpmedia.io import OutputError, PendingOutputs, files, write_exr
 from warpmedia.render.schedule import MAX_PASS_SPP, PassSizer
 from warpmedia.render.upload import medium_at
 
+try:
+    from conftest import DEVICE_PARAMS  # the suite's devices: "cpu", and "cuda:N" where Warp finds one
+except ImportError:  # a conftest without the device list
+    DEVICE_PARAMS = ["cpu"]
+
+on_every_device = pytest.mark.parametrize("device", DEVICE_PARAMS)
+
 
 def convex_contains(mesh, points):
     """Inside a closed convex mesh with outward faces: behind every face's plane (no ray casting)."""
@@ -27,7 +34,8 @@ def moved(mesh, offset):
     return mesh
 
 
-def test_the_camera_medium_is_the_enclosing_boundary_as_half_spaces_say():
+@on_every_device
+def test_the_camera_medium_is_the_enclosing_boundary_as_half_spaces_say(device):
     shapes = [
         box_mesh([-2, -1, -1], [0, 1, 1], interior_medium=1),
         box_mesh([0.5, -1, -1], [2.5, 1, 1], interior_medium=2),
@@ -43,7 +51,7 @@ def test_the_camera_medium_is_the_enclosing_boundary_as_half_spaces_say():
     assert clear.sum() > 500 and inside[clear].any(axis=0).all()
     for p, flags in zip(points[clear], inside[clear]):
         expected = shapes[int(np.argmax(flags))].interior_medium if flags.any() else 0
-        assert medium_at(scene, p) == expected, (p, flags)
+        assert medium_at(scene, p, device=device) == expected, (p, flags)
 
 
 def _planes(mesh, points):
@@ -53,9 +61,10 @@ def _planes(mesh, points):
     return n, points[:, None, :] - v[None, :, 0]
 
 
-def test_without_boundaries_the_camera_is_in_the_global_medium():
+@on_every_device
+def test_without_boundaries_the_camera_is_in_the_global_medium(device):
     scene = wm.Scene(camera=wm.Camera.look_at([0, 0, 5], [0, 0, 0]), meshes=[box_mesh([-1, -1, -1], [1, 1, 1])], media=[wm.Medium(0.1, 0.1, 0.0)], global_medium=0)
-    assert medium_at(scene, [0, 0, 0]) == 0
+    assert medium_at(scene, [0, 0, 0], device=device) == 0
 
 
 # ---------------------------------------------------------------------------
@@ -122,12 +131,13 @@ def test_the_bar_never_reaches_the_terminal_edge(monkeypatch, columns):
     assert all("spp" in line for line in lines)
 
 
-def test_stop_ends_the_render_between_passes():
+@on_every_device
+def test_stop_ends_the_render_between_passes(device):
     cam = wm.Camera.look_at([0, 1, 4], [0, 0.5, 0], fov_x_deg=45, resolution=(16, 12))
     light = wm.rect_light([0, 2, 0], 1.0, 1.0, [0, -1, 0], radiance=[5, 5, 5])
     scene = wm.Scene(camera=cam, meshes=[], lights=[light], media=[wm.Medium(0.05, 0.2, 0.0)], global_medium=0)
     stop = threading.Event()
-    r = wm.Renderer(scene)
+    r = wm.Renderer(scene, device=device)
     img = r.render(spp=1000, progress=lambda *state: stop.set(), stop=stop)
     assert r.interrupted and r.spp == 1 and img.max() > 0
     with pytest.raises(TypeError, match="callable"):
