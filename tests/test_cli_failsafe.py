@@ -307,7 +307,11 @@ def test_the_readme_render_command_writes_into_an_ignored_folder():
     assert len(outputs) == 2 and all(p.startswith("out/") for p in outputs), command_line
     assert "mkdir -p out" in command_line
     for p in outputs:
-        assert subprocess.run(["git", "check-ignore", "-q", p], cwd=ROOT).returncode == 0, f"{p} is not ignored"
+        ignored = subprocess.run(["git", "check-ignore", "-q", p], cwd=ROOT, capture_output=True).returncode
+        if ignored == 128:  # not a git checkout (an unpacked archive): read .gitignore itself
+            with open(os.path.join(ROOT, ".gitignore")) as f:
+                ignored = 0 if {"/out/", "out/"} & {line.strip() for line in f} else 1
+        assert ignored == 0, f"{p} is not ignored"
 
 
 # ---------------------------------------------------------------------------
