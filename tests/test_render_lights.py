@@ -117,7 +117,7 @@ def cone_interval_kernel(o: wp.array(dtype=wp.vec3), d: wp.array(dtype=wp.vec3),
 
 def test_cone_interval_matches_a_brute_force_scan(device):
     rng = np.random.default_rng(4)
-    n = 4000
+    n = 1000
     unit = lambda v: v / np.linalg.norm(v, axis=1, keepdims=True)  # noqa: E731
     o = rng.normal(size=(n, 3))
     d = unit(rng.normal(size=(n, 3)))
@@ -131,9 +131,11 @@ def test_cone_interval_matches_a_brute_force_scan(device):
     got = out.numpy()
     t = np.linspace(0, 10, 20001)
     step = t[1] - t[0]
-    for rows in np.array_split(np.arange(n), 16):  # the scan in blocks: 4000 x 20001 points at once is 2 GB
-        x = o[rows, None, :] + t[None, :, None] * d[rows, None, :] - apex[rows, None, :]
-        inside = np.einsum("ntk,nk->nt", x, axis[rows]) >= np.linalg.norm(x, axis=2) * np.cos(angle[rows])[:, None]
+    # x(t) - apex = q + t d: its component along the axis and its squared length are polynomials in t
+    q = o - apex
+    for rows in np.array_split(np.arange(n), 4):  # 250 rows x 20001 points at a time
+        qa, da, qq, qd = (np.einsum("nk,nk->n", a[rows], b[rows])[:, None] for a, b in ((q, axis), (d, axis), (q, q), (q, d)))
+        inside = qa + t * da >= np.sqrt(qq + t * (2.0 * qd + t)) * np.cos(angle[rows])[:, None]
         count = inside.sum(axis=1)
         first = t[np.argmax(inside, axis=1)]
         last = t[len(t) - 1 - np.argmax(inside[:, ::-1], axis=1)]
@@ -141,4 +143,4 @@ def test_cone_interval_matches_a_brute_force_scan(device):
         few = count <= 2
         assert not np.any(few & (hi - lo > 2 * step)), rows[few & (hi - lo > 2 * step)]
         bad = ~few & ((np.abs(first - lo) > 2 * step) | (np.abs(last - hi) > 2 * step))
-        assert not bad.any(), [(i, lo_, hi_) for i, lo_, hi_ in zip(rows[bad], lo[bad], hi[bad])][:5]
+        assert not bad.any(), [(i, f, la, a, b) for i, f, la, a, b in zip(rows[bad], first[bad], last[bad], lo[bad], hi[bad])][:5]

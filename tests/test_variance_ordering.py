@@ -61,6 +61,7 @@ def test_bezier_transmittance_warp_of_taylor_phase_is_at_most_0_7_equiangular(va
         assert variance(case, "bezier_tr_taylor_phase_normal") <= 0.7 * variance(case, "equiangular"), case
 
 
+@pytest.mark.slow  # the oracle's pdf costs 64 integrand evaluations, and its quadrature has 64 kinks
 def test_the_oracle_is_lowest(variance):
     for case in CASES:
         # among the paper's techniques: fitted_product goes beyond the paper, and may beat a 64-bin table
