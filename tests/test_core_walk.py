@@ -132,7 +132,7 @@ MAX_SEGMENTS = 8
 def segments_kernel(scene: SceneData, x: wp.array(dtype=wp.vec3), d: wp.array(dtype=wp.vec3), med: wp.array(dtype=int),
                     t_end: float, media: wp.array2d(dtype=int), spans: wp.array2d(dtype=wp.vec2), kinds: wp.array2d(dtype=int)):
     i = wp.tid()
-    walk = medium.walk_begin(scene, x[i], d[i], 0.0, t_end, med[i], 0)
+    walk = medium.walk_begin(x[i], d[i], 0.0, t_end, med[i], 0)
     for k in range(MAX_SEGMENTS):
         seg, walk = medium.walk_next_segment(scene, walk)
         media[i, k] = seg.medium

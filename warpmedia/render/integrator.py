@@ -113,7 +113,7 @@ def free_flight(scene: SceneData, o: wp.vec3, d: wp.vec3, medium: wp.int32, rng:
     escaped = PathVertex()
     escaped.kind = VERTEX_ESCAPED
     tr = wp.vec3(1.0, 1.0, 1.0)
-    walk = walk_begin(scene, o, d, 0.0, FLOAT_INF, medium, 0)
+    walk = walk_begin(o, d, 0.0, FLOAT_INF, medium, 0)
     for crossing in range(MAX_CROSSINGS):
         seg, walk = walk_next_segment(scene, walk)
         length = seg.gap + seg.reach

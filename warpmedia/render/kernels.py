@@ -165,7 +165,7 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
         first = PathVertex()
         first.kind = VERTEX_ESCAPED
         track = max_depth > 1
-        walk = walk_begin(scene, o + d * t_near, d, t_near, t_far, scene.camera_medium, 0)
+        walk = walk_begin(o + d * t_near, d, t_near, t_far, scene.camera_medium, 0)
         for crossing in range(MAX_CROSSINGS):
             seg, walk = walk_next_segment(scene, walk)
             seg, light_index = clip_to_seen_light(scene, seg, d)

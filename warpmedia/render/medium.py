@@ -81,7 +81,7 @@ class MediumSegment:
 
 
 @wp.func
-def walk_begin(scene: SceneData, position: wp.vec3, direction: wp.vec3, t: float, t_end: float, medium: wp.int32, boundaries_only: wp.int32) -> MediumWalk:
+def walk_begin(position: wp.vec3, direction: wp.vec3, t: float, t_end: float, medium: wp.int32, boundaries_only: wp.int32) -> MediumWalk:
     """A walk from ``position`` (ray parameter t) along the unit ``direction`` up to t_end, starting in ``medium``."""
     w = MediumWalk()
     w.direction = direction
@@ -158,7 +158,7 @@ def shadow_transmittance(scene: SceneData, x: wp.vec3, medium: wp.int32, d: wp.v
     if occluded(scene, x, d, reach):
         return zero
     tr = wp.vec3(1.0, 1.0, 1.0)
-    walk = walk_begin(scene, x, d, 0.0, reach, medium, 1)
+    walk = walk_begin(x, d, 0.0, reach, medium, 1)
     for crossing in range(MAX_CROSSINGS):
         seg, walk = walk_next_segment(scene, walk)
         tr = wp.cw_mul(tr, segment_transmittance(scene, seg.medium, seg.gap + seg.reach))
