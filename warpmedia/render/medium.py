@@ -19,10 +19,9 @@ nowhere else: ``segment_transmittance`` becomes ratio tracking over the
 majorant segments of the interval and ``flight_through`` delta tracking; both
 then take the segment's ray and the RNG. The walk and the estimators stay.
 
-A segment gives its length twice, because two callers need it rounded two
-ways: ``t1 - t0`` places it on the ray (camera segments: the distance samplers
-see ray parameters), ``gap + reach`` is measured from the walk's last crossing
-(path and shadow rays, whose parameters are not needed).
+A segment gives its length two ways: ``gap + reach``, measured from the walk's
+last crossing, free of the cancellation in t1 - t0 (path and shadow rays), and
+``t1 - t0`` in the ray parameters that the camera's distance samplers see.
 """
 
 import warp as wp
