@@ -1,4 +1,4 @@
-"""Randomised single-scattering configurations, covering the edge cases of sampling-math.md section 5."""
+"""Randomised single-scattering configurations, covering the edge cases of docs/sampling-math.md section 5."""
 
 import numpy as np
 

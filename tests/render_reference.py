@@ -1,7 +1,7 @@
 """Independent references for the renderer tests: Gauss-Legendre quadrature over pixels, lights and rays.
 
-The camera model is re-derived here from the USD convention (sampling-math and
-usd-conventions), not imported from the renderer.
+The camera model is re-derived here from the USD convention (docs/sampling-math.md
+and docs/usd-conventions.md), not imported from the renderer.
 """
 
 import numpy as np
