@@ -274,6 +274,32 @@ def distant_cloud(path):
     return stage
 
 
+# usd-wg's Mini Car Kit (Apache-2.0), pieces shipped with the tests; paths relative to this folder
+CAR_KIT = "../tests/assets/usd-wg/Vehicles/USD_Mini_Car_Kit/assets"
+# the kit's sedanFullAsset.usda places its four wheels so (in the kit's units, centimetres at heart)
+WHEELS = [((60, 0, 134), False), ((60, 0, -128), False), ((-60, 0, -128), True), ((-60, 0, 134), True)]
+
+
+@scene("sedan_in_fog", "A real asset, usd-wg's Mini Car Kit sedan (GeomSubset materials, four native instances of one wheel), in fog under a rect light.")
+def sedan_in_fog(path):
+    stage, settings = new_stage(path, 400, 240)
+    camera(stage, settings, eye=(4.2, 1.6, 4.6), target=(0.0, 0.55, 0.0))
+    floor(stage, material=surface_material(stage, "/World/Materials/Floor", (0.5, 0.5, 0.5)))
+    car = UsdGeom.Xform.Define(stage, "/World/Sedan")
+    set_transform(car.GetPrim(), Gf.Matrix4d(1.0).SetScale(0.01))  # the kit is modelled in centimetres
+    body = stage.DefinePrim("/World/Sedan/Body")
+    body.GetReferences().AddReference(f"{CAR_KIT}/vehicles/sedan/asset/sedanBodyAsset.usda")
+    for k, (position, turned) in enumerate(WHEELS):
+        wheel = UsdGeom.Xform.Define(stage, f"/World/Sedan/Wheel{k}")
+        wheel.GetPrim().GetReferences().AddReference(f"{CAR_KIT}/wheels/wheelNormal/asset/wheelNormalAsset.usda")
+        wheel.GetPrim().SetInstanceable(True)
+        turn = Gf.Matrix4d(1.0).SetRotate(Gf.Rotation(Gf.Vec3d(0, 1, 0), 180.0 if turned else 0.0))
+        set_transform(wheel.GetPrim(), turn * Gf.Matrix4d(1.0).SetTranslate(Gf.Vec3d(*position)))
+    rect_light(stage, "/World/Lamp", (1.5, 3.2, 1.0), (-0.4, -1.0, -0.3), 1.5, 1.5, intensity=30.0)
+    global_fog(stage, absorption=(0.02, 0.02, 0.02), scattering=(0.1, 0.1, 0.1), anisotropy=0.3)
+    return stage
+
+
 def write_gallery(names=None):
     written = []
     for name, (description, build) in GALLERY.items():

@@ -58,9 +58,9 @@ def vertex_normals(points, triangles):
     """Area-weighted smooth normals per point (the shading normals of a subdivision surface's limit, roughly)."""
     v = points[triangles]
     n = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
-    acc = np.zeros_like(points)
-    for k in range(3):
-        np.add.at(acc, triangles[:, k], n)
+    corners = triangles.reshape(-1)
+    weights = np.repeat(n, 3, axis=0)
+    acc = np.stack([np.bincount(corners, weights=weights[:, k], minlength=len(points)) for k in range(3)], axis=1)
     length = np.linalg.norm(acc, axis=1, keepdims=True)
     return np.where(length > 0, acc / np.where(length > 0, length, 1.0), np.array([0.0, 0.0, 1.0]))
 
@@ -183,32 +183,31 @@ def catmull_clark(points, counts, indices, face_varying=(), sharp_corners=True):
     prv = starts[face] + (local - 1) % counts[face]
     v, vn = indices, indices[nxt]
 
-    def scatter_mean(target, keys, values, n):
-        total = np.zeros((n,) + values.shape[1:])
-        np.add.at(total, keys, values)
+    def scatter_mean(keys, values, n):
         count = np.bincount(keys, minlength=n).astype(np.float64)
-        return total / np.maximum(count, 1.0).reshape((-1,) + (1,) * (values.ndim - 1)), count
+        total = np.stack([np.bincount(keys, weights=values[:, k], minlength=n) for k in range(values.shape[1])], axis=1)
+        return total / np.maximum(count, 1.0)[:, None], count
 
-    face_points, _ = scatter_mean(None, face, points[v], n_f)
-    pairs = np.stack([np.minimum(v, vn), np.maximum(v, vn)], axis=1)
-    edges, edge_of_corner = np.unique(pairs, axis=0, return_inverse=True)
+    face_points, _ = scatter_mean(face, points[v], n_f)
+    lo, hi = np.minimum(v, vn), np.maximum(v, vn)
+    keys, edge_of_corner = np.unique(lo * n_v + hi, return_inverse=True)
+    edges = np.stack([keys // n_v, keys % n_v], axis=1)
     edge_of_corner = edge_of_corner.reshape(-1)
     n_e = len(edges)
     faces_on_edge = np.bincount(edge_of_corner, minlength=n_e)
     boundary = faces_on_edge == 1
     midpoint = 0.5 * (points[edges[:, 0]] + points[edges[:, 1]])
-    mean_face, _ = scatter_mean(None, edge_of_corner, face_points[face], n_e)
+    mean_face, _ = scatter_mean(edge_of_corner, face_points[face], n_e)
     edge_points = np.where(boundary[:, None], midpoint, 0.5 * (midpoint + mean_face))
 
     # vertex points: (F + 2R + (n - 3) P) / n inside; 3/4 P + 1/8 of its two boundary neighbours on a boundary
-    f_avg, faces_at = scatter_mean(None, v, face_points[face], n_v)
+    f_avg, faces_at = scatter_mean(v, face_points[face], n_v)
     edge_ends = np.concatenate([edges[:, 0], edges[:, 1]])
-    r_avg, valence = scatter_mean(None, edge_ends, np.concatenate([midpoint, midpoint]), n_v)
+    r_avg, valence = scatter_mean(edge_ends, np.concatenate([midpoint, midpoint]), n_v)
     boundary_ends = np.concatenate([edges[boundary, 0], edges[boundary, 1]])
     boundary_others = np.concatenate([edges[boundary, 1], edges[boundary, 0]])
-    b_sum = np.zeros_like(points)
-    np.add.at(b_sum, boundary_ends, points[boundary_others])
-    b_count = np.bincount(boundary_ends, minlength=n_v)
+    b_mean, b_count = scatter_mean(boundary_ends, points[boundary_others], n_v)
+    b_sum = b_mean * b_count[:, None]
     n = np.maximum(valence, 1.0)[:, None]
     vertex_points = (f_avg + 2.0 * r_avg + (n - 3.0) * points) / n
     vertex_points = np.where((b_count == 2)[:, None], 0.75 * points + 0.125 * b_sum, vertex_points)
@@ -220,6 +219,6 @@ def catmull_clark(points, counts, indices, face_varying=(), sharp_corners=True):
     refined_fv = []
     for data in face_varying:
         data = np.asarray(data, dtype=np.float64)
-        centre, _ = scatter_mean(None, face, data, n_f)
+        centre, _ = scatter_mean(face, data, n_f)
         refined_fv.append(np.stack([data, 0.5 * (data + data[nxt]), centre[face], 0.5 * (data + data[prv])], axis=1).reshape(-1, data.shape[1]))
     return new_points, np.full(n_c, 4, dtype=np.int64), quads.reshape(-1), refined_fv, face

@@ -47,8 +47,8 @@ from .shading import SURFACE_INPUTS, PrimvarSource, TextureSource, Value, have_i
 
 MEDIUM_SHADER_ID = "ND_anisotropic_vdf"
 DEFAULT_WIDTH = 640
-# subdivision surfaces are refined while all their instances together stay within this many faces
-SUBDIVISION_FACE_BUDGET = 400_000
+# subdivision surfaces are refined while all of them, every instance counted, stay within this many faces
+SUBDIVISION_FACE_BUDGET = 300_000
 MAX_SUBDIVISION_LEVEL = 2
 CONFORM_POLICIES = ("expandAperture", "cropAperture", "adjustApertureWidth", "adjustApertureHeight")
 
@@ -771,16 +771,22 @@ class _StageReader:
         primvar = self.UsdGeom.PrimvarsAPI(prim).GetPrimvar("normals")
         return bool(primvar and primvar.HasValue()) or self.UsdGeom.Mesh(prim).GetNormalsAttr().HasValue()
 
-    def refine(self, draw, instances):
-        """A subdivision surface's geometry refined to the deepest level that keeps its placed faces within budget."""
-        geometry = draw.geometry
-        if geometry.raw is None or geometry.subdivision not in ("catmullClark", "loop"):
-            return geometry
-        faces = len(geometry.raw[1]) * instances
+    def subdivision_level(self):
+        """One refinement level for every subdivision surface: the deepest whose placed faces, all together, fit the budget."""
+        faces = sum(len(d.geometry.raw[1]) * sum(len(f) for f in d.frames) for d in self.draws.values() if self.refinable(d.geometry))
         level = 0
-        while level < MAX_SUBDIVISION_LEVEL and faces * 4 ** (level + 1) <= SUBDIVISION_FACE_BUDGET:
+        while faces and level < MAX_SUBDIVISION_LEVEL and faces * 4 ** (level + 1) <= SUBDIVISION_FACE_BUDGET:
             level += 1
-        if level == 0:
+        return level
+
+    @staticmethod
+    def refinable(geometry):
+        return geometry.raw is not None and geometry.subdivision in ("catmullClark", "loop")
+
+    def refine(self, draw, level):
+        """A subdivision surface's geometry after ``level`` Catmull-Clark refinements (shared by its draws)."""
+        geometry = draw.geometry
+        if level == 0 or not self.refinable(geometry):
             return geometry
         key = (id(geometry), level)
         if key not in self.refined:
@@ -942,9 +948,10 @@ class _StageReader:
     # -- from draws to Scene meshes ----------------------------------------------------------
 
     def emit_draws(self):
+        level = self.subdivision_level()
         for draw in self.draws.values():
             frames = np.concatenate(draw.frames)
-            draw.geometry = self.refine(draw, len(frames))
+            draw.geometry = self.refine(draw, level)
             mirrored = np.linalg.det(frames[:, :3, :3]) < 0
             for flip in (False, True):
                 chosen = frames[mirrored == flip]
@@ -954,26 +961,19 @@ class _StageReader:
     def emit(self, draw, frames, flip):
         """Scene meshes for every instance of a draw: one per bound material, each transformed with one matmul."""
         geometry = draw.geometry
-        tri_material = np.full(len(geometry.triangles), -1)
-        if geometry.subsets:
-            face_subset = np.full(geometry.n_faces, -1)
-            for k, (_, faces) in enumerate(geometry.subsets):
-                face_subset[faces] = k
-            tri_subset = face_subset[geometry.face]
-            materials = [draw.material] + list(draw.subset_materials)
-            # a subset without a binding of its own shows the mesh's material
-            tri_material = np.where(tri_subset >= 0, tri_subset, -1)
-            resolved = np.array([_path(draw.subset_materials[k]) if draw.subset_materials[k] is not None else _path(draw.material) for k in range(len(geometry.subsets))] + [_path(draw.material)], dtype=object)
-            names = resolved[tri_material]  # index -1 takes the mesh's own
-            by_material = {}
-            for path in dict.fromkeys(names.tolist()):
-                by_material[path] = np.nonzero(names == path)[0]
-            material_of = {_path(m): m for m in materials if m is not None}
-            parts = [(material_of.get(path), triangles) for path, triangles in by_material.items()]
-        else:
-            parts = [(draw.material, np.arange(len(geometry.triangles)))]
-        for material, triangles in parts:
-            self.emit_part(draw, frames, flip, material, triangles, len(parts) > 1)
+        if not geometry.subsets:
+            self.emit_part(draw, frames, flip, draw.material, np.arange(len(geometry.triangles)), False)
+            return
+        # each face takes the material of its subset; a face in no subset, or in one bound to nothing, the mesh's
+        choices = [m if m is not None else draw.material for m in draw.subset_materials] + [draw.material]
+        face_choice = np.full(geometry.n_faces, len(choices) - 1)
+        for k, (_, faces) in enumerate(geometry.subsets):
+            face_choice[faces] = k
+        paths = np.array([_path(m) or "" for m in choices], dtype=object)[face_choice[geometry.face]]
+        parts = {path: np.nonzero(paths == path)[0] for path in dict.fromkeys(paths.tolist())}
+        material_of = {_path(m) or "": m for m in choices}
+        for path, triangles in parts.items():
+            self.emit_part(draw, frames, flip, material_of[path], triangles, len(parts) > 1)
 
     def emit_part(self, draw, frames, flip, material, triangles, split):
         geometry, prim = draw.geometry, draw.prim
