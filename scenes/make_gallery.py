@@ -283,10 +283,11 @@ WHEELS = [((60, 0, 134), False), ((60, 0, -128), False), ((-60, 0, -128), True),
 @scene("sedan_in_fog", "A real asset, usd-wg's Mini Car Kit sedan (GeomSubset materials, four native instances of one wheel), in fog under a rect light.")
 def sedan_in_fog(path):
     stage, settings = new_stage(path, 400, 240)
-    camera(stage, settings, eye=(4.2, 1.6, 4.6), target=(0.0, 0.55, 0.0))
+    camera(stage, settings, eye=(5.2, 2.0, 5.6), target=(0.0, 0.9, 0.0))
     floor(stage, material=surface_material(stage, "/World/Materials/Floor", (0.5, 0.5, 0.5)))
     car = UsdGeom.Xform.Define(stage, "/World/Sedan")
-    set_transform(car.GetPrim(), Gf.Matrix4d(1.0).SetScale(0.01))  # the kit is modelled in centimetres
+    # the kit is modelled in centimetres, its wheels' axles at height 0 (wheels of radius 55)
+    set_transform(car.GetPrim(), Gf.Matrix4d(1.0).SetScale(0.01) * Gf.Matrix4d(1.0).SetTranslate(Gf.Vec3d(0.0, 0.551, 0.0)))
     body = stage.DefinePrim("/World/Sedan/Body")
     body.GetReferences().AddReference(f"{CAR_KIT}/vehicles/sedan/asset/sedanBodyAsset.usda")
     for k, (position, turned) in enumerate(WHEELS):
@@ -295,7 +296,7 @@ def sedan_in_fog(path):
         wheel.GetPrim().SetInstanceable(True)
         turn = Gf.Matrix4d(1.0).SetRotate(Gf.Rotation(Gf.Vec3d(0, 1, 0), 180.0 if turned else 0.0))
         set_transform(wheel.GetPrim(), turn * Gf.Matrix4d(1.0).SetTranslate(Gf.Vec3d(*position)))
-    rect_light(stage, "/World/Lamp", (1.5, 3.2, 1.0), (-0.4, -1.0, -0.3), 1.5, 1.5, intensity=30.0)
+    rect_light(stage, "/World/Lamp", (1.5, 3.8, 1.0), (-0.4, -1.0, -0.3), 1.5, 1.5, intensity=30.0)
     global_fog(stage, absorption=(0.02, 0.02, 0.02), scattering=(0.1, 0.1, 0.1), anisotropy=0.3)
     return stage
 
