@@ -164,7 +164,9 @@ def run(root, spp, only):
         if not os.path.isfile(path):
             rows.append((name, None, f"not found: {rel}"))
             continue
+        t0 = time.perf_counter()
         stage, centre, size, up, mpu, mods = overlay(path, FRAME.get(name))
+        open_s = time.perf_counter() - t0
         dress(stage, centre, size, up, mpu, view, mods)
         where = stage.GetRootLayer().identifier
         with warnings.catch_warnings(record=True) as caught:
@@ -179,8 +181,8 @@ def run(root, spp, only):
         slug = name.replace(" ", "_")
         side_by_side(image, os.path.join(root, shot), os.path.join(PREVIEWS, slug + ".png"))
         triangles = sum(len(m.triangles) for m in scene.meshes)
-        rows.append((name, (triangles, len(scene.meshes), load_s, render_s, messages, slug), rel))
-        print(f"{name}: {triangles} triangles, load {load_s:.2f} s, render {render_s:.2f} s, {len(messages)} warnings", flush=True)
+        rows.append((name, (triangles, len(scene.meshes), open_s, load_s, render_s, messages, slug), rel))
+        print(f"{name}: {triangles} triangles, open {open_s:.2f} s, load {load_s:.2f} s, render {render_s:.2f} s, {len(messages)} warnings", flush=True)
     return rows
 
 
@@ -188,23 +190,24 @@ def write_table(rows, spp):
     lines = [
         "# usd-wg assets through the loader",
         "",
-        f"`python benchmarks/usd_assets.py --assets DIR` over github:usd-wg/assets (Apache-2.0). Each asset under our own layer",
+        "`python benchmarks/usd_assets.py --assets DIR` over github:usd-wg/assets (Apache-2.0). Each asset under our own layer",
         f"(camera framing pxr's bound, a rect light, a thin global fog), rendered at {RESOLUTION[0]}x{RESOLUTION[1]}, {spp} spp, single",
         "scattering, with the renderer as it is (textures, colours per point and dome lights are stand-ins until the kernels shade them).",
-        "Load seconds include opening the stage's layers; render seconds include building the scene on the device (first kernel",
-        "compiles excluded: the cache was warm). The machine was shared with other sessions (2 cores): the times are indicative only.",
+        "Open seconds: pxr opening and composing the stage (twice: once to frame it); load seconds: `load_usd` on the composed stage;",
+        "render seconds include building the scene on the device (kernels were compiled already). The machine was shared with",
+        "other sessions (2 cores, under load from their tests): the times are indicative only, not measurements to compare.",
         "Left: ours; right: the asset's own screenshot or thumbnail from the repository.",
         "",
-        "| asset | triangles (meshes) | load s | render s | warnings | ours / theirs |",
-        "|---|---|---|---|---|---|",
+        "| asset | triangles (meshes) | open s | load s | render s | warnings | ours / theirs |",
+        "|---|---|---|---|---|---|---|",
     ]
     for name, row, rel in rows:
         if row is None:
-            lines.append(f"| {name} | - | - | - | {rel} | |")
+            lines.append(f"| {name} | - | - | - | - | {rel} | |")
             continue
-        triangles, meshes, load_s, render_s, messages, slug = row
+        triangles, meshes, open_s, load_s, render_s, messages, slug = row
         warn = "<br>".join(messages) if messages else "none"
-        lines.append(f"| {name} | {triangles:,} ({meshes}) | {load_s:.2f} | {render_s:.1f} | {warn} | ![{name}](usd_assets/{slug}.png) |")
+        lines.append(f"| {name} | {triangles:,} ({meshes}) | {open_s:.2f} | {load_s:.2f} | {render_s:.1f} | {warn} | ![{name}](usd_assets/{slug}.png) |")
     with open(os.path.join(RESULTS, "usd_assets.md"), "w") as f:
         f.write("\n".join(lines) + "\n")
 
