@@ -4,9 +4,10 @@
     python scenes/make_gallery.py --previews   # and previews/NAME.png, rendered by warpmedia
 
 Every stage is in metres (metersPerUnit = 1), Y up. Media follow the MaterialX
-convention of shared/design/usd-conventions.md: a Material whose
-outputs:volume is an ND_anisotropic_vdf shader, bound to a UsdVol.Volume for
-fog everywhere or to a closed gprim for a bounded medium.
+convention the loader reads: a Material whose outputs:volume is an
+ND_anisotropic_vdf shader, bound to a UsdVol.Volume for fog everywhere or to a
+closed gprim for a bounded medium. ``sedan_in_fog`` references pieces of a real
+asset (usd-wg's Mini Car Kit, Apache-2.0) shipped in tests/assets/usd-wg.
 """
 
 import argparse

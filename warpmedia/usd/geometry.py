@@ -33,12 +33,6 @@ def fan_corners(counts):
     return np.stack([s, s + j + 1, s + j + 2], axis=1), face
 
 
-def fan_triangulate(counts, indices):
-    """Triangles (T, 3) of polygons given by faceVertexCounts / faceVertexIndices, by fans."""
-    corners, _ = fan_corners(counts)
-    return np.asarray(indices, dtype=np.int64)[corners].reshape(-1, 3)
-
-
 def element_count(interpolation, n_points, n_faces, n_corners):
     return {"constant": 1, "uniform": n_faces, "vertex": n_points, "varying": n_points, "faceVarying": n_corners}[interpolation]
 

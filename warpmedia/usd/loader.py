@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..render.scene import Camera, DiskLight, DistantLight, DomeLight, Medium, Mesh, PointLight, RectLight, Scene, SphereLight, Spot
-from .geometry import (  # noqa: F401 - fan_triangulate and the gprim meshes are part of this module's interface
+from .geometry import (
     INTERPOLATIONS,
     catmull_clark,
     corner_indices,
@@ -35,7 +35,6 @@ from .geometry import (  # noqa: F401 - fan_triangulate and the gprim meshes are
     cylinder_mesh,
     element_count,
     fan_corners,
-    fan_triangulate,
     plane_mesh,
     sphere_mesh,
     transform_normals,
