@@ -259,3 +259,19 @@ def test_cut_outs_and_partial_opacity_warn_once_with_a_count():
     cut_warns = [w for w in warns if "cut-outs" in w]
     assert len(cut_warns) == 1 and "3 meshes" in cut_warns[0] and "/Looks/Leaf" in cut_warns[0]
     assert all(m.opacity == pytest.approx(0.2) and m.opacity_threshold == 0.5 for m in scene.meshes)
+
+
+def test_a_binding_to_a_missing_material_and_a_material_without_surface_warn_once_each():
+    stage = lit_stage()
+    empty = UsdGeom.Scope.Define(stage, "/Looks")
+    hollow = UsdShade.Material.Define(stage, "/Looks/Hollow")
+    assert empty
+    for k in range(3):
+        m = quad_mesh(stage, f"/World/Lost{k}")
+        UsdShade.MaterialBindingAPI.Apply(m.GetPrim()).GetDirectBindingRel().SetTargets(["/Looks/Gone"])
+    bind(quad_mesh(stage, "/World/Plain"), hollow)
+    scene, warns = load(stage)
+    lost = [w for w in warns if "does not exist" in w]
+    assert len(lost) == 1 and "3 prims" in lost[0] and "/World/Lost0" in lost[0]
+    assert any("/Looks/Hollow" in w and "without a surface shader" in w for w in warns)
+    assert all(tuple(m.albedo) == (0.5, 0.5, 0.5) for m in scene.meshes)

@@ -846,8 +846,13 @@ class _StageReader:
     def bound_material(self, prim):
         if not prim:
             return None
-        material, _ = self.UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial(self.UsdShade.Tokens.full)
-        return material if material and material.GetPrim().IsValid() else None
+        material, relationship = self.UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial(self.UsdShade.Tokens.full)
+        if material and material.GetPrim().IsValid():
+            return material
+        if relationship and relationship.GetTargets():
+            # e.g. a material in a layer that could not be opened
+            self.warn(prim, "the bound material does not exist (is its layer unreadable?): shaded as if unbound", "prims")
+        return None
 
     def surface_sources(self, material):
         """{input: source} of a material's UsdPreviewSurface (cached per material); None for an unbound mesh."""
@@ -876,6 +881,7 @@ class _StageReader:
                     if inp and (inp.HasConnectedSource() or (inp.GetAttr().HasAuthoredValue() and float(inp.Get(self.time)) != neutral)):
                         self.warn(shader.GetPrim(), f"inputs:{name} is not supported (Lambert surfaces only): ignored")
         else:
+            self.warn(material.GetPrim(), "a material without a surface shader: 0.5 grey used", "materials")
             sources = {"diffuseColor": Value(np.full(3, 0.5))}
         self.sources[path] = sources
         return sources
