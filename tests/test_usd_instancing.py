@@ -176,3 +176,35 @@ def test_skinned_meshes_are_posed_by_usdskel_at_the_load_time():
     expected = np.array([(-y + 1, x + 2, z - 3) for x, y, z in points], dtype=np.float64)
     np.testing.assert_allclose(np.sort(scene.meshes[0].vertices, axis=0), np.sort(expected, axis=0), atol=1e-6)
     assert not any("rest pose" in w for w in warns)
+
+
+def test_a_prototype_outside_its_instancer_is_drawn_only_as_its_instances_at_their_time():
+    stage = lit_stage()
+    UsdGeom.Cube.Define(stage, "/Library/Box").CreateSizeAttr(1.0)  # not under the instancer
+    pi = UsdGeom.PointInstancer.Define(stage, "/World/Scatter")
+    pi.CreatePrototypesRel().SetTargets(["/Library/Box"])
+    pi.CreateProtoIndicesAttr([0, 0])
+    positions = pi.CreatePositionsAttr()
+    positions.Set([Gf.Vec3f(0, 0, 0), Gf.Vec3f(2, 0, 0)], 0.0)  # only time samples
+    positions.Set([Gf.Vec3f(0, 4, 0), Gf.Vec3f(2, 4, 0)], 10.0)
+    scene, _ = load(stage, time=5.0)
+    (mesh,) = scene.meshes
+    assert mesh.instances == 2
+    np.testing.assert_allclose(mesh.vertices.min(axis=0), [-0.5, 1.5, -0.5])
+    np.testing.assert_allclose(mesh.vertices.max(axis=0), [2.5, 2.5, 0.5])
+
+
+def test_lights_inside_prototypes_are_named_in_a_warning():
+    stage = lit_stage()
+    pi = UsdGeom.PointInstancer.Define(stage, "/World/Lamps")
+    UsdGeom.Cube.Define(stage, "/World/Lamps/Proto/Shade")
+    from pxr import UsdLux
+
+    UsdLux.SphereLight.Define(stage, "/World/Lamps/Proto/Bulb")
+    pi.CreatePrototypesRel().SetTargets(["/World/Lamps/Proto"])
+    pi.CreateProtoIndicesAttr([0, 0, 0])
+    pi.CreatePositionsAttr([Gf.Vec3f(i, 0, 0) for i in range(3)])
+    scene, warns = load(stage)
+    assert sum(m.instances for m in scene.meshes) == 3 and len(scene.lights) == 1  # the stage's own distant light
+    bulb = [w for w in warns if "/World/Lamps/Proto/Bulb" in w]
+    assert len(bulb) == 1 and "3 instances" in bulb[0] and "not instanced" in bulb[0]

@@ -326,7 +326,7 @@ class _StageReader:
             elif frames is None:
                 self.read_prim(prim)
             elif prim.IsA(UsdGeom.Camera) or prim.HasAPI(self.UsdLux.LightAPI) or prim.IsA(self.UsdVol.Volume):
-                self.warn(prim, f"a {prim.GetTypeName()} inside a PointInstancer prototype is not instanced: skipped")
+                self.warn(prim, f"a {prim.GetTypeName()} inside a PointInstancer prototype is not instanced: skipped", "instances", len(frames))
             elif prim.IsA(UsdGeom.Gprim):
                 self.warn(prim, f"{prim.GetTypeName()} geometry is not supported: skipped")
 
