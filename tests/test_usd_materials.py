@@ -148,7 +148,7 @@ def test_catmull_clark_moves_a_cube_s_corners_to_five_ninths():
 
 
 def test_subdivision_beyond_the_face_budget_keeps_the_control_mesh(monkeypatch):
-    monkeypatch.setattr("warpmedia.usd.loader.SUBDIVISION_FACE_BUDGET", 3)
+    monkeypatch.setattr("warpmedia.usd.meshes.SUBDIVISION_FACE_BUDGET", 3)
     stage = lit_stage()
     quad_mesh(stage, "/World/Big", scheme="catmullClark")
     scene, warns = load(stage)
@@ -234,7 +234,7 @@ def test_without_openimageio_the_fallback_stands_in(tmp_path, monkeypatch):
     pytest.importorskip("OpenImageIO")
     stage = textured_stage(tmp_path, TEXELS, fallback=(0.3, 0.2, 0.1, 1))
     monkeypatch.setattr(shading, "image_mean", lambda path, space: None)
-    monkeypatch.setattr("warpmedia.usd.loader.have_image_library", lambda: False)
+    monkeypatch.setattr(shading, "have_image_library", lambda: False)
     scene, warns = load(stage)
     np.testing.assert_allclose(scene.meshes[0].albedo, f32([0.3, 0.2, 0.1]))
     assert any("without OpenImageIO" in w for w in warns)

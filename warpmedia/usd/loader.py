@@ -27,28 +27,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..render.scene import Camera, DiskLight, DistantLight, DomeLight, Medium, Mesh, PointLight, RectLight, Scene, SphereLight, Spot
-from .geometry import (
-    INTERPOLATIONS,
-    catmull_clark,
-    corner_indices,
-    cube_mesh,
-    cylinder_mesh,
-    element_count,
-    fan_corners,
-    plane_mesh,
-    sphere_mesh,
-    transform_normals,
-    transform_points,
-    vertex_normals,
-    winding_number,
-)
-from .shading import SURFACE_INPUTS, PrimvarSource, TextureSource, Value, have_image_library, resolve_input
+from .geometry import transform_normals, transform_points, winding_number
+from .meshes import MeshReading
+from .shading import SurfaceShading, authored, material_path
 
 MEDIUM_SHADER_ID = "ND_anisotropic_vdf"
 DEFAULT_WIDTH = 640
-# subdivision surfaces are refined while all of them, every instance counted, stay within this many faces
-SUBDIVISION_FACE_BUDGET = 300_000
-MAX_SUBDIVISION_LEVEL = 2
 CONFORM_POLICIES = ("expandAperture", "cropAperture", "adjustApertureWidth", "adjustApertureHeight")
 
 
@@ -135,46 +119,21 @@ class WarningLog:
         self.kinds.clear()
 
 
-def authored(values):
-    """Float32 values as authored: the shortest repr that reads back the same float32 (0.05, not 0.0500000007)."""
-    values = np.atleast_1d(np.asarray(values, dtype=np.float32))
-    text = [np.format_float_positional(v, unique=True, trim="-") for v in values]
-    return text[0] if len(text) == 1 else "(" + ", ".join(text) + ")"
-
-
-@dataclass
-class _Geometry:
-    """A mesh or gprim in its own space, read once and shared by all its instances."""
-
-    points: np.ndarray  # (V, 3)
-    triangles: np.ndarray  # (T, 3) point indices
-    corners: np.ndarray  # (T, 3) positions in faceVertexIndices
-    face: np.ndarray  # (T,) the face each triangle comes from
-    n_faces: int
-    subdivision: str = "none"
-    normals: tuple = None  # (values (K, 3), indices (T, 3))
-    uvs: tuple = None  # (values (K, 2), indices (T, 3)) of primvar st
-    subsets: list = field(default_factory=list)  # (name, face indices) of the materialBind family
-    primvars: dict = field(default_factory=dict)  # name -> (values (K, d), indices (T, 3), interpolation) or None
-    sizes: tuple = None  # (points, faces, corners): the element counts of each interpolation
-    skinned: bool = False  # joint influences, but no SkelRoot to pose them
-    level: int = 0  # Catmull-Clark refinements applied
-    raw: tuple = None  # the authored polygons, kept to refine a subdivision surface later
-
-
 @dataclass
 class _Draw:
     """Every instance of one geometry under one set of materials: drawn as one Scene.Mesh per material."""
 
     prim: object
-    geometry: _Geometry
+    geometry: object  # a meshes._Geometry
     material: object
     subset_materials: tuple
     inherited_color: tuple
     frames: list = field(default_factory=list)  # (n, 4, 4) local-to-world arrays
 
 
-class _StageReader:
+class _StageReader(MeshReading, SurfaceShading):
+    """One load: the traversal, instancing, cameras, lights and media; meshes and surfaces come from the mixins."""
+
     def __init__(self, stage, where, camera_path, time, log):
         self.Usd, self.UsdGeom, self.UsdLux, self.UsdShade, self.UsdRender, self.UsdVol, _ = _import_pxr()
         from pxr import UsdSkel
@@ -615,340 +574,11 @@ class _StageReader:
             value = primvar.Get(self.time) if primvar and primvar.HasValue() else None
             if value is not None and len(value):
                 inherited = tuple(float(c) for c in value[0])
-        draw_key = (key, _path(material), tuple(_path(m) for m in subset_materials), inherited, prim.HasAPI(self.UsdLux.MeshLightAPI))
+        draw_key = (key, material_path(material), tuple(material_path(m) for m in subset_materials), inherited, prim.HasAPI(self.UsdLux.MeshLightAPI))
         draw = self.draws.get(draw_key)
         if draw is None:
             draw = self.draws[draw_key] = _Draw(prim, geometry, material, subset_materials, inherited)
         draw.frames.append(np.eye(4)[None] if prim.GetPath() in self.skinned else self.frames_of(prim, root, frames))
-
-    def read_geometry(self, prim):
-        UsdGeom = self.UsdGeom
-        if prim.IsA(UsdGeom.Mesh):
-            geometry = self.read_mesh(prim)
-        else:
-            geometry = self.read_gprim(prim)
-        if geometry is None:
-            return None
-        if not len(geometry.triangles):
-            self.warn(prim, "no triangles: skipped")
-            return None
-        return geometry
-
-    def read_mesh(self, prim):
-        """A mesh's control geometry (level 0); subdivision surfaces are refined later, once their instance count is known."""
-        UsdGeom = self.UsdGeom
-        mesh = UsdGeom.Mesh(prim)
-        points = self.get(mesh.GetPointsAttr())
-        counts = self.get(mesh.GetFaceVertexCountsAttr())
-        indices = self.get(mesh.GetFaceVertexIndicesAttr())
-        if points is None or counts is None or indices is None:
-            self.warn(prim, "mesh without points or faces: skipped")
-            return None
-        points = np.array(points, dtype=np.float64).reshape(-1, 3)
-        skinned = self.skinned.get(prim.GetPath())
-        if skinned is not None and len(skinned) == len(points):
-            points = skinned  # already posed and in world space
-        counts = np.array(counts, dtype=np.int64)
-        indices = np.array(indices, dtype=np.int64)
-        if counts.sum() != len(indices):
-            raise self.error(prim, f"faceVertexCounts sum to {counts.sum()} but there are {len(indices)} faceVertexIndices")
-        if len(indices) and (indices.min() < 0 or indices.max() >= len(points)):
-            raise self.error(prim, "faceVertexIndices out of range of points")
-        if np.any(counts < 3):
-            self.warn(prim, f"{int(np.sum(counts < 3))} faces with fewer than 3 vertices: skipped")
-        holes = self.get(mesh.GetHoleIndicesAttr())
-        holes = np.array(holes, dtype=np.int64) if holes is not None and len(holes) else None
-        left_handed = self.get(mesh.GetOrientationAttr(), "rightHanded") == UsdGeom.Tokens.leftHanded
-        scheme = str(self.get(mesh.GetSubdivisionSchemeAttr(), "catmullClark"))
-        raw = (points, counts, indices, holes, left_handed, scheme, skinned is not None)
-        return self.mesh_geometry(prim, raw, 0)
-
-    def refinable_primvars(self, prim, sizes):
-        """{name: (flattened values, interpolation, width)} of the primvars refined with a subdivision surface."""
-        out = {}
-        n_points, n_faces, n_corners = sizes
-        for name, width in (("st", 2), ("displayColor", 3), ("displayOpacity", 1)):
-            primvar = self.UsdGeom.PrimvarsAPI(prim).GetPrimvar(name)
-            if not primvar or not primvar.HasValue():
-                continue
-            interpolation = str(primvar.GetInterpolation())
-            values = primvar.ComputeFlattened(self.time)
-            if values is None or interpolation not in INTERPOLATIONS:
-                continue
-            values = np.array(values, dtype=np.float64).reshape(-1, width)
-            if len(values) < element_count(interpolation, n_points, n_faces, n_corners):
-                self.warn(prim, f"primvars:{name} has {len(values)} values for {interpolation} interpolation where {element_count(interpolation, n_points, n_faces, n_corners)} are needed: ignored")
-                continue
-            out[name] = (values, interpolation, width)
-        return out
-
-    def mesh_geometry(self, prim, raw, level):
-        """Triangles, normals, primvars by corner and subsets of a mesh, after ``level`` Catmull-Clark refinements."""
-        points, counts, indices, holes, left_handed, scheme, skinned = raw
-        n_faces = len(counts)
-        origin = np.arange(n_faces)  # the authored face each face lies in
-        refined = {}
-        if level:
-            primvars = self.refinable_primvars(prim, (len(points), n_faces, len(indices)))
-            face_of_corner = np.repeat(np.arange(n_faces), counts)
-            if holes is not None:  # hole faces are dropped before refining: their edges become boundaries
-                keep = ~np.isin(origin, holes)
-                corner_keep = keep[face_of_corner]
-                counts, indices, origin = counts[keep], indices[corner_keep], origin[keep]
-                primvars = {k: (v[corner_keep] if i == "faceVarying" else v, i, w) for k, (v, i, w) in primvars.items()}
-                holes = None
-            columns = [points] + [v for v, i, _ in primvars.values() if i in ("vertex", "varying")]
-            stacked = np.concatenate(columns, axis=1)
-            face_varying = [v for v, i, _ in primvars.values() if i == "faceVarying"]
-            for _ in range(level):
-                stacked, counts, indices, face_varying, parent = catmull_clark(stacked, counts, indices, face_varying)
-                origin = origin[parent]
-            points, at = stacked[:, :3], 3
-            fv = iter(face_varying)
-            for name, (values, interpolation, width) in primvars.items():
-                if interpolation in ("vertex", "varying"):
-                    refined[name] = (stacked[:, at : at + width], interpolation)
-                    at += width
-                elif interpolation == "faceVarying":
-                    refined[name] = (next(fv), interpolation)
-                else:
-                    refined[name] = (values, interpolation)
-        corners, face = fan_corners(counts)
-        face = origin[face]
-        if holes is not None:
-            keep = ~np.isin(face, holes)
-            corners, face = corners[keep], face[keep]
-        if left_handed:
-            corners = corners[:, ::-1].copy()
-        triangles = indices[corners].reshape(-1, 3)
-        geometry = _Geometry(points, triangles, corners, face, n_faces, subdivision=scheme, level=level, raw=raw)
-        sizes = (len(points), n_faces, len(indices))
-        geometry.sizes = sizes
-        if scheme != "none" or (skinned and self.authored_normals(prim)):
-            # USD ignores authored normals on subdivision surfaces, whose limit surface is smooth; a skinned mesh's
-            # authored normals are of its rest pose, so the posed surface's smooth normals stand in for both
-            geometry.normals = (vertex_normals(points, triangles), triangles.copy())
-        else:
-            mesh = self.UsdGeom.Mesh(prim)
-            primvar = self.UsdGeom.PrimvarsAPI(prim).GetPrimvar("normals")
-            if primvar and primvar.HasValue():
-                geometry.normals = self.primvar_by_corner(prim, primvar, geometry, sizes, 3)
-            elif mesh.GetNormalsAttr().HasValue():
-                values = self.get(mesh.GetNormalsAttr())
-                geometry.normals = self.by_corner(prim, "normals", values, str(mesh.GetNormalsInterpolation()), None, geometry, sizes, 3)
-            if geometry.normals is not None:
-                geometry.normals = (_unit_rows(geometry.normals[0]), geometry.normals[1])
-        primvars = self.UsdGeom.PrimvarsAPI(prim)
-        for name, width in (("st", 2), ("displayColor", 3), ("displayOpacity", 1)):
-            if level:
-                if name not in refined:
-                    continue
-                values, interpolation = refined[name]
-                read = self.by_corner(prim, name, values, interpolation, None, geometry, sizes, width)
-            else:
-                primvar = primvars.GetPrimvar(name)
-                if not primvar or not primvar.HasValue():
-                    continue
-                interpolation = str(primvar.GetInterpolation())
-                read = self.primvar_by_corner(prim, primvar, geometry, sizes, width)
-            if name == "st":
-                geometry.uvs = read
-            else:
-                geometry.primvars[name] = None if read is None else read + (interpolation,)
-        for subset in self.UsdShade.MaterialBindingAPI(prim).GetMaterialBindSubsets():
-            if str(self.get(subset.GetElementTypeAttr(), "face")) != "face":
-                continue
-            faces = np.array(self.get(subset.GetIndicesAttr(), []), dtype=np.int64)
-            if len(faces) and (faces.min() < 0 or faces.max() >= n_faces):
-                self.warn(subset.GetPrim(), "GeomSubset indices out of range of the mesh's faces: the out-of-range ones are ignored")
-                faces = faces[(faces >= 0) & (faces < n_faces)]
-            geometry.subsets.append((subset.GetPrim().GetName(), faces))
-        geometry.skinned = not skinned and prim.HasAPI(self.UsdSkel.BindingAPI) and bool(self.UsdSkel.BindingAPI(prim).GetJointIndicesPrimvar())
-        return geometry
-
-    def authored_normals(self, prim):
-        primvar = self.UsdGeom.PrimvarsAPI(prim).GetPrimvar("normals")
-        return bool(primvar and primvar.HasValue()) or self.UsdGeom.Mesh(prim).GetNormalsAttr().HasValue()
-
-    def subdivision_level(self):
-        """One refinement level for every subdivision surface: the deepest whose placed faces, all together, fit the budget."""
-        faces = sum(len(d.geometry.raw[1]) * sum(len(f) for f in d.frames) for d in self.draws.values() if self.refinable(d.geometry))
-        level = 0
-        while faces and level < MAX_SUBDIVISION_LEVEL and faces * 4 ** (level + 1) <= SUBDIVISION_FACE_BUDGET:
-            level += 1
-        return level
-
-    @staticmethod
-    def refinable(geometry):
-        return geometry.raw is not None and geometry.subdivision in ("catmullClark", "loop")
-
-    def refine(self, draw, level):
-        """A subdivision surface's geometry after ``level`` Catmull-Clark refinements (shared by its draws)."""
-        geometry = draw.geometry
-        if level == 0 or not self.refinable(geometry):
-            return geometry
-        key = (id(geometry), level)
-        if key not in self.refined:
-            self.refined[key] = self.mesh_geometry(draw.prim, geometry.raw, level)
-        return self.refined[key]
-
-    def primvar_by_corner(self, prim, primvar, geometry, sizes, width):
-        indices = primvar.GetIndices(self.time) if primvar.IsIndexed() else None
-        return self.by_corner(prim, primvar.GetPrimvarName(), primvar.Get(self.time), str(primvar.GetInterpolation()), indices, geometry, sizes, width)
-
-    def by_corner(self, prim, name, values, interpolation, indices, geometry, sizes, width):
-        """(values (K, width), indices (T, 3)) of a primvar for each triangle corner; None (warned) if malformed."""
-        if values is None:
-            return None
-        if interpolation not in INTERPOLATIONS:
-            self.warn(prim, f"{name} has an unknown interpolation {interpolation}: ignored")
-            return None
-        values = np.array(values, dtype=np.float64).reshape(-1, width)
-        n_points, n_faces, n_corners = sizes
-        expected = element_count(interpolation, n_points, n_faces, n_corners)
-        elements = np.arange(len(values)) if indices is None else np.array(indices, dtype=np.int64)
-        if len(elements) < expected or (len(elements) and (elements.min() < 0 or elements.max() >= len(values))):
-            self.warn(prim, f"{name} has {len(elements)} {'indices' if indices is not None else 'values'} for {interpolation} interpolation where {expected} are needed: ignored")
-            return None
-        return values, elements[corner_indices(interpolation, geometry.triangles, geometry.corners, geometry.face)]
-
-    def read_gprim(self, prim):
-        UsdGeom = self.UsdGeom
-        if prim.IsA(UsdGeom.Cube):
-            v, t = cube_mesh(float(self.get(UsdGeom.Cube(prim).GetSizeAttr(), 2.0)))
-        elif prim.IsA(UsdGeom.Sphere):
-            v, t = sphere_mesh(float(self.get(UsdGeom.Sphere(prim).GetRadiusAttr(), 1.0)))
-        elif prim.IsA(UsdGeom.Plane):
-            p = UsdGeom.Plane(prim)
-            v, t = plane_mesh(float(self.get(p.GetWidthAttr(), 2.0)), float(self.get(p.GetLengthAttr(), 2.0)), str(self.get(p.GetAxisAttr(), "Z")))
-        elif prim.IsA(UsdGeom.Cylinder):
-            c = UsdGeom.Cylinder(prim)
-            v, t = cylinder_mesh(float(self.get(c.GetRadiusAttr(), 1.0)), float(self.get(c.GetHeightAttr(), 2.0)), str(self.get(c.GetAxisAttr(), "Z")), apex=False)
-        else:
-            c = UsdGeom.Cone(prim)
-            v, t = cylinder_mesh(float(self.get(c.GetRadiusAttr(), 1.0)), float(self.get(c.GetHeightAttr(), 2.0)), str(self.get(c.GetAxisAttr(), "Z")), apex=True)
-        if self.get(UsdGeom.Gprim(prim).GetOrientationAttr()) == UsdGeom.Tokens.leftHanded:
-            t = t[:, ::-1]
-        t = np.ascontiguousarray(t, dtype=np.int64)
-        geometry = _Geometry(np.asarray(v, dtype=np.float64), t, np.arange(t.size).reshape(-1, 3), np.arange(len(t)), len(t))
-        geometry.sizes = (len(v), len(t), t.size)
-        for name, width in (("displayColor", 3), ("displayOpacity", 1)):
-            primvar = UsdGeom.PrimvarsAPI(prim).GetPrimvar(name)
-            if primvar and primvar.HasValue():
-                if str(primvar.GetInterpolation()) != "constant":
-                    self.warn(prim, f"{primvar.GetInterpolation()} {name} on an implicit gprim (it has no faces of its own): its first value is used")
-                value = np.array(primvar.ComputeFlattened(self.time), dtype=np.float64).reshape(-1, width)[:1]
-                geometry.primvars[name] = (value, np.zeros_like(t), "constant")
-        return geometry
-
-    # -- materials ----------------------------------------------------------
-
-    def bound_material(self, prim):
-        if not prim:
-            return None
-        material, relationship = self.UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial(self.UsdShade.Tokens.full)
-        if material and material.GetPrim().IsValid():
-            return material
-        if relationship and relationship.GetTargets():
-            # e.g. a material in a layer that could not be opened
-            self.warn(prim, "the bound material does not exist (is its layer unreadable?): shaded as if unbound", "prims")
-        return None
-
-    def surface_sources(self, material):
-        """{input: source} of a material's UsdPreviewSurface (cached per material); None for an unbound mesh."""
-        if material is None:
-            return None
-        path = _path(material)
-        if path in self.sources:
-            return self.sources[path]
-        shader = material.ComputeSurfaceSource()[0]
-        sources = {}
-        if shader and shader.GetPrim().IsValid():
-            shader_id = shader.GetIdAttr().Get() if shader.GetIdAttr() else None
-            if shader_id != "UsdPreviewSurface":
-                self.warn(shader.GetPrim(), f"surface shader {shader_id} is not supported: 0.5 grey used")
-                sources = {"diffuseColor": Value(np.full(3, 0.5))}
-            else:
-                for name, default in SURFACE_INPUTS.items():
-                    source, problem = resolve_input(shader, name, default, self.time, self.texture_means)
-                    if problem:
-                        self.warn(shader.GetPrim(), f"inputs:{name}: {problem}: its own value is used")
-                    sources[name] = source
-                threshold = shader.GetInput("opacityThreshold")
-                sources["opacityThreshold"] = float(threshold.Get(self.time) or 0.0) if threshold else 0.0
-                for name, neutral in (("metallic", 0.0), ("clearcoat", 0.0)):
-                    inp = shader.GetInput(name)
-                    if inp and (inp.HasConnectedSource() or (inp.GetAttr().HasAuthoredValue() and float(inp.Get(self.time)) != neutral)):
-                        self.warn(shader.GetPrim(), f"inputs:{name} is not supported (Lambert surfaces only): ignored")
-        else:
-            self.warn(material.GetPrim(), "a material without a surface shader: 0.5 grey used", "materials")
-            sources = {"diffuseColor": Value(np.full(3, 0.5))}
-        self.sources[path] = sources
-        return sources
-
-    def evaluate(self, prim, name, source, draw, triangles, mesh, notes):
-        """The stand-in constant of a surface input on these triangles; records what the kernels will need.
-
-        ``notes`` gathers this mesh's approximations, warned once per mesh.
-        """
-        geometry = draw.geometry
-        if isinstance(source, Value):
-            return source.value
-        if isinstance(source, TextureSource):
-            mesh.textures[name] = source.texture
-            if source.readable:
-                notes.add("textures are rendered as their mean colour until textured shading lands")
-            elif not source.texture.file:
-                self.warn(source.shader, "a UsdUVTexture without a file: its fallback is used")
-            else:
-                stand_in = "its fallback" if source.fallback_authored else "the input's own value"
-                if not os.path.isfile(source.texture.file):
-                    self.warn(source.shader, f"texture file {source.texture.file} not found: {stand_in} is used", "textures")
-                elif not have_image_library():
-                    self.warn(source.shader, "textures cannot be read without OpenImageIO (pip install warpmedia[textures]): the fallback, or the input's own value, is used", "textures")
-                else:
-                    self.warn(source.shader, f"texture file {source.texture.file} cannot be read: {stand_in} is used", "textures")
-            return source.texture.mean
-        if isinstance(source, PrimvarSource):
-            read = geometry.primvars.get(source.name)
-            if read is None and source.name == "displayColor" and draw.inherited_color is not None:
-                return np.array(draw.inherited_color)
-            if read is None:
-                return source.fallback
-            values, indices, interpolation = read
-            if source.name == "displayColor" and values.shape[1] == 3:
-                mesh.colors, mesh.color_indices = values, indices[triangles]
-            if interpolation == "constant":
-                return values[0]
-            word = {"uniform": "per-face", "vertex": "per-vertex", "varying": "per-vertex", "faceVarying": "per-corner"}[interpolation]
-            notes.add(f"{word} {source.name} averaged per mesh until textured shading lands")
-            return values[indices[triangles]].reshape(-1, values.shape[1]).mean(axis=0)
-        return None
-
-    def shade(self, mesh, draw, material, triangles):
-        """Set a Scene.Mesh's albedo, emission, opacity and shading records from its material (or displayColor)."""
-        prim = draw.prim
-        sources = self.surface_sources(material)
-        if sources is None:  # an unbound mesh shows its displayColor
-            sources = {"diffuseColor": PrimvarSource("displayColor", np.full(3, 0.5), ""), "opacity": PrimvarSource("displayOpacity", np.ones(1), "")}
-        notes = set()
-        albedo = self.evaluate(prim, "diffuseColor", sources.get("diffuseColor", Value(np.full(3, 0.5))), draw, triangles, mesh, notes)
-        emission = self.evaluate(prim, "emissiveColor", sources.get("emissiveColor", Value(np.zeros(3))), draw, triangles, mesh, notes)
-        opacity = self.evaluate(prim, "opacity", sources.get("opacity", Value(np.ones(1))), draw, triangles, mesh, notes)
-        for note in sorted(notes):
-            self.warn(prim, note, "meshes", mesh.instances)
-        mesh.albedo = np.clip(np.broadcast_to(np.asarray(albedo, dtype=np.float64), (3,)), 0.0, 1.0)
-        mesh.emission = np.broadcast_to(np.asarray(emission, dtype=np.float64), (3,)).copy()
-        if np.any(mesh.emission < 0):
-            raise self.error(prim if material is None else material.GetPrim(), f"emissiveColor must be non-negative, got {authored(mesh.emission)}")
-        mesh.opacity = float(np.asarray(opacity, dtype=np.float64).reshape(-1)[0])
-        mesh.opacity_threshold = float(sources.get("opacityThreshold", 0.0))
-        varying_opacity = "opacity" in mesh.textures or isinstance(sources.get("opacity"), PrimvarSource) and draw.geometry.primvars.get("displayOpacity") is not None
-        where = prim if material is None else material.GetPrim()
-        if mesh.opacity_threshold > 0 and (varying_opacity or mesh.opacity < mesh.opacity_threshold):
-            self.warn(where, "opacity cut-outs (opacityThreshold) are not supported yet: rendered opaque", "meshes", mesh.instances)
-        elif mesh.opacity < 1 or (varying_opacity and mesh.opacity_threshold <= 0):
-            self.warn(where, "partial opacity is not supported: rendered opaque", "meshes", mesh.instances)
 
     # -- from draws to Scene meshes ----------------------------------------------------------
 
@@ -974,9 +604,9 @@ class _StageReader:
         face_choice = np.full(geometry.n_faces, len(choices) - 1)
         for k, (_, faces) in enumerate(geometry.subsets):
             face_choice[faces] = k
-        paths = np.array([_path(m) or "" for m in choices], dtype=object)[face_choice[geometry.face]]
+        paths = np.array([material_path(m) or "" for m in choices], dtype=object)[face_choice[geometry.face]]
         parts = {path: np.nonzero(paths == path)[0] for path in dict.fromkeys(paths.tolist())}
-        material_of = {_path(m) or "": m for m in choices}
+        material_of = {material_path(m) or "": m for m in choices}
         for path, triangles in parts.items():
             self.emit_part(draw, frames, flip, material_of[path], triangles, len(parts) > 1)
 
@@ -1102,18 +732,3 @@ class _StageReader:
         bounded = {m.interior_medium for m in self.meshes if m.interior_medium is not None}
         if self.global_medium is not None and self.global_medium in bounded:
             self.warn(self.media[self.global_medium].name, "the same medium is both global and bounded")
-
-
-
-
-def _path(material):
-    """A material's path; inside a native instance, its path in the prototype (so instances share it)."""
-    if material is None:
-        return None
-    prim = material.GetPrim()
-    return str(prim.GetPrimInPrototype().GetPath() if prim.IsInstanceProxy() else prim.GetPath())
-
-
-def _unit_rows(v):
-    length = np.linalg.norm(v, axis=1, keepdims=True)
-    return v / np.where(length > 0, length, 1.0)

@@ -13,7 +13,9 @@ source's output, never its own authored value. A source is one of
 
 The kernels cannot look textures or colours up per point yet, so a texture is
 rendered as its mean colour, read with OpenImageIO (the ``textures`` extra);
-without it, as the texture's authored fallback.
+without it, as the texture's authored fallback. :class:`SurfaceShading`, a mixin
+of the loader's stage reader, binds materials (GeomSubsets and binding strength
+through ``ComputeBoundMaterial``) and sets each Scene mesh's stand-ins.
 """
 
 import math
@@ -235,3 +237,130 @@ def have_image_library():
     except ImportError:
         return False
     return True
+
+
+def authored(values):
+    """Float32 values as authored: the shortest repr that reads back the same float32 (0.05, not 0.0500000007)."""
+    values = np.atleast_1d(np.asarray(values, dtype=np.float32))
+    text = [np.format_float_positional(v, unique=True, trim="-") for v in values]
+    return text[0] if len(text) == 1 else "(" + ", ".join(text) + ")"
+
+
+def material_path(material):
+    """A material's path; inside a native instance, its path in the prototype (so instances share it)."""
+    if material is None:
+        return None
+    prim = material.GetPrim()
+    return str(prim.GetPrimInPrototype().GetPath() if prim.IsInstanceProxy() else prim.GetPath())
+
+
+class SurfaceShading:
+    """The loader's stage reader's materials: bindings, surface sources per material, and a Scene mesh's stand-ins."""
+
+
+    def bound_material(self, prim):
+        if not prim:
+            return None
+        material, relationship = self.UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial(self.UsdShade.Tokens.full)
+        if material and material.GetPrim().IsValid():
+            return material
+        if relationship and relationship.GetTargets():
+            # e.g. a material in a layer that could not be opened
+            self.warn(prim, "the bound material does not exist (is its layer unreadable?): shaded as if unbound", "prims")
+        return None
+
+    def surface_sources(self, material):
+        """{input: source} of a material's UsdPreviewSurface (cached per material); None for an unbound mesh."""
+        if material is None:
+            return None
+        path = material_path(material)
+        if path in self.sources:
+            return self.sources[path]
+        shader = material.ComputeSurfaceSource()[0]
+        sources = {}
+        if shader and shader.GetPrim().IsValid():
+            shader_id = shader.GetIdAttr().Get() if shader.GetIdAttr() else None
+            if shader_id != "UsdPreviewSurface":
+                self.warn(shader.GetPrim(), f"surface shader {shader_id} is not supported: 0.5 grey used")
+                sources = {"diffuseColor": Value(np.full(3, 0.5))}
+            else:
+                for name, default in SURFACE_INPUTS.items():
+                    source, problem = resolve_input(shader, name, default, self.time, self.texture_means)
+                    if problem:
+                        self.warn(shader.GetPrim(), f"inputs:{name}: {problem}: its own value is used")
+                    sources[name] = source
+                threshold = shader.GetInput("opacityThreshold")
+                sources["opacityThreshold"] = float(threshold.Get(self.time) or 0.0) if threshold else 0.0
+                for name, neutral in (("metallic", 0.0), ("clearcoat", 0.0)):
+                    inp = shader.GetInput(name)
+                    if inp and (inp.HasConnectedSource() or (inp.GetAttr().HasAuthoredValue() and float(inp.Get(self.time)) != neutral)):
+                        self.warn(shader.GetPrim(), f"inputs:{name} is not supported (Lambert surfaces only): ignored")
+        else:
+            self.warn(material.GetPrim(), "a material without a surface shader: 0.5 grey used", "materials")
+            sources = {"diffuseColor": Value(np.full(3, 0.5))}
+        self.sources[path] = sources
+        return sources
+
+    def evaluate(self, prim, name, source, draw, triangles, mesh, notes):
+        """The stand-in constant of a surface input on these triangles; records what the kernels will need.
+
+        ``notes`` gathers this mesh's approximations, warned once per mesh.
+        """
+        geometry = draw.geometry
+        if isinstance(source, Value):
+            return source.value
+        if isinstance(source, TextureSource):
+            mesh.textures[name] = source.texture
+            if source.readable:
+                notes.add("textures are rendered as their mean colour until textured shading lands")
+            elif not source.texture.file:
+                self.warn(source.shader, "a UsdUVTexture without a file: its fallback is used")
+            else:
+                stand_in = "its fallback" if source.fallback_authored else "the input's own value"
+                if not os.path.isfile(source.texture.file):
+                    self.warn(source.shader, f"texture file {source.texture.file} not found: {stand_in} is used", "textures")
+                elif not have_image_library():
+                    self.warn(source.shader, "textures cannot be read without OpenImageIO (pip install warpmedia[textures]): the fallback, or the input's own value, is used", "textures")
+                else:
+                    self.warn(source.shader, f"texture file {source.texture.file} cannot be read: {stand_in} is used", "textures")
+            return source.texture.mean
+        if isinstance(source, PrimvarSource):
+            read = geometry.primvars.get(source.name)
+            if read is None and source.name == "displayColor" and draw.inherited_color is not None:
+                return np.array(draw.inherited_color)
+            if read is None:
+                return source.fallback
+            values, indices, interpolation = read
+            if source.name == "displayColor" and values.shape[1] == 3:
+                mesh.colors, mesh.color_indices = values, indices[triangles]
+            if interpolation == "constant":
+                return values[0]
+            word = {"uniform": "per-face", "vertex": "per-vertex", "varying": "per-vertex", "faceVarying": "per-corner"}[interpolation]
+            notes.add(f"{word} {source.name} averaged per mesh until textured shading lands")
+            return values[indices[triangles]].reshape(-1, values.shape[1]).mean(axis=0)
+        return None
+
+    def shade(self, mesh, draw, material, triangles):
+        """Set a Scene.Mesh's albedo, emission, opacity and shading records from its material (or displayColor)."""
+        prim = draw.prim
+        sources = self.surface_sources(material)
+        if sources is None:  # an unbound mesh shows its displayColor
+            sources = {"diffuseColor": PrimvarSource("displayColor", np.full(3, 0.5), ""), "opacity": PrimvarSource("displayOpacity", np.ones(1), "")}
+        notes = set()
+        albedo = self.evaluate(prim, "diffuseColor", sources.get("diffuseColor", Value(np.full(3, 0.5))), draw, triangles, mesh, notes)
+        emission = self.evaluate(prim, "emissiveColor", sources.get("emissiveColor", Value(np.zeros(3))), draw, triangles, mesh, notes)
+        opacity = self.evaluate(prim, "opacity", sources.get("opacity", Value(np.ones(1))), draw, triangles, mesh, notes)
+        for note in sorted(notes):
+            self.warn(prim, note, "meshes", mesh.instances)
+        mesh.albedo = np.clip(np.broadcast_to(np.asarray(albedo, dtype=np.float64), (3,)), 0.0, 1.0)
+        mesh.emission = np.broadcast_to(np.asarray(emission, dtype=np.float64), (3,)).copy()
+        if np.any(mesh.emission < 0):
+            raise self.error(prim if material is None else material.GetPrim(), f"emissiveColor must be non-negative, got {authored(mesh.emission)}")
+        mesh.opacity = float(np.asarray(opacity, dtype=np.float64).reshape(-1)[0])
+        mesh.opacity_threshold = float(sources.get("opacityThreshold", 0.0))
+        varying_opacity = "opacity" in mesh.textures or isinstance(sources.get("opacity"), PrimvarSource) and draw.geometry.primvars.get("displayOpacity") is not None
+        where = prim if material is None else material.GetPrim()
+        if mesh.opacity_threshold > 0 and (varying_opacity or mesh.opacity < mesh.opacity_threshold):
+            self.warn(where, "opacity cut-outs (opacityThreshold) are not supported yet: rendered opaque", "meshes", mesh.instances)
+        elif mesh.opacity < 1 or (varying_opacity and mesh.opacity_threshold <= 0):
+            self.warn(where, "partial opacity is not supported: rendered opaque", "meshes", mesh.instances)
