@@ -211,8 +211,14 @@ def srgb_decoded_mean(texels):
 def test_texture_stand_in_is_its_srgb_decoded_mean_with_scale_and_bias_and_all_fields_kept(tmp_path):
     pytest.importorskip("OpenImageIO")
     stage = textured_stage(tmp_path, TEXELS, transform=True)
+    card = UsdGeom.PrimvarsAPI(stage.GetPrimAtPath("/World/Card"))
+    uv = [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)]
+    card.CreatePrimvar("uv", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.faceVarying).Set([Gf.Vec2f(*c) for c in uv])
+    card.CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.constant).Set([Gf.Vec2f(9, 9)])
     scene, warns = load(stage)
     mesh = scene.meshes[0]
+    # the texture reads primvar "uv", so the mesh keeps that set, not st: fan corners (0, 1, 2) and (0, 2, 3)
+    np.testing.assert_array_equal(mesh.uvs[mesh.uv_indices], np.array(uv)[[[0, 1, 2], [0, 2, 3]]])
     expected = srgb_decoded_mean(TEXELS) * 0.5 + np.array([0.1, 0, 0])
     np.testing.assert_allclose(mesh.albedo, expected, rtol=1e-6)
     tex = mesh.textures["diffuseColor"]
@@ -275,3 +281,13 @@ def test_a_binding_to_a_missing_material_and_a_material_without_surface_warn_onc
     assert len(lost) == 1 and "3 prims" in lost[0] and "/World/Lost0" in lost[0]
     assert any("/Looks/Hollow" in w and "without a surface shader" in w for w in warns)
     assert all(tuple(m.albedo) == (0.5, 0.5, 0.5) for m in scene.meshes)
+
+
+def test_per_vertex_display_opacity_is_kept_per_corner_and_warned_as_partial_opacity():
+    stage = lit_stage()
+    m = quad_mesh(stage, "/World/Veil")
+    m.CreateDisplayOpacityPrimvar(UsdGeom.Tokens.vertex).Set([0.1, 0.2, 0.3, 0.4])
+    scene, warns = load(stage)
+    mesh = scene.meshes[0]
+    np.testing.assert_allclose(mesh.opacities[mesh.opacity_indices][..., 0], f32([[0.1, 0.3, 0.4], [0.1, 0.4, 0.2]]))
+    assert any("/World/Veil" in w and "partial opacity" in w for w in warns)

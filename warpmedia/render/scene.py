@@ -116,8 +116,10 @@ class Mesh:
     stand-in constants the renderer uses meanwhile (means of those values).
 
     - ``normals`` (K, 3) world-space unit shading normals, ``normal_indices`` (T, 3);
-    - ``uvs`` (K, 2) texture coordinates (primvar ``st``), ``uv_indices`` (T, 3);
+    - ``uvs`` (K, 2) texture coordinates (the primvar the textures read, ``st``
+      by default), ``uv_indices`` (T, 3);
     - ``colors`` (K, 3) displayColor, ``color_indices`` (T, 3);
+    - ``opacities`` (K, 1) displayOpacity, ``opacity_indices`` (T, 3);
     - ``textures``: shader input name ("diffuseColor", "emissiveColor",
       "opacity") -> :class:`Texture`;
     - ``opacity`` and ``opacity_threshold`` (UsdPreviewSurface): a cut-out where
@@ -138,6 +140,8 @@ class Mesh:
     uv_indices: np.ndarray = None
     colors: np.ndarray = None
     color_indices: np.ndarray = None
+    opacities: np.ndarray = None
+    opacity_indices: np.ndarray = None
     textures: dict = field(default_factory=dict)
     opacity: float = 1.0
     opacity_threshold: float = 0.0
@@ -151,7 +155,8 @@ class Mesh:
             raise ValueError(f"{self.name}: triangle indices out of range")
         self.albedo = np.broadcast_to(np.asarray(self.albedo, dtype=np.float64), (3,)).copy()
         self.emission = np.broadcast_to(np.asarray(self.emission, dtype=np.float64), (3,)).copy()
-        for values, indices, width in (("normals", "normal_indices", 3), ("uvs", "uv_indices", 2), ("colors", "color_indices", 3)):
+        per_corner = (("normals", "normal_indices", 3), ("uvs", "uv_indices", 2), ("colors", "color_indices", 3), ("opacities", "opacity_indices", 1))
+        for values, indices, width in per_corner:
             v, i = getattr(self, values), getattr(self, indices)
             if v is None:
                 continue

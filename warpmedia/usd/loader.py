@@ -644,10 +644,16 @@ class _StageReader(MeshReading, SurfaceShading):
             values, indices = geometry.normals
             mesh.normals = transform_normals(values, frames).reshape(-1, 3)
             mesh.normal_indices = (indices[triangles][None] + (np.arange(n) * len(values))[:, None, None]).reshape(-1, 3)[:, order]
-        if geometry.uvs is not None:
-            mesh.uvs, indices = geometry.uvs
-            mesh.uv_indices = np.tile(indices[triangles], (n, 1))[:, order]
         self.shade(mesh, draw, material, triangles)
+        uv_sets = list(dict.fromkeys(t.st_primvar for t in mesh.textures.values())) or ["st"]
+        if len(uv_sets) > 1:
+            self.warn(prim, f"textures read different uv sets ({', '.join(uv_sets)}): the mesh keeps {uv_sets[0]} only", "meshes", n)
+        uvs = geometry.primvars.get(uv_sets[0])
+        if uvs is not None and uvs[0].shape[1] == 2:
+            mesh.uvs = uvs[0]
+            mesh.uv_indices = np.tile(uvs[1][triangles], (n, 1))[:, order]
+        if mesh.opacities is not None:
+            mesh.opacity_indices = np.tile(mesh.opacity_indices, (n, 1))[:, order]
         if mesh.colors is not None:
             mesh.color_indices = np.tile(mesh.color_indices, (n, 1))[:, order]
         if light_api is not None:

@@ -14,6 +14,7 @@ import numpy as np
 
 from .geometry import INTERPOLATIONS, catmull_clark, corner_indices, cube_mesh, cylinder_mesh, element_count, fan_corners, plane_mesh, sphere_mesh, vertex_normals
 
+UV_TYPES = ("texCoord2f[]", "texCoord2d[]", "texCoord2h[]", "float2[]", "double2[]", "half2[]")
 # subdivision surfaces are refined while all of them, every instance counted, stay within this many faces
 SUBDIVISION_FACE_BUDGET = 300_000
 MAX_SUBDIVISION_LEVEL = 2
@@ -30,7 +31,7 @@ class _Geometry:
     n_faces: int
     subdivision: str = "none"
     normals: tuple = None  # (values (K, 3), indices (T, 3))
-    uvs: tuple = None  # (values (K, 2), indices (T, 3)) of primvar st
+    uvs: tuple = None  # (values (K, 2), indices (T, 3)) of primvar st; other uv sets are in primvars
     subsets: list = field(default_factory=list)  # (name, face indices) of the materialBind family
     primvars: dict = field(default_factory=dict)  # name -> (values (K, d), indices (T, 3), interpolation) or None
     sizes: tuple = None  # (points, faces, corners): the element counts of each interpolation
@@ -84,11 +85,20 @@ class MeshReading:
         raw = (points, counts, indices, holes, left_handed, scheme, skinned is not None)
         return self.mesh_geometry(prim, raw, 0)
 
+    def shading_primvars(self, prim):
+        """(name, width) of the primvars shading reads: displayColor, displayOpacity and every texture-coordinate set."""
+        names = [("displayColor", 3), ("displayOpacity", 1)]
+        for primvar in self.UsdGeom.PrimvarsAPI(prim).GetPrimvarsWithValues():
+            type_name = str(primvar.GetTypeName())
+            if type_name in UV_TYPES:
+                names.append((primvar.GetPrimvarName(), 2))
+        return names
+
     def refinable_primvars(self, prim, sizes):
         """{name: (flattened values, interpolation, width)} of the primvars refined with a subdivision surface."""
         out = {}
         n_points, n_faces, n_corners = sizes
-        for name, width in (("st", 2), ("displayColor", 3), ("displayOpacity", 1)):
+        for name, width in self.shading_primvars(prim):
             primvar = self.UsdGeom.PrimvarsAPI(prim).GetPrimvar(name)
             if not primvar or not primvar.HasValue():
                 continue
@@ -160,7 +170,7 @@ class MeshReading:
             if geometry.normals is not None:
                 geometry.normals = (_unit_rows(geometry.normals[0]), geometry.normals[1])
         primvars = self.UsdGeom.PrimvarsAPI(prim)
-        for name, width in (("st", 2), ("displayColor", 3), ("displayOpacity", 1)):
+        for name, width in self.shading_primvars(prim):
             if level:
                 if name not in refined:
                     continue
@@ -172,10 +182,9 @@ class MeshReading:
                     continue
                 interpolation = str(primvar.GetInterpolation())
                 read = self.primvar_by_corner(prim, primvar, geometry, sizes, width)
-            if name == "st":
+            geometry.primvars[name] = None if read is None else read + (interpolation,)
+            if name == "st" and read is not None:
                 geometry.uvs = read
-            else:
-                geometry.primvars[name] = None if read is None else read + (interpolation,)
         for subset in self.UsdShade.MaterialBindingAPI(prim).GetMaterialBindSubsets():
             if str(self.get(subset.GetElementTypeAttr(), "face")) != "face":
                 continue

@@ -333,6 +333,8 @@ class SurfaceShading:
             values, indices, interpolation = read
             if source.name == "displayColor" and values.shape[1] == 3:
                 mesh.colors, mesh.color_indices = values, indices[triangles]
+            elif source.name == "displayOpacity" and values.shape[1] == 1:
+                mesh.opacities, mesh.opacity_indices = values, indices[triangles]
             if interpolation == "constant":
                 return values[0]
             word = {"uniform": "per-face", "vertex": "per-vertex", "varying": "per-vertex", "faceVarying": "per-corner"}[interpolation]
