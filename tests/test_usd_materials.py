@@ -291,3 +291,18 @@ def test_per_vertex_display_opacity_is_kept_per_corner_and_warned_as_partial_opa
     mesh = scene.meshes[0]
     np.testing.assert_allclose(mesh.opacities[mesh.opacity_indices][..., 0], f32([[0.1, 0.3, 0.4], [0.1, 0.4, 0.2]]))
     assert any("/World/Veil" in w and "partial opacity" in w for w in warns)
+
+
+def test_interpolate_boundary_edge_only_rounds_the_corners_that_edge_and_corner_keeps():
+    from warpmedia.usd.geometry import catmull_clark
+
+    quad = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], dtype=np.float64)
+    kept = catmull_clark(quad, [4], [0, 1, 2, 3])[0]
+    rounded = catmull_clark(quad, [4], [0, 1, 2, 3], sharp_corners=False)[0]
+    np.testing.assert_allclose(kept[0], [0, 0, 0])
+    np.testing.assert_allclose(rounded[0], [0.125, 0.125, 0])  # 3/4 P + 1/8 of its two boundary neighbours
+    stage = lit_stage()
+    m = quad_mesh(stage, "/World/Soft", scheme="catmullClark")
+    m.CreateInterpolateBoundaryAttr(UsdGeom.Tokens.edgeOnly)
+    scene, _ = load(stage)
+    assert scene.meshes[0].vertices[:, :2].min() > 0.1

@@ -633,7 +633,9 @@ class _StageReader(MeshReading, SurfaceShading):
             return
         mesh = Mesh(vertices, tris[:, order], name=name, subdivision=geometry.subdivision, instances=n)
         if geometry.subdivision != "none" and geometry.level:
-            self.warn(prim, f"subdivision surfaces are refined {geometry.level} levels by Catmull-Clark, not to their limit (creases and corners are not sharpened)", "meshes", n)
+            self.warn(prim, f"subdivision surfaces are refined {geometry.level} levels by Catmull-Clark, not to their limit surface", "meshes", n)
+            if self.has_creases(prim):
+                self.warn(prim, "subdivision creases and corners are not sharpened", "meshes", n)
         elif geometry.subdivision != "none":
             self.warn(prim, "subdivision surfaces too large to refine are rendered as their control meshes (faceted); smooth vertex normals are kept for shading", "meshes", n)
         if geometry.subdivision == "loop":

@@ -132,7 +132,7 @@ class MeshReading:
             stacked = np.concatenate(columns, axis=1)
             face_varying = [v for v, i, _ in primvars.values() if i == "faceVarying"]
             for _ in range(level):
-                stacked, counts, indices, face_varying, parent = catmull_clark(stacked, counts, indices, face_varying)
+                stacked, counts, indices, face_varying, parent = catmull_clark(stacked, counts, indices, face_varying, sharp_corners=self.sharp_corners(prim))
                 origin = origin[parent]
             points, at = stacked[:, :3], 3
             fv = iter(face_varying)
@@ -195,6 +195,18 @@ class MeshReading:
             geometry.subsets.append((subset.GetPrim().GetName(), faces))
         geometry.skinned = not skinned and prim.HasAPI(self.UsdSkel.BindingAPI) and bool(self.UsdSkel.BindingAPI(prim).GetJointIndicesPrimvar())
         return geometry
+
+    def sharp_corners(self, prim):
+        """USD's interpolateBoundary: edgeAndCorner (the fallback) keeps corners; edgeOnly smooths them too."""
+        mesh = self.UsdGeom.Mesh(prim)
+        rule = str(self.get(mesh.GetInterpolateBoundaryAttr(), "edgeAndCorner"))
+        if rule == "none":
+            self.warn(prim, "interpolateBoundary none is refined as edgeAndCorner (its boundary faces are drawn)", "meshes")
+        return rule != "edgeOnly"
+
+    def has_creases(self, prim):
+        mesh = self.UsdGeom.Mesh(prim)
+        return any(attr.HasAuthoredValue() and len(self.get(attr, [])) for attr in (mesh.GetCreaseIndicesAttr(), mesh.GetCornerIndicesAttr()))
 
     def authored_normals(self, prim):
         primvar = self.UsdGeom.PrimvarsAPI(prim).GetPrimvar("normals")
