@@ -305,4 +305,5 @@ def test_interpolate_boundary_edge_only_rounds_the_corners_that_edge_and_corner_
     m = quad_mesh(stage, "/World/Soft", scheme="catmullClark")
     m.CreateInterpolateBoundaryAttr(UsdGeom.Tokens.edgeOnly)
     scene, _ = load(stage)
-    assert scene.meshes[0].vertices[:, :2].min() > 0.1
+    nearest = np.linalg.norm(scene.meshes[0].vertices[:, :2], axis=1).min()
+    np.testing.assert_allclose(nearest, np.hypot(0.15625, 0.15625))  # the corner after two levels, by hand
