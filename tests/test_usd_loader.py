@@ -3,14 +3,14 @@
 import math
 import os
 import sys
-import warnings
 
 import numpy as np
 import pytest
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdRender, UsdShade, UsdVol
 
 import warpmedia as wm
-from warpmedia.usd import SceneError, SceneWarning, load_usd
+from usd_stages import load
+from warpmedia.usd import SceneError
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "scenes"))
 import make_gallery as mg  # noqa: E402
@@ -27,13 +27,6 @@ def stage_with_camera(mpu=1.0, up="Y", resolution=(64, 48)):
     settings = UsdRender.Settings.Define(stage, "/Render/Settings")
     settings.CreateResolutionAttr(Gf.Vec2i(*resolution))
     return stage
-
-
-def load(stage, **kwargs):
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        scene = load_usd(stage, **kwargs)
-    return scene, [str(w.message) for w in caught if issubclass(w.category, SceneWarning)]
 
 
 def xform(prim, translate=(0, 0, 0), rotate=(0, 0, 0), scale=(1, 1, 1)):
