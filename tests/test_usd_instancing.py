@@ -208,3 +208,25 @@ def test_lights_inside_prototypes_are_named_in_a_warning():
     assert sum(m.instances for m in scene.meshes) == 3 and len(scene.lights) == 1  # the stage's own distant light
     bulb = [w for w in warns if "/World/Lamps/Proto/Bulb" in w]
     assert len(bulb) == 1 and "3 instances" in bulb[0] and "not instanced" in bulb[0]
+
+
+def test_native_instances_of_a_fog_box_share_one_medium():
+    from pxr import Sdf, UsdShade
+
+    stage = lit_stage()
+    stage.CreateClassPrim("/Puff")
+    UsdGeom.Cube.Define(stage, "/Puff/Box").CreateSizeAttr(1.0)
+    mat = UsdShade.Material.Define(stage, "/Puff/Smoke")
+    vdf = UsdShade.Shader.Define(stage, "/Puff/Smoke/Vdf")
+    vdf.CreateIdAttr("ND_anisotropic_vdf")
+    vdf.CreateInput("scattering", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(1, 1, 1))
+    mat.CreateVolumeOutput().ConnectToSource(vdf.ConnectableAPI(), "volume")
+    UsdShade.MaterialBindingAPI.Apply(stage.GetPrimAtPath("/Puff/Box")).Bind(mat)
+    for k in range(3):
+        x = UsdGeom.Xform.Define(stage, f"/World/Puff{k}")
+        x.AddTranslateOp().Set(Gf.Vec3d(3 * k, 0, 0))
+        x.GetPrim().GetReferences().AddInternalReference("/Puff")
+        x.GetPrim().SetInstanceable(True)
+    scene, _ = load(stage)
+    (boundary,) = scene.meshes
+    assert len(scene.media) == 1 and boundary.interior_medium == 0 and boundary.instances == 3

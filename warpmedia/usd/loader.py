@@ -595,7 +595,17 @@ class _StageReader(MeshReading, SurfaceShading):
 
     def emit(self, draw, frames, flip):
         """Scene meshes for every instance of a draw: one per bound material, each transformed with one matmul."""
-        geometry = draw.geometry
+        geometry, prim, n = draw.geometry, draw.prim, len(frames)
+        if geometry.subdivision != "none" and geometry.level:
+            self.warn(prim, f"subdivision surfaces are refined {geometry.level} levels by Catmull-Clark, not to their limit surface", "meshes", n)
+            if self.has_creases(prim):
+                self.warn(prim, "subdivision creases and corners are not sharpened", "meshes", n)
+        elif geometry.subdivision != "none":
+            self.warn(prim, "subdivision surfaces too large to refine are rendered as their control meshes (faceted); smooth vertex normals are kept for shading", "meshes", n)
+        if geometry.subdivision == "loop":
+            self.warn(prim, "the loop subdivision scheme is refined by Catmull-Clark's rules", "meshes", n)
+        if geometry.skinned:
+            self.warn(prim, "a mesh with joint influences outside any SkelRoot is not skinned: rendered in its rest pose", "meshes", n)
         if not geometry.subsets:
             self.emit_part(draw, frames, flip, draw.material, np.arange(len(geometry.triangles)), False)
             return
@@ -632,16 +642,6 @@ class _StageReader(MeshReading, SurfaceShading):
             self.meshes.append(Mesh(vertices, tris, interior_medium=medium, name=name, instances=n))
             return
         mesh = Mesh(vertices, tris[:, order], name=name, subdivision=geometry.subdivision, instances=n)
-        if geometry.subdivision != "none" and geometry.level:
-            self.warn(prim, f"subdivision surfaces are refined {geometry.level} levels by Catmull-Clark, not to their limit surface", "meshes", n)
-            if self.has_creases(prim):
-                self.warn(prim, "subdivision creases and corners are not sharpened", "meshes", n)
-        elif geometry.subdivision != "none":
-            self.warn(prim, "subdivision surfaces too large to refine are rendered as their control meshes (faceted); smooth vertex normals are kept for shading", "meshes", n)
-        if geometry.subdivision == "loop":
-            self.warn(prim, "the loop subdivision scheme is refined by Catmull-Clark's rules", "meshes", n)
-        if geometry.skinned:
-            self.warn(prim, "a mesh with joint influences outside any SkelRoot is not skinned: rendered in its rest pose", "meshes", n)
         if geometry.normals is not None:
             values, indices = geometry.normals
             mesh.normals = transform_normals(values, frames).reshape(-1, 3)
@@ -680,8 +680,8 @@ class _StageReader(MeshReading, SurfaceShading):
         return triangles
 
     def medium(self, material):
-        """The index of the material's medium, or None if it has no volume output."""
-        path = str(material.GetPath())
+        """The index of the material's medium, or None if it has no volume output (one medium per material, instances shared)."""
+        path = material_path(material)
         if path in self.medium_index:
             return self.medium_index[path]
         outputs = [o for o in material.GetVolumeOutputs() if o.HasConnectedSource()]
