@@ -3,14 +3,14 @@
 import math
 import os
 import sys
-import warnings
 
 import numpy as np
 import pytest
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdRender, UsdShade, UsdVol
 
 import warpmedia as wm
-from warpmedia.usd import SceneError, SceneWarning, load_usd
+from usd_stages import load
+from warpmedia.usd import SceneError
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "scenes"))
 import make_gallery as mg  # noqa: E402
@@ -27,13 +27,6 @@ def stage_with_camera(mpu=1.0, up="Y", resolution=(64, 48)):
     settings = UsdRender.Settings.Define(stage, "/Render/Settings")
     settings.CreateResolutionAttr(Gf.Vec2i(*resolution))
     return stage
-
-
-def load(stage, **kwargs):
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        scene = load_usd(stage, **kwargs)
-    return scene, [str(w.message) for w in caught if issubclass(w.category, SceneWarning)]
 
 
 def xform(prim, translate=(0, 0, 0), rotate=(0, 0, 0), scale=(1, 1, 1)):
@@ -362,9 +355,14 @@ def test_z_up_stages_keep_world_positions():
     np.testing.assert_allclose(positions[0], [0, 0, 5])
 
 
-def test_every_gallery_scene_loads_without_warnings():
+# what the gallery's real asset uses and the kernels cannot shade yet
+GALLERY_STAND_INS = {"sedan_in_fog": ["13 meshes: textures are rendered as their mean colour until textured shading lands"]}
+
+
+def test_every_gallery_scene_loads_without_warnings_but_its_stand_ins():
     for name in mg.GALLERY:
         path = os.path.join(os.path.dirname(__file__), "..", "scenes", f"{name}.usda")
         scene, warns = load(path)
-        assert not warns, (name, warns)
+        expected = GALLERY_STAND_INS.get(name, [])
+        assert len(warns) == len(expected) and all(e in w for e, w in zip(expected, warns)), (name, warns)
         assert scene.lights or any(m.is_emissive for m in scene.meshes)

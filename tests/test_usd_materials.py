@@ -148,7 +148,7 @@ def test_catmull_clark_moves_a_cube_s_corners_to_five_ninths():
 
 
 def test_subdivision_beyond_the_face_budget_keeps_the_control_mesh(monkeypatch):
-    monkeypatch.setattr("warpmedia.usd.loader.SUBDIVISION_FACE_BUDGET", 3)
+    monkeypatch.setattr("warpmedia.usd.meshes.SUBDIVISION_FACE_BUDGET", 3)
     stage = lit_stage()
     quad_mesh(stage, "/World/Big", scheme="catmullClark")
     scene, warns = load(stage)
@@ -211,8 +211,14 @@ def srgb_decoded_mean(texels):
 def test_texture_stand_in_is_its_srgb_decoded_mean_with_scale_and_bias_and_all_fields_kept(tmp_path):
     pytest.importorskip("OpenImageIO")
     stage = textured_stage(tmp_path, TEXELS, transform=True)
+    card = UsdGeom.PrimvarsAPI(stage.GetPrimAtPath("/World/Card"))
+    uv = [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)]
+    card.CreatePrimvar("uv", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.faceVarying).Set([Gf.Vec2f(*c) for c in uv])
+    card.CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.constant).Set([Gf.Vec2f(9, 9)])
     scene, warns = load(stage)
     mesh = scene.meshes[0]
+    # the texture reads primvar "uv", so the mesh keeps that set, not st: fan corners (0, 1, 2) and (0, 2, 3)
+    np.testing.assert_array_equal(mesh.uvs[mesh.uv_indices], np.array(uv)[[[0, 1, 2], [0, 2, 3]]])
     expected = srgb_decoded_mean(TEXELS) * 0.5 + np.array([0.1, 0, 0])
     np.testing.assert_allclose(mesh.albedo, expected, rtol=1e-6)
     tex = mesh.textures["diffuseColor"]
@@ -234,7 +240,7 @@ def test_without_openimageio_the_fallback_stands_in(tmp_path, monkeypatch):
     pytest.importorskip("OpenImageIO")
     stage = textured_stage(tmp_path, TEXELS, fallback=(0.3, 0.2, 0.1, 1))
     monkeypatch.setattr(shading, "image_mean", lambda path, space: None)
-    monkeypatch.setattr("warpmedia.usd.loader.have_image_library", lambda: False)
+    monkeypatch.setattr(shading, "have_image_library", lambda: False)
     scene, warns = load(stage)
     np.testing.assert_allclose(scene.meshes[0].albedo, f32([0.3, 0.2, 0.1]))
     assert any("without OpenImageIO" in w for w in warns)
@@ -259,3 +265,45 @@ def test_cut_outs_and_partial_opacity_warn_once_with_a_count():
     cut_warns = [w for w in warns if "cut-outs" in w]
     assert len(cut_warns) == 1 and "3 meshes" in cut_warns[0] and "/Looks/Leaf" in cut_warns[0]
     assert all(m.opacity == pytest.approx(0.2) and m.opacity_threshold == 0.5 for m in scene.meshes)
+
+
+def test_a_binding_to_a_missing_material_and_a_material_without_surface_warn_once_each():
+    stage = lit_stage()
+    empty = UsdGeom.Scope.Define(stage, "/Looks")
+    hollow = UsdShade.Material.Define(stage, "/Looks/Hollow")
+    assert empty
+    for k in range(3):
+        m = quad_mesh(stage, f"/World/Lost{k}")
+        UsdShade.MaterialBindingAPI.Apply(m.GetPrim()).GetDirectBindingRel().SetTargets(["/Looks/Gone"])
+    bind(quad_mesh(stage, "/World/Plain"), hollow)
+    scene, warns = load(stage)
+    lost = [w for w in warns if "does not exist" in w]
+    assert len(lost) == 1 and "3 prims" in lost[0] and "/World/Lost0" in lost[0]
+    assert any("/Looks/Hollow" in w and "without a surface shader" in w for w in warns)
+    assert all(tuple(m.albedo) == (0.5, 0.5, 0.5) for m in scene.meshes)
+
+
+def test_per_vertex_display_opacity_is_kept_per_corner_and_warned_as_partial_opacity():
+    stage = lit_stage()
+    m = quad_mesh(stage, "/World/Veil")
+    m.CreateDisplayOpacityPrimvar(UsdGeom.Tokens.vertex).Set([0.1, 0.2, 0.3, 0.4])
+    scene, warns = load(stage)
+    mesh = scene.meshes[0]
+    np.testing.assert_allclose(mesh.opacities[mesh.opacity_indices][..., 0], f32([[0.1, 0.3, 0.4], [0.1, 0.4, 0.2]]))
+    assert any("/World/Veil" in w and "partial opacity" in w for w in warns)
+
+
+def test_interpolate_boundary_edge_only_rounds_the_corners_that_edge_and_corner_keeps():
+    from warpmedia.usd.geometry import catmull_clark
+
+    quad = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], dtype=np.float64)
+    kept = catmull_clark(quad, [4], [0, 1, 2, 3])[0]
+    rounded = catmull_clark(quad, [4], [0, 1, 2, 3], sharp_corners=False)[0]
+    np.testing.assert_allclose(kept[0], [0, 0, 0])
+    np.testing.assert_allclose(rounded[0], [0.125, 0.125, 0])  # 3/4 P + 1/8 of its two boundary neighbours
+    stage = lit_stage()
+    m = quad_mesh(stage, "/World/Soft", scheme="catmullClark")
+    m.CreateInterpolateBoundaryAttr(UsdGeom.Tokens.edgeOnly)
+    scene, _ = load(stage)
+    nearest = np.linalg.norm(scene.meshes[0].vertices[:, :2], axis=1).min()
+    np.testing.assert_allclose(nearest, np.hypot(0.15625, 0.15625))  # the corner after two levels, by hand
