@@ -1,0 +1,183 @@
+"""Grid media on the device: majorant bounds, ratio tracking and delta tracking against quadrature.
+
+The references are independent of the code under test: densities come from
+SciPy's trilinear ``map_coordinates`` on the same values, integrated along the
+ray with the trapezoid rule on a fine lattice; means are compared within 4
+standard errors.
+"""
+
+import numpy as np
+import pytest
+import warp as wp
+from scipy.ndimage import map_coordinates
+
+from warpmedia.io.vdb import DenseGrid
+from warpmedia.render.grid import GridDevice, GridMedium, grid_density, grid_flight, grid_transmittance, segment_majorant_depth
+
+wp.config.quiet = True
+DEVICES = ["cpu"] + (["cuda:0"] if wp.get_cuda_device_count() > 0 else [])
+
+
+@wp.kernel(enable_backward=False)
+def transmittance_kernel(
+    g: GridDevice, majorants: wp.array(dtype=wp.float32), o: wp.vec3, d: wp.vec3, t0: float, t1: float, seed: int, out: wp.array(dtype=wp.vec3)
+):
+    i = wp.tid()
+    rng = wp.rand_init(seed, i)
+    tr, rng = grid_transmittance(g, majorants, o, d, t0, t1, rng)
+    out[i] = tr
+
+
+@wp.kernel(enable_backward=False)
+def flight_kernel(
+    g: GridDevice,
+    majorants: wp.array(dtype=wp.float32),
+    o: wp.vec3,
+    d: wp.vec3,
+    t0: float,
+    t1: float,
+    seed: int,
+    hit_t: wp.array(dtype=wp.float32),
+    weight: wp.array(dtype=wp.vec3),
+):
+    i = wp.tid()
+    rng = wp.rand_init(seed, i)
+    scattered, t, w, rng = grid_flight(g, majorants, o, d, t0, t1, rng)
+    hit_t[i] = wp.where(scattered, t, -1.0)
+    weight[i] = w
+
+
+@wp.kernel(enable_backward=False)
+def density_kernel(g: GridDevice, points: wp.array(dtype=wp.vec3), out: wp.array(dtype=wp.float32)):
+    i = wp.tid()
+    out[i] = grid_density(g, points[i])
+
+
+@wp.kernel(enable_backward=False)
+def majorant_depth_kernel(g: GridDevice, majorants: wp.array(dtype=wp.float32), o: wp.vec3, d: wp.vec3, t0: float, t1: float, out: wp.array(dtype=wp.float32)):
+    out[0] = segment_majorant_depth(g, majorants, o, d, t0, t1)
+
+
+def smooth_grid(n=24, seed=3):
+    """A lumpy, strictly non-negative density with zero padding, voxel size 0.1, origin (-1, -0.5, 0.2)."""
+    rng = np.random.default_rng(seed)
+    x = np.linspace(0, 1, n)
+    X, Y, Z = np.meshgrid(x, x, x, indexing="ij")
+    v = 1.0 + 0.8 * np.sin(7 * X + 1) * np.cos(5 * Y) * np.sin(3 * Z + 2) + 0.3 * rng.random((n, n, n))
+    v[(X - 0.5) ** 2 + (Y - 0.5) ** 2 > 0.2] = 0.0  # a hole-free column with empty corners
+    pad = np.zeros((n + 2,) * 3, np.float32)
+    pad[1:-1, 1:-1, 1:-1] = v
+    return DenseGrid.from_voxel_size(pad, 0.1, origin=(-1.0, -0.5, 0.2))
+
+
+def medium(grid, sigma_a=(0.1, 0.3, 0.9), sigma_s=(1.2, 0.8, 0.2)):
+    return GridMedium(sigma_a=sigma_a, sigma_s=sigma_s, density=grid, name="/grid")
+
+
+def reference_density(m, points):
+    q = np.c_[points, np.ones(len(points))] @ np.linalg.inv(m.box_to_world)
+    return map_coordinates(m.density.values.astype(np.float64), q[:, :3].T, order=1, mode="constant", cval=0.0)
+
+
+def reference_depth(m, o, d, t0, t1, steps=20001):
+    t = np.linspace(t0, t1, steps)
+    return np.trapezoid(reference_density(m, o + np.outer(t, d)), t)
+
+
+RAYS = [
+    (np.array([-1.5, 0.7, 1.3]), np.array([1.0, 0.1, 0.05]), 0.0, 4.0),
+    (np.array([0.2, 0.7, -0.5]), np.array([0.1, 0.05, 1.0]), 0.3, 2.5),  # starts outside, ends inside
+    (np.array([0.15, 0.66, 1.1]), np.array([0.6, -0.7, 0.4]), 0.0, 0.9),  # starts inside
+]
+
+
+def unit(d):
+    return d / np.linalg.norm(d)
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_density_matches_trilinear_reference(device):
+    m = medium(smooth_grid())
+    g, maj, vol = m.device(device)
+    rng = np.random.default_rng(0)
+    corners = m.world_bounds()
+    pts = rng.uniform(corners.min(0) - 0.2, corners.max(0) + 0.2, size=(5000, 3))
+    out = wp.zeros(len(pts), dtype=wp.float32, device=device)
+    wp.launch(density_kernel, len(pts), inputs=[g, wp.array(pts, dtype=wp.vec3, device=device), out], device=device)
+    np.testing.assert_allclose(out.numpy(), reference_density(m, pts), atol=2e-5)
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_majorant_bounds_every_point_and_depth(device):
+    m = medium(smooth_grid())
+    g, maj, vol = m.device(device)
+    for o, d, t0, t1 in RAYS:
+        d = unit(d)
+        out = wp.zeros(1, dtype=wp.float32, device=device)
+        wp.launch(majorant_depth_kernel, 1, inputs=[g, maj, wp.vec3(*o), wp.vec3(*d), t0, t1, out], device=device)
+        # the majorant's depth, by brute force: every point's block majorant, from NumPy
+        t = np.linspace(t0, t1, 200001)
+        q = (np.c_[o + np.outer(t, d), np.ones(len(t))] @ np.linalg.inv(m.box_to_world))[:, :3]
+        inside = np.all((q >= 0) & (q <= np.array(m.density.values.shape) - 1), axis=1)
+        grid = m.majorant_grid()
+        blocks = np.clip((q // 8).astype(int), 0, np.array(grid.shape) - 1)
+        bound = np.where(inside, grid[blocks[:, 0], blocks[:, 1], blocks[:, 2]], 0.0)
+        assert np.all(bound + 1e-6 >= reference_density(m, o + np.outer(t, d)))
+        assert out.numpy()[0] == pytest.approx(np.trapezoid(bound, t), rel=2e-3, abs=1e-5)
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_ratio_tracking_is_unbiased(device):
+    m = medium(smooth_grid())
+    g, maj, vol = m.device(device)
+    n = 1_000_000
+    for k, (o, d, t0, t1) in enumerate(RAYS):
+        d = unit(d)
+        out = wp.zeros(n, dtype=wp.vec3, device=device)
+        wp.launch(transmittance_kernel, n, inputs=[g, maj, wp.vec3(*o), wp.vec3(*d), t0, t1, 11 + k, out], device=device)
+        est = out.numpy().astype(np.float64)
+        expected = np.exp(-m.sigma_t * reference_depth(m, o, d, t0, t1))
+        assert expected.min() > 1e-3 and expected.max() < 0.999  # the ray sees the medium
+        se = est.std(axis=0) / np.sqrt(n)
+        assert np.all(np.abs(est.mean(axis=0) - expected) <= 4 * se + 1e-6), (k, est.mean(axis=0), expected, se)
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_delta_tracking_is_unbiased(device):
+    """E[w 1{escape}] = T, and E[w 1{t in bin}] = integral of T sigma_s over the bin, per channel."""
+    m = medium(smooth_grid())
+    g, maj, vol = m.device(device)
+    n = 1_000_000
+    o, d, t0, t1 = RAYS[0]
+    d = unit(d)
+    hit = wp.zeros(n, dtype=wp.float32, device=device)
+    weight = wp.zeros(n, dtype=wp.vec3, device=device)
+    wp.launch(flight_kernel, n, inputs=[g, maj, wp.vec3(*o), wp.vec3(*d), t0, t1, 5, hit, weight], device=device)
+    t_hit, w = hit.numpy(), weight.numpy().astype(np.float64)
+    t = np.linspace(t0, t1, 40001)
+    sigma = reference_density(m, o + np.outer(t, d))
+    depth = np.concatenate([[0.0], np.cumsum(0.5 * (sigma[1:] + sigma[:-1]) * np.diff(t))])
+    edges = np.linspace(t0, t1, 9)
+    for c in range(3):
+        escaped = np.where(t_hit < 0, w[:, c], 0.0)
+        expected = np.exp(-m.sigma_t[c] * depth[-1])
+        assert abs(escaped.mean() - expected) <= 4 * escaped.std() / np.sqrt(n) + 1e-6
+        integrand = np.exp(-m.sigma_t[c] * depth) * m.sigma_s[c] * sigma
+        for a, b in zip(edges[:-1], edges[1:]):
+            inside = (t >= a) & (t <= b)
+            expected = np.trapezoid(integrand[inside], t[inside])
+            est = np.where((t_hit >= a) & (t_hit < b), w[:, c], 0.0)
+            assert abs(est.mean() - expected) <= 4 * est.std() / np.sqrt(n) + 1e-5, (c, a, est.mean(), expected)
+
+
+def test_majorant_grid_is_a_block_max():
+    v = np.zeros((17, 9, 9), np.float32)
+    v[8, 3, 3] = 2.0  # on the face shared by blocks 0 and 1 along x: both must see it
+    v[16, 8, 8] = 1.0
+    m = GridMedium(sigma_a=0.0, sigma_s=1.0, density=DenseGrid.from_voxel_size(v, 1.0))
+    maj = m.majorant_grid(8)
+    assert maj.shape == (2, 1, 1)
+    assert maj[0, 0, 0] == 2.0 and maj[1, 0, 0] == 2.0
+    v[8, 3, 3] = 0.0
+    maj = GridMedium(sigma_a=0.0, sigma_s=1.0, density=DenseGrid.from_voxel_size(v, 1.0)).majorant_grid(8)
+    assert maj[0, 0, 0] == 0.0 and maj[1, 0, 0] == 1.0
