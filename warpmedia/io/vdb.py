@@ -101,12 +101,17 @@ def write_nvdb(path, grid):
         raise GridError(f"{path}: only cubic, axis-aligned voxels can be written (got {m[:3, :3].tolist()})")
     origin = m[3, :3] + m[0, 0] * grid.index_origin
     volume = wp.Volume.load_from_numpy(grid.values, min_world=tuple(origin), voxel_size=float(m[0, 0]), bg_value=0.0, device="cpu")
+    save_named_volume(volume, path, grid.name)
+
+
+def save_named_volume(volume, path, name):
+    """Save a CPU ``wp.Volume`` as a zip-compressed ``.nvdb`` whose grid is called ``name`` (atomically)."""
     raw = _volume_bytes(volume)
-    name = grid.name.encode()
-    if len(name) >= _GRID_NAME_SIZE:
-        raise GridError(f"{path}: grid name '{grid.name}' is longer than {_GRID_NAME_SIZE - 1} bytes")
+    encoded = name.encode()
+    if len(encoded) >= _GRID_NAME_SIZE:
+        raise GridError(f"{path}: grid name '{name}' is longer than {_GRID_NAME_SIZE - 1} bytes")
     raw[_GRID_NAME_OFFSET : _GRID_NAME_OFFSET + _GRID_NAME_SIZE] = 0
-    raw[_GRID_NAME_OFFSET : _GRID_NAME_OFFSET + len(name)] = np.frombuffer(name, dtype=np.uint8)
+    raw[_GRID_NAME_OFFSET : _GRID_NAME_OFFSET + len(encoded)] = np.frombuffer(encoded, dtype=np.uint8)
     raw[_CHECKSUM_OFFSET : _CHECKSUM_OFFSET + 8] = np.frombuffer(_NO_CHECKSUM.tobytes(), dtype=np.uint8)
     directory = os.path.dirname(os.path.abspath(path))
     fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=directory)
