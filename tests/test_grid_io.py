@@ -118,3 +118,18 @@ def test_openvdb_transform_and_types(tmp_path):
     np.testing.assert_allclose((np.array([1.0, 2.0, 3.0, 1.0]) @ g.index_to_world)[:3], np.load(tmp_path / "p.npy"), atol=1e-6)
     with pytest.raises(GridError, match=r"o\.vdb: grid 'flags' holds bool values, not float"):
         read_grid(tmp_path / "o.vdb", "flags")
+
+
+def test_blosc_nvdb_without_blosc_names_the_extra(tmp_path):
+    try:
+        import blosc  # noqa: F401
+    except ImportError:
+        pass
+    else:
+        pytest.skip("blosc is installed")
+    import struct
+
+    # a NanoVDB file header (magic "NanoVDB0", version 32.x, no grids) that declares blosc compression
+    (tmp_path / "b.nvdb").write_bytes(struct.pack("<QIHH", 0x304244566F6E614E, 32 << 21, 0, 2))
+    with pytest.raises(GridError, match=r"b\.nvdb: blosc-compressed NanoVDB needs the blosc package: pip install 'warpmedia\[vdb\]'"):
+        read_grid(tmp_path / "b.nvdb", "density")

@@ -161,6 +161,7 @@ def print_warnings(caught):
 def load_scene(path, camera):
     from warpmedia.usd import SceneError, load_usd
 
+    init_warp()  # grid media are read through Warp: initialise it quietly first
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:

@@ -118,6 +118,9 @@ def save_named_volume(volume, path, name):
     os.close(fd)
     try:
         volume.save_to_nvdb(tmp, codec="zip")
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it private; a grid file is as readable as any other
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):

@@ -81,15 +81,32 @@ class GridMedium(Medium):
         padded[: cells[0], : cells[1], : cells[2]] = cell
         return padded.reshape(res[0], block, res[1], block, res[2], block).max(axis=(1, 3, 5))
 
+    def volume(self, device="cpu"):
+        """The density as a sparse ``wp.Volume`` in box coordinates: only 8^3 tiles holding a non-zero voxel.
+
+        Unallocated voxels read as the background, 0, which is what they hold.
+        """
+        values = self.density.values
+        padded = np.zeros(tuple(-(-np.array(values.shape) // 8) * 8), dtype=np.float32)
+        padded[: values.shape[0], : values.shape[1], : values.shape[2]] = values
+        r = np.array(padded.shape) // 8
+        occupied = padded.reshape(r[0], 8, r[1], 8, r[2], 8).max(axis=(1, 3, 5)) > 0
+        tiles = np.argwhere(occupied).astype(np.int32) * 8
+        if len(tiles) == 0:
+            tiles = np.zeros((1, 3), np.int32)
+        volume = wp.Volume.allocate_by_tiles(wp.array(tiles, dtype=wp.int32, device=device), voxel_size=1.0, bg_value=0.0, device=device)
+        dense = wp.array(values, dtype=wp.float32, device=device)
+        wp.launch(_fill_tiles, dim=len(tiles) * 512, inputs=[volume.id, wp.array(tiles, dtype=wp.vec3i, device=device), dense], device=device)
+        return volume
+
     def device(self, device="cpu", block=MAJORANT_BLOCK):
         """(GridDevice, majorant array, wp.Volume): keep the volume alive as long as the struct is used."""
-        volume = wp.Volume.load_from_numpy(self.density.values, min_world=(0.0, 0.0, 0.0), voxel_size=1.0, bg_value=0.0, device=device)
+        volume = self.volume(device)
         maj = self.majorant_grid(block)
         g = GridDevice()
         g.volume = volume.id
-        m = self.box_to_world
         # column-vector world -> box: q = A p + b
-        world_to_box = np.linalg.inv(m)
+        world_to_box = np.linalg.inv(self.box_to_world)
         g.world_to_box = wp.mat33(*world_to_box[:3, :3].T.reshape(-1).tolist())
         g.box_offset = wp.vec3(*world_to_box[3, :3].tolist())
         g.box_max = wp.vec3(*(np.array(self.density.values.shape, dtype=np.float64) - 1.0).tolist())
@@ -101,10 +118,17 @@ class GridMedium(Medium):
         majorants = wp.array(maj.reshape(-1), dtype=wp.float32, device=device)
         return g, majorants, volume
 
-    def device_bytes(self, block=MAJORANT_BLOCK):
-        """Bytes of the device copy: the NanoVDB volume and the majorant grid."""
-        volume = wp.Volume.load_from_numpy(self.density.values, min_world=(0.0, 0.0, 0.0), voxel_size=1.0, bg_value=0.0, device="cpu")
-        return volume.get_grid_info().size_in_bytes + self.majorant_grid(block).nbytes
+
+@wp.kernel(enable_backward=False)
+def _fill_tiles(volume: wp.uint64, tiles: wp.array(dtype=wp.vec3i), values: wp.array3d(dtype=wp.float32)):
+    n = wp.tid()
+    corner = tiles[n // 512]
+    local = n % 512
+    i = corner[0] + local // 64
+    j = corner[1] + (local // 8) % 8
+    k = corner[2] + local % 8
+    if i < values.shape[0] and j < values.shape[1] and k < values.shape[2]:
+        wp.volume_store_f(volume, i, j, k, values[i, j, k])
 
 
 @wp.struct

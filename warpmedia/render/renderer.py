@@ -169,6 +169,8 @@ class DeviceScene:
 
         media = []
         for m in scene.media or []:
+            if getattr(m, "density", None) is not None:  # render/grid.py: not in the kernels yet (issue 17)
+                raise ValueError(f"{m.name}: grid (heterogeneous) media are not rendered yet")
             md = dev.MediumData()
             md.sigma_t = _v3(m.sigma_t)
             md.sigma_s = _v3(m.sigma_s)

@@ -504,8 +504,9 @@ class _StageReader:
         vol = self.UsdVol.Volume(prim)
         material = self.bound_material(prim)
         if vol.GetFieldPaths():
-            self.warn(prim, "volumes with fields (heterogeneous media) are not supported: skipped")
-            return
+            from .volume import read_field_volume  # a grid medium (usd/volume.py)
+
+            return read_field_volume(self, prim)
         if material is None:
             self.warn(prim, "a Volume without a bound medium material: skipped")
             return
