@@ -28,7 +28,7 @@ import numpy as np
 import warp as wp
 
 from ..io.vdb import DenseGrid
-from .scene import Medium
+from .scene import Medium, Mesh
 
 # cells per majorant block along each axis (pbrt-v4 uses a 16^3 majorant grid over the whole medium;
 # fixed-size blocks keep the bound tight for large grids too)
@@ -62,6 +62,14 @@ class GridMedium(Medium):
         n = np.array(self.density.values.shape, dtype=np.float64) - 1.0
         corners = np.array([[x, y, z, 1.0] for x in (0, n[0]) for y in (0, n[1]) for z in (0, n[2])])
         return (corners @ self.box_to_world)[:, :3]
+
+    def boundary(self, index):
+        """The box's closed, outward-facing mesh: the medium boundary of ``scene.media[index]`` (this medium)."""
+        triangles = [[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1], [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]]
+        triangles = np.array(triangles)
+        if np.linalg.det(self.box_to_world[:3, :3]) < 0:
+            triangles = triangles[:, ::-1]  # a mirroring transform turns the winding over
+        return Mesh(self.world_bounds(), triangles, interior_medium=index, name=self.name)
 
     def majorant_grid(self, block=MAJORANT_BLOCK):
         """Max density over each block of block^3 cells: (ceil((n-1)/block),) * 3 float32.

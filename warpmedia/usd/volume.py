@@ -15,11 +15,8 @@ Every bad grid raises one SceneError line naming the prim (and the file).
 
 import os
 
-import numpy as np
-
 from ..io.vdb import DenseGrid, GridError, read_grid
 from ..render.grid import GridMedium
-from ..render.scene import Mesh
 
 DENSITY = "density"
 TEMPERATURE = "temperature"
@@ -87,7 +84,4 @@ def read_field_volume(reader, prim):
     medium = GridMedium(coefficients.sigma_a, coefficients.sigma_s, coefficients.g, name=name, density=density, temperature=temperature)
     reader.media.append(medium)
     index = len(reader.media) - 1
-    corners = medium.world_bounds()
-    box = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1], [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
-    triangles = reader.checked_boundary(prim, corners, box)
-    reader.meshes.append(Mesh(corners, triangles, interior_medium=index, name=name))
+    reader.meshes.append(medium.boundary(index))
