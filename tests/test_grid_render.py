@@ -1,0 +1,194 @@
+"""Grid media in the renderer, against homogeneous media, a per-pixel quadrature, and a furnace.
+
+Statistics as in test_render_correctness: K independent seeds, the per-pixel
+standard error is their spread over sqrt(K).
+"""
+
+import numpy as np
+import pytest
+
+import warpmedia as wm
+from reference import hg
+from render_reference import gauss, pixel_rays
+from render_scenes import box_mesh, icosphere, quad_mesh
+from warpmedia.io.vdb import DenseGrid
+from warpmedia.render.grid import GridMedium
+
+
+def seeds_mean_and_error(scene, seeds, spp, **kwargs):
+    images = np.array([wm.render(scene, spp=spp, seed=s, **kwargs) for s in seeds], dtype=np.float64)
+    return images.mean(axis=0), images.std(axis=0, ddof=1) / np.sqrt(len(seeds))
+
+
+def assert_within(mean, ref, se, sigmas=4.0, rel=0.0, floor=1e-6, what=""):
+    err = np.abs(mean - ref)
+    tol = sigmas * se + rel * np.abs(ref) + floor
+    worst = np.unravel_index(np.argmax(err - tol), err.shape)
+    assert np.all(err <= tol), f"{what}: pixel {worst}: {mean[worst]:.6g} vs reference {ref[worst]:.6g} (se {se[worst]:.3g})"
+
+
+def box_grid(lo, hi, shape, values=None, **medium):
+    """A GridMedium whose box is exactly [lo, hi] (constant density 1 unless ``values``)."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    m = np.eye(4)
+    m[[0, 1, 2], [0, 1, 2]] = (hi - lo) / (np.array(shape) - 1)
+    m[3, :3] = lo
+    v = np.ones(shape, np.float32) if values is None else values
+    return GridMedium(density=DenseGrid(v, (0, 0, 0), m), **medium)
+
+
+# ---------------------------------------------------------------------------
+# 1. a constant grid renders like the homogeneous medium
+# ---------------------------------------------------------------------------
+
+BOX_LO, BOX_HI = [-0.6, 0.0, -0.8], [0.4, 1.0, 0.2]
+SMOKE = dict(sigma_a=[0.1, 0.1, 0.1], sigma_s=[0.8, 0.6, 0.5], g=0.6)
+
+
+def lit_box_scene(grid):
+    cam = wm.Camera.look_at([0.0, 1.0, 4.0], [0.0, 0.6, 0.0], fov_x_deg=50, resolution=(12, 8))
+    floor = quad_mesh([0, 0, 0], [3, 0, 0], [0, 0, -3], albedo=(0.6, 0.5, 0.4), name="floor")
+    if grid:
+        medium = box_grid(BOX_LO, BOX_HI, (5, 4, 6), name="smoke grid", **SMOKE)
+        fog_box = medium.boundary(1)
+    else:
+        medium = wm.Medium(name="smoke", **SMOKE)
+        fog_box = box_mesh(BOX_LO, BOX_HI, interior_medium=1, name="fog box")
+    media = [wm.Medium([0.02, 0.03, 0.04], [0.1, 0.12, 0.15], 0.0, "haze"), medium]
+    lights = [
+        wm.rect_light([0.5, 2.0, -0.5], 0.6, 0.4, [-0.3, -1.0, 0.2], radiance=[6.0, 5.0, 4.0]),
+        wm.PointLight([-0.1, 0.5, -0.3], [0.8, 0.9, 1.0]),  # inside the box
+        wm.DistantLight([0.3, -1.0, -0.4], [1.0, 1.0, 1.0], angle_deg=3.0),
+    ]
+    return wm.Scene(camera=cam, meshes=[floor, fog_box], lights=lights, media=media, global_medium=0)
+
+
+@pytest.fixture(scope="module")
+def homogeneous_images():
+    return {depth: seeds_mean_and_error(lit_box_scene(False), range(100, 116), 16, technique="equiangular", max_depth=depth) for depth in (1, 3)}
+
+
+@pytest.mark.parametrize(
+    "technique,max_depth",
+    [("equiangular", 1), ("product", 1), ("mis:product", 1), ("point_normal", 1), ("fitted_product", 1), ("product", 3)],
+)
+def test_a_constant_grid_renders_like_the_homogeneous_medium(technique, max_depth, homogeneous_images):
+    ref, ref_se = homogeneous_images[max_depth]
+    mean, se = seeds_mean_and_error(lit_box_scene(True), range(200, 216), 16, technique=technique, max_depth=max_depth)
+    assert_within(mean, ref, np.sqrt(se**2 + ref_se**2), what=f"{technique}, max_depth {max_depth}")
+    assert ref.max() > 0
+
+
+# ---------------------------------------------------------------------------
+# 2. two slabs of density, split by a plane, against a per-pixel quadrature
+# ---------------------------------------------------------------------------
+
+SLAB_LO, SLAB_HI = np.array([-0.9, -0.6, -3.0]), np.array([0.9, 0.6, -1.8])
+SLAB_DENSITY = (0.4, 2.0)  # x < 0, x > 0; the grid's index points are 0.2 apart, so it ramps over x in [-0.1, 0.1]
+SLAB_SIGMA_A, SLAB_SIGMA_S, SLAB_G = np.array([0.1, 0.2, 0.4]), np.array([0.9, 0.7, 0.5]), 0.3
+LAMP, LAMP_I = np.array([0.2, 0.9, -2.2]), np.array([3.0, 3.0, 3.0])
+EYE, TARGET, FOV, W, H = np.zeros(3), np.array([0.0, 0.0, -2.4]), 40.0, 8, 6
+
+
+def slab_density(p):
+    """The grid's trilinear density, written from its definition: 0 outside the box, piecewise linear in x."""
+    inside = np.all((p >= SLAB_LO - 1e-12) & (p <= SLAB_HI + 1e-12), axis=-1)
+    a, b = SLAB_DENSITY
+    ramp = np.clip((p[..., 0] + 0.1) / 0.2, 0.0, 1.0)
+    return np.where(inside, a + (b - a) * ramp, 0.0)
+
+
+def clip_to_box(o, d):
+    """(t_in, t_out) of rays o + t d (t >= 0) in the box; t_out <= t_in when missed."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ta, tb = (SLAB_LO - o) / d, (SLAB_HI - o) / d
+    t_in = np.maximum(np.nanmax(np.minimum(ta, tb), axis=-1), 0.0)
+    t_out = np.nanmin(np.maximum(ta, tb), axis=-1)
+    return t_in, t_out
+
+
+def pieces(o, d, t_in, t_out):
+    """Split [t_in, t_out] where x = -0.1 and x = 0.1 (the density's kinks): (..., 3) starts and ends."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k = np.sort(np.stack([(-0.1 - o[..., 0]) / d[..., 0], (0.1 - o[..., 0]) / d[..., 0]], axis=-1), axis=-1)
+    k = np.nan_to_num(k, nan=-1.0, posinf=-1.0, neginf=-1.0)
+    cuts = np.clip(k, t_in[..., None], np.maximum(t_out, t_in)[..., None])
+    edges = np.concatenate([t_in[..., None], cuts, np.maximum(t_out, t_in)[..., None]], axis=-1)
+    return edges[..., :-1], edges[..., 1:]
+
+
+def optical_depth(o, d, t_end):
+    """The integral of the density over [0, t_end] of o + t d: exact (Gauss on each linear piece)."""
+    t_in, t_out = clip_to_box(o, d)
+    t_out = np.minimum(t_out, t_end)
+    a, b = pieces(o, d, t_in, t_out)
+    x, w = np.polynomial.legendre.leggauss(4)
+    t = (a[..., None] + b[..., None]) / 2 + (b - a)[..., None] / 2 * x
+    p = o[..., None, None, :] + t[..., None] * d[..., None, None, :]
+    return np.sum(slab_density(p) * (b - a)[..., None] / 2 * w, axis=(-1, -2))
+
+
+def slab_reference(n_pixel=12, n_t=32):
+    dirs, pw = pixel_rays(EYE, TARGET, FOV, W, H, n=n_pixel)
+    d = dirs.reshape(-1, 3)
+    o = np.broadcast_to(EYE, d.shape)
+    t_in, t_out = clip_to_box(o, d)
+    a, b = pieces(o, d, t_in, t_out)
+    x, w = np.polynomial.legendre.leggauss(n_t)
+    t = (a[..., None] + b[..., None]) / 2 + (b - a)[..., None] / 2 * x  # (R, 3, n_t)
+    jac = (b - a)[..., None] / 2 * w
+    p = EYE + t[..., None] * d[:, None, None, :]
+    to_lamp = LAMP - p
+    r = np.linalg.norm(to_lamp, axis=-1)
+    u = to_lamp / r[..., None]
+    depth_cam = optical_depth(np.broadcast_to(EYE, p.shape), np.broadcast_to(d[:, None, None, :], p.shape), t)
+    depth_lamp = optical_depth(p, u, r)
+    cos_s = np.einsum("rpqk,rk->rpq", -u, d)  # photon from the lamp (along -u) on toward the camera (along -d)
+    image = np.zeros((H * W * n_pixel * n_pixel, 3))
+    for c in range(3):
+        st = SLAB_SIGMA_A[c] + SLAB_SIGMA_S[c]
+        f = SLAB_SIGMA_S[c] * slab_density(p) * hg(cos_s, SLAB_G) * np.exp(-st * (depth_cam + depth_lamp)) * LAMP_I[c] / r**2
+        image[:, c] = np.sum(f * jac, axis=(-1, -2))
+    return np.einsum("hwsc,s->hwc", image.reshape(H, W, -1, 3), pw)
+
+
+def slab_scene():
+    nx = 10  # index points at x = -0.9, -0.7, ..., 0.9
+    values = np.empty((nx, 2, 2), np.float32)
+    values[: nx // 2], values[nx // 2 :] = SLAB_DENSITY
+    grid = box_grid(SLAB_LO, SLAB_HI, values.shape, values, sigma_a=SLAB_SIGMA_A, sigma_s=SLAB_SIGMA_S, g=SLAB_G, name="slabs")
+    cam = wm.Camera.look_at(EYE, TARGET, fov_x_deg=FOV, resolution=(W, H))
+    return wm.Scene(camera=cam, meshes=[grid.boundary(0)], lights=[wm.PointLight(LAMP, LAMP_I)], media=[grid])
+
+
+def test_slab_reference_is_converged_and_sees_both_slabs():
+    coarse, fine = slab_reference(), slab_reference(n_pixel=16, n_t=48)
+    np.testing.assert_allclose(coarse, fine, rtol=1e-3)  # the pixels that hold the density's ramp converge slowest
+    assert coarse.min() > 0 and coarse[..., 0].max() > 0
+
+
+@pytest.mark.parametrize("technique", ["equiangular", "product", "fitted_product"])
+def test_two_slab_grid_matches_a_per_pixel_quadrature(technique):
+    ref = slab_reference()
+    mean, se = seeds_mean_and_error(slab_scene(), range(16), 32, technique=technique)
+    assert_within(mean, ref, se, sigmas=4.0, rel=0.02, what=technique)
+
+
+# ---------------------------------------------------------------------------
+# 3. furnace: a non-absorbing grid inside emitting walls
+# ---------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_furnace_non_absorbing_grid_at_max_depth_256():
+    """Walls of radiance 1 around a lumpy non-absorbing grid filling them: the radiance is 1 everywhere."""
+    walls = icosphere(1.0, 2, inward=True, albedo=(0, 0, 0), emission=(1.0, 1.0, 1.0), name="walls")
+    rng = np.random.default_rng(9)
+    values = (0.5 + 4.0 * rng.random((9, 9, 9))).astype(np.float32)
+    grid = box_grid([-0.5, -0.5, -0.5], [0.5, 0.5, 0.5], values.shape, values, sigma_a=0.0, sigma_s=[1.5, 1.0, 0.6], g=0.5, name="grid")
+    cam = wm.Camera.look_at([0.0, 0.0, 0.0], [0.0, 0.0, -1.0], fov_x_deg=60, resolution=(6, 4))
+    scene = wm.Scene(camera=cam, meshes=[walls, grid.boundary(0)], media=[grid])
+    mean, se = seeds_mean_and_error(scene, range(16), 32, max_depth=256)
+    assert_within(mean, np.ones_like(mean), se, what="furnace")
+    single = wm.render(scene, spp=128, max_depth=1)
+    assert single[..., 0].mean() < 0.95
