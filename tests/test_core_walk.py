@@ -84,7 +84,8 @@ def random_rays(n, seed):
 def shadow_kernel(scene: SceneData, x: wp.array(dtype=wp.vec3), d: wp.array(dtype=wp.vec3), med: wp.array(dtype=int),
                   dist: wp.array(dtype=float), out: wp.array(dtype=wp.vec3)):
     i = wp.tid()
-    out[i] = medium.shadow_transmittance(scene, x[i], med[i], d[i], dist[i])
+    tr, rng = medium.shadow_transmittance(scene, x[i], med[i], d[i], dist[i], wp.uint32(0))
+    out[i] = tr
 
 
 def test_shadow_transmittance_matches_the_closed_form(renderer):

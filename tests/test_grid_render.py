@@ -143,7 +143,7 @@ def slab_reference(n_pixel=12, n_t=32):
     u = to_lamp / r[..., None]
     depth_cam = optical_depth(np.broadcast_to(EYE, p.shape), np.broadcast_to(d[:, None, None, :], p.shape), t)
     depth_lamp = optical_depth(p, u, r)
-    cos_s = np.einsum("rpqk,rk->rpq", -u, d)  # photon from the lamp (along -u) on toward the camera (along -d)
+    cos_s = np.einsum("rpqk,rk->rpq", u, d)  # photon from the lamp (along -u) on toward the camera (along -d)
     image = np.zeros((H * W * n_pixel * n_pixel, 3))
     for c in range(3):
         st = SLAB_SIGMA_A[c] + SLAB_SIGMA_S[c]
@@ -188,7 +188,11 @@ def test_furnace_non_absorbing_grid_at_max_depth_256():
     grid = box_grid([-0.5, -0.5, -0.5], [0.5, 0.5, 0.5], values.shape, values, sigma_a=0.0, sigma_s=[1.5, 1.0, 0.6], g=0.5, name="grid")
     cam = wm.Camera.look_at([0.0, 0.0, 0.0], [0.0, 0.0, -1.0], fov_x_deg=60, resolution=(6, 4))
     scene = wm.Scene(camera=cam, meshes=[walls, grid.boundary(0)], media=[grid])
-    mean, se = seeds_mean_and_error(scene, range(16), 32, max_depth=256)
-    assert_within(mean, np.ones_like(mean), se, what="furnace")
+    images = np.array([wm.render(scene, spp=256, seed=s, max_depth=256) for s in range(16)], dtype=np.float64)
+    mean, se = images.mean(axis=0), images.std(axis=0, ddof=1) / 4.0
+    # ratio tracking's estimates are nearly binary in the channel with the largest sigma: heavy-tailed per pixel
+    assert_within(mean, np.ones_like(mean), se, sigmas=6.0, what="furnace")
+    per_seed = images.mean(axis=(1, 2))
+    assert_within(per_seed.mean(axis=0), np.ones(3), per_seed.std(axis=0, ddof=1) / 4.0, what="furnace, whole image")
     single = wm.render(scene, spp=128, max_depth=1)
     assert single[..., 0].mean() < 0.95

@@ -14,6 +14,8 @@ import warp as wp
 
 import warpmedia.sampling as ws
 
+from .grid import GridDevice
+
 wp.set_module_options({"enable_backward": False})
 
 LIGHT_RECT = wp.constant(0)
@@ -59,6 +61,7 @@ class MediumData:
     sigma_s: wp.vec3
     g: wp.float32
     sampler_sigma_t: wp.float32  # the scalar extinction the distance samplers see
+    grid: wp.int32  # -1: homogeneous; else an index into SceneData.grids (sigma_t, sigma_s at density 1)
 
 
 @wp.struct
@@ -89,6 +92,8 @@ class SceneData:
     mat_emission: wp.array(dtype=wp.vec3)
     mat_medium: wp.array(dtype=wp.int32)  # -1: opaque surface; else the medium inside this boundary
     media: wp.array(dtype=MediumData)
+    grids: wp.array(dtype=GridDevice)  # grid media (render/grid.py)
+    majorants: wp.array(dtype=wp.float32)  # every grid's majorant blocks, GridDevice.majorant_offset on
     global_medium: wp.int32  # -1: vacuum outside bounded media
     camera_medium: wp.int32
     lights: wp.array(dtype=Light)

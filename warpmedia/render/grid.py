@@ -127,6 +127,28 @@ class GridMedium(Medium):
         return g, majorants, volume
 
 
+def upload_grids(media, device="cpu"):
+    """The device side of a scene's grid media: (grid index per medium, -1 for the others; the GridDevice array;
+    the shared majorant array; the wp.Volumes, which must outlive the arrays)."""
+    index, structs, majorants, volumes = [], [], [], []
+    offset = 0
+    for m in media:
+        if not isinstance(m, GridMedium):
+            index.append(-1)
+            continue
+        g, maj, volume = m.device(device)
+        g.majorant_offset = offset
+        offset += maj.shape[0]
+        index.append(len(structs))
+        structs.append(g)
+        majorants.append(maj.numpy())
+        volumes.append(volume)
+    if not structs:
+        structs, majorants = [GridDevice()], [np.zeros(1, np.float32)]
+    grids = wp.array(structs, dtype=GridDevice, device=device)
+    return index, grids, wp.array(np.concatenate(majorants), dtype=wp.float32, device=device), volumes
+
+
 @wp.kernel(enable_backward=False)
 def _fill_tiles(volume: wp.uint64, tiles: wp.array(dtype=wp.vec3i), values: wp.array3d(dtype=wp.float32)):
     n = wp.tid()

@@ -43,14 +43,17 @@ from .device import (
     pick_light,
     sample_light_from,
 )
+from .grid import grid_density, grid_flight
 from .medium import (
     SEGMENT_ESCAPE,
     SEGMENT_SURFACE,
     MediumSegment,
     begin_free_flight,
     flight_through,
+    grid_of,
     segment_transmittance,
     shadow_transmittance,
+    transmittance_over,
     walk_begin,
     walk_next_segment,
 )
@@ -107,26 +110,54 @@ def surface_vertex(scene: SceneData, seg: MediumSegment, direction: wp.vec3, tr:
 
 
 @wp.func
+def grid_scattering_vertex(scene: SceneData, position: wp.vec3, direction: wp.vec3, medium: wp.int32, weight: wp.vec3) -> PathVertex:
+    """A scattering vertex drawn by delta tracking in a grid medium, with its weight."""
+    v = PathVertex()
+    v.kind = VERTEX_MEDIUM
+    v.position = position
+    v.direction = direction
+    v.medium = medium
+    v.weight = weight
+    return v
+
+
+@wp.func
 def free_flight(scene: SceneData, o: wp.vec3, d: wp.vec3, medium: wp.int32, rng: wp.uint32):
-    """Trace a path ray to its next vertex, the distance drawn with spectral MIS over RGB (``FreeFlight``)."""
+    """Trace a path ray to its next vertex, the distance drawn with spectral MIS over RGB (``FreeFlight``).
+
+    Grid segments are crossed by delta tracking (render/grid.py), independent of the
+    flight, which carries its optical depth on through them; their weights multiply.
+    """
     flight, state = begin_free_flight(rng)
     escaped = PathVertex()
     escaped.kind = VERTEX_ESCAPED
-    tr = wp.vec3(1.0, 1.0, 1.0)
+    tr = wp.vec3(1.0, 1.0, 1.0)  # the homogeneous segments' transmittance
+    grid_w = wp.vec3(1.0, 1.0, 1.0)  # delta tracking's weights through the grid segments
     walk = walk_begin(scene, o, d, 0.0, FLOAT_INF, medium, 0)
     for crossing in range(MAX_CROSSINGS):
         seg, walk = walk_next_segment(scene, walk)
         length = seg.gap + seg.reach
-        if seg.medium >= 0:
+        gi = grid_of(scene, seg.medium)
+        if gi >= 0:
+            scattered, t, w, state = grid_flight(scene.grids[gi], scene.majorants, o, d, seg.t0, seg.t1, state)
+            grid_w = wp.cw_mul(grid_w, w)
+            if scattered:
+                return grid_scattering_vertex(scene, o + d * t, d, seg.medium, wp.cw_mul(tr / mean3(tr), grid_w)), state
+        elif seg.medium >= 0:
             scattered, t, flight = flight_through(scene, flight, seg.medium, length)
             if scattered:
                 tr_t = wp.cw_mul(tr, segment_transmittance(scene, seg.medium, t))
-                return scattering_vertex(scene, seg.start + d * (t - seg.gap), d, seg.medium, tr_t), state
+                v = scattering_vertex(scene, seg.start + d * (t - seg.gap), d, seg.medium, tr_t)
+                v.weight = wp.cw_mul(v.weight, grid_w)
+                return v, state
         if seg.kind == SEGMENT_ESCAPE:
             return escaped, state
-        tr = wp.cw_mul(tr, segment_transmittance(scene, seg.medium, length))
+        if gi < 0:
+            tr = wp.cw_mul(tr, segment_transmittance(scene, seg.medium, length))
         if seg.kind == SEGMENT_SURFACE:
-            return surface_vertex(scene, seg, d, tr), state
+            v = surface_vertex(scene, seg, d, tr)
+            v.weight = wp.cw_mul(v.weight, grid_w)
+            return v, state
     return escaped, state
 
 
@@ -162,7 +193,7 @@ def direct_at_medium(scene: SceneData, x: wp.vec3, medium: wp.int32, view_dir: w
     ls, d, dist, geometry, pick, state = light_seen_from(scene, x, rng)
     if geometry <= 0.0:
         return zero, state
-    tr = shadow_transmittance(scene, x, medium, d, dist)
+    tr, state = shadow_transmittance(scene, x, medium, d, dist, state)
     weight = geometry * phase_value(scene, medium, d, view_dir) / pick
     return wp.cw_mul(tr, ls.radiance) * weight, state
 
@@ -176,7 +207,7 @@ def direct_at_surface(scene: SceneData, x: wp.vec3, n: wp.vec3, albedo: wp.vec3,
     if cos_s <= 0.0 or geometry <= 0.0:
         return zero, state
     start = offset_along(scene, x, n)
-    tr = shadow_transmittance(scene, start, medium, d, dist)
+    tr, state = shadow_transmittance(scene, start, medium, d, dist, state)
     weight = geometry * cos_s * INV_PI / pick
     return wp.cw_mul(wp.cw_mul(tr, ls.radiance), albedo) * weight, state
 
@@ -217,22 +248,31 @@ def lit_interval(o: wp.vec3, d: wp.vec3, light: Light, ls: LightSample, t0: floa
 
 
 @wp.func
-def in_scattered(scene: SceneData, o: wp.vec3, d: wp.vec3, seg: MediumSegment, ls: LightSample, pick: float, ds: ws.DistanceSample) -> wp.vec3:
+def in_scattered(scene: SceneData, o: wp.vec3, d: wp.vec3, seg: MediumSegment, ls: LightSample, pick: float, ds: ws.DistanceSample, rng: wp.uint32):
     """The single-scattering estimate at o + ds.t d: light from ``ls`` through its shadow ray, then to the camera.
 
     ``pick``: the probability of having picked the light; the camera's transmittance runs from the segment's start.
+    In a grid medium both transmittances are ratio-tracking estimates and sigma_s is the density's at x:
+    unbiased for any distance pdf that is positive where the integrand is. Returns it and the RNG.
     """
     zero = wp.vec3(0.0, 0.0, 0.0)
+    state = rng
     m = scene.media[seg.medium]
     x = o + d * ds.t
     to_light, dist = direction_to_light(ls, x)
     geometry = light_geometry(ls, to_light, dist)
     if geometry <= 0.0:
-        return zero
-    tr_light = shadow_transmittance(scene, x, seg.medium, to_light, dist)
-    tr_camera = segment_transmittance(scene, seg.medium, ds.t - seg.t0)
+        return zero, state
+    sigma_s = m.sigma_s
+    gi = grid_of(scene, seg.medium)
+    if gi >= 0:
+        sigma_s = sigma_s * grid_density(scene.grids[gi], x)
+        if not (mean3(sigma_s) > 0.0):
+            return zero, state
+    tr_light, state = shadow_transmittance(scene, x, seg.medium, to_light, dist, state)
+    tr_camera, state = transmittance_over(scene, seg.medium, o, d, seg.t0, ds.t, ds.t - seg.t0, state)
     weight = geometry * phase_value(scene, seg.medium, to_light, -d) / (ds.pdf * pick)
-    return wp.cw_mul(wp.cw_mul(wp.cw_mul(tr_camera, m.sigma_s), tr_light), ls.radiance) * weight
+    return wp.cw_mul(wp.cw_mul(wp.cw_mul(tr_camera, sigma_s), tr_light), ls.radiance) * weight, state
 
 
 @wp.func

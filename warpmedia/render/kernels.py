@@ -34,12 +34,14 @@ from .device import (
     sample_stream,
 )
 from .distant import no_light_point, sample_distant_product
+from .grid import grid_flight, segment_majorant_depth
 from .integrator import (
     VERTEX_ESCAPED,
     PathVertex,
     camera_ray,
     clip_to_seen_light,
     continue_path,
+    grid_scattering_vertex,
     in_scattered,
     lit_interval,
     scattering_vertex,
@@ -52,7 +54,9 @@ from .medium import (
     MediumSegment,
     begin_free_flight,
     flight_through,
+    grid_of,
     segment_transmittance,
+    transmittance_over,
     walk_begin,
     walk_next_segment,
 )
@@ -148,10 +152,18 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
         if not (lit[1] > lit[0]):
             return zero, state
         ray = ws.RaySegment(origin=o, direction=d, tmin=lit[0], tmax=lit[1])
-        ds = segment_distance(scene, ray, medium_params(scene, seg.medium), ls, seg, u_dist)
+        params = medium_params(scene, seg.medium)
+        gi = grid_of(scene, seg.medium)
+        if gi >= 0:
+            # a grid: the technique samples a control medium, the majorant's mean over the lit interval
+            depth = segment_majorant_depth(scene.grids[gi], scene.majorants, o, d, lit[0], lit[1])
+            if not (depth > 0.0):
+                return zero, state  # no density anywhere on it
+            params.sigma_t = params.sigma_t * depth / (lit[1] - lit[0])
+        ds = segment_distance(scene, ray, params, ls, seg, u_dist)
         if not (ds.pdf > 0.0):
             return zero, state
-        return in_scattered(scene, o, d, seg, ls, light_pick_probability(scene, index), ds), state
+        return in_scattered(scene, o, d, seg, ls, light_pick_probability(scene, index), ds, state)
 
     @wp.func
     def camera_sample(scene: SceneData, px: float, py: float, max_depth: int, rng: wp.uint32):
@@ -165,6 +177,8 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
         first = PathVertex()
         first.kind = VERTEX_ESCAPED
         track = max_depth > 1
+        flight_tr = wp.vec3(1.0, 1.0, 1.0)  # the first vertex's flight: homogeneous segments' transmittance
+        grid_w = wp.vec3(1.0, 1.0, 1.0)  # and delta tracking's weights through grid segments
         walk = walk_begin(scene, o + d * t_near, d, t_near, t_far, scene.camera_medium, 0)
         for crossing in range(MAX_CROSSINGS):
             seg, walk = walk_next_segment(scene, walk)
@@ -173,13 +187,25 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
                 ss, state = single_scatter(scene, o, d, seg, state)
                 radiance = radiance + wp.cw_mul(beta, ss)
                 length = seg.t1 - seg.t0
+                gi = grid_of(scene, seg.medium)
                 if track:
-                    scattered, t, flight = flight_through(scene, flight, seg.medium, length)
-                    if scattered:
-                        tr_t = wp.cw_mul(beta, segment_transmittance(scene, seg.medium, t))
-                        first = scattering_vertex(scene, o + d * (seg.t0 + t), d, seg.medium, tr_t)
-                        track = False
-                beta = wp.cw_mul(beta, segment_transmittance(scene, seg.medium, length))
+                    if gi >= 0:
+                        scattered, t, w, state = grid_flight(scene.grids[gi], scene.majorants, o, d, seg.t0, seg.t1, state)
+                        grid_w = wp.cw_mul(grid_w, w)
+                        if scattered:
+                            first = grid_scattering_vertex(scene, o + d * t, d, seg.medium, wp.cw_mul(flight_tr / mean3(flight_tr), grid_w))
+                            track = False
+                    else:
+                        scattered, t, flight = flight_through(scene, flight, seg.medium, length)
+                        if scattered:
+                            tr_t = wp.cw_mul(flight_tr, segment_transmittance(scene, seg.medium, t))
+                            first = scattering_vertex(scene, o + d * (seg.t0 + t), d, seg.medium, tr_t)
+                            first.weight = wp.cw_mul(first.weight, grid_w)
+                            track = False
+                seg_tr, state = transmittance_over(scene, seg.medium, o, d, seg.t0, seg.t1, length, state)
+                beta = wp.cw_mul(beta, seg_tr)
+                if gi < 0:
+                    flight_tr = wp.cw_mul(flight_tr, seg_tr)
             if light_index >= 0:
                 light = scene.lights[light_index]
                 shaping = cone_factor(light.spot_axis, light.cone_angle, light.cone_start, -d)
@@ -192,7 +218,8 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
             if seg.kind == SEGMENT_SURFACE:
                 radiance, state = shade_camera_hit(scene, seg, beta, radiance, state)
                 if track:
-                    first = surface_vertex(scene, seg, d, beta)
+                    first = surface_vertex(scene, seg, d, flight_tr)
+                    first.weight = wp.cw_mul(first.weight, grid_w)
                 break
 
         if max_depth > 1 and first.kind != VERTEX_ESCAPED:

@@ -39,6 +39,7 @@ from .device import (
     occluded,
     offset_length,
 )
+from .grid import grid_transmittance
 
 # how a segment ends
 SEGMENT_BOUNDARY = wp.constant(0)  # at a medium boundary: the walk goes on in the medium beyond
@@ -151,20 +152,43 @@ def segment_transmittance(scene: SceneData, medium: wp.int32, length: float) -> 
 
 
 @wp.func
-def shadow_transmittance(scene: SceneData, x: wp.vec3, medium: wp.int32, d: wp.vec3, dist: float) -> wp.vec3:
-    """RGB transmittance from x toward d over dist (inf for a distant light): 0 if an opaque surface blocks it."""
+def grid_of(scene: SceneData, medium: wp.int32) -> wp.int32:
+    """The index of the medium's grid in scene.grids, or -1 (vacuum, or a homogeneous medium)."""
+    if medium < 0:
+        return -1
+    return scene.media[medium].grid
+
+
+@wp.func
+def transmittance_over(scene: SceneData, medium: wp.int32, o: wp.vec3, d: wp.vec3, t0: float, t1: float, length: float, rng: wp.uint32):
+    """The RGB transmittance over [t0, t1] of the ray o + t d in ``medium``, and the RNG.
+
+    Homogeneous media: ``segment_transmittance`` over ``length`` (no random numbers drawn).
+    Grid media: ratio tracking (render/grid.py), an unbiased estimate.
+    """
+    gi = grid_of(scene, medium)
+    if gi >= 0:
+        return grid_transmittance(scene.grids[gi], scene.majorants, o, d, t0, t1, rng)
+    return segment_transmittance(scene, medium, length), rng
+
+
+@wp.func
+def shadow_transmittance(scene: SceneData, x: wp.vec3, medium: wp.int32, d: wp.vec3, dist: float, rng: wp.uint32):
+    """RGB transmittance from x toward d over dist (inf for a distant light), 0 if an opaque surface blocks it; and the RNG."""
     zero = wp.vec3(0.0, 0.0, 0.0)
+    state = rng
     reach = dist * (1.0 - 2.0 * scene.epsilon)  # stop short of the light's own surface
     if occluded(scene, x, d, reach):
-        return zero
+        return zero, state
     tr = wp.vec3(1.0, 1.0, 1.0)
     walk = walk_begin(scene, x, d, 0.0, reach, medium, 1)
     for crossing in range(MAX_CROSSINGS):
         seg, walk = walk_next_segment(scene, walk)
-        tr = wp.cw_mul(tr, segment_transmittance(scene, seg.medium, seg.gap + seg.reach))
+        seg_tr, state = transmittance_over(scene, seg.medium, x, d, seg.t0, seg.t1, seg.gap + seg.reach, state)
+        tr = wp.cw_mul(tr, seg_tr)
         if seg.kind != SEGMENT_BOUNDARY:
-            return tr
-    return zero
+            return tr, state
+    return zero, state
 
 
 @wp.struct

@@ -20,6 +20,7 @@ import warp as wp
 import warpmedia.sampling as ws
 
 from . import device as dev
+from .grid import upload_grids
 from .kernels import render_kernel
 from .scene import DiskLight, DistantLight, PointLight, RectLight, Scene, SphereLight
 
@@ -168,10 +169,10 @@ class DeviceScene:
         )
 
         media = []
-        for m in scene.media or []:
-            if getattr(m, "density", None) is not None:  # render/grid.py: not in the kernels yet (issue 17)
-                raise ValueError(f"{m.name}: grid (heterogeneous) media are not rendered yet")
+        grid_index, self.arrays["grids"], self.arrays["majorants"], self._grid_volumes = upload_grids(scene.media or [], device)
+        for m, grid in zip(scene.media or [], grid_index):
             md = dev.MediumData()
+            md.grid = grid
             md.sigma_t = _v3(m.sigma_t)
             md.sigma_s = _v3(m.sigma_s)
             md.g = float(m.g)
@@ -179,6 +180,7 @@ class DeviceScene:
             media.append(md)
         if not media:
             media.append(dev.MediumData())
+            media[0].grid = -1
         self.arrays["media"] = wp.array(media, dtype=dev.MediumData, device=device)
 
         lights, power = self._lights(scene)
