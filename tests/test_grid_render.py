@@ -196,3 +196,11 @@ def test_furnace_non_absorbing_grid_at_max_depth_256():
     assert_within(per_seed.mean(axis=0), np.ones(3), per_seed.std(axis=0, ddof=1) / 4.0, what="furnace, whole image")
     single = wm.render(scene, spp=128, max_depth=1)
     assert single[..., 0].mean() < 0.95
+
+
+def test_a_grid_cannot_be_the_global_medium():
+    grid = box_grid([-0.5, -0.5, -0.5], [0.5, 0.5, 0.5], (3, 3, 3), sigma_a=0.1, sigma_s=0.5, name="loose grid")
+    cam = wm.Camera.look_at([0.0, 0.0, 3.0], [0.0, 0.0, 0.0], resolution=(4, 3))
+    scene = wm.Scene(camera=cam, lights=[wm.PointLight([0.0, 1.0, 0.0], [1.0, 1.0, 1.0])], media=[grid], global_medium=0)
+    with pytest.raises(ValueError, match="loose grid: a grid medium cannot be the global medium"):
+        wm.render(scene, spp=1)

@@ -127,15 +127,20 @@ class GridMedium(Medium):
         return g, majorants, volume
 
 
-def upload_grids(media, device="cpu"):
+def upload_grids(media, device="cpu", global_medium=None):
     """The device side of a scene's grid media: (grid index per medium, -1 for the others; the GridDevice array;
-    the shared majorant array; the wp.Volumes, which must outlive the arrays)."""
+    the shared majorant array; the wp.Volumes, which must outlive the arrays).
+
+    A grid medium is bounded by its box (``GridMedium.boundary``): it cannot be the global medium.
+    """
     index, structs, majorants, volumes = [], [], [], []
     offset = 0
-    for m in media:
+    for i, m in enumerate(media):
         if not isinstance(m, GridMedium):
             index.append(-1)
             continue
+        if global_medium is not None and i == global_medium:
+            raise ValueError(f"{m.name}: a grid medium cannot be the global medium: bound it by its box (GridMedium.boundary)")
         g, maj, volume = m.device(device)
         g.majorant_offset = offset
         offset += maj.shape[0]

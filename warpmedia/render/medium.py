@@ -14,10 +14,12 @@ at most ``MAX_CROSSINGS`` times and decide what a segment means to them:
 
 Homogeneous media are the simplest case of pbrt-v4's ``SampleT_maj``: one
 majorant segment per medium interval, with majorant sigma_t, so both steps are
-closed forms. A grid medium (issue 17) plugs in at those two functions and
-nowhere else: ``segment_transmittance`` becomes ratio tracking over the
-majorant segments of the interval and ``flight_through`` delta tracking; both
-then take the segment's ray and the RNG. The walk and the estimators stay.
+closed forms. In a grid medium (render/grid.py) the segment's majorant
+segments come from a DDA through its majorant grid: ``transmittance_over``
+is then ratio tracking over the segment's ray (it takes the RNG, and draws
+nothing in homogeneous media), and free flight is delta tracking
+(``grid_flight``), whose weights multiply those of the flight, which carries
+its optical depth on through the grid. The walk and the estimators stay.
 
 A segment gives its length twice, because two callers need it rounded two
 ways: ``t1 - t0`` places it on the ray (camera segments: the distance samplers

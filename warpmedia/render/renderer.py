@@ -169,7 +169,7 @@ class DeviceScene:
         )
 
         media = []
-        grid_index, self.arrays["grids"], self.arrays["majorants"], self._grid_volumes = upload_grids(scene.media or [], device)
+        grid_index, self.arrays["grids"], self.arrays["majorants"], self._grid_volumes = upload_grids(scene.media or [], device, scene.global_medium)
         for m, grid in zip(scene.media or [], grid_index):
             md = dev.MediumData()
             md.grid = grid
