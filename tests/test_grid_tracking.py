@@ -122,7 +122,9 @@ def test_majorant_bounds_every_point_and_depth(device):
         grid = m.majorant_grid()
         blocks = np.clip((q // 8).astype(int), 0, np.array(grid.shape) - 1)
         bound = np.where(inside, grid[blocks[:, 0], blocks[:, 1], blocks[:, 2]], 0.0)
-        assert np.all(bound + 1e-6 >= reference_density(m, o + np.outer(t, d)))
+        floor = np.where(inside, m.minorant_grid()[blocks[:, 0], blocks[:, 1], blocks[:, 2]], 0.0)
+        density = reference_density(m, o + np.outer(t, d))
+        assert np.all(bound + 1e-6 >= density) and np.all(floor - 1e-6 <= density)
         assert out.numpy()[0] == pytest.approx(np.trapezoid(bound, t), rel=2e-3, abs=1e-5)
 
 
@@ -181,3 +183,7 @@ def test_majorant_grid_is_a_block_max():
     v[8, 3, 3] = 0.0
     maj = GridMedium(sigma_a=0.0, sigma_s=1.0, density=DenseGrid.from_voxel_size(v, 1.0)).majorant_grid(8)
     assert maj[0, 0, 0] == 0.0 and maj[1, 0, 0] == 1.0
+    v[:] = 3.0
+    v[12, 4, 4] = 0.5
+    low = GridMedium(sigma_a=0.0, sigma_s=1.0, density=DenseGrid.from_voxel_size(v, 1.0)).minorant_grid(8)
+    assert low[0, 0, 0] == 3.0 and low[1, 0, 0] == 0.5

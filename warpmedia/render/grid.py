@@ -13,8 +13,9 @@ box is [0, n - 1]^3; the density is zero on and outside its faces):
 - ``majorant_begin`` / ``majorant_next``: the ray's majorant segments, a 3-D DDA
   through the majorant grid (pbrt-v4's ``DDAMajorantIterator``); the ray
   parameter is the world ray's, since the map to box coordinates is affine;
-- ``grid_transmittance``: ratio tracking against those segments, an unbiased
-  estimate of the RGB transmittance;
+- ``grid_transmittance``: residual ratio tracking against those segments (the
+  block's minimum density as control, Novak et al. 2014), an unbiased estimate
+  of the RGB transmittance;
 - ``grid_flight``: delta tracking with one scalar majorant for the three
   channels (max over RGB of sigma_t times the block's density), and the
   null-collision weights that keep it unbiased for chromatic media:
@@ -77,17 +78,29 @@ class GridMedium(Medium):
         A cell [i, i+1]^3 interpolates its 8 corner values, so a block's bound is the
         max over the index points of its cells, its upper faces included.
         """
-        v = self.density.values
-        cell = v
+        return self._block_bound(block, np.maximum)
+
+    def minorant_grid(self, block=MAJORANT_BLOCK):
+        """Min density over each block, the same way: the control medium of residual ratio tracking."""
+        return self._block_bound(block, np.minimum)
+
+    def _block_bound(self, block, pick):
+        cell = self.density.values
         for axis in range(3):
             lo = np.take(cell, range(cell.shape[axis] - 1), axis=axis)
             hi = np.take(cell, range(1, cell.shape[axis]), axis=axis)
-            cell = np.maximum(lo, hi)  # cell-corner max along this axis
+            cell = pick(lo, hi)  # over each cell's corners, one axis at a time
         cells = np.array(cell.shape)
         res = np.maximum(-(-cells // block), 1)
+        # blocks that stick out of the grid reach cells of density 0 there (outside the box)
         padded = np.zeros(tuple(res * block), dtype=np.float32)
         padded[: cells[0], : cells[1], : cells[2]] = cell
-        return padded.reshape(res[0], block, res[1], block, res[2], block).max(axis=(1, 3, 5))
+        blocks = padded.reshape(res[0], block, res[1], block, res[2], block)
+        if pick is np.maximum:
+            return blocks.max(axis=(1, 3, 5))
+        full = np.full(tuple(res * block), np.inf, dtype=np.float32)
+        full[: cells[0], : cells[1], : cells[2]] = cell
+        return full.reshape(blocks.shape).min(axis=(1, 3, 5))
 
     def volume(self, device="cpu"):
         """The density as a sparse ``wp.Volume`` in box coordinates: only 8^3 tiles holding a non-zero voxel.
@@ -111,6 +124,7 @@ class GridMedium(Medium):
         """(GridDevice, majorant array, wp.Volume): keep the volume alive as long as the struct is used."""
         volume = self.volume(device)
         maj = self.majorant_grid(block)
+        bounds = np.stack([maj, self.minorant_grid(block)], axis=-1)  # (max, min) per block
         g = GridDevice()
         g.volume = volume.id
         # column-vector world -> box: q = A p + b
@@ -123,7 +137,7 @@ class GridMedium(Medium):
         g.majorant_offset = 0
         g.sigma_t = wp.vec3(*self.sigma_t.tolist())
         g.sigma_s = wp.vec3(*self.sigma_s.tolist())
-        majorants = wp.array(maj.reshape(-1), dtype=wp.float32, device=device)
+        majorants = wp.array(bounds.reshape(-1), dtype=wp.float32, device=device)
         return g, majorants, volume
 
 
@@ -143,7 +157,7 @@ def upload_grids(media, device="cpu", global_medium=None):
             raise ValueError(f"{m.name}: a grid medium cannot be the global medium: bound it by its box (GridMedium.boundary)")
         g, maj, volume = m.device(device)
         g.majorant_offset = offset
-        offset += maj.shape[0]
+        offset += maj.shape[0] // 2
         index.append(len(structs))
         structs.append(g)
         majorants.append(maj.numpy())
@@ -174,7 +188,7 @@ class GridDevice:
     box_max: wp.vec3  # n - 1 per axis: the box is [0, box_max]
     res: wp.vec3i  # majorant grid resolution
     block: wp.float32  # cells per majorant block
-    majorant_offset: wp.int32  # where this grid's majorants start in the shared array
+    majorant_offset: wp.int32  # this grid's first block in the shared array of (max, min) pairs
     sigma_t: wp.vec3  # coefficients at density 1
     sigma_s: wp.vec3
 
@@ -251,11 +265,11 @@ def majorant_begin(g: GridDevice, o: wp.vec3, d: wp.vec3, t0: float, t1: float) 
 
 @wp.func
 def majorant_next(g: GridDevice, majorants: wp.array(dtype=wp.float32), w: MajorantWalk):
-    """(alive, t0, t1, max density on [t0, t1], the walk advanced)."""
+    """(alive, t0, t1, max and min density on [t0, t1], the walk advanced)."""
     nxt = w
     if w.alive == 0 or not (w.t < w.t_end):
         nxt.alive = 0
-        return False, 0.0, 0.0, 0.0, nxt
+        return False, 0.0, 0.0, 0.0, 0.0, nxt
     axis = 0
     if w.next_t[1] < w.next_t[axis]:
         axis = 1
@@ -263,7 +277,8 @@ def majorant_next(g: GridDevice, majorants: wp.array(dtype=wp.float32), w: Major
         axis = 2
     t1 = wp.min(w.next_t[axis], w.t_end)
     index = g.majorant_offset + (w.cell[0] * g.res[1] + w.cell[1]) * g.res[2] + w.cell[2]
-    dmax = majorants[index]
+    dmax = majorants[2 * index]
+    dmin = majorants[2 * index + 1]
     nxt.t = t1
     c = w.cell[axis] + w.step[axis]
     nxt.next_t[axis] = w.next_t[axis] + w.delta_t[axis]
@@ -271,7 +286,7 @@ def majorant_next(g: GridDevice, majorants: wp.array(dtype=wp.float32), w: Major
     if c < 0 or c >= g.res[axis]:
         nxt.alive = 0  # out of the grid: this is the last segment
         nxt.t_end = t1
-    return True, w.t, t1, dmax, nxt
+    return True, w.t, t1, dmax, dmin, nxt
 
 
 @wp.func
@@ -281,7 +296,7 @@ def segment_majorant_depth(g: GridDevice, majorants: wp.array(dtype=wp.float32),
     depth = float(0.0)
     alive = w.alive != 0
     while alive:
-        alive, s0, s1, dmax, w = majorant_next(g, majorants, w)
+        alive, s0, s1, dmax, dmin, w = majorant_next(g, majorants, w)
         if alive:
             depth = depth + dmax * (s1 - s0)
     return depth
@@ -294,11 +309,13 @@ def max3f(v: wp.vec3) -> float:
 
 @wp.func
 def grid_transmittance(g: GridDevice, majorants: wp.array(dtype=wp.float32), o: wp.vec3, d: wp.vec3, t0: float, t1: float, rng: wp.uint32):
-    """Ratio tracking: an unbiased estimate of the RGB transmittance over [t0, t1]; returns it and the RNG.
+    """Residual ratio tracking: an unbiased estimate of the RGB transmittance over [t0, t1]; returns it and the RNG.
 
-    Tentative collisions come from the scalar majorant sigma_bar = dmax * max(sigma_t);
-    each multiplies channel c by 1 - sigma_t[c](x) / sigma_bar. Once all channels are
-    below RATIO_TRACKING_ROULETTE, Russian roulette (survival = max channel) ends it.
+    In each majorant segment the block's minimum density is a control medium, whose
+    transmittance is exact; tentative collisions come from the residual's scalar
+    majorant sigma_bar = (dmax - dmin) max(sigma_t), and each multiplies channel c by
+    1 - sigma_t[c] (density(x) - dmin) / sigma_bar, in [0, 1]. Once all channels are
+    below RATIO_TRACKING_ROULETTE, Russian roulette (survival = max channel) goes on.
     """
     state = rng
     tr = wp.vec3(1.0, 1.0, 1.0)
@@ -306,19 +323,22 @@ def grid_transmittance(g: GridDevice, majorants: wp.array(dtype=wp.float32), o: 
     w = majorant_begin(g, o, d, t0, t1)
     alive = w.alive != 0 and st_max > 0.0
     while alive:
-        alive, s0, s1, dmax, w = majorant_next(g, majorants, w)
-        sbar = dmax * st_max
-        if alive and sbar > 0.0:
-            t = s0 - wp.log(1.0 - wp.randf(state)) / sbar
-            while t < s1:
-                dens = grid_density(g, o + d * t)
-                tr = wp.cw_mul(tr, wp.vec3(1.0, 1.0, 1.0) - g.sigma_t * (dens / sbar))
-                m = max3f(tr)
-                if m < RATIO_TRACKING_ROULETTE:
-                    if m <= 0.0 or wp.randf(state) >= m:
-                        return wp.vec3(0.0, 0.0, 0.0), state
-                    tr = tr / m
-                t = t - wp.log(1.0 - wp.randf(state)) / sbar
+        alive, s0, s1, dmax, dmin, w = majorant_next(g, majorants, w)
+        if alive:
+            control = g.sigma_t * (dmin * (s1 - s0))
+            tr = wp.cw_mul(tr, wp.vec3(wp.exp(-control[0]), wp.exp(-control[1]), wp.exp(-control[2])))
+            sbar = (dmax - dmin) * st_max
+            if sbar > 0.0:
+                t = s0 - wp.log(1.0 - wp.randf(state)) / sbar
+                while t < s1:
+                    residual = grid_density(g, o + d * t) - dmin
+                    tr = wp.cw_mul(tr, wp.vec3(1.0, 1.0, 1.0) - g.sigma_t * (residual / sbar))
+                    t = t - wp.log(1.0 - wp.randf(state)) / sbar
+            m = max3f(tr)
+            if m < RATIO_TRACKING_ROULETTE:
+                if m <= 0.0 or wp.randf(state) >= m:
+                    return wp.vec3(0.0, 0.0, 0.0), state
+                tr = tr / m
     return tr, state
 
 
@@ -339,7 +359,7 @@ def grid_flight(g: GridDevice, majorants: wp.array(dtype=wp.float32), o: wp.vec3
     w = majorant_begin(g, o, d, t0, t1)
     alive = w.alive != 0 and st_max > 0.0
     while alive:
-        alive, s0, s1, dmax, w = majorant_next(g, majorants, w)
+        alive, s0, s1, dmax, dmin, w = majorant_next(g, majorants, w)
         sbar = dmax * st_max
         if alive and sbar > 0.0:
             t = s0 - wp.log(1.0 - wp.randf(state)) / sbar

@@ -160,7 +160,12 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
             if not (depth > 0.0):
                 return zero, state  # no density anywhere on it
             params.sigma_t = params.sigma_t * depth / (lit[1] - lit[0])
-        ds = segment_distance(scene, ray, params, ls, seg, u_dist)
+        ds = ws.DistanceSample()
+        if gi >= 0 and ls.distant != 0:
+            # the distant product's fit assumes the control medium out to the box: free flight does better here
+            ds = ws.sample_transmittance(ray, no_light_point(ray), params, u_dist)
+        else:
+            ds = segment_distance(scene, ray, params, ls, seg, u_dist)
         if not (ds.pdf > 0.0):
             return zero, state
         return in_scattered(scene, o, d, seg, ls, light_pick_probability(scene, index), ds, state)
