@@ -218,6 +218,7 @@ def open_scene(path):
 def load_scene(path_or_stage, camera, time=None):
     from warpmedia.usd import SceneError, load_usd
 
+    init_warp()  # grid media are read through Warp: initialise it quietly first
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:

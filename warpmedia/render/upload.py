@@ -9,6 +9,7 @@ import numpy as np
 import warp as wp
 
 from . import device as dev
+from .grid import upload_grids
 from .scene import DiskLight, DistantLight, PointLight, RectLight, Scene, SphereLight
 
 SIGMA_T_MODES = ("mean", "max", "min", "luminance")
@@ -150,8 +151,10 @@ class DeviceScene:
         )
 
         media = []
-        for m in scene.media or []:
+        grid_index, self.arrays["grids"], self.arrays["majorants"], self._grid_volumes = upload_grids(scene.media or [], device, scene.global_medium)
+        for m, grid in zip(scene.media or [], grid_index):
             md = dev.MediumData()
+            md.grid = grid
             md.sigma_t = _v3(m.sigma_t)
             md.sigma_s = _v3(m.sigma_s)
             md.g = float(m.g)
@@ -159,6 +162,7 @@ class DeviceScene:
             media.append(md)
         if not media:
             media.append(dev.MediumData())
+            media[0].grid = -1
         self.arrays["media"] = wp.array(media, dtype=dev.MediumData, device=device)
 
         lights, power = self._lights(scene)
