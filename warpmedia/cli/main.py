@@ -16,7 +16,10 @@ import sys
 import time
 import warnings
 
+from .distributed import add_render_options as add_distributed_options
 from .interrupt import EXIT_INTERRUPTED, Interrupts
+from .partial import add_merge_parser
+from .partial import add_render_options as add_partial_options
 
 EXIT_BAD_INPUT = 2
 # warpmedia.render.DEFAULT_TECHNIQUE, spelled out so that --help needs no Warp import (a test keeps them equal)
@@ -152,6 +155,8 @@ def build_parser():
     r.add_argument("--preview", metavar="OUT.png", help="also write a tone-mapped sRGB preview (with --frames, a pattern as for -o)")
     r.add_argument("--half", action="store_true", help="write half floats instead of float32")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_partial_options(r)
+    add_distributed_options(r)
 
     sub.add_parser("techniques", help="list the distance sampling techniques", description="List every distance sampling technique with its notation in the paper.")
 
@@ -163,6 +168,8 @@ def build_parser():
     c.add_argument("reference", metavar="REF.exr")
     c.add_argument("image", metavar="IMG.exr")
     c.add_argument("--heatmap", metavar="OUT.png", help="write a colour map of the per-pixel SMAPE term, with its scale (needs matplotlib: pip install 'warpmedia[plot]')")
+
+    add_merge_parser(sub)
 
     b = sub.add_parser(
         "benchmark",
@@ -250,12 +257,30 @@ def output_plan(args):
 
 def cmd_render(args):
     plan = output_plan(args)
+    check_range_options(args)
     pending = [reserve([p for p in (exr, png) if p]) for _, exr, png in plan]
     try:
+        if args.scheduler:
+            from .distributed import cmd_render_distributed
+
+            return cmd_render_distributed(args, plan, sys.modules[__name__])
+        if args.samples:
+            from .partial import cmd_render_partial
+
+            return cmd_render_partial(args, plan, pending, sys.modules[__name__])
         return render_frames(args, plan, pending)
     finally:
         for outputs in pending:
             outputs.discard()
+
+
+def check_range_options(args):
+    if args.pixels and not args.samples:
+        raise BadInput("--pixels needs --samples (a partial render)")
+    if args.tiles > 1 and not args.scheduler:
+        raise BadInput("--tiles needs --scheduler (tiles are tasks on a Dask cluster)")
+    if args.scheduler and args.samples:
+        raise BadInput("--samples renders one partial frame here: not with --scheduler")
 
 
 def render_frames(args, plan, pending):
@@ -411,7 +436,13 @@ def cmd_benchmark(args):
     return run_benchmark(args, load_scene, init_warp, BadInput)
 
 
-COMMANDS = {"render": cmd_render, "techniques": cmd_techniques, "compare": cmd_compare, "benchmark": cmd_benchmark}
+def cmd_merge(args):
+    from .partial import cmd_merge as merge
+
+    return merge(args, sys.modules[__name__])
+
+
+COMMANDS = {"render": cmd_render, "techniques": cmd_techniques, "compare": cmd_compare, "benchmark": cmd_benchmark, "merge": cmd_merge}
 
 
 def main(argv=None):

@@ -133,12 +133,10 @@ class Renderer:
                     break
                 t_pass = time.perf_counter()
                 try:
-                    values, bad = runner.run(kernel, self.scene.data, self.seed, self.spp, count, self.max_depth)
+                    runner.accumulate(kernel, self.scene.data, self.seed, self.spp, count, self.max_depth, self.accum)
                 except KeyboardInterrupt:
                     self.interrupted = True
                     break
-                self.accum += values
-                self.nonfinite_samples += bad
                 self.spp += count
                 seconds = time.perf_counter() - t_pass
                 self.timings["render"] += seconds
@@ -147,8 +145,19 @@ class Renderer:
                 if sizer.done_pass(count, seconds):
                     break
         finally:
+            self.nonfinite_samples += runner.finish(self.accum)
             runner.close()
         return self.image
+
+    def render_range(self, pixels=slice(None), samples=(0, 64), stop=None):
+        """(sums float64 (n, 3), counts int64 (n,)) of pixels ``pixels`` (a slice of the row-major image) over samples ``start .. start + count - 1``.
+
+        Independent of ``render`` and of the image accumulated so far; see ``ranges.py``
+        for which merges of ranges are bit-identical to a full render.
+        """
+        from .ranges import render_range
+
+        return render_range(self, pixels, samples, stop=stop)
 
 
 def render(scene, spp=64, technique=DEFAULT_TECHNIQUE, max_depth=1, seed=0, threads=None, resolution=None, time_budget=None, progress=None, device="cpu", sigma_t_mode="mean", stop=None, verbose=None):

@@ -5,6 +5,13 @@ kernel on (a Warp CPU launch runs on one thread and releases the GIL). A
 sample's random numbers depend only on (seed, pixel, sample index), and each
 launch sums a pixel's samples in order, so the image is bit-identical for
 every thread count and chunking.
+
+On a CUDA device a pass is instead one launch over all pixels, and its sums are
+added to a float64 accumulator on the device (``accumulate_pass``): nothing is
+copied to the host until the render ends. ``one_launch`` picks that path on any
+device; on the CPU it gives the same bits as the threaded chunks (the same
+float32 sums per pixel, the same float64 additions), which is how it is tested
+where no GPU is.
 """
 
 import time
@@ -20,15 +27,40 @@ PASS_SECONDS = 0.25
 MAX_PASS_SPP = 64
 
 
-class PassRunner:
-    """Runs passes of a render kernel over ``n_pixels`` pixels on ``threads`` threads."""
+@wp.kernel(enable_backward=False)
+def accumulate_pass(values: wp.array(dtype=wp.vec3), first_pixel: int, sums: wp.array(dtype=wp.vec3d)):
+    """sums[i] += float64(values[first_pixel + i]): one pass added on the device, as numpy adds it on the host."""
+    i = wp.tid()
+    v = values[first_pixel + i]
+    sums[i] = sums[i] + wp.vec3d(wp.float64(v[0]), wp.float64(v[1]), wp.float64(v[2]))
 
-    def __init__(self, n_pixels, threads, device="cpu"):
+
+def is_cuda(device):
+    return str(device).startswith("cuda")
+
+
+class PassRunner:
+    """Runs passes of a render kernel over pixels ``first_pixel .. first_pixel + n_pixels - 1``.
+
+    On the CPU the pixels are split into chunks over ``threads`` threads; with
+    ``one_launch`` (the default on CUDA) a pass is one launch over them all.
+    ``accumulate`` adds each pass to a float64 sum: a numpy array on the CPU
+    path, an array on the device on the one-launch path, copied into the host
+    array only by ``finish``.
+    """
+
+    def __init__(self, n_pixels, threads, device="cpu", first_pixel=0, one_launch=None):
         self.n_pixels = int(n_pixels)
-        self.threads = int(threads)
+        self.first_pixel = int(first_pixel)
         self.device = device
-        self.chunk = max(1, -(-self.n_pixels // (self.threads * CHUNKS_PER_THREAD)))
+        self.one_launch = is_cuda(device) if one_launch is None else bool(one_launch)
+        self.threads = 1 if self.one_launch else int(threads)
+        self.chunk = self.n_pixels if self.one_launch else max(1, -(-self.n_pixels // (self.threads * CHUNKS_PER_THREAD)))
         self.pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
+        self.nonfinite = 0
+        self._device_sums = None
+        self._device_values = None
+        self._device_nonfinite = None
 
     def run(self, kernel, data, seed, sample_start, count, max_depth):
         """(per-pixel sums float64 (n_pixels, 3), count of non-finite samples dropped) of one pass.
@@ -36,18 +68,20 @@ class PassRunner:
         On KeyboardInterrupt the chunks not yet started are cancelled, the running
         ones are waited for, and the interrupt propagates (the pass is lost).
         """
-        out = wp.zeros(self.n_pixels, dtype=wp.vec3, device=self.device)
+        # the kernel writes out[pixel] at the pixel's index in the image
+        end = self.first_pixel + self.n_pixels
+        out = wp.zeros(end, dtype=wp.vec3, device=self.device)
         nonfinite = wp.zeros(1, dtype=wp.int32, device=self.device)
 
         def launch(first):
             wp.launch(
                 kernel,
-                dim=min(self.chunk, self.n_pixels - first),
+                dim=min(self.chunk, end - first),
                 inputs=[data, seed, first, sample_start, count, max_depth, out, nonfinite],
                 device=self.device,
             )
 
-        starts = range(0, self.n_pixels, self.chunk)
+        starts = range(self.first_pixel, end, self.chunk)
         if self.pool is None:
             for first in starts:
                 launch(first)
@@ -62,7 +96,37 @@ class PassRunner:
                 wait(futures)
                 raise
         wp.synchronize_device(self.device)
-        return out.numpy().astype(np.float64), int(nonfinite.numpy()[0])
+        return out.numpy()[self.first_pixel:].astype(np.float64), int(nonfinite.numpy()[0])
+
+    def accumulate(self, kernel, data, seed, sample_start, count, max_depth, sums):
+        """Add one pass to ``sums`` (float64 (n_pixels, 3) on the host; on the one-launch path, to its device copy)."""
+        if not self.one_launch:
+            values, bad = self.run(kernel, data, seed, sample_start, count, max_depth)
+            sums += values
+            self.nonfinite += bad
+            return
+        if self._device_sums is None:
+            # once per render: the sums so far go to the device, the pass buffers are allocated
+            self._device_sums = wp.array(sums, dtype=wp.vec3d, device=self.device)
+            self._device_values = wp.zeros(self.first_pixel + self.n_pixels, dtype=wp.vec3, device=self.device)
+            self._device_nonfinite = wp.zeros(1, dtype=wp.int32, device=self.device)
+        wp.launch(
+            kernel,
+            dim=self.n_pixels,
+            inputs=[data, seed, self.first_pixel, sample_start, count, max_depth, self._device_values, self._device_nonfinite],
+            device=self.device,
+        )
+        wp.launch(accumulate_pass, dim=self.n_pixels, inputs=[self._device_values, self.first_pixel, self._device_sums], device=self.device)
+
+    def finish(self, sums):
+        """Copy the device's sums into ``sums`` (one-launch path) and return the non-finite samples dropped since the start."""
+        if self._device_sums is not None:
+            wp.synchronize_device(self.device)
+            sums[...] = self._device_sums.numpy()
+            self.nonfinite += int(self._device_nonfinite.numpy()[0])
+            self._device_sums = self._device_values = self._device_nonfinite = None
+        bad, self.nonfinite = self.nonfinite, 0
+        return bad
 
     def close(self):
         if self.pool is not None:
