@@ -1,0 +1,117 @@
+"""Frames and tiles on Dask through real worker processes: the same images as the single-process command.
+
+Needs the ``distributed`` package (in the test extra). The cluster tests run
+the command in a subprocess, against ``--scheduler local:2`` or a LocalCluster
+of 2 worker processes started here (for the test that kills one).
+"""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from warpmedia.cli.jobs import Job, finished
+from warpmedia.io import read_exr
+
+distributed = pytest.importorskip("distributed", reason="pip install 'warpmedia[distributed]'")
+
+STAGE = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "scenes", "lamp_through_fog.usda"))
+SMALL = ["--resolution", "32x18", "--spp", "16", "--quiet"]
+
+
+def run(*args, timeout=300):
+    return subprocess.run([sys.executable, "-m", "warpmedia.cli.main", *map(str, args)], capture_output=True, text=True, timeout=timeout)
+
+
+def frames(pattern, numbers):
+    return [read_exr(str(pattern).replace("####", f"{f:04d}")) for f in numbers]
+
+
+@pytest.fixture(scope="module")
+def single(tmp_path_factory):
+    """Frames 1..3 by the single-process command."""
+    out = tmp_path_factory.mktemp("single") / "ref.####.exr"
+    r = run("render", STAGE, "--frames", "1:3", "-o", out, *SMALL)
+    assert r.returncode == 0, r.stderr
+    return frames(out, range(1, 4))
+
+
+@pytest.mark.parametrize("tiles", [1, 3])
+def test_frames_and_tiles_on_two_worker_processes_equal_the_single_process_render(tmp_path, single, tiles):
+    out = tmp_path / "shot.####.exr"
+    r = run("render", STAGE, "--frames", "1:3", "-o", out, "--scheduler", "local:2", "--tiles", tiles, *SMALL)
+    assert r.returncode == 0, r.stderr
+    assert "dashboard http" in r.stderr and "on 2 workers" in r.stderr
+    for (img, header), (ref, ref_header) in zip(frames(out, range(1, 4)), single):
+        assert np.array_equal(img, ref) and ref.max() > 0
+        assert header["warpmedia:frame"] == ref_header["warpmedia:frame"] and header["warpmedia:interrupted"] == 0
+    # frames differ (the lamp moves): the comparison above is not of one image three times
+    assert not np.array_equal(single[0][0], single[2][0])
+
+    # re-running the finished job renders nothing: nothing is sent and no file is touched
+    stamps = [os.stat(str(out).replace("####", f"{f:04d}")).st_mtime_ns for f in range(1, 4)]
+    again = run("render", STAGE, "--frames", "1:3", "-o", out, "--scheduler", "local:2", "--tiles", tiles, *SMALL)
+    assert again.returncode == 0, again.stderr
+    assert "3 of 3 frames already rendered" in again.stderr and "dashboard" not in again.stderr
+    assert stamps == [os.stat(str(out).replace("####", f"{f:04d}")).st_mtime_ns for f in range(1, 4)]
+
+
+def test_resume_checks_the_settings_and_the_finish(tmp_path):
+    out = tmp_path / "f.0002.exr"
+    r = run("render", STAGE, "--frame", 2, "-o", out, "--resolution", "8x6", "--spp", "4", "--quiet")
+    assert r.returncode == 0, r.stderr
+    job = Job(scene=STAGE, spp=4, technique="fitted_product", resolution=(8, 6))
+    assert finished(str(out), job, 2)
+    assert not finished(str(out), job, 3)  # another frame
+    for changed in ({"spp": 8}, {"seed": 1}, {"technique": "product"}, {"max_depth": 2}, {"resolution": (16, 12)}):
+        assert not finished(str(out), Job(**{**job.__dict__, **changed}), 2), changed
+    assert not finished(str(tmp_path / "missing.exr"), job, 2)
+    (tmp_path / "broken.exr").write_bytes(b"not an exr")
+    assert not finished(str(tmp_path / "broken.exr"), job, 2)
+
+
+def test_a_worker_killed_mid_frame_loses_nothing(tmp_path):
+    settings = ["--resolution", "96x54", "--spp", "64", "--quiet"]
+    ref = tmp_path / "ref.####.exr"
+    r = run("render", STAGE, "--frames", "1:6", "-o", ref, "--threads", "1", *settings)
+    assert r.returncode == 0, r.stderr
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0")
+    client = distributed.Client(cluster)
+    try:
+        out = tmp_path / "shot.####.exr"
+        job = subprocess.Popen([sys.executable, "-m", "warpmedia.cli.main", "render", STAGE, "--frames", "1:6", "-o", str(out), "--scheduler", cluster.scheduler_address, *settings], stderr=subprocess.PIPE, text=True)
+        # wait until the workers are warm (a frame is written) and one of them is in the middle of a frame
+        deadline = time.time() + 120
+        victim = None
+        while victim is None and time.time() < deadline and job.poll() is None:
+            time.sleep(0.05)
+            if not any(os.path.exists(str(out).replace("####", f"{f:04d}")) for f in range(1, 7)):
+                continue
+            busy = [w for w, tasks in client.processing().items() if tasks]
+            if busy:
+                victim = busy[0]
+        assert victim is not None, "no frame was in progress to interrupt"
+        pid = client.run(os.getpid, workers=[victim])[victim]
+        lost = client.processing()[victim]
+        os.kill(pid, signal.SIGKILL)
+        _, err = job.communicate(timeout=240)
+        assert job.returncode == 0, err
+        assert lost, "the killed worker had a frame in progress"
+        for (img, _), (expected, _) in zip(frames(out, range(1, 7)), frames(ref, range(1, 7))):
+            assert np.array_equal(img, expected)
+    finally:
+        client.close()
+        cluster.close()
+
+
+def test_a_missing_extra_is_one_line_and_exit_2(tmp_path):
+    code = "import sys; sys.modules['distributed'] = None; from warpmedia.cli.main import main; sys.exit(main(sys.argv[1:]))"
+    r = subprocess.run([sys.executable, "-c", code, "render", STAGE, "--frames", "1:2", "-o", str(tmp_path / "x.####.exr"), "--scheduler", "local:2"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "pip install 'warpmedia[distributed]'" in lines[0] and "Traceback" not in r.stderr
+    assert os.listdir(tmp_path) == []
