@@ -13,7 +13,6 @@ import argparse
 import os
 import re
 import sys
-import time
 import warnings
 
 from .interrupt import EXIT_INTERRUPTED, Interrupts

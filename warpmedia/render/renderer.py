@@ -22,8 +22,9 @@ import warp as wp
 from .kernels import render_kernel
 from .runtime import init_warp, kernel_is_cached
 from .schedule import PassRunner, PassSizer
-from .techniques import ANISOTROPIC_PRODUCT, DEFAULT_TECHNIQUE, ISOTROPIC_PRODUCT, PRODUCT, resolve_technique, technique_names  # noqa: F401
-from .upload import SIGMA_T_MODES, DeviceScene, fit_apertures, medium_at, sampler_sigma_t  # noqa: F401
+from .techniques import DEFAULT_TECHNIQUE, resolve_technique
+from .upload import SIGMA_T_MODES, DeviceScene
+from .upload import medium_at  # noqa: F401 - here before the split, and still imported from here
 
 
 def _stop_check(stop):
