@@ -362,6 +362,8 @@ def test_a_frame_pattern_without_hashes_gets_four_before_the_extension(tmp_path,
     r = run("render", animated_lamp, "-o", tmp_path / "shot.exr", "--preview", tmp_path / "shot.png", "--frames", "2:2", *SMALL, "--quiet")
     assert r.returncode == 0, r.stderr
     assert sorted(os.listdir(tmp_path)) == ["animated.usda", "shot.0002.exr", "shot.0002.png"]
+    r = run("render", animated_lamp, "-o", tmp_path / "one.###.exr", "--frame", "3", *SMALL, "--quiet")
+    assert r.returncode == 0 and (tmp_path / "one.003.exr").exists(), r.stderr
 
 
 def test_frames_guard_every_output_and_ctrl_c_keeps_the_finished_frames(tmp_path, animated_lamp):

@@ -160,6 +160,7 @@ def run_benchmark(args, load_scene, init_warp, bad_input):
     finally:
         bar.close()
     sys.stderr.write(f"reference: {ref_spp} spp{' (from the cache)' if cached else ''}\n")
+    sys.stderr.write(f"equal time: {len(techniques)} technique(s) x {args.time:g} s, taking turns ({len(techniques) * args.time:.0f} s)\n")
     rows = equal_time(scene, techniques, args.time, reference, resolution=args.resolution, max_depth=args.max_depth)
     print(f"{os.path.basename(args.scene)}: {args.time:g} s per technique, reference {ref_spp} spp of {REFERENCE_TECHNIQUE}")
     print(format_table(rows, baseline="equiangular" if "equiangular" in techniques else techniques[0]))

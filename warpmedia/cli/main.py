@@ -142,7 +142,7 @@ def build_parser():
     r.add_argument("--threads", type=positive_int, metavar="K", help="worker threads (default: every core)")
     r.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0)")
     frames = r.add_mutually_exclusive_group()
-    frames.add_argument("--frame", type=parse_frame, metavar="F", help="render at USD time code F (default: the stage's start time code when anything is animated)")
+    frames.add_argument("--frame", type=parse_frame, metavar="F", help="render at USD time code F (default: the stage's start time code when anything is animated); a run of '#' in OUT takes F")
     frames.add_argument(
         "--frames", type=parse_frames, metavar="A:B[:STEP]",
         help="render frames A to B (every STEP-th) to OUT with its run of '#' replaced by the zero-padded frame "
@@ -242,9 +242,19 @@ def reserve(paths):
 
 def output_plan(args):
     """[(frame or None, exr path, preview path or None)] of a render command."""
-    if args.frames is None:
-        return [(args.frame, args.output, args.preview)]
-    return [(f, frame_path(args.output, f), frame_path(args.preview, f) if args.preview else None) for f in args.frames]
+    if args.frames is not None:
+        return [(f, frame_path(args.output, f), frame_path(args.preview, f) if args.preview else None) for f in args.frames]
+    outputs = (args.output, args.preview)
+    if args.frame is not None and any(map(has_frame_field, outputs)):
+        # a pattern with --frame: its run of '#' takes the frame number, as with --frames
+        if not float(args.frame).is_integer():
+            raise BadInput(f"{args.output}: a '#' pattern needs a whole frame number, got --frame {args.frame:g}")
+        outputs = tuple(frame_path(p, int(args.frame)) if has_frame_field(p) else p for p in outputs)
+    return [(args.frame, *outputs)]
+
+
+def has_frame_field(path):
+    return bool(path) and FRAME_FIELD.search(os.path.basename(path)) is not None
 
 
 def cmd_render(args):
