@@ -186,7 +186,7 @@ def run(root, spp, only):
     return rows
 
 
-def write_table(rows, spp):
+def write_table(rows, spp, load_average):
     lines = [
         "# usd-wg assets through the loader",
         "",
@@ -196,6 +196,7 @@ def write_table(rows, spp):
         "Open seconds: pxr opening and composing the stage (twice: once to frame it); load seconds: `load_usd` on the composed stage;",
         "render seconds include building the scene on the device (kernels were compiled already). The machine was shared with",
         "other sessions (2 cores, under load from their tests): the times are indicative only, not measurements to compare.",
+        f"This run: load average {load_average[0]:.1f} / {load_average[1]:.1f} (1 / 5 min) before it, {load_average[2]:.1f} after it, on {os.cpu_count()} cores.",
         "Left: ours; right: the asset's own screenshot or thumbnail from the repository.",
         "",
         "| asset | triangles (meshes) | open s | load s | render s | warnings | ours / theirs |",
@@ -218,9 +219,10 @@ def main(argv=None):
     parser.add_argument("--spp", type=int, default=16)
     parser.add_argument("--only", nargs="*", default=None, help="asset names to run (default: all)")
     args = parser.parse_args(argv)
+    before = os.getloadavg()
     rows = run(os.path.abspath(args.assets), args.spp, args.only)
     if not args.only:
-        write_table(rows, args.spp)
+        write_table(rows, args.spp, (before[0], before[1], os.getloadavg()[0]))
     return 0
 
 
