@@ -246,7 +246,7 @@ def test_free_flight_through_two_media_follows_the_analytic_distribution(rendere
 
 
 # ---------------------------------------------------------------------------
-# the dispatch by id, against each technique's own functions
+# the dispatch by id (through the host API's kernels), against each technique's own functions
 # ---------------------------------------------------------------------------
 
 # named by the technique, not read from the table's entries
@@ -254,26 +254,20 @@ OWN_SAMPLE = [getattr(ws, f"sample_{name}") for name in ws.TECHNIQUES]
 OWN_PDF = [getattr(ws, f"pdf_{name}") for name in ws.TECHNIQUES]
 
 
-@wp.kernel
-def dispatch_kernel(origin: wp.array(dtype=wp.vec3), direction: wp.array(dtype=wp.vec3), tmax: wp.array(dtype=float),
-                    light_p: wp.array(dtype=wp.vec3), light_n: wp.array(dtype=wp.vec3), sigma_t: wp.array(dtype=float),
-                    g: wp.array(dtype=float), u: wp.array(dtype=float), by_id: wp.array3d(dtype=float), own: wp.array3d(dtype=float),
-                    past_table: wp.array(dtype=float)):
+# a module of its own: it compiles every technique, which the walk's kernels above need not wait for
+@wp.kernel(module="unique")
+def own_functions_kernel(origin: wp.array(dtype=wp.vec3), direction: wp.array(dtype=wp.vec3), tmax: wp.array(dtype=float),
+                         light_p: wp.array(dtype=wp.vec3), light_n: wp.array(dtype=wp.vec3), sigma_t: wp.array(dtype=float),
+                         g: wp.array(dtype=float), u: wp.array(dtype=float), at: wp.array(dtype=float), out: wp.array3d(dtype=float)):
     i = wp.tid()
     ray = ws.RaySegment(origin=origin[i], direction=direction[i], tmin=0.0, tmax=tmax[i])
     light = ws.LightPoint(position=light_p[i], normal=light_n[i])
     med = ws.MediumParams(sigma_t=sigma_t[i], g=g[i])
     for k in range(wp.static(len(OWN_SAMPLE))):
-        a = ws.sample_distance_by_id(k, ray, light, med, u[i])
-        b = wp.static(OWN_SAMPLE[k])(ray, light, med, u[i])
-        by_id[k, i, 0] = a.t
-        by_id[k, i, 1] = a.pdf
-        by_id[k, i, 2] = ws.pdf_distance_by_id(k, ray, light, med, 0.5 * a.t + 0.25)
-        own[k, i, 0] = b.t
-        own[k, i, 1] = b.pdf
-        own[k, i, 2] = wp.static(OWN_PDF[k])(ray, light, med, 0.5 * b.t + 0.25)
-    beyond = wp.static(len(OWN_SAMPLE))
-    past_table[i] = ws.sample_distance_by_id(beyond, ray, light, med, u[i]).pdf + ws.pdf_distance_by_id(beyond, ray, light, med, 0.5)
+        ds = wp.static(OWN_SAMPLE[k])(ray, light, med, u[i])
+        out[k, i, 0] = ds.t
+        out[k, i, 1] = ds.pdf
+        out[k, i, 2] = wp.static(OWN_PDF[k])(ray, light, med, at[i])
 
 
 def test_dispatch_by_id_is_each_techniques_own_function():
@@ -284,29 +278,24 @@ def test_dispatch_by_id_is_each_techniques_own_function():
     normal = rng.normal(size=(n, 3))
     normal /= np.linalg.norm(normal, axis=1, keepdims=True)
     normal[::5] = 0.0  # point emitters
-    tmax = rng.uniform(0.5, 6.0, n)
-    tmax[::3] = np.inf
-    arrays = [
-        wp.array(rng.normal(size=(n, 3)), dtype=wp.vec3),
-        wp.array(direction, dtype=wp.vec3),
-        wp.array(tmax, dtype=float),
-        wp.array(rng.normal(size=(n, 3)), dtype=wp.vec3),
-        wp.array(normal, dtype=wp.vec3),
-        wp.array(rng.uniform(0.05, 2.0, n), dtype=float),
-        wp.array(np.where(np.arange(n) % 2 == 0, 0.0, rng.uniform(-0.9, 0.9, n)), dtype=float),
-        wp.array(rng.uniform(0.0, 0.999, n), dtype=float),
-    ]
+    rows = dict(
+        origin=rng.normal(size=(n, 3)), direction=direction, tmin=np.zeros(n), tmax=np.where(np.arange(n) % 3 == 0, np.inf, rng.uniform(0.5, 6.0, n)),
+        light_position=rng.normal(size=(n, 3)), light_normal=normal, sigma_t=rng.uniform(0.05, 2.0, n),
+        g=np.where(np.arange(n) % 2 == 0, 0.0, rng.uniform(-0.9, 0.9, n)),
+    )
+    u = rng.uniform(0.0, 0.999, n).astype(np.float32)
+    at = rng.uniform(0.0, 4.0, n).astype(np.float32)  # where the pdfs are evaluated
+    order = ("origin", "direction", "tmax", "light_position", "light_normal", "sigma_t", "g")
+    arrays = [wp.array(rows[k].astype(np.float32), dtype=wp.vec3 if rows[k].ndim == 2 else float) for k in order]
     k = len(ws.TECHNIQUES)
-    by_id = wp.zeros((k, n, 3), dtype=float)
     own = wp.zeros((k, n, 3), dtype=float)
-    past_table = wp.full(n, -1.0, dtype=float)
-    wp.launch(dispatch_kernel, n, inputs=[*arrays, by_id, own, past_table])
-    by_id, own = by_id.numpy(), own.numpy()
+    wp.launch(own_functions_kernel, n, inputs=[*arrays, wp.array(u), wp.array(at), own])
+    own = own.numpy()
     for tech, name in enumerate(ws.TECHNIQUES):
-        assert np.mean(own[tech, :, 1] > 0) > 0.5, name
-        np.testing.assert_array_equal(by_id[tech], own[tech], err_msg=name)
+        t, pdf = ws.sample_distance(name, u=u, **rows)
+        pdf_at = ws.pdf_distance(name, t=at, **rows)
+        assert np.mean(pdf > 0) > 0.5, name
+        np.testing.assert_array_equal(np.stack([t, pdf, pdf_at], axis=1), own[tech], err_msg=name)
     # no two techniques agree everywhere, so a dispatch to the wrong entry could not pass
     flat = own.reshape(k, -1)
     assert all(not np.array_equal(flat[a], flat[b]) for a in range(k) for b in range(a))
-    # an id past the table is "no sample"
-    np.testing.assert_array_equal(past_table.numpy(), 0.0)

@@ -3,8 +3,8 @@
 ``TECHNIQUES`` is the public tuple of names; a technique's id is its index
 there. Each entry names the module that defines its ``sample_<name>`` and
 ``pdf_<name>`` Warp functions; ``sample_distance_by_id`` and
-``pdf_distance_by_id`` dispatch on the id inside a kernel, built from the table
-with ``wp.static``. Adding a technique is one entry here (and its module). A
+``pdf_distance_by_id`` dispatch on the id inside a kernel, through a chain of
+functions built from the table. Adding a technique is one entry here (and its module). A
 kernel that knows its technique at build time should call the technique's own
 functions (``technique_functions``) so that it compiles only that one.
 """
@@ -77,25 +77,57 @@ def technique_functions(name: str):
     return info.sample, info.pdf
 
 
-_SAMPLERS = tuple(t.sample for t in _TABLE)
-_PDFS = tuple(t.pdf for t in _TABLE)
+def _sample_step(k, sample, rest):
+    """Technique k's sampler where the id is k, else ``rest``: one link of the chain that dispatches by id."""
+
+    @wp.func(name=f"sample_distance_by_id_{k}", inline=True)
+    def step(technique: wp.int32, ray: RaySegment, light: LightPoint, medium: MediumParams, u: wp.float32) -> DistanceSample:
+        if technique == k:
+            return sample(ray, light, medium, u)
+        return rest(technique, ray, light, medium, u)
+
+    return step
+
+
+def _pdf_step(k, pdf, rest):
+    @wp.func(name=f"pdf_distance_by_id_{k}", inline=True)
+    def step(technique: wp.int32, ray: RaySegment, light: LightPoint, medium: MediumParams, t: wp.float32) -> wp.float32:
+        if technique == k:
+            return pdf(ray, light, medium, t)
+        return rest(technique, ray, light, medium, t)
+
+    return step
+
+
+@wp.func(inline=True)
+def _no_sample(technique: wp.int32, ray: RaySegment, light: LightPoint, medium: MediumParams, u: wp.float32) -> DistanceSample:
+    return DistanceSample(t=ray.tmin, pdf=wp.float32(0.0))
+
+
+@wp.func(inline=True)
+def _no_density(technique: wp.int32, ray: RaySegment, light: LightPoint, medium: MediumParams, t: wp.float32) -> wp.float32:
+    return wp.float32(0.0)
+
+
+# The dispatch is a chain of closures built from the table, not a wp.static loop over it: Warp
+# (1.20) hashes a function's deferred wp.static expressions only when that function's own module
+# is hashed, so kernels in other modules would keep their cached code when a technique changes.
+# Closures are hashed with the functions they capture.
+_sample_chain, _pdf_chain = _no_sample, _no_density
+for _k in reversed(range(len(_TABLE))):
+    _sample_chain = _sample_step(_k, _TABLE[_k].sample, _sample_chain)
+    _pdf_chain = _pdf_step(_k, _TABLE[_k].pdf, _pdf_chain)
 
 
 # inlined into the calling kernel: compiled as a function of its own, the switch over every
 # technique made clang build each branch less well (measured in the sampler benchmark)
 @wp.func(inline=True)
 def sample_distance_by_id(technique: wp.int32, ray: RaySegment, light: LightPoint, medium: MediumParams, u: wp.float32) -> DistanceSample:
-    """Sample a distance with the technique of id ``technique`` (its index in ``TECHNIQUES``)."""
-    for k in range(wp.static(len(_SAMPLERS))):
-        if technique == k:
-            return wp.static(_SAMPLERS[k])(ray, light, medium, u)
-    return DistanceSample(t=ray.tmin, pdf=wp.float32(0.0))
+    """Sample a distance with the technique of id ``technique`` (its index in ``TECHNIQUES``); pdf 0 past the table."""
+    return _sample_chain(technique, ray, light, medium, u)
 
 
 @wp.func(inline=True)
 def pdf_distance_by_id(technique: wp.int32, ray: RaySegment, light: LightPoint, medium: MediumParams, t: wp.float32) -> wp.float32:
     """The t-density of technique ``technique`` at t (inlined, as ``sample_distance_by_id``)."""
-    for k in range(wp.static(len(_PDFS))):
-        if technique == k:
-            return wp.static(_PDFS[k])(ray, light, medium, t)
-    return wp.float32(0.0)
+    return _pdf_chain(technique, ray, light, medium, t)
