@@ -3,12 +3,13 @@
 ``TECHNIQUES`` is the public tuple of names; a technique's id is its index
 there. Each entry names the module that defines its ``sample_<name>`` and
 ``pdf_<name>`` Warp functions; ``sample_distance_by_id`` and
-``pdf_distance_by_id`` dispatch on the id inside a kernel, through a chain of
-functions built from the table. Adding a technique is one entry here (and its module). A
+``pdf_distance_by_id`` dispatch on the id inside a kernel, their branches
+written from the table. Adding a technique is one entry here (and its module). A
 kernel that knows its technique at build time should call the technique's own
 functions (``technique_functions``) so that it compiles only that one.
 """
 
+import linecache
 from dataclasses import dataclass, field
 
 import warp as wp
@@ -77,57 +78,38 @@ def technique_functions(name: str):
     return info.sample, info.pdf
 
 
-def _sample_step(k, sample, rest):
-    """Technique k's sampler where the id is k, else ``rest``: one link of the chain that dispatches by id."""
-
-    @wp.func(name=f"sample_distance_by_id_{k}", inline=True)
-    def step(technique: wp.int32, ray: RaySegment, light: LightPoint, medium: MediumParams, u: wp.float32) -> DistanceSample:
-        if technique == k:
-            return sample(ray, light, medium, u)
-        return rest(technique, ray, light, medium, u)
-
-    return step
+def _dispatch_source(kind, arg, returns, fallback):
+    """The source of a function that calls technique k's ``kind`` function where the id is k, for every k."""
+    lines = [f"def {kind}_distance_by_id(technique: wp.int32, ray: RaySegment, light: LightPoint, medium: MediumParams, {arg}: wp.float32) -> {returns}:"]
+    for k, t in enumerate(_TABLE):
+        lines += [f"    if technique == {k}:", f"        return {kind}_{t.name}(ray, light, medium, {arg})"]
+    lines.append(f"    return {fallback}")
+    return "\n".join(lines) + "\n"
 
 
-def _pdf_step(k, pdf, rest):
-    @wp.func(name=f"pdf_distance_by_id_{k}", inline=True)
-    def step(technique: wp.int32, ray: RaySegment, light: LightPoint, medium: MediumParams, t: wp.float32) -> wp.float32:
-        if technique == k:
-            return pdf(ray, light, medium, t)
-        return rest(technique, ray, light, medium, t)
+def _dispatch(kind, arg, returns, fallback, doc):
+    """Compile the dispatch from the table, as dataclasses compile their methods.
 
-    return step
-
-
-@wp.func(inline=True)
-def _no_sample(technique: wp.int32, ray: RaySegment, light: LightPoint, medium: MediumParams, u: wp.float32) -> DistanceSample:
-    return DistanceSample(t=ray.tmin, pdf=wp.float32(0.0))
-
-
-@wp.func(inline=True)
-def _no_density(technique: wp.int32, ray: RaySegment, light: LightPoint, medium: MediumParams, t: wp.float32) -> wp.float32:
-    return wp.float32(0.0)
-
-
-# The dispatch is a chain of closures built from the table, not a wp.static loop over it: Warp
-# (1.20) hashes a function's deferred wp.static expressions only when that function's own module
-# is hashed, so kernels in other modules would keep their cached code when a technique changes.
-# Closures are hashed with the functions they capture.
-_sample_chain, _pdf_chain = _no_sample, _no_density
-for _k in reversed(range(len(_TABLE))):
-    _sample_chain = _sample_step(_k, _TABLE[_k].sample, _sample_chain)
-    _pdf_chain = _pdf_step(_k, _TABLE[_k].pdf, _pdf_chain)
+    The branches are written out, not a wp.static loop over the table: Warp (1.20) hashes deferred
+    wp.static expressions only with the function's own module, so kernels elsewhere would keep
+    stale cached code when a technique changed. Written-out calls are hashed with what they call.
+    """
+    source = _dispatch_source(kind, arg, returns, fallback)
+    filename = f"<warpmedia.sampling.registry: {kind}_distance_by_id>"
+    linecache.cache[filename] = (len(source), None, source.splitlines(True), filename)
+    scope = {"wp": wp, "RaySegment": RaySegment, "LightPoint": LightPoint, "MediumParams": MediumParams, "DistanceSample": DistanceSample}
+    scope.update({f"{kind}_{t.name}": getattr(t, kind) for t in _TABLE})
+    exec(compile(source, filename, "exec"), scope)
+    function = scope[f"{kind}_distance_by_id"]
+    function.__module__ = __name__
+    function.__doc__ = doc
+    # inlined into the calling kernel: compiled as a function of its own, the switch over every
+    # technique made clang build each branch less well (measured in the sampler benchmark)
+    return wp.func(function, inline=True)
 
 
-# inlined into the calling kernel: compiled as a function of its own, the switch over every
-# technique made clang build each branch less well (measured in the sampler benchmark)
-@wp.func(inline=True)
-def sample_distance_by_id(technique: wp.int32, ray: RaySegment, light: LightPoint, medium: MediumParams, u: wp.float32) -> DistanceSample:
-    """Sample a distance with the technique of id ``technique`` (its index in ``TECHNIQUES``); pdf 0 past the table."""
-    return _sample_chain(technique, ray, light, medium, u)
-
-
-@wp.func(inline=True)
-def pdf_distance_by_id(technique: wp.int32, ray: RaySegment, light: LightPoint, medium: MediumParams, t: wp.float32) -> wp.float32:
-    """The t-density of technique ``technique`` at t (inlined, as ``sample_distance_by_id``)."""
-    return _pdf_chain(technique, ray, light, medium, t)
+sample_distance_by_id = _dispatch(
+    "sample", "u", "DistanceSample", "DistanceSample(t=ray.tmin, pdf=wp.float32(0.0))",
+    "Sample a distance with the technique of id ``technique`` (its index in ``TECHNIQUES``); pdf 0 past the table.",
+)
+pdf_distance_by_id = _dispatch("pdf", "t", "wp.float32", "wp.float32(0.0)", "The t-density of technique ``technique`` at t.")
