@@ -1,6 +1,7 @@
 """A user's own Warp module calling the public @wp.funcs of warpmedia.sampling."""
 
 import numpy as np
+import pytest
 import warp as wp
 
 import warpmedia.sampling as ws
@@ -37,7 +38,8 @@ def single_scatter_kernel(
     out_u[i] = u
 
 
-@wp.kernel
+# a module of its own: the switch over every technique is a long compile, paid only by the slow tier
+@wp.kernel(module="unique")
 def by_id_kernel(
     technique: int,
     rows: SegmentRows,
@@ -80,6 +82,7 @@ def test_user_kernel_estimates_single_scattering(device):
     assert abs(weights.mean() - ref) <= 6 * se
 
 
+@pytest.mark.slow
 def test_dispatch_by_id_matches_each_named_function(device):
     configs = [c for c in config_battery(seed=5, per_kind=2) if is_lit(c)]
     arrays = config_arrays(configs)
