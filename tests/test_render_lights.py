@@ -1,6 +1,7 @@
 """Disk, sphere and distant lights over a Lambert plane, against closed forms and quadrature (no medium)."""
 
 import numpy as np
+import pytest
 import warp as wp
 
 import warpmedia as wm
@@ -8,6 +9,7 @@ from warpmedia.render import device as render_device
 from render_reference import gauss, pixel_rays
 from render_scenes import quad_mesh
 from test_render_correctness import assert_within, seeds_mean_and_error
+from tiers import quick_and_full
 
 EYE, TARGET, FOV, W, H = np.array([0.0, 3.0, 2.5]), np.array([0.0, 0.0, 0.0]), 40.0, 10, 8
 ALBEDO = 0.5
@@ -115,9 +117,9 @@ def cone_interval_kernel(o: wp.array(dtype=wp.vec3), d: wp.array(dtype=wp.vec3),
     out[i] = render_device.cone_interval(o[i], d[i], apex[i], axis[i], angle[i], 0.0, 10.0)
 
 
-def test_cone_interval_matches_a_brute_force_scan(device):
+@pytest.mark.parametrize("n", quick_and_full(1000, 4000))  # random rays and cones
+def test_cone_interval_matches_a_brute_force_scan(n, device):
     rng = np.random.default_rng(4)
-    n = 1000
     unit = lambda v: v / np.linalg.norm(v, axis=1, keepdims=True)  # noqa: E731
     o = rng.normal(size=(n, 3))
     d = unit(rng.normal(size=(n, 3)))
@@ -133,7 +135,7 @@ def test_cone_interval_matches_a_brute_force_scan(device):
     step = t[1] - t[0]
     # x(t) - apex = q + t d: its component along the axis and its squared length are polynomials in t
     q = o - apex
-    for rows in np.array_split(np.arange(n), 4):  # 250 rows x 20001 points at a time
+    for rows in np.array_split(np.arange(n), n // 250):  # 250 rows x 20001 points at a time
         qa, da, qq, qd = (np.einsum("nk,nk->n", a[rows], b[rows])[:, None] for a, b in ((q, axis), (d, axis), (q, q), (q, d)))
         inside = qa + t * da >= np.sqrt(qq + t * (2.0 * qd + t)) * np.cos(angle[rows])[:, None]
         count = inside.sum(axis=1)
