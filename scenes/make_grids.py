@@ -164,7 +164,7 @@ def cloud_sun(path):
     voxel = 0.04
     origin = (-0.5 * voxel * (values.shape[0] - 1), 0.4, -0.5 * voxel * (values.shape[2] - 1))
     density = write_grid(path, "density", values, voxel, origin)
-    material = mg.medium_material(stage, "/World/Materials/Cloud", (0.02, 0.02, 0.02), (4.0, 4.0, 4.0), 0.6)
+    material = mg.medium_material(stage, "/World/Materials/Cloud", (0.02, 0.02, 0.02), (3.0, 3.0, 3.0), 0.6)
     grid_volume(stage, "/World/Cloud", material, {"density": (density, "density")})
     sun = UsdLux.DistantLight.Define(stage, "/World/Sun")
     sun.CreateAngleAttr(2.0)
