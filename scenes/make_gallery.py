@@ -274,12 +274,12 @@ def distant_cloud(path):
     return stage
 
 
-def write_gallery(names=None):
+def write_gallery(names=None, registry=GALLERY, folder=HERE):
     written = []
-    for name, (description, build) in GALLERY.items():
+    for name, (description, build) in registry.items():
         if names and name not in names:
             continue
-        path = os.path.join(HERE, f"{name}.usda")
+        path = os.path.join(folder, f"{name}.usda")
         if os.path.exists(path):
             os.unlink(path)
         stage = build(path)

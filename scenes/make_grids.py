@@ -176,18 +176,7 @@ def cloud_sun(path):
 
 
 def write_grid_scenes(names=None, folder=HERE):
-    written = []
-    for name, (description, build) in GRID_SCENES.items():
-        if names and name not in names:
-            continue
-        path = os.path.join(folder, f"{name}.usda")
-        if os.path.exists(path):
-            os.unlink(path)
-        stage = build(path)
-        stage.GetRootLayer().documentation = description
-        stage.GetRootLayer().Save()
-        written.append(path)
-    return written
+    return mg.write_gallery(names, GRID_SCENES, folder)
 
 
 def main():

@@ -503,10 +503,6 @@ class _StageReader:
     def read_volume(self, prim):
         vol = self.UsdVol.Volume(prim)
         material = self.bound_material(prim)
-        if vol.GetFieldPaths():
-            from .volume import read_field_volume  # a grid medium (usd/volume.py)
-
-            return read_field_volume(self, prim)
         if material is None:
             self.warn(prim, "a Volume without a bound medium material: skipped")
             return
@@ -514,6 +510,10 @@ class _StageReader:
         if index is None:
             self.warn(prim, "the bound material has no volume output: skipped")
             return
+        if vol.GetFieldPaths():
+            from .volume import read_field_volume  # a grid medium (usd/volume.py)
+
+            return read_field_volume(self, prim, self.media[index])
         if self.global_medium is not None and self.global_medium != index:
             self.warn(prim, "a second global medium: skipped (the first one fills the scene)")
             return

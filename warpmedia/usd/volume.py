@@ -57,18 +57,13 @@ def _read_field(reader, prim, field_path):
     return DenseGrid(grid.values, grid.index_origin, grid.index_to_world @ world, name=grid.name, path=grid.path)
 
 
-def read_field_volume(reader, prim):
-    """Add the grid medium of Volume ``prim`` to the reader's media and meshes (loader.py calls this)."""
+def read_field_volume(reader, prim, coefficients):
+    """Add the grid medium of Volume ``prim`` to the reader's media and meshes (loader.py calls this).
+
+    ``coefficients``: the homogeneous medium of the bound material, at density 1.
+    """
     vol = reader.UsdVol.Volume(prim)
     fields = {str(k): v for k, v in vol.GetFieldPaths().items()}
-    material = reader.bound_material(prim)
-    if material is None:
-        reader.warn(prim, "a Volume without a bound medium material: skipped")
-        return
-    base = reader.medium(material)
-    if base is None:
-        reader.warn(prim, "the bound material has no volume output: skipped")
-        return
     if DENSITY not in fields:
         raise reader.error(prim, f"a Volume with fields needs a '{DENSITY}' field (it has: {', '.join(sorted(fields))})")
     others = sorted(set(fields) - {DENSITY, TEMPERATURE})
@@ -79,7 +74,6 @@ def read_field_volume(reader, prim):
     if TEMPERATURE in fields:
         temperature = _read_field(reader, prim, fields[TEMPERATURE])
         reader.warn(prim, "the temperature field is read, but blackbody emission is not rendered yet: ignored")
-    coefficients = reader.media[base]
     name = str(prim.GetPath())
     medium = GridMedium(coefficients.sigma_a, coefficients.sigma_s, coefficients.g, name=name, density=density, temperature=temperature)
     reader.media.append(medium)
