@@ -8,7 +8,7 @@ import warnings
 import numpy as np
 import pytest
 import warp as wp
-from pxr import Gf, Usd, UsdGeom, UsdVol
+from pxr import Gf, Usd, UsdGeom, UsdLux
 
 from warpmedia.io.vdb import DenseGrid, save_named_volume, write_nvdb
 from warpmedia.render.grid import GridMedium
@@ -26,6 +26,7 @@ def stage_with_grid(tmp_path, file_name="d.nvdb", field_name="density", values=N
     UsdGeom.SetStageMetersPerUnit(stage, mpu)
     cam = UsdGeom.Camera.Define(stage, "/Cam")
     cam.CreateFocalLengthAttr(35.0)
+    UsdLux.SphereLight.Define(stage, "/Lamp").CreateIntensityAttr(10.0)
     if values is not None:
         write_nvdb(tmp_path / "d.nvdb", DenseGrid.from_voxel_size(values, 0.5, origin=(1.0, 0.0, 0.0)))
     material = mg.medium_material(stage, "/Mat", (0.5, 1.0, 1.5), (2.0, 3.0, 4.0), 0.25)
