@@ -23,9 +23,9 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 GALLERY = {}
 
 
-def scene(name, description):
+def scene(name, description, registry=GALLERY):
     def register(build):
-        GALLERY[name] = (description, build)
+        registry[name] = (description, build)
         return build
 
     return register

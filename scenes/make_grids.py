@@ -27,11 +27,7 @@ GRID_SCENES = {}
 
 
 def grid_scene(name, description):
-    def register(build):
-        GRID_SCENES[name] = (description, build)
-        return build
-
-    return register
+    return mg.scene(name, description, GRID_SCENES)
 
 
 # ---------------------------------------------------------------------------
