@@ -70,7 +70,7 @@ def homogeneous_images():
 
 @pytest.mark.parametrize(
     "technique,max_depth",
-    [("equiangular", 1), ("product", 1), ("mis:product", 1), ("point_normal", 1), ("fitted_product", 1), ("product", 3)],
+    [("equiangular", 1), ("transmittance", 1), ("product", 1), ("mis:product", 1), ("point_normal", 1), ("fitted_product", 1), ("product", 3)],
 )
 def test_a_constant_grid_renders_like_the_homogeneous_medium(technique, max_depth, homogeneous_images):
     ref, ref_se = homogeneous_images[max_depth]
@@ -167,7 +167,7 @@ def test_slab_reference_is_converged_and_sees_both_slabs():
     assert coarse.min() > 0 and coarse[..., 0].max() > 0
 
 
-@pytest.mark.parametrize("technique", ["equiangular", "product", "fitted_product"])
+@pytest.mark.parametrize("technique", ["equiangular", "transmittance", "product", "fitted_product"])
 def test_two_slab_grid_matches_a_per_pixel_quadrature(technique):
     ref = slab_reference()
     mean, se = seeds_mean_and_error(slab_scene(), range(16), 32, technique=technique)

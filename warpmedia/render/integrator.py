@@ -276,6 +276,24 @@ def in_scattered(scene: SceneData, o: wp.vec3, d: wp.vec3, seg: MediumSegment, l
 
 
 @wp.func
+def in_scattered_tracked(scene: SceneData, o: wp.vec3, d: wp.vec3, seg: MediumSegment, ls: LightSample, pick: float, t: float, weight: wp.vec3, rng: wp.uint32):
+    """The single-scattering estimate at a point o + t d that delta tracking drew in a grid, with its weight.
+
+    ``weight`` stands for T sigma_s / pdf (render/grid.py: grid_flight), so the camera's
+    transmittance and the distance's density are in it already.
+    """
+    zero = wp.vec3(0.0, 0.0, 0.0)
+    state = rng
+    x = o + d * t
+    to_light, dist = direction_to_light(ls, x)
+    geometry = light_geometry(ls, to_light, dist)
+    if geometry <= 0.0:
+        return zero, state
+    tr_light, state = shadow_transmittance(scene, x, seg.medium, to_light, dist, state)
+    return wp.cw_mul(wp.cw_mul(weight, tr_light), ls.radiance) * (geometry * phase_value(scene, seg.medium, to_light, -d) / pick), state
+
+
+@wp.func
 def shade_camera_hit(scene: SceneData, seg: MediumSegment, beta: wp.vec3, radiance: wp.vec3, rng: wp.uint32):
     """The radiance with the camera ray's opaque hit added: its emission (front side) and its direct light."""
     state = rng

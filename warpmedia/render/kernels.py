@@ -43,6 +43,7 @@ from .integrator import (
     continue_path,
     grid_scattering_vertex,
     in_scattered,
+    in_scattered_tracked,
     lit_interval,
     scattering_vertex,
     shade_camera_hit,
@@ -75,6 +76,8 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
     same = iso_technique == aniso_technique
     iso_distant = ws.TECHNIQUE_INFO[iso_technique].distant_product
     aniso_distant = ws.TECHNIQUE_INFO[aniso_technique].distant_product
+    iso_free_flight = iso_technique == "transmittance"
+    aniso_free_flight = aniso_technique == "transmittance"
 
     @wp.func
     def technique_sample(ray: ws.RaySegment, light: ws.LightPoint, medium: ws.MediumParams, u: float) -> ws.DistanceSample:
@@ -135,6 +138,15 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
         return camera_segment_sample(ray, ws.LightPoint(position=ls.position, normal=ls.normal), params, u)
 
     @wp.func
+    def tracks_distance(medium: ws.MediumParams) -> wp.bool:
+        """Whether this medium's technique is free-flight sampling alone (delta tracking in a grid)."""
+        if wp.static(use_mis):
+            return False
+        if medium.g == 0.0:
+            return wp.static(iso_free_flight)
+        return wp.static(aniso_free_flight)
+
+    @wp.func
     def single_scatter(scene: SceneData, o: wp.vec3, d: wp.vec3, seg: MediumSegment, rng: wp.uint32):
         """One estimate of the light scattered once toward the camera on [seg.t0, seg.t1] of the camera ray o + t d."""
         state = rng
@@ -154,6 +166,15 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
         ray = ws.RaySegment(origin=o, direction=d, tmin=lit[0], tmax=lit[1])
         params = medium_params(scene, seg.medium)
         gi = grid_of(scene, seg.medium)
+        if gi >= 0 and (ls.distant != 0 or tracks_distance(params)):
+            # free-flight sampling in a grid is delta tracking: its density is sigma_t(x) T(x), its weight
+            # T sigma_s / pdf; the camera's transmittance up to the lit interval by ratio tracking
+            pick = light_pick_probability(scene, index)
+            scattered, t, w, state = grid_flight(scene.grids[gi], scene.majorants, o, d, lit[0], lit[1], state)
+            if not scattered:
+                return zero, state
+            before, state = transmittance_over(scene, seg.medium, o, d, seg.t0, lit[0], lit[0] - seg.t0, state)
+            return in_scattered_tracked(scene, o, d, seg, ls, pick, t, wp.cw_mul(before, w), state)
         if gi >= 0:
             # a grid: the technique samples a control medium, the majorant's mean over the lit interval
             depth = segment_majorant_depth(scene.grids[gi], scene.majorants, o, d, lit[0], lit[1])
@@ -161,11 +182,7 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
                 return zero, state  # no density anywhere on it
             params.sigma_t = params.sigma_t * depth / (lit[1] - lit[0])
         ds = ws.DistanceSample()
-        if gi >= 0 and ls.distant != 0:
-            # the distant product's fit assumes the control medium out to the box: free flight does better here
-            ds = ws.sample_transmittance(ray, no_light_point(ray), params, u_dist)
-        else:
-            ds = segment_distance(scene, ray, params, ls, seg, u_dist)
+        ds = segment_distance(scene, ray, params, ls, seg, u_dist)
         if not (ds.pdf > 0.0):
             return zero, state
         return in_scattered(scene, o, d, seg, ls, light_pick_probability(scene, index), ds, state)
