@@ -8,7 +8,7 @@ Host side, :class:`GridMedium` is a :class:`Medium` whose ``sigma_a`` and
 density over blocks of ``MAJORANT_BLOCK``^3 cells, as pbrt-v4's ``MajorantGrid``.
 
 Device side, in the grid's box coordinates q (index space, shifted so that the
-box is [0, n - 1]^3; the density is zero on and outside its faces):
+box is [0, n - 1]^3, the medium's boundary; outside it the density is zero):
 
 - ``majorant_begin`` / ``majorant_next``: the ray's majorant segments, a 3-D DDA
   through the majorant grid (pbrt-v4's ``DDAMajorantIterator``); the ray
@@ -18,9 +18,9 @@ box is [0, n - 1]^3; the density is zero on and outside its faces):
   of the RGB transmittance;
 - ``grid_flight``: delta tracking with one scalar majorant for the three
   channels (max over RGB of sigma_t times the block's density), and the
-  null-collision weights that keep it unbiased for chromatic media:
-  ``segment_majorant_depth`` gives the majorant's optical depth, which camera
-  segments use to pick a control extinction for their techniques.
+  null-collision weights that keep it unbiased for chromatic media;
+- ``segment_majorant_depth``: the majorant's optical depth, from which camera
+  segments take the control extinction their techniques sample against.
 """
 
 from dataclasses import dataclass
