@@ -27,11 +27,7 @@ GRID_SCENES = {}
 
 
 def grid_scene(name, description):
-    def register(build):
-        GRID_SCENES[name] = (description, build)
-        return build
-
-    return register
+    return mg.scene(name, description, GRID_SCENES)
 
 
 # ---------------------------------------------------------------------------
@@ -164,7 +160,7 @@ def cloud_sun(path):
     voxel = 0.04
     origin = (-0.5 * voxel * (values.shape[0] - 1), 0.4, -0.5 * voxel * (values.shape[2] - 1))
     density = write_grid(path, "density", values, voxel, origin)
-    material = mg.medium_material(stage, "/World/Materials/Cloud", (0.02, 0.02, 0.02), (4.0, 4.0, 4.0), 0.6)
+    material = mg.medium_material(stage, "/World/Materials/Cloud", (0.02, 0.02, 0.02), (3.0, 3.0, 3.0), 0.6)
     grid_volume(stage, "/World/Cloud", material, {"density": (density, "density")})
     sun = UsdLux.DistantLight.Define(stage, "/World/Sun")
     sun.CreateAngleAttr(2.0)
@@ -176,18 +172,7 @@ def cloud_sun(path):
 
 
 def write_grid_scenes(names=None, folder=HERE):
-    written = []
-    for name, (description, build) in GRID_SCENES.items():
-        if names and name not in names:
-            continue
-        path = os.path.join(folder, f"{name}.usda")
-        if os.path.exists(path):
-            os.unlink(path)
-        stage = build(path)
-        stage.GetRootLayer().documentation = description
-        stage.GetRootLayer().Save()
-        written.append(path)
-    return written
+    return mg.write_gallery(names, GRID_SCENES, folder)
 
 
 def main():
