@@ -115,3 +115,25 @@ def test_a_missing_extra_is_one_line_and_exit_2(tmp_path):
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "pip install 'warpmedia[distributed]'" in lines[0] and "Traceback" not in r.stderr
     assert os.listdir(tmp_path) == []
+
+
+def test_ctrl_c_keeps_the_frames_written_and_a_rerun_renders_only_the_rest(tmp_path):
+    out = tmp_path / "x.####.exr"
+    args = ["render", STAGE, "--frames", "1:8", "-o", str(out), "--scheduler", "local:2", "--resolution", "96x54", "--spp", "64", "--quiet"]
+    job = subprocess.Popen([sys.executable, "-m", "warpmedia.cli.main", *args], stderr=subprocess.PIPE, text=True)
+    first = str(out).replace("####", "0001")
+    deadline = time.time() + 120
+    while not any(os.path.exists(str(out).replace("####", f"{f:04d}")) for f in range(1, 9)) and job.poll() is None and time.time() < deadline:
+        time.sleep(0.05)
+    job.send_signal(signal.SIGINT)
+    _, err = job.communicate(timeout=120)
+    assert job.returncode == 130, err
+    assert "interrupted" in err and "Traceback" not in err
+    written = [f for f in range(1, 9) if os.path.exists(str(out).replace("####", f"{f:04d}"))]
+    assert 1 <= len(written) < 8, written
+    job_spec = Job(scene=STAGE, spp=64, technique="fitted_product", resolution=(96, 54))
+    assert all(finished(str(out).replace("####", f"{f:04d}"), job_spec, f) for f in written)
+    again = run(*args)
+    assert again.returncode == 0, again.stderr
+    assert f"{len(written)} of 8 frames already rendered" in again.stderr
+    assert all(os.path.exists(str(out).replace("####", f"{f:04d}")) for f in range(1, 9)) and os.path.exists(first)

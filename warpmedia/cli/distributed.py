@@ -51,7 +51,7 @@ def open_client(address, distributed, main):
         workers = int(m.group(1))
         if workers < 1:
             raise main.BadInput(f"--scheduler {address}: a local cluster needs at least one worker")
-        cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0", silence_logs=logging.ERROR)
+        cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0", silence_logs=logging.CRITICAL)
         return distributed.Client(cluster), cluster
     if address.startswith("local"):
         raise main.BadInput(f"--scheduler {address}: write local:K with K worker processes, or tcp://HOST:PORT")
@@ -155,7 +155,7 @@ def run_job(args, job, todo, size, client, distributed, main):
             if main.INTERRUPTS.stop.is_set():
                 client.cancel(list(pending))
                 progress.close()
-                sys.stderr.write(f"warpmedia: interrupted: {progress.frames} of {len(todo)} frames written, the rest cancelled (run the command again to resume)\n")
+                sys.stderr.write(f"warpmedia: interrupted: {progress.frames} of {len(todo)} frames done, the rest cancelled (frames under way may still be written, whole; run the command again to resume)\n")
                 return main.EXIT_INTERRUPTED
             done = [f for f in pending if f.done()]
             if not done:
