@@ -16,6 +16,7 @@ machine the ratio is noise, and says so.
 
 import argparse
 import logging
+import math
 import os
 import statistics
 import subprocess
@@ -49,6 +50,15 @@ def run_round(client, job, folder, tag):
     return time.perf_counter() - t0, results
 
 
+def pool_round(pool, job, folder, tag):
+    """The same 8 frame tasks on a plain process pool: what the machine gives 1 or 2 processes, without Dask."""
+    from warpmedia.cli.jobs import render_frame_file
+
+    t0 = time.perf_counter()
+    list(pool.map(render_frame_file, [job] * len(FRAMES), FRAMES, [os.path.join(folder, f"{tag}.{f:04d}.exr") for f in FRAMES]))
+    return time.perf_counter() - t0
+
+
 def task_round_trip(client, n=200):
     """Seconds per no-op task, submitted one after the other (the scheduler's latency, not its throughput)."""
     t0 = time.perf_counter()
@@ -80,15 +90,25 @@ def main():
         t_start[k] = time.perf_counter() - t0
         clusters[k] = (cluster, client)
     times = {1: [], 2: []}
+    control = {1: [], 2: []}
     overheads = []
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    spawn = multiprocessing.get_context("spawn")
+    pools = {k: ProcessPoolExecutor(k, mp_context=spawn) for k in (1, 2)}
     with tempfile.TemporaryDirectory() as folder:
         for k in (1, 2):  # warm: every worker opens the stage and loads the kernel once
             run_round(clusters[k][1], job, folder, f"warm{k}")
+            pool_round(pools[k], job, folder, f"pwarm{k}")
         for r in range(a.rounds):
             for k in ((1, 2) if r % 2 == 0 else (2, 1)):
                 wall, results = run_round(clusters[k][1], job, folder, f"k{k}r{r}")
                 times[k].append(wall)
-                print(f"round {r}: {k} worker(s) {wall:.2f} s", file=sys.stderr)
+                control[k].append(pool_round(pools[k], job, folder, f"p{k}r{r}"))
+                print(f"round {r}: {k} worker(s) {wall:.2f} s on Dask, {control[k][-1]:.2f} s on a process pool", file=sys.stderr)
+        for pool in pools.values():
+            pool.shutdown()
         round_trip = task_round_trip(clusters[1][1])
         # a frame task's seconds outside its passes: time the task on the worker, against its passes
         from warpmedia.cli.jobs import render_frame_file
@@ -108,12 +128,17 @@ def main():
 
     one, two = statistics.median(times[1]), statistics.median(times[2])
     ratio = one / two
+    machine_ratio = statistics.median(control[1]) / statistics.median(control[2])
     setup = statistics.median(o for o, _ in overheads)
     frame_seconds = statistics.median(t for _, t in overheads)
     per_task = round_trip + setup
     # projection: machines like this one, one worker process per core, every frame an independent task
     cores = os.cpu_count() or 1
-    waves = -(-FARM_FRAMES // (FARM_MACHINES * cores))
+    workers_farm = FARM_MACHINES * cores
+    waves = -(-FARM_FRAMES // workers_farm)
+    # the fewest tiles a frame that make the tasks a whole number of waves
+    tiles_farm = workers_farm // math.gcd(FARM_FRAMES, workers_farm)
+    tiled_waves = FARM_FRAMES * tiles_farm // workers_farm
     farm_1080 = frame_seconds * (1920 * 1080) / (w * h)
     lines = [
         "# Frames on Dask: LocalCluster(2) against one worker",
@@ -133,6 +158,11 @@ def main():
         "",
         f"**Throughput ratio, 2 workers / 1: {ratio:.2f}x** (target >= 1.8x).",
         "",
+        f"Control, the same tasks on a plain process pool of 1 and 2 processes, no Dask (each round: "
+        f"{', '.join(f'{t:.2f}' for t in control[1])} s and {', '.join(f'{t:.2f}' for t in control[2])} s): "
+        f"**{machine_ratio:.2f}x**. This is what the machine gave two processes while the benchmark ran; "
+        "Dask's ratio can be no better, and where this one is far below 2 the machine was busy.",
+        "",
         "## Per-task overhead",
         "",
         f"- scheduler round trip of a no-op task (200, one after another): {round_trip * 1e3:.1f} ms",
@@ -146,16 +176,15 @@ def main():
         f"({cores} cores, 1 thread each) at the single worker's speed measured above (a quiet machine; the ratio above "
         "says how far two workers on one machine fall short of that); frames are independent tasks of equal cost; the "
         "stage and outputs are on a shared file system whose writes do not limit; the scheduler hands out tasks far faster "
-        f"than they finish ({FARM_MACHINES * cores} workers / {frame_seconds + per_task:.2f} s per task is "
-        f"{FARM_MACHINES * cores / (frame_seconds + per_task):.0f} tasks/s, against the no-op round trip above); workers are started once.",
+        f"than they finish ({workers_farm} workers / {frame_seconds + per_task:.2f} s per task is "
+        f"{workers_farm / (frame_seconds + per_task):.0f} tasks/s, against the no-op round trip above); workers are started once.",
         "",
-        f"- {FARM_FRAMES} frames on {FARM_MACHINES * cores} workers: {waves} wave(s), so the job takes {waves} x (frame + overhead)",
-        f"- at this benchmark's frames ({w}x{h}, {a.spp} spp): {waves * (frame_seconds + per_task):.2f} s, of which {waves * per_task:.2f} s overhead; "
-        f"most workers idle ({FARM_FRAMES} frames for {FARM_MACHINES * cores} workers): use --tiles to give each its share",
-        f"- at 1920x1080 and the same spp (passes scale with pixels: {farm_1080:.0f} s a frame on one core): "
-        f"{waves * (farm_1080 + per_task):.0f} s, overhead {100 * per_task / (farm_1080 + per_task):.2f}%; "
-        f"with --tiles {max(1, FARM_MACHINES * cores // FARM_FRAMES)} (every worker busy): about "
-        f"{FARM_FRAMES * farm_1080 / (FARM_MACHINES * cores) + per_task * waves:.0f} s",
+        f"- {FARM_FRAMES} frames on {workers_farm} workers, a task a frame: {waves} wave(s), {100 * FARM_FRAMES / (waves * workers_farm):.0f}% of the workers' time used; "
+        f"at this benchmark's frames ({w}x{h}, {a.spp} spp): {waves * (frame_seconds + per_task):.2f} s, of which {waves * per_task:.2f} s overhead",
+        f"- at 1920x1080 and the same spp (passes scale with pixels: {farm_1080:.0f} s a frame on one core): {waves * (farm_1080 + per_task):.0f} s a task a frame; "
+        f"with --tiles {tiles_farm} ({FARM_FRAMES * tiles_farm} tasks, {tiled_waves} full waves): {tiled_waves * (farm_1080 / tiles_farm + per_task):.0f} s, "
+        f"overhead {100 * per_task / (farm_1080 / tiles_farm + per_task):.2f}% of a task",
+        "- not included: starting the workers, and the stage's first load and kernel load on each (the warm-up above), once per worker",
         "",
     ]
     with open(a.out, "w") as f:

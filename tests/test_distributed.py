@@ -137,3 +137,20 @@ def test_ctrl_c_keeps_the_frames_written_and_a_rerun_renders_only_the_rest(tmp_p
     assert again.returncode == 0, again.stderr
     assert f"{len(written)} of 8 frames already rendered" in again.stderr
     assert all(os.path.exists(str(out).replace("####", f"{f:04d}")) for f in range(1, 9)) and os.path.exists(first)
+
+
+@pytest.mark.parametrize(
+    "extra, needle",
+    [
+        (["--tiles", "3"], "--tiles needs --scheduler"),
+        (["--scheduler", "local:x"], "local:K"),
+        (["--scheduler", "local:2", "--time", "1"], "give --spp"),
+        (["--scheduler", "local:2", "--samples", "0:4"], "--samples"),
+    ],
+)
+def test_bad_distributed_options_are_one_line_and_exit_2(tmp_path, extra, needle):
+    r = run("render", STAGE, "-o", tmp_path / "x.exr", *extra)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0] and "Traceback" not in r.stderr, r.stderr
+    assert os.listdir(tmp_path) == []
