@@ -1,6 +1,9 @@
 """Frames on Dask: LocalCluster(2) against one worker, per-task overhead, and a projection to a farm.
 
-    PYTHONPATH=. python benchmarks/distributed.py            # writes benchmarks/results/distributed.md
+    PYTHONPATH=. python benchmarks/distributed_frames.py     # writes benchmarks/results/distributed.md
+
+(Not ``benchmarks/distributed.py``: benchmarks/conftest.py puts this folder on
+sys.path, where that name would hide Dask's ``distributed`` package.)
 
 Renders the 8 frames of scenes/lamp_through_fog.usda (its 128x72 at 64 spp by
 default; --resolution, --spp, --rounds) through ``jobs.render_frame_file``, the
@@ -25,8 +28,6 @@ import tempfile
 import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-# run as a script, this file's folder is first on sys.path, and its name would hide Dask's package
-sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != HERE]
 ROOT = os.path.dirname(HERE)
 STAGE = os.path.join(ROOT, "scenes", "lamp_through_fog.usda")
 FRAMES = list(range(1, 9))
@@ -143,7 +144,7 @@ def main():
     lines = [
         "# Frames on Dask: LocalCluster(2) against one worker",
         "",
-        "Written by `PYTHONPATH=. python benchmarks/distributed.py` (the command to rerun on a quiet machine).",
+        "Written by `PYTHONPATH=. python benchmarks/distributed_frames.py` (the command to rerun on a quiet machine).",
         "",
         f"- scene: scenes/lamp_through_fog.usda, {len(FRAMES)} frames, {w}x{h}, {a.spp} spp, fitted_product, 1 thread per worker",
         f"- rounds: {a.rounds}, interleaved (1 then 2 workers, then 2 then 1, ...); medians below",
