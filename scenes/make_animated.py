@@ -32,7 +32,7 @@ def lamp_through_fog(path):
     floor(stage, material=surface_material(stage, "/World/Materials/Floor", (0.6, 0.6, 0.6)))
     lamp = UsdLux.SphereLight.Define(stage, "/World/Lamp")
     lamp.CreateRadiusAttr(0.12)
-    lamp.CreateIntensityAttr(60.0)
+    lamp.CreateIntensityAttr(200.0)
     lamp.CreateColorAttr(Gf.Vec3f(1.0, 0.85, 0.6))
     move = UsdGeom.Xformable(lamp.GetPrim()).AddTranslateOp()
     for i, frame in enumerate(FRAMES):
