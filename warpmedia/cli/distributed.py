@@ -175,7 +175,7 @@ def run_job(args, job, todo, size, client, distributed, main):
                 complete = len(parts[frame]) == expected[frame]
                 if complete:
                     frame_parts = parts.pop(frame)
-                    sums, counts = assemble(job, frame, frame_parts, width, height)
+                    sums, counts = assemble(frame_parts, width, height)
                     seconds = sum(p["seconds"] for p in frame_parts)
                     try:
                         write_image(exr, png, args.half, image_of(sums, counts, width, height), frame_attributes(job, frame, seconds, 0.0))

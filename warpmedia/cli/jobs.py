@@ -136,7 +136,7 @@ def render_frame_file(job, frame, exr, png=None, half=False):
     return {"frame": frame, "samples": int(counts.sum()), "seconds": seconds, "pid": os.getpid(), "nonfinite": renderer.nonfinite_samples}
 
 
-def assemble(job, frame, parts, width, height):
+def assemble(parts, width, height):
     """The full-size (sums, counts) of a frame's tiles (dicts from ``render_tile``)."""
     sums = np.zeros((width * height, 3), dtype=np.float64)
     counts = np.zeros(width * height, dtype=np.int64)

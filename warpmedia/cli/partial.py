@@ -83,9 +83,15 @@ def cmd_render_partial(args, plan, pending, main):
     pixels = args.pixels or (0, n)
     if pixels[1] > n:
         raise main.BadInput(f"--pixels {pixels[0]}:{pixels[1]} runs past the image's {n} pixels ({renderer.width}x{renderer.height})")
-    main.INTERRUPTS.keep = True  # Ctrl-C ends the range after its current pass; what is done is written
-    sums, counts = renderer.render_range(pixels=slice(*pixels), samples=(first, stop - first), stop=main.INTERRUPTS.stop.is_set)
-    done = int(counts[0]) if len(counts) else 0
+    from warpmedia.render.ranges import render_range
+
+    def progress(done, count):
+        main.INTERRUPTS.keep = True  # a pass is done: Ctrl-C now ends the range after the current pass, and what is done is written
+
+    sums, counts = render_range(renderer, slice(*pixels), (first, stop - first), stop=main.INTERRUPTS.stop.is_set, progress=progress)
+    done = int(counts[0])
+    if done == 0 and renderer.interrupted:
+        main.INTERRUPTS.exit_now()  # nothing rendered: nothing to keep
     full_sums = np.zeros((n, 3))
     full_counts = np.zeros(n, dtype=np.int64)
     full_sums[pixels[0]:pixels[1]] = sums
