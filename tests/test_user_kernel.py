@@ -54,6 +54,21 @@ def by_id_kernel(
     out_pdf[i] = ws.pdf_distance_by_id(technique, ray, light, medium, ds.t)
 
 
+def named_kernel(name):
+    """A user's kernel calling a technique's public pair ``ws.sample_NAME`` and ``ws.pdf_NAME``, in a module of its own."""
+    sample, pdf = getattr(ws, f"sample_{name}"), getattr(ws, f"pdf_{name}")
+
+    @wp.kernel(module="unique")
+    def named(rows: SegmentRows, u: wp.array(dtype=float), out_t: wp.array(dtype=float), out_pdf: wp.array(dtype=float)):
+        i = wp.tid()
+        ray, light, medium = segment_row(rows, i)
+        ds = sample(ray, light, medium, u[i])
+        out_t[i] = ds.t
+        out_pdf[i] = pdf(ray, light, medium, ds.t)
+
+    return named
+
+
 def test_user_kernel_estimates_single_scattering(device):
     o = wp.vec3(0.0, 0.0, 0.0)
     w = wp.vec3(0.0, 0.0, 1.0)
@@ -89,11 +104,16 @@ def test_dispatch_by_id_matches_each_named_function(device):
     n = len(configs)
     u = np.random.default_rng(3).random(n).astype(np.float32)
     rows = segment_rows(arrays, device)
+    u_device = wp.array(u, device=device)
     for tid, name in enumerate(ws.TECHNIQUES):
-        out_t = wp.zeros(n, dtype=float, device=device)
-        out_pdf = wp.zeros(n, dtype=float, device=device)
-        wp.launch(by_id_kernel, dim=n, inputs=[tid, rows, wp.array(u, device=device), out_t, out_pdf], device=device)
-        t_named, p_named = ws.sample_distance(name, u=u, device=device, **arrays)
-        np.testing.assert_array_equal(out_t.numpy(), t_named, err_msg=name)
-        np.testing.assert_array_equal(out_pdf.numpy(), p_named, err_msg=name)
+        by_id = [wp.zeros(n, dtype=float, device=device) for _ in range(2)]
+        wp.launch(by_id_kernel, dim=n, inputs=[tid, rows, u_device, *by_id], device=device)
+        named = [wp.zeros(n, dtype=float, device=device) for _ in range(2)]
+        wp.launch(named_kernel(name), dim=n, inputs=[rows, u_device, *named], device=device)
+        for a, b, what in zip(by_id, named, ("t", "pdf at t")):
+            np.testing.assert_array_equal(a.numpy(), b.numpy(), err_msg=f"{name}: {what}, by id and by name")
+        # and the host API, which is by id too, from the same uniform numbers
+        t_host, p_host = ws.sample_distance(name, u=u, device=device, **arrays)
+        np.testing.assert_array_equal(by_id[0].numpy(), t_host, err_msg=name)
+        np.testing.assert_array_equal(by_id[1].numpy(), p_host, err_msg=name)
     assert ws.technique_id("point_normal") == ws.TECHNIQUES.index("point_normal")
