@@ -12,7 +12,7 @@ import warp as wp
 from scipy.ndimage import map_coordinates
 
 from warpmedia.io.vdb import DenseGrid
-from warpmedia.render.grid import GridDevice, GridMedium, grid_density, grid_flight, grid_transmittance, segment_majorant_depth
+from warpmedia.render.grid import GridDevice, GridMedium, grid_density, grid_flight, grid_transmittance, segment_control_depth
 
 wp.config.quiet = True
 DEVICES = ["cpu"] + (["cuda:0"] if wp.get_cuda_device_count() > 0 else [])
@@ -55,7 +55,7 @@ def density_kernel(g: GridDevice, points: wp.array(dtype=wp.vec3), out: wp.array
 
 @wp.kernel(enable_backward=False)
 def majorant_depth_kernel(g: GridDevice, majorants: wp.array(dtype=wp.float32), o: wp.vec3, d: wp.vec3, t0: float, t1: float, out: wp.array(dtype=wp.float32)):
-    out[0] = segment_majorant_depth(g, majorants, o, d, t0, t1)
+    out[0] = segment_control_depth(g, majorants, o, d, t0, t1)
 
 
 def smooth_grid(n=24, seed=3):
@@ -108,7 +108,7 @@ def test_density_matches_trilinear_reference(device):
 
 
 @pytest.mark.parametrize("device", DEVICES)
-def test_majorant_bounds_every_point_and_depth(device):
+def test_majorant_and_minorant_bound_every_point_and_give_the_control_depth(device):
     m = medium(smooth_grid())
     g, maj, vol = m.device(device)
     for o, d, t0, t1 in RAYS:
@@ -125,7 +125,7 @@ def test_majorant_bounds_every_point_and_depth(device):
         floor = np.where(inside, m.minorant_grid()[blocks[:, 0], blocks[:, 1], blocks[:, 2]], 0.0)
         density = reference_density(m, o + np.outer(t, d))
         assert np.all(bound + 1e-6 >= density) and np.all(floor - 1e-6 <= density)
-        assert out.numpy()[0] == pytest.approx(np.trapezoid(bound, t), rel=2e-3, abs=1e-5)
+        assert out.numpy()[0] == pytest.approx(np.trapezoid(0.5 * (bound + floor), t), rel=2e-3, abs=1e-5)
 
 
 @pytest.mark.parametrize("device", DEVICES)

@@ -19,8 +19,10 @@ box is [0, n - 1]^3, the medium's boundary; outside it the density is zero):
 - ``grid_flight``: delta tracking with one scalar majorant for the three
   channels (max over RGB of sigma_t times the block's density), and the
   null-collision weights that keep it unbiased for chromatic media;
-- ``segment_majorant_depth``: the majorant's optical depth, from which camera
-  segments take the control extinction their techniques sample against.
+- ``segment_control_depth``: the optical depth of the density midway between
+  each block's bounds, from which camera segments take the control extinction
+  their techniques sample against (any choice that depends on the ray alone
+  keeps their pdf exact).
 """
 
 from dataclasses import dataclass
@@ -290,15 +292,15 @@ def majorant_next(g: GridDevice, majorants: wp.array(dtype=wp.float32), w: Major
 
 
 @wp.func
-def segment_majorant_depth(g: GridDevice, majorants: wp.array(dtype=wp.float32), o: wp.vec3, d: wp.vec3, t0: float, t1: float) -> float:
-    """The optical depth of the density majorant over [t0, t1] (multiply by a sigma for an extinction's)."""
+def segment_control_depth(g: GridDevice, majorants: wp.array(dtype=wp.float32), o: wp.vec3, d: wp.vec3, t0: float, t1: float) -> float:
+    """The optical depth over [t0, t1] of the density midway between each block's minorant and majorant."""
     w = majorant_begin(g, o, d, t0, t1)
     depth = float(0.0)
     alive = w.alive != 0
     while alive:
         alive, s0, s1, dmax, dmin, w = majorant_next(g, majorants, w)
         if alive:
-            depth = depth + dmax * (s1 - s0)
+            depth = depth + 0.5 * (dmax + dmin) * (s1 - s0)
     return depth
 
 

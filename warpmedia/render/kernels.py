@@ -34,7 +34,7 @@ from .device import (
     sample_stream,
 )
 from .distant import no_light_point, sample_distant_product
-from .grid import grid_flight, segment_majorant_depth
+from .grid import grid_flight, segment_control_depth
 from .integrator import (
     VERTEX_ESCAPED,
     PathVertex,
@@ -176,8 +176,8 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
             before, state = transmittance_over(scene, seg.medium, o, d, seg.t0, lit[0], lit[0] - seg.t0, state)
             return in_scattered_tracked(scene, o, d, seg, ls, pick, t, wp.cw_mul(before, w), state)
         if gi >= 0:
-            # a grid: the technique samples a control medium, the majorant's mean over the lit interval
-            depth = segment_majorant_depth(scene.grids[gi], scene.majorants, o, d, lit[0], lit[1])
+            # a grid: the technique samples a control medium, the mean of the blocks' bounds over the lit interval
+            depth = segment_control_depth(scene.grids[gi], scene.majorants, o, d, lit[0], lit[1])
             if not (depth > 0.0):
                 return zero, state  # no density anywhere on it
             params.sigma_t = params.sigma_t * depth / (lit[1] - lit[0])
