@@ -162,7 +162,7 @@ def main():
         f"Control, the same tasks on a plain process pool of 1 and 2 processes, no Dask (each round: "
         f"{', '.join(f'{t:.2f}' for t in control[1])} s and {', '.join(f'{t:.2f}' for t in control[2])} s): "
         f"**{machine_ratio:.2f}x**. This is what the machine gave two processes while the benchmark ran; "
-        "Dask's ratio can be no better, and where this one is far below 2 the machine was busy.",
+        "where it is far below 2 the machine was busy, and both ratios measure the load, not Dask.",
         "",
         "## Per-task overhead",
         "",
