@@ -14,6 +14,7 @@ the workers, with the link to Dask's dashboard.
 """
 
 import logging
+import os
 import re
 import sys
 import time
@@ -111,6 +112,8 @@ def cmd_render_distributed(args, plan, main):
     stage = main.INTERRUPTS.run(lambda: main.open_scene(args.scene))
     scene = main.INTERRUPTS.run(lambda: main.load_scene(stage, args.camera, time=plan[0][0]))
     width, height = job.resolution or scene.camera.resolution
+    # absolute paths: a worker's working directory is its own
+    plan = [(f, os.path.abspath(exr), os.path.abspath(png) if png else None) for f, exr, png in plan]
     todo = [(f, exr, png) for f, exr, png in plan if not finished(exr, job, f)]
     if len(todo) < len(plan):
         sys.stderr.write(f"warpmedia: {len(plan) - len(todo)} of {len(plan)} frames already rendered (finished, same settings): skipped\n")
