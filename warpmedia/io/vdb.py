@@ -15,6 +15,9 @@ NanoVDB and ``wp.volume_sample_f`` compute).
   ``wp.Volume.load_from_numpy`` and ``save_to_nvdb``, named so that a USD
   field's ``fieldName`` finds it.
 
+Limits: the dense box is that of the allocated leaf voxels, so an active tile
+outside every leaf (a constant region NanoVDB stores above the leaves, with no
+leaf beside it) is not read; Warp reads a .nvdb file's first segment only.
 Every failure is a :class:`GridError` whose one-line message names the file.
 """
 
