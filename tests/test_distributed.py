@@ -40,7 +40,7 @@ def single(tmp_path_factory):
     return frames(out, range(1, 4))
 
 
-@pytest.mark.parametrize("tiles", [1, 3])
+@pytest.mark.parametrize("tiles", [1, pytest.param(3, marks=pytest.mark.slow)])
 def test_frames_and_tiles_on_two_worker_processes_equal_the_single_process_render(tmp_path, single, tiles):
     out = tmp_path / "shot.####.exr"
     r = run("render", STAGE, "--frames", "1:3", "-o", out, "--scheduler", "local:2", "--tiles", tiles, *SMALL)
@@ -60,6 +60,7 @@ def test_frames_and_tiles_on_two_worker_processes_equal_the_single_process_rende
     assert stamps == [os.stat(str(out).replace("####", f"{f:04d}")).st_mtime_ns for f in range(1, 4)]
 
 
+@pytest.mark.slow
 def test_resume_checks_the_settings_and_the_finish(tmp_path):
     out = tmp_path / "f.0002.exr"
     r = run("render", STAGE, "--frame", 2, "-o", out, "--resolution", "8x6", "--spp", "4", "--quiet")
@@ -74,6 +75,7 @@ def test_resume_checks_the_settings_and_the_finish(tmp_path):
     assert not finished(str(tmp_path / "broken.exr"), job, 2)
 
 
+@pytest.mark.slow
 def test_a_worker_killed_mid_frame_loses_nothing(tmp_path):
     settings = ["--resolution", "96x54", "--spp", "64", "--quiet"]
     ref = tmp_path / "ref.####.exr"
@@ -117,6 +119,7 @@ def test_a_missing_extra_is_one_line_and_exit_2(tmp_path):
     assert os.listdir(tmp_path) == []
 
 
+@pytest.mark.slow
 def test_ctrl_c_keeps_the_frames_written_and_a_rerun_renders_only_the_rest(tmp_path):
     out = tmp_path / "x.####.exr"
     args = ["render", STAGE, "--frames", "1:8", "-o", str(out), "--scheduler", "local:2", "--resolution", "96x54", "--spp", "64", "--quiet"]

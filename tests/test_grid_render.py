@@ -70,7 +70,16 @@ def homogeneous_images():
 
 @pytest.mark.parametrize(
     "technique,max_depth",
-    [("equiangular", 1), ("transmittance", 1), ("product", 1), ("mis:product", 1), ("point_normal", 1), ("fitted_product", 1), ("product", 3)],
+    # the default tier renders with the techniques whose kernels its other tests compile; the rest are slow
+    [
+        ("equiangular", 1),
+        pytest.param("transmittance", 1, marks=pytest.mark.slow),
+        ("product", 1),
+        pytest.param("mis:product", 1, marks=pytest.mark.slow),
+        pytest.param("point_normal", 1, marks=pytest.mark.slow),
+        ("fitted_product", 1),
+        ("product", 3),
+    ],
 )
 def test_a_constant_grid_renders_like_the_homogeneous_medium(technique, max_depth, homogeneous_images):
     ref, ref_se = homogeneous_images[max_depth]
@@ -167,7 +176,7 @@ def test_slab_reference_is_converged_and_sees_both_slabs():
     assert coarse.min() > 0 and coarse[..., 0].max() > 0
 
 
-@pytest.mark.parametrize("technique", ["equiangular", "transmittance", "product", "fitted_product"])
+@pytest.mark.parametrize("technique", [pytest.param("equiangular", marks=pytest.mark.slow), pytest.param("transmittance", marks=pytest.mark.slow), "product", "fitted_product"])
 def test_two_slab_grid_matches_a_per_pixel_quadrature(technique):
     ref = slab_reference()
     mean, se = seeds_mean_and_error(slab_scene(), range(16), 32, technique=technique)
