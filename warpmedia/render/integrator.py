@@ -73,13 +73,13 @@ class PathVertex:
     weight: wp.vec3  # transmittance x (sigma_s at a scattering point) / sampling density
 
 
-@wp.func
+@wp.func(inline=True)
 def facing_normal(h: Hit) -> wp.vec3:
     """The hit's geometric normal, turned toward the ray that arrived."""
     return wp.where(h.front != 0, h.normal, -h.normal)
 
 
-@wp.func
+@wp.func(inline=True)
 def scattering_vertex(scene: SceneData, position: wp.vec3, direction: wp.vec3, medium: wp.int32, tr: wp.vec3) -> PathVertex:
     """A free flight's scattering vertex, tr the transmittance to it: weight T sigma_s / mean(sigma_t T)."""
     m = scene.media[medium]
@@ -92,7 +92,7 @@ def scattering_vertex(scene: SceneData, position: wp.vec3, direction: wp.vec3, m
     return v
 
 
-@wp.func
+@wp.func(inline=True)
 def surface_vertex(scene: SceneData, seg: MediumSegment, direction: wp.vec3, tr: wp.vec3) -> PathVertex:
     """A free flight's vertex on the opaque surface that ends ``seg``: weight T / mean(T)."""
     v = PathVertex()

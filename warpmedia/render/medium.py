@@ -79,7 +79,7 @@ class MediumSegment:
     end_outward: wp.vec3
 
 
-@wp.func
+@wp.func(inline=True)
 def walk_begin(position: wp.vec3, direction: wp.vec3, t: float, t_end: float, medium: wp.int32, boundaries_only: wp.int32) -> MediumWalk:
     """A walk from ``position`` (ray parameter t) along the unit ``direction`` up to t_end, starting in ``medium``."""
     w = MediumWalk()
@@ -96,7 +96,7 @@ def walk_begin(position: wp.vec3, direction: wp.vec3, t: float, t_end: float, me
     return w
 
 
-@wp.func
+@wp.func(inline=True)
 def walk_next_segment(scene: SceneData, walk: MediumWalk):
     """The walk's next segment, and the walk advanced past the boundary it ends at (unchanged otherwise)."""
     seg = MediumSegment()
@@ -178,7 +178,7 @@ class FreeFlight:
     depth_left: wp.float32
 
 
-@wp.func
+@wp.func(inline=True)
 def begin_free_flight(rng: wp.uint32):
     """A free flight's channel and optical depth, from two random numbers; returns it and the advanced RNG."""
     state = rng
@@ -188,7 +188,7 @@ def begin_free_flight(rng: wp.uint32):
     return f, state
 
 
-@wp.func
+@wp.func(inline=True)
 def flight_through(scene: SceneData, flight: FreeFlight, medium: wp.int32, length: float):
     """Fly over ``length`` of ``medium``: (scattered there, distance to the event, the flight that goes on)."""
     sc = scene.media[medium].sigma_t[flight.channel]
