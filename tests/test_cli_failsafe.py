@@ -139,9 +139,12 @@ def test_ctrl_c_during_a_real_compile_exits_at_once(existing):
 
 @pytest.fixture(scope="module")
 def slow_stage(tmp_path_factory):
-    """A stage of a 200 000-point mesh: USD takes about a second to parse it, and the loader as long again."""
+    """A stage of a 640 000-point mesh: USD and the loader take about 2.5 s to read it on a quiet machine.
+
+    Both delays of the test below must land inside that, however fast the loader gets.
+    """
     path = str(tmp_path_factory.mktemp("slow") / "slow.usda")
-    k = 450
+    k = 800
     ys, xs = np.mgrid[0:k, 0:k]
     points = ", ".join(f"({x}, {y}, -10)" for x, y in zip(xs.ravel(), ys.ravel()))
     i = np.arange(k * k).reshape(k, k)
