@@ -14,6 +14,9 @@ import warp as wp
 
 import warpmedia.sampling as ws
 
+from .dome import DomeData, dome_pdf, dome_radiance, sample_dome
+from .texture import SOURCE_CONSTANT, SOURCE_TEXTURE, SurfaceShading, TextureRecord, corner_vec2, corner_vec3, texture_color, texture_scalar
+
 wp.set_module_options({"enable_backward": False})
 
 LIGHT_RECT = wp.constant(0)
@@ -22,6 +25,10 @@ LIGHT_SPHERE = wp.constant(2)
 LIGHT_POINT = wp.constant(3)
 LIGHT_DISTANT = wp.constant(4)
 LIGHT_TRIANGLE = wp.constant(5)
+LIGHT_DOME = wp.constant(6)
+
+# how many cut-out hits a closest-hit query looks past
+MAX_CUTOUT_HITS = 64
 
 # how many medium boundaries a ray may cross before it is given up
 MAX_CROSSINGS = 64
@@ -51,6 +58,7 @@ class Light:
     spot_axis: wp.vec3
     cone_angle: wp.float32
     cone_start: wp.float32
+    face: wp.int32  # a triangle light's triangle, for its textured emission; -1 otherwise
 
 
 @wp.struct
@@ -88,6 +96,16 @@ class SceneData:
     mat_albedo: wp.array(dtype=wp.vec3)
     mat_emission: wp.array(dtype=wp.vec3)
     mat_medium: wp.array(dtype=wp.int32)  # -1: opaque surface; else the medium inside this boundary
+    mat_shading: wp.array(dtype=SurfaceShading)
+    # per-corner attributes, three entries per triangle (length 1 when no mesh has them)
+    corner_normal: wp.array(dtype=wp.vec3)
+    corner_uv: wp.array(dtype=wp.vec2)
+    corner_color: wp.array(dtype=wp.vec3)
+    textures: wp.array(dtype=TextureRecord)
+    texels: wp.array(dtype=wp.vec4)
+    has_cutouts: wp.int32  # cut-out triangles are in BVH group 2, apart from the opaque ones
+    cutout_root: wp.int32
+    dome: DomeData
     media: wp.array(dtype=MediumData)
     global_medium: wp.int32  # -1: vacuum outside bounded media
     camera_medium: wp.int32
@@ -124,6 +142,8 @@ class Hit:
     front: wp.int32  # 1 when the ray arrived from the front side
     material: wp.int32
     face: wp.int32
+    u: wp.float32  # wp.mesh_query_ray's barycentrics
+    v: wp.float32
 
 
 # ---------------------------------------------------------------------------
@@ -189,16 +209,64 @@ def query_hit(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float, root: int)
     h.material = -1
     if scene.has_triangles == 0 or not (max_t > 0.0):
         return h
+    if scene.has_cutouts != 0:
+        return query_past_cutouts(scene, o, d, max_t, root)
     q = wp.mesh_query_ray(scene.mesh, o, d, wp.min(max_t, 3.0e38), root)
     if q.result:
         h.t = q.t
         h.face = q.face
+        h.u = q.u
+        h.v = q.v
         h.material = scene.tri_material[q.face]
         n = wp.normalize(q.normal)
         h.normal = n
         h.front = 0
         if wp.dot(n, d) < 0.0:
             h.front = 1
+    return h
+
+
+@wp.func
+def cut_out(scene: SceneData, face: int, u: float, v: float) -> wp.bool:
+    """Whether a hit on triangle ``face`` falls in a cut-out (opacity < opacityThreshold): rays pass it."""
+    sh = scene.mat_shading[scene.tri_material[face]]
+    if not (sh.opacity_threshold > 0.0):
+        return False
+    opacity = sh.opacity
+    if sh.opacity_source == SOURCE_TEXTURE:
+        opacity = texture_scalar(scene.texels, scene.textures[sh.opacity_texture], corner_vec2(scene.corner_uv, face, u, v))
+    return opacity < sh.opacity_threshold
+
+
+@wp.func
+def query_past_cutouts(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float, root: int) -> Hit:
+    """The closest hit that is not cut out: the query is repeated from just past each cut-out hit."""
+    h = Hit()
+    h.t = FLOAT_INF
+    h.face = -1
+    h.material = -1
+    base = float(0.0)
+    q = wp.mesh_query_ray(scene.mesh, o, d, wp.min(max_t, 3.0e38), root)
+    for k in range(MAX_CUTOUT_HITS):
+        if not q.result:
+            return h
+        if not cut_out(scene, q.face, q.u, q.v):
+            h.t = base + q.t
+            h.face = q.face
+            h.u = q.u
+            h.v = q.v
+            h.material = scene.tri_material[q.face]
+            n = wp.normalize(q.normal)
+            h.normal = n
+            h.front = 0
+            if wp.dot(n, d) < 0.0:
+                h.front = 1
+            return h
+        p = o + d * (base + q.t)
+        base = base + q.t + offset_length(scene, p)
+        if not (base < max_t):
+            return h
+        q = wp.mesh_query_ray(scene.mesh, o + d * base, d, wp.min(max_t - base, 3.0e38), root)
     return h
 
 
@@ -220,6 +288,11 @@ def occluded(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float) -> wp.bool:
     """Whether an opaque surface lies on the open segment o + t d, 0 < t < max_t."""
     if scene.has_opaque == 0 or not (max_t > 0.0):
         return False
+    if scene.has_cutouts != 0:
+        # opaque triangles by any hit (group 0), cut-out ones by closest hits past their holes (group 2)
+        if scene.opaque_root >= 0 and wp.mesh_query_ray_anyhit(scene.mesh, o, d, wp.min(max_t, 3.0e38), scene.opaque_root):
+            return True
+        return query_hit(scene, o, d, max_t, scene.cutout_root).t < max_t
     if scene.has_boundaries == 0:
         return wp.mesh_query_ray_anyhit(scene.mesh, o, d, wp.min(max_t, 3.0e38))
     return wp.mesh_query_ray_anyhit(scene.mesh, o, d, wp.min(max_t, 3.0e38), scene.opaque_root)
@@ -266,6 +339,14 @@ def pick_light(scene: SceneData, u: float) -> int:
         else:
             hi = mid
     return lo
+
+
+@wp.func
+def dome_light_pdf(scene: SceneData, d: wp.vec3) -> float:
+    """The solid-angle density with which next-event estimation draws direction d from the dome (0 without one)."""
+    if scene.dome.present == 0:
+        return 0.0
+    return light_pick_probability(scene, scene.dome.light_index) * dome_pdf(scene.dome, d)
 
 
 @wp.func
@@ -358,7 +439,109 @@ def cone_interval(o: wp.vec3, d: wp.vec3, apex: wp.vec3, axis: wp.vec3, cone_ang
 
 
 @wp.func
-def sample_light(light: Light, u1: float, u2: float) -> LightSample:
+def surface_uv(scene: SceneData, face: int, u: float, v: float) -> wp.vec2:
+    sh = scene.mat_shading[scene.tri_material[face]]
+    if sh.has_uvs == 0:
+        return wp.vec2(0.0, 0.0)
+    return corner_vec2(scene.corner_uv, face, u, v)
+
+
+@wp.func
+def surface_emission(scene: SceneData, face: int, u: float, v: float) -> wp.vec3:
+    """The radiance a surface emits toward its front at barycentrics (u, v) of triangle ``face``."""
+    material = scene.tri_material[face]
+    sh = scene.mat_shading[material]
+    if sh.emission_source == SOURCE_TEXTURE:
+        return texture_color(scene.texels, scene.textures[sh.emission_texture], surface_uv(scene, face, u, v))
+    return scene.mat_emission[material]
+
+
+@wp.func
+def surface_albedo(scene: SceneData, face: int, u: float, v: float) -> wp.vec3:
+    """The Lambert reflectance at barycentrics (u, v) of triangle ``face``: constant, displayColor or texture."""
+    material = scene.tri_material[face]
+    sh = scene.mat_shading[material]
+    if sh.diffuse_source == SOURCE_TEXTURE:
+        c = texture_color(scene.texels, scene.textures[sh.diffuse_texture], surface_uv(scene, face, u, v))
+        return wp.vec3(wp.clamp(c[0], 0.0, 1.0), wp.clamp(c[1], 0.0, 1.0), wp.clamp(c[2], 0.0, 1.0))
+    if sh.diffuse_source != SOURCE_CONSTANT:
+        c = corner_vec3(scene.corner_color, face, u, v)
+        return wp.vec3(wp.clamp(c[0], 0.0, 1.0), wp.clamp(c[1], 0.0, 1.0), wp.clamp(c[2], 0.0, 1.0))
+    return scene.mat_albedo[material]
+
+
+@wp.func
+def shading_normal(scene: SceneData, face: int, u: float, v: float, facing: wp.vec3) -> wp.vec3:
+    """The interpolated shading normal, on the side of the geometric normal ``facing`` (``facing`` itself without one)."""
+    sh = scene.mat_shading[scene.tri_material[face]]
+    if sh.shading_normals == 0:
+        return facing
+    n = corner_vec3(scene.corner_normal, face, u, v)
+    length = wp.length(n)
+    if not (length > 0.0):
+        return facing
+    n = n / length
+    if wp.dot(n, facing) < 0.0:
+        n = -n
+    return n
+
+
+@wp.func
+def lambert_cosine(ng: wp.vec3, ns: wp.vec3, wi: wp.vec3) -> float:
+    """The Lambert lobe's cosine toward wi with shading normal ns: 0 below either hemisphere.
+
+    Where ns differs from ng, the shadow terminator is softened by Chiang et al.'s
+    (2019) shadowing term, G = min(1, ng.wi / (ns.wi ng.ns)), weight -G^3 + G^2 + G.
+    """
+    cos_g = wp.dot(ng, wi)
+    if ns[0] == ng[0] and ns[1] == ng[1] and ns[2] == ng[2]:
+        return cos_g
+    cos_s = wp.dot(ns, wi)
+    if cos_g <= 0.0 or cos_s <= 0.0:
+        return 0.0
+    g = wp.min(1.0, cos_g / (cos_s * wp.max(wp.dot(ng, ns), 1.0e-6)))
+    return cos_s * (g * (1.0 + g * (1.0 - g)))
+
+
+@wp.func
+def triangle_barycentrics(light: Light, p: wp.vec3) -> wp.vec2:
+    """wp.mesh_query_ray's (u, v) of a point p on a triangle light (the weights of its corners 0 and 1)."""
+    w = p - light.position
+    d00 = wp.dot(light.axis_u, light.axis_u)
+    d01 = wp.dot(light.axis_u, light.axis_v)
+    d11 = wp.dot(light.axis_v, light.axis_v)
+    d20 = wp.dot(w, light.axis_u)
+    d21 = wp.dot(w, light.axis_v)
+    denom = d00 * d11 - d01 * d01
+    b1 = (d11 * d20 - d01 * d21) / denom
+    b2 = (d00 * d21 - d01 * d20) / denom
+    return wp.vec2(1.0 - b1 - b2, b1)
+
+
+@wp.func
+def sample_light(scene: SceneData, light: Light, u1: float, u2: float) -> LightSample:
+    """A point on a light (a direction for distant lights and the dome), its density and its radiance there."""
+    if light.kind == LIGHT_DOME:
+        ls = LightSample()
+        ds = sample_dome(scene.dome, scene.texels, u1, u2)
+        ls.distant = 1
+        ls.direction = ds.direction
+        ls.pdf = ds.pdf
+        ls.radiance = ds.radiance
+        ls.cone_angle = -1.0
+        if not (ds.pdf > 0.0):
+            ls.pdf = 1.0
+            ls.radiance = wp.vec3(0.0, 0.0, 0.0)
+        return ls
+    ls = sample_light_shape(light, u1, u2)
+    if light.kind == LIGHT_TRIANGLE and light.face >= 0:
+        bary = triangle_barycentrics(light, ls.position)
+        ls.radiance = surface_emission(scene, light.face, bary[0], bary[1])
+    return ls
+
+
+@wp.func
+def sample_light_shape(light: Light, u1: float, u2: float) -> LightSample:
     ls = LightSample()
     ls.radiance = light.radiance
     ls.distant = 0
@@ -401,18 +584,18 @@ def sample_light(light: Light, u1: float, u2: float) -> LightSample:
 
 
 @wp.func
-def sample_light_from(light: Light, x: wp.vec3, u1: float, u2: float) -> LightSample:
+def sample_light_from(scene: SceneData, light: Light, x: wp.vec3, u1: float, u2: float) -> LightSample:
     """A light sample for next-event estimation at x: for a sphere seen from outside, uniform in the
     cone of directions it subtends (half the points of uniform area sampling are on its far side).
     The pdf stays in area measure: pdf_solid_angle * cos_light / r^2.
     """
     if light.kind != LIGHT_SPHERE:
-        return sample_light(light, u1, u2)
+        return sample_light(scene, light, u1, u2)
     to_center = light.position - x
     dist2 = wp.dot(to_center, to_center)
     r2 = light.radius * light.radius
     if dist2 <= r2 * 1.0001:
-        return sample_light(light, u1, u2)
+        return sample_light(scene, light, u1, u2)
     dist = wp.sqrt(dist2)
     axis = to_center / dist
     sin2_max = r2 / dist2
@@ -423,7 +606,7 @@ def sample_light_from(light: Light, x: wp.vec3, u1: float, u2: float) -> LightSa
     b = wp.dot(to_center, d)
     disc = b * b - (dist2 - r2)
     s = b - wp.sqrt(wp.max(disc, 0.0))
-    ls = sample_light(light, u1, u2)
+    ls = sample_light(scene, light, u1, u2)
     ls.position = x + d * s
     ls.normal = wp.normalize(ls.position - light.position)
     cos_light = wp.max(-wp.dot(ls.normal, d), 1.0e-6)
@@ -504,8 +687,8 @@ def first_visible_light(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float) 
 
 @wp.func
 def distant_radiance_seen(scene: SceneData, d: wp.vec3) -> wp.vec3:
-    """Radiance of the distant lights whose cones contain direction d (escaping rays)."""
-    total = wp.vec3(0.0, 0.0, 0.0)
+    """Radiance of the dome and of the distant lights whose cones contain direction d (escaping rays)."""
+    total = dome_radiance(scene.dome, scene.texels, d)
     for i in range(scene.light_count):
         light = scene.lights[i]
         if light.kind == LIGHT_DISTANT and light.cos_half_angle < 1.0:

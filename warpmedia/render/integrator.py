@@ -33,9 +33,15 @@ from .device import (
     cone_interval,
     cosine_direction,
     direction_to_light,
+    dome_light_pdf,
+    lambert_cosine,
+    shading_normal,
+    surface_albedo,
+    surface_emission,
     first_visible_light,
     light_geometry,
     light_pick_probability,
+    LIGHT_DOME,
     max3,
     mean3,
     offset_along,
@@ -43,6 +49,7 @@ from .device import (
     pick_light,
     sample_light_from,
 )
+from .dome import dome_radiance
 from .medium import (
     SEGMENT_ESCAPE,
     SEGMENT_SURFACE,
@@ -69,6 +76,7 @@ class PathVertex:
     direction: wp.vec3  # the direction the path arrived along
     medium: wp.int32  # the medium the path is in at this vertex
     normal: wp.vec3  # surfaces: geometric normal, turned toward the arriving path
+    shading: wp.vec3  # surfaces: shading normal, on the side of normal (normal itself without one)
     albedo: wp.vec3
     weight: wp.vec3  # transmittance x (sigma_s at a scattering point) / sampling density
 
@@ -101,8 +109,20 @@ def surface_vertex(scene: SceneData, seg: MediumSegment, direction: wp.vec3, tr:
     v.direction = direction
     v.medium = seg.medium
     v.normal = facing_normal(seg.hit)
-    v.albedo = scene.mat_albedo[seg.hit.material]
+    v.shading = shading_normal(scene, seg.hit.face, seg.hit.u, seg.hit.v, v.normal)
+    v.albedo = surface_albedo(scene, seg.hit.face, seg.hit.u, seg.hit.v)
     v.weight = tr / mean3(tr)
+    return v
+
+
+@wp.func
+def escaped_vertex(direction: wp.vec3, tr: wp.vec3) -> PathVertex:
+    """A free flight that left the scene along direction: weight T / mean(T) (its probability of not scattering)."""
+    v = PathVertex()
+    v.kind = VERTEX_ESCAPED
+    v.direction = direction
+    m = mean3(tr)
+    v.weight = wp.where(m > 0.0, 1.0 / m, 0.0) * tr
     return v
 
 
@@ -112,6 +132,7 @@ def free_flight(scene: SceneData, o: wp.vec3, d: wp.vec3, medium: wp.int32, rng:
     flight, state = begin_free_flight(rng)
     escaped = PathVertex()
     escaped.kind = VERTEX_ESCAPED
+    escaped.direction = d
     tr = wp.vec3(1.0, 1.0, 1.0)
     walk = walk_begin(scene, o, d, 0.0, FLOAT_INF, medium, 0)
     for crossing in range(MAX_CROSSINGS):
@@ -122,9 +143,9 @@ def free_flight(scene: SceneData, o: wp.vec3, d: wp.vec3, medium: wp.int32, rng:
             if scattered:
                 tr_t = wp.cw_mul(tr, segment_transmittance(scene, seg.medium, t))
                 return scattering_vertex(scene, seg.start + d * (t - seg.gap), d, seg.medium, tr_t), state
-        if seg.kind == SEGMENT_ESCAPE:
-            return escaped, state
         tr = wp.cw_mul(tr, segment_transmittance(scene, seg.medium, length))
+        if seg.kind == SEGMENT_ESCAPE:
+            return escaped_vertex(d, tr), state
         if seg.kind == SEGMENT_SURFACE:
             return surface_vertex(scene, seg, d, tr), state
     return escaped, state
@@ -139,7 +160,7 @@ def free_flight(scene: SceneData, o: wp.vec3, d: wp.vec3, medium: wp.int32, rng:
 def light_seen_from(scene: SceneData, x: wp.vec3, rng: wp.uint32):
     """Next-event estimation's light sample at x: a light picked by power and a point on it.
 
-    Returns (sample, unit direction to it, distance, G / pdf, pick probability, advanced RNG).
+    Returns (sample, unit direction to it, distance, G / pdf, pick probability, whether it is the dome, advanced RNG).
     G / pdf is 0 where nothing is lit, also in a scene without lights; the three
     random numbers are drawn either way, so that the path's later draws do not move.
     """
@@ -148,36 +169,55 @@ def light_seen_from(scene: SceneData, x: wp.vec3, rng: wp.uint32):
     u1 = wp.randf(state)
     u2 = wp.randf(state)
     if scene.light_count == 0:
-        return LightSample(), wp.vec3(0.0, 0.0, 1.0), 0.0, 0.0, 1.0, state
+        return LightSample(), wp.vec3(0.0, 0.0, 1.0), 0.0, 0.0, 1.0, False, state
     index = pick_light(scene, u_pick)
-    ls = sample_light_from(scene.lights[index], x, u1, u2)
+    light = scene.lights[index]
+    ls = sample_light_from(scene, light, x, u1, u2)
     d, dist = direction_to_light(ls, x)
-    return ls, d, dist, light_geometry(ls, d, dist), light_pick_probability(scene, index), state
+    return ls, d, dist, light_geometry(ls, d, dist), light_pick_probability(scene, index), light.kind == LIGHT_DOME, state
 
 
 @wp.func
-def direct_at_medium(scene: SceneData, x: wp.vec3, medium: wp.int32, view_dir: wp.vec3, rng: wp.uint32):
-    """Next-event estimate of in-scattered light at x (without sigma_s), and the advanced RNG."""
+def power_heuristic(pdf_a: float, pdf_b: float) -> float:
+    a = pdf_a * pdf_a
+    return a / (a + pdf_b * pdf_b)
+
+
+@wp.func
+def direct_at_medium(scene: SceneData, x: wp.vec3, medium: wp.int32, view_dir: wp.vec3, mis: wp.bool, rng: wp.uint32):
+    """Next-event estimate of in-scattered light at x (without sigma_s), and the advanced RNG.
+
+    With ``mis`` a dome sample is weighed by the power heuristic against phase sampling.
+    """
     zero = wp.vec3(0.0, 0.0, 0.0)
-    ls, d, dist, geometry, pick, state = light_seen_from(scene, x, rng)
+    ls, d, dist, geometry, pick, dome, state = light_seen_from(scene, x, rng)
     if geometry <= 0.0:
         return zero, state
     tr = shadow_transmittance(scene, x, medium, d, dist)
-    weight = geometry * phase_value(scene, medium, d, view_dir) / pick
+    phase = phase_value(scene, medium, d, view_dir)
+    weight = geometry * phase / pick
+    if mis and dome:
+        weight = weight * power_heuristic(ls.pdf * pick, phase)
     return wp.cw_mul(tr, ls.radiance) * weight, state
 
 
 @wp.func
-def direct_at_surface(scene: SceneData, x: wp.vec3, n: wp.vec3, albedo: wp.vec3, medium: wp.int32, rng: wp.uint32):
-    """Next-event estimate of reflected light at a Lambert surface point (n faces the viewer)."""
+def direct_at_surface(scene: SceneData, x: wp.vec3, n: wp.vec3, ns: wp.vec3, albedo: wp.vec3, medium: wp.int32, mis: wp.bool, rng: wp.uint32):
+    """Next-event estimate of reflected light at a Lambert surface point (n faces the viewer, ns its shading normal).
+
+    Light below the geometric hemisphere gives nothing, whatever ns says; with
+    ``mis`` a dome sample is weighed by the power heuristic against cosine sampling.
+    """
     zero = wp.vec3(0.0, 0.0, 0.0)
-    ls, d, dist, geometry, pick, state = light_seen_from(scene, x, rng)
-    cos_s = wp.dot(n, d)
+    ls, d, dist, geometry, pick, dome, state = light_seen_from(scene, x, rng)
+    cos_s = lambert_cosine(n, ns, d)
     if cos_s <= 0.0 or geometry <= 0.0:
         return zero, state
     start = offset_along(scene, x, n)
     tr = shadow_transmittance(scene, start, medium, d, dist)
     weight = geometry * cos_s * INV_PI / pick
+    if mis and dome:
+        weight = weight * power_heuristic(ls.pdf * pick, wp.max(wp.dot(ns, d), 0.0) * INV_PI)
     return wp.cw_mul(wp.cw_mul(tr, ls.radiance), albedo) * weight, state
 
 
@@ -240,10 +280,12 @@ def shade_camera_hit(scene: SceneData, seg: MediumSegment, beta: wp.vec3, radian
     """The radiance with the camera ray's opaque hit added: its emission (front side) and its direct light."""
     state = rng
     total = radiance
-    if seg.hit.front != 0:
-        total = total + wp.cw_mul(beta, scene.mat_emission[seg.hit.material])
-    albedo = scene.mat_albedo[seg.hit.material]
-    direct, state = direct_at_surface(scene, seg.end_point, facing_normal(seg.hit), albedo, seg.medium, state)
+    h = seg.hit
+    if h.front != 0:
+        total = total + wp.cw_mul(beta, surface_emission(scene, h.face, h.u, h.v))
+    albedo = surface_albedo(scene, h.face, h.u, h.v)
+    n = facing_normal(h)
+    direct, state = direct_at_surface(scene, seg.end_point, n, shading_normal(scene, h.face, h.u, h.v, n), albedo, seg.medium, False, state)
     return total + wp.cw_mul(beta, direct), state
 
 
@@ -264,21 +306,32 @@ def continue_path(scene: SceneData, first: PathVertex, throughput: wp.vec3, max_
         u1 = wp.randf(state)
         u2 = wp.randf(state)
         d = wp.vec3()
+        scatter_pdf = float(0.0)  # the density of d, for MIS against the dome
         if v.kind == VERTEX_MEDIUM:
             d = ws.hg_sample(v.direction, scene.media[v.medium].g, u1, u2)
+            scatter_pdf = phase_value(scene, v.medium, d, -v.direction)
         else:
-            d = cosine_direction(v.normal, u1, u2)
+            d = cosine_direction(v.shading, u1, u2)
             beta = wp.cw_mul(beta, v.albedo)
+            cos_s = wp.dot(v.shading, d)
+            scatter_pdf = cos_s * INV_PI
+            if not (v.shading[0] == v.normal[0] and v.shading[1] == v.normal[1] and v.shading[2] == v.normal[2]):
+                # below the geometric surface nothing is reflected; above it, the terminator's shadowing
+                beta = beta * wp.where(cos_s > 0.0, lambert_cosine(v.normal, v.shading, d) / cos_s, 0.0)
             origin = offset_along(scene, v.position, v.normal)
         nxt, state = free_flight(scene, origin, d, v.medium, state)
         if nxt.kind == VERTEX_ESCAPED:
+            # the dome seen by a path ray; the first vertex's direct light was estimated by next-event alone
+            if depth > 2 and scene.dome.present != 0:
+                seen = wp.cw_mul(wp.cw_mul(beta, nxt.weight), dome_radiance(scene.dome, scene.texels, d))
+                total = total + seen * power_heuristic(scatter_pdf, dome_light_pdf(scene, d))
             break
         beta = wp.cw_mul(beta, nxt.weight)
         if nxt.kind == VERTEX_MEDIUM:
-            direct, state = direct_at_medium(scene, nxt.position, nxt.medium, -d, state)
+            direct, state = direct_at_medium(scene, nxt.position, nxt.medium, -d, True, state)
             total = total + wp.cw_mul(beta, direct)
         else:
-            direct, state = direct_at_surface(scene, nxt.position, nxt.normal, nxt.albedo, nxt.medium, state)
+            direct, state = direct_at_surface(scene, nxt.position, nxt.normal, nxt.shading, nxt.albedo, nxt.medium, True, state)
             total = total + wp.cw_mul(beta, direct)
         if depth >= 3:
             survive = wp.clamp(max3(beta), 0.05, 0.95)

@@ -143,7 +143,7 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
             return zero, state
         index = pick_light(scene, u_pick)
         light = scene.lights[index]
-        ls = sample_light(light, u1, u2)
+        ls = sample_light(scene, light, u1, u2)
         lit = lit_interval(o, d, light, ls, seg.t0, seg.t1)
         if not (lit[1] > lit[0]):
             return zero, state

@@ -1,15 +1,23 @@
 """Upload: a host Scene becomes the device's SceneData struct and the arrays it points to.
 
 Triangles go into one wp.Mesh (opaque surfaces in group 0, medium boundaries in
-group 1), lights become ``device.Light`` records with a power CDF for light
-selection, and the camera's medium is found with the BVH (``medium_at``).
+group 1, cut-out surfaces in group 2), lights become ``device.Light`` records with
+a power CDF for light selection, and the camera's medium is found with the BVH
+(``medium_at``). Per-corner normals, uvs and colours become flat arrays of three
+entries per triangle, images one texel atlas (``TextureAtlas``), and a dome light
+its ``DomeData`` with the sampling distribution of its map.
 """
 
 import numpy as np
 import warp as wp
 
 from . import device as dev
-from .scene import DiskLight, DistantLight, PointLight, RectLight, Scene, SphereLight
+from . import texture as tex
+from .dome import DomeData
+from .images import read_rgba, wrap_code
+from .scene import DiskLight, DistantLight, Mesh, PointLight, RectLight, Scene, SphereLight
+
+CHANNELS = {"rgb": -1, "r": 0, "g": 1, "b": 2, "a": 3}
 
 SIGMA_T_MODES = ("mean", "max", "min", "luminance")
 LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
@@ -53,6 +61,7 @@ def _luminance(rgb):
 def _group_roots_kernel(mesh: wp.uint64, roots: wp.array(dtype=wp.int32)):
     roots[0] = wp.mesh_get_group_root(mesh, 0)
     roots[1] = wp.mesh_get_group_root(mesh, 1)
+    roots[2] = wp.mesh_get_group_root(mesh, 2)
 
 
 @wp.kernel(enable_backward=False)
@@ -90,6 +99,139 @@ def medium_at(scene: Scene, point, device="cpu"):
     return scene.global_medium
 
 
+class TextureAtlas:
+    """Images appended to one RGBA float array, with a TextureRecord each (an image read once per colour space)."""
+
+    def __init__(self):
+        self.records, self.chunks, self.size, self.images = [], [], 0, {}
+
+    def image(self, path, color_space):
+        key = (path, color_space)
+        if key not in self.images:
+            read = read_rgba(path, color_space)
+            if read is not None:
+                rgba, wraps = read
+                self.chunks.append(rgba.reshape(-1, 4))
+                read = (self.size, rgba.shape[1], rgba.shape[0], wraps)
+                self.size += rgba.shape[0] * rgba.shape[1]
+            self.images[key] = read
+        return self.images[key]
+
+    def add(self, path, color_space="auto", wrap_s="repeat", wrap_t="clamp", channel="rgb", scale=None, bias=None, st_transform=None):
+        """The record index of an image as a texture, or None when it cannot be read."""
+        image = self.image(path, color_space)
+        if image is None:
+            return None
+        offset, width, height, wraps = image
+        r = tex.TextureRecord()
+        r.offset, r.width, r.height = int(offset), int(width), int(height)
+        r.wrap_s, r.wrap_t = wrap_code(wrap_s, wraps, 0), wrap_code(wrap_t, wraps, 1)
+        r.channel = CHANNELS.get(channel, 0)
+        r.scale = wp.vec4(*[float(x) for x in (np.ones(4) if scale is None else np.broadcast_to(scale, 4))])
+        r.bias = wp.vec4(*[float(x) for x in (np.zeros(4) if bias is None else np.broadcast_to(bias, 4))])
+        m = np.eye(3) if st_transform is None else np.asarray(st_transform, dtype=np.float64)
+        r.st_row0, r.st_row1, r.st_row2 = _v3(m[0]), _v3(m[1]), _v3(m[2])
+        self.records.append(r)
+        return len(self.records) - 1
+
+    def add_texture(self, texture, scalar=False):
+        ch = texture.channels if texture.channels in CHANNELS else "rgb"
+        if scalar and ch == "rgb":
+            ch = "r"
+        return self.add(texture.file, texture.source_color_space, texture.wrap_s, texture.wrap_t, ch, texture.scale, texture.bias, texture.st_transform)
+
+    def texels(self):
+        if not self.chunks:
+            return np.zeros((1, 4), dtype=np.float32)
+        return np.concatenate(self.chunks).astype(np.float32)
+
+
+def surface_shading(mesh, atlas):
+    """A mesh's SurfaceShading record: where diffuseColor, emissiveColor and opacity come from."""
+    sh = tex.SurfaceShading()
+    sh.diffuse_source = sh.emission_source = sh.opacity_source = tex.SOURCE_CONSTANT
+    sh.diffuse_texture = sh.emission_texture = sh.opacity_texture = -1
+    sh.opacity = float(mesh.opacity)
+    sh.opacity_threshold = 0.0
+    if mesh.interior_medium is not None:
+        return sh
+    textures = mesh.textures or {}
+    if "diffuseColor" in textures:
+        k = atlas.add_texture(textures["diffuseColor"])
+        if k is not None:
+            sh.diffuse_source, sh.diffuse_texture = tex.SOURCE_TEXTURE, k
+    if sh.diffuse_source == tex.SOURCE_CONSTANT and mesh.colors is not None and np.ptp(mesh.colors[mesh.color_indices], axis=(0, 1)).max() > 0:
+        sh.diffuse_source = tex.SOURCE_COLORS
+    if "emissiveColor" in textures and mesh.is_emissive:
+        k = atlas.add_texture(textures["emissiveColor"])
+        if k is not None:
+            sh.emission_source, sh.emission_texture = tex.SOURCE_TEXTURE, k
+    if mesh.opacity_threshold > 0:
+        if "opacity" in textures:
+            k = atlas.add_texture(textures["opacity"], scalar=True)
+            if k is not None:
+                sh.opacity_source, sh.opacity_texture = tex.SOURCE_TEXTURE, k
+                sh.opacity_threshold = float(mesh.opacity_threshold)
+        if mesh.opacity < mesh.opacity_threshold and sh.opacity_source == tex.SOURCE_CONSTANT:
+            sh.opacity_threshold = float(mesh.opacity_threshold)
+    sh.shading_normals = int(mesh.normals is not None)
+    sh.has_uvs = int(mesh.uvs is not None)
+    return sh
+
+
+def dome_data(scene, atlas, light_index, device):
+    """The first dome light's DomeData (a lat-long map's sampling distribution included); absent without one."""
+    d = DomeData()
+    d.present, d.light_index, d.textured, d.width, d.height = 0, -1, 0, 1, 1
+    d.texture = tex.TextureRecord()
+    one = np.ones(1, dtype=np.float32)
+    arrays = dict(func=one, marginal_cdf=np.array([0.0, 1.0], np.float32), conditional_cdf=np.array([0.0, 1.0], np.float32))
+    if scene.dome_lights:
+        dome = scene.dome_lights[0]
+        d.present, d.light_index = 1, int(light_index)
+        d.radiance = _v3(dome.radiance)
+        m = np.asarray(dome.to_world, dtype=np.float64)[:3, :3]
+        u, _, vt = np.linalg.svd(m)
+        axes = u @ vt  # the rotation nearest the xform (scale does not orient a dome)
+        d.axis_x, d.axis_y, d.axis_z = _v3(axes[0]), _v3(axes[1]), _v3(axes[2])
+        k = atlas.add(dome.texture_file, "auto", "repeat", "clamp") if dome.texture_file else None
+        if k is not None:
+            d.textured, d.texture = 1, atlas.records[k]
+            func = dome_distribution(atlas, d.texture, dome.radiance)
+            d.height, d.width = func.shape
+            marginal = func.sum(axis=1)
+            arrays["func"] = func.reshape(-1).astype(np.float32)
+            arrays["marginal_cdf"] = _cdf(marginal)
+            arrays["conditional_cdf"] = np.concatenate([_cdf(row) for row in func]).astype(np.float32)
+    for name, a in arrays.items():
+        setattr(d, name, wp.array(a, dtype=wp.float32, device=device))
+    return d, arrays
+
+
+def _cdf(weights):
+    w = np.maximum(np.asarray(weights, dtype=np.float64), 0.0)
+    if not w.sum() > 0:
+        w = np.ones(len(w))
+    c = np.concatenate([[0.0], np.cumsum(w) / w.sum()])
+    c[-1] = 1.0
+    return c.astype(np.float32)
+
+
+def dome_distribution(atlas, record, radiance):
+    """(height, width) cell weights of a lat-long map, mean 1: luminance over each 3x3 neighbourhood, times sin(theta)."""
+    offset, w, h = record.offset, record.width, record.height
+    texels = np.concatenate(atlas.chunks)[offset : offset + w * h].reshape(h, w, 4)
+    lum = np.maximum(texels[..., :3].astype(np.float64) @ (LUMINANCE * np.maximum(np.asarray(radiance, dtype=np.float64), 0.0)), 0.0)
+    padded = np.pad(lum, ((1, 1), (0, 0)), mode="edge")
+    padded = np.concatenate([padded[:, -1:], padded, padded[:, :1]], axis=1)  # longitude wraps around
+    spread = sum(padded[1 + i : 1 + i + h, 1 + j : 1 + j + w] for i in (-1, 0, 1) for j in (-1, 0, 1)) / 9.0
+    theta = (np.arange(h) + 0.5) / h * np.pi
+    func = spread * np.sin(theta)[:, None]
+    if not func.sum() > 0:
+        func = np.broadcast_to(np.sin(theta)[:, None], (h, w)).copy()
+    return func / func.mean()
+
+
 class DeviceScene:
     """A Scene uploaded to a Warp device: the SceneData struct and the arrays it points to."""
 
@@ -101,22 +243,46 @@ class DeviceScene:
         lo, hi = scene.bounds()
         self.radius = max(float(np.linalg.norm(hi - lo)) / 2.0, 1e-6)
 
-        # triangles: one wp.Mesh, opaque surfaces in group 0 and medium boundaries in group 1
+        # triangles: one wp.Mesh, opaque surfaces in group 0, medium boundaries in group 1, cut-outs in group 2
         points, indices, materials, groups = [], [], [], []
-        albedo, emission, mat_medium = [], [], []
-        offset = 0
+        albedo, emission, mat_medium, shading = [], [], [], []
+        self.atlas = atlas = TextureAtlas()
+        corners = {"normal": [], "uv": [], "color": []}
+        used = {"normal": False, "uv": False, "color": False}
+        self.first_triangle = {}  # id(mesh) -> its first triangle in the wp.Mesh
+        offset = triangles = 0
         for k, mesh in enumerate(scene.meshes):
             if not len(mesh.triangles):
                 continue
+            self.first_triangle[id(mesh)] = triangles
             points.append(mesh.vertices)
             indices.append(mesh.triangles + offset)
             offset += len(mesh.vertices)
             materials.append(np.full(len(mesh.triangles), len(albedo), dtype=np.int32))
             boundary = mesh.interior_medium is not None
-            groups.append(np.full(len(mesh.triangles), 1 if boundary else 0, dtype=np.int32))
+            sh = surface_shading(mesh, atlas)
+            groups.append(np.full(len(mesh.triangles), 1 if boundary else (2 if sh.opacity_threshold > 0 else 0), dtype=np.int32))
             albedo.append(mesh.albedo)
             emission.append(np.zeros(3) if boundary else mesh.emission)
             mat_medium.append(mesh.interior_medium if boundary else -1)
+            shading.append(sh)
+            n = len(mesh.triangles)
+            for name, values, index, width, wanted in (
+                ("normal", mesh.normals, mesh.normal_indices, 3, sh.shading_normals),
+                ("uv", mesh.uvs, mesh.uv_indices, 2, sh.has_uvs),
+                ("color", mesh.colors, mesh.color_indices, 3, sh.diffuse_source == tex.SOURCE_COLORS),
+            ):
+                if wanted and values is not None:
+                    corners[name].append((triangles, values[index].reshape(-1, width)))
+                    used[name] = True
+            triangles += n
+        self.corner_arrays = {}
+        for name, width in (("normal", 3), ("uv", 2), ("color", 3)):
+            # three entries per triangle where any mesh has the attribute, else one placeholder
+            a = np.zeros((3 * triangles if used[name] else 1, width), dtype=np.float32)
+            for first, values in corners[name]:
+                a[3 * first : 3 * first + len(values)] = values
+            self.corner_arrays[name] = a
         data = dev.SceneData()
         self.triangle_count = int(sum(len(i) for i in indices))
         if self.triangle_count:
@@ -129,24 +295,32 @@ class DeviceScene:
             )
             data.mesh = self.mesh.id
             data.has_triangles = 1
-            data.has_opaque = int(np.any(grp == 0))
+            data.has_opaque = int(np.any(grp == 0) or np.any(grp == 2))
             data.has_boundaries = int(np.any(grp == 1))
-            roots = wp.zeros(2, dtype=wp.int32, device=device)
+            data.has_cutouts = int(np.any(grp == 2))
+            roots = wp.zeros(3, dtype=wp.int32, device=device)
             wp.launch(_group_roots_kernel, dim=1, inputs=[self.mesh.id, roots], device=device)
-            data.opaque_root, data.boundary_root = (int(r) for r in roots.numpy())
+            data.opaque_root, data.boundary_root, data.cutout_root = (int(r) for r in roots.numpy())
+            if not np.any(grp == 0):
+                data.opaque_root = -1
             tri_material = np.concatenate(materials)
         else:
             self.mesh = None
             data.mesh = wp.uint64(0)
-            data.has_triangles = data.has_opaque = data.has_boundaries = 0
-            data.opaque_root = data.boundary_root = -1
+            data.has_triangles = data.has_opaque = data.has_boundaries = data.has_cutouts = 0
+            data.opaque_root = data.boundary_root = data.cutout_root = -1
             tri_material = np.zeros(1, dtype=np.int32)
             albedo, emission, mat_medium = [np.zeros(3)], [np.zeros(3)], [-1]
+            shading = [surface_shading(Mesh(np.zeros((0, 3)), np.zeros((0, 3))), atlas)]
         self.arrays = dict(
             tri_material=wp.array(tri_material, dtype=wp.int32, device=device),
             mat_albedo=wp.array(np.array(albedo, dtype=np.float32), dtype=wp.vec3, device=device),
             mat_emission=wp.array(np.array(emission, dtype=np.float32), dtype=wp.vec3, device=device),
             mat_medium=wp.array(np.array(mat_medium, dtype=np.int32), dtype=wp.int32, device=device),
+            mat_shading=wp.array(shading, dtype=tex.SurfaceShading, device=device),
+            corner_normal=wp.array(self.corner_arrays["normal"], dtype=wp.vec3, device=device),
+            corner_uv=wp.array(self.corner_arrays["uv"], dtype=wp.vec2, device=device),
+            corner_color=wp.array(self.corner_arrays["color"], dtype=wp.vec3, device=device),
         )
 
         media = []
@@ -161,19 +335,39 @@ class DeviceScene:
             media.append(dev.MediumData())
         self.arrays["media"] = wp.array(media, dtype=dev.MediumData, device=device)
 
-        lights, power = self._lights(scene)
+        lights, power = self._lights(scene, shading)
+        self.dome, self.dome_arrays = dome_data(scene, atlas, len(lights), device)
+        if scene.dome_lights:
+            d = dev.Light()
+            d.kind = dev.LIGHT_DOME
+            d.cos_half_angle = 1.0
+            d.cone_angle = -1.0
+            d.face = -1
+            d.radiance = _v3(scene.dome_lights[0].radiance)
+            lights.append(d)
+            # the flux a dome of its mean radiance sends through the scene's bounding disk
+            mean = np.asarray(scene.dome_lights[0].radiance, dtype=np.float64)
+            if self.dome.textured:
+                mean = mean * atlas.texels()[self.dome.texture.offset : self.dome.texture.offset + self.dome.width * self.dome.height, :3].mean(axis=0)
+            power = np.append(power, max(np.pi * _luminance(mean) * np.pi * self.radius**2, 0.0))
+            if power.sum() <= 0:
+                power = np.ones(len(power))
         self.light_count = len(lights)
         if not lights:
             placeholder = dev.Light()
             placeholder.cone_angle = -1.0
+            placeholder.face = -1
             lights, power = [placeholder], np.ones(1)
         cdf = np.cumsum(power) / np.sum(power)
         cdf[-1] = 1.0
         self.arrays["lights"] = wp.array(lights, dtype=dev.Light, device=device)
         self.arrays["light_cdf"] = wp.array(cdf.astype(np.float32), dtype=wp.float32, device=device)
 
+        self.arrays["textures"] = wp.array(atlas.records or [tex.TextureRecord()], dtype=tex.TextureRecord, device=device)
+        self.arrays["texels"] = wp.array(atlas.texels(), dtype=wp.vec4, device=device)
         for name, arr in self.arrays.items():
             setattr(data, name, arr)
+        data.dome = self.dome
         data.global_medium = -1 if scene.global_medium is None else int(scene.global_medium)
         cam_medium = medium_at(scene, scene.camera.to_world[3, :3], device=device)
         data.camera_medium = -1 if cam_medium is None else int(cam_medium)
@@ -197,7 +391,7 @@ class DeviceScene:
         c.far = float(cam.far)
         return c
 
-    def _lights(self, scene):
+    def _lights(self, scene, shading):
         """Device lights and their powers (luminance of the emitted flux)."""
         lights, power = [], []
         for light in scene.lights:
@@ -245,6 +439,7 @@ class DeviceScene:
                 raise ValueError(f"unknown light type {type(light).__name__}")
             d.area = float(area)
             d.cone_angle = -1.0
+            d.face = -1
             spot = getattr(light, "spot", None)
             if spot is not None:
                 cutoff = np.radians(float(spot.cone_angle_deg))
@@ -259,11 +454,13 @@ class DeviceScene:
                     flux *= (1.0 - np.cos(min(cutoff, np.pi))) / 2.0
             lights.append(d)
             power.append(flux)
+        materials = {id(m): k for k, m in enumerate(m for m in scene.meshes if len(m.triangles))}
         for mesh in scene.meshes:
             if not mesh.is_emissive:
                 continue
             v = mesh.vertices[mesh.triangles]
             areas = mesh.triangle_areas()
+            textured = id(mesh) in materials and shading[materials[id(mesh)]].emission_source == tex.SOURCE_TEXTURE
             for k in np.nonzero(areas > 0)[0]:
                 d = dev.Light()
                 d.kind = dev.LIGHT_TRIANGLE
@@ -274,6 +471,8 @@ class DeviceScene:
                 d.area = float(areas[k])
                 d.cos_half_angle = 1.0
                 d.cone_angle = -1.0
+                # a textured emitter's radiance is looked up at each sample; it is picked by area x its mean
+                d.face = int(self.first_triangle[id(mesh)] + k) if textured else -1
                 lights.append(d)
                 power.append(np.pi * areas[k] * _luminance(mesh.emission))
         power = np.maximum(np.asarray(power, dtype=np.float64), 0.0)

@@ -1,0 +1,64 @@
+"""Image files read for the texture atlas: OpenImageIO (the ``textures`` extra), decoded to linear RGBA.
+
+UsdUVTexture's sourceColorSpace decides the decoding: ``sRGB`` decodes the
+colour channels with the sRGB curve, ``raw`` keeps them, and ``auto`` decodes
+8-bit RGB(A) images and those whose metadata says sRGB (the rule the loader's
+texture means use). Alpha is never decoded. One-channel images are grey, two
+channels grey and alpha. ``useMetadata`` wrap modes read OpenImageIO's
+``wrapmodes`` attribute, else black, as the UsdPreviewSurface spec says.
+"""
+
+import os
+
+import numpy as np
+
+WRAP_MODES = {"repeat": 0, "periodic": 0, "clamp": 1, "mirror": 2, "black": 3}
+
+
+def srgb_to_linear(c):
+    c = np.asarray(c, dtype=np.float64)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def read_rgba(path, color_space="auto"):
+    """(height, width, 4) float32 linear RGBA of an image file (rows top to bottom) and its metadata wrap modes;
+    None when OpenImageIO is missing or cannot read it."""
+    try:
+        import OpenImageIO as oiio
+    except ImportError:
+        return None
+    if not path or not os.path.isfile(path):
+        return None
+    buf = oiio.ImageBuf(path)
+    spec = buf.spec()
+    if buf.has_error:
+        buf.geterror()
+        return None
+    pixels = buf.get_pixels(oiio.FLOAT)
+    if pixels is None or buf.has_error:
+        buf.geterror()
+        return None
+    eight_bit = spec.format == oiio.UINT8
+    srgb = color_space == "sRGB" or (color_space == "auto" and eight_bit and spec.nchannels in (3, 4))
+    srgb = srgb or (color_space == "auto" and "srgb" in str(spec.get_string_attribute("oiio:ColorSpace")).lower())
+    a = np.asarray(pixels, dtype=np.float64).reshape(spec.height, spec.width, spec.nchannels)
+    rgba = np.ones((spec.height, spec.width, 4))
+    if spec.nchannels <= 2:
+        rgba[..., :3] = a[..., :1]
+        if spec.nchannels == 2:
+            rgba[..., 3] = a[..., 1]
+    else:
+        rgba[..., : min(spec.nchannels, 4)] = a[..., :4]
+    if srgb:
+        rgba[..., :3] = srgb_to_linear(rgba[..., :3])
+    wraps = str(spec.get_string_attribute("wrapmodes") or "").split(",")
+    return rgba.astype(np.float32), [w.strip() for w in wraps if w.strip()]
+
+
+def wrap_code(authored, metadata, axis):
+    """The texture.WRAP_* code of an authored wrap mode (useMetadata: the file's, else black)."""
+    if authored in WRAP_MODES:
+        return WRAP_MODES[authored]
+    if metadata:
+        return WRAP_MODES.get(metadata[min(axis, len(metadata) - 1)], WRAP_MODES["black"])
+    return WRAP_MODES["black"]

@@ -1,0 +1,135 @@
+"""Textures and per-corner surface attributes on the device: one texel atlas, bilinear lookups.
+
+Every image the scene uses (UsdUVTexture files, a dome's lat-long map) is
+decoded to linear RGBA float32 on upload and appended to one atlas array; a
+:class:`TextureRecord` gives its offset, size, wrap modes, UsdUVTexture's
+scale/bias/fallback and the UsdTransform2d applied to st. Lookups filter
+bilinearly between texel centres, as UsdUVTexture's default (linear) filter.
+st follows USD's convention: (0, 0) is the image's bottom-left corner.
+
+Per-material :class:`SurfaceShading` records say where each UsdPreviewSurface
+input comes from (the material's constant, the mesh's per-corner colours, or a
+texture), and whether the mesh has per-corner shading normals; the corner
+arrays hold three entries per triangle, interpolated with the hit's
+barycentrics. Nothing here depends on the rest of the renderer.
+"""
+
+import warp as wp
+
+wp.set_module_options({"enable_backward": False})
+
+WRAP_REPEAT = wp.constant(0)
+WRAP_CLAMP = wp.constant(1)
+WRAP_MIRROR = wp.constant(2)
+WRAP_BLACK = wp.constant(3)
+
+# where a surface input comes from
+SOURCE_CONSTANT = wp.constant(0)  # the material's constant (mat_albedo, mat_emission, SurfaceShading.opacity)
+SOURCE_COLORS = wp.constant(1)  # the mesh's per-corner displayColor
+SOURCE_TEXTURE = wp.constant(2)  # a texture record
+
+# which of a texture's channels an input reads (UsdUVTexture's outputs); CHANNEL_RGB keeps all three
+CHANNEL_RGB = wp.constant(-1)
+
+
+@wp.struct
+class TextureRecord:
+    offset: wp.int32  # the first texel in the atlas (rows top to bottom, RGBA)
+    width: wp.int32
+    height: wp.int32
+    wrap_s: wp.int32
+    wrap_t: wp.int32
+    channel: wp.int32  # CHANNEL_RGB, or 0..3 for r, g, b, a broadcast
+    scale: wp.vec4
+    bias: wp.vec4
+    st_row0: wp.vec3  # UsdTransform2d as a 3x3 matrix applied to the row vector (s, t, 1)
+    st_row1: wp.vec3
+    st_row2: wp.vec3
+
+
+@wp.struct
+class SurfaceShading:
+    diffuse_source: wp.int32
+    diffuse_texture: wp.int32
+    emission_source: wp.int32
+    emission_texture: wp.int32
+    opacity_source: wp.int32
+    opacity_texture: wp.int32
+    opacity: wp.float32
+    opacity_threshold: wp.float32  # > 0: a cut-out where opacity < threshold
+    shading_normals: wp.int32  # 1: corner_normal holds this mesh's per-corner shading normals
+    has_uvs: wp.int32
+
+
+@wp.func
+def wrap_index(i: int, n: int, mode: int) -> int:
+    """Texel index i of a row (or column) of n, wrapped; -1 outside a black-wrapped image."""
+    if mode == WRAP_REPEAT:
+        return ((i % n) + n) % n
+    if mode == WRAP_MIRROR:
+        period = 2 * n
+        k = ((i % period) + period) % period
+        return wp.where(k < n, k, period - 1 - k)
+    if mode == WRAP_BLACK:
+        return wp.where(i >= 0 and i < n, i, -1)
+    return wp.clamp(i, 0, n - 1)
+
+
+@wp.func
+def texel(texels: wp.array(dtype=wp.vec4), rec: TextureRecord, x: int, y: int) -> wp.vec4:
+    """Texel (x, y), y counted from the top row, wrapped; transparent black outside a black-wrapped image."""
+    ix = wrap_index(x, rec.width, rec.wrap_s)
+    iy = wrap_index(y, rec.height, rec.wrap_t)
+    if ix < 0 or iy < 0:
+        return wp.vec4(0.0, 0.0, 0.0, 0.0)
+    return texels[rec.offset + iy * rec.width + ix]
+
+
+@wp.func
+def texture_rgba(texels: wp.array(dtype=wp.vec4), rec: TextureRecord, st: wp.vec2) -> wp.vec4:
+    """The bilinearly filtered, scaled and biased RGBA of a texture at st (before UsdTransform2d)."""
+    s = st[0] * rec.st_row0[0] + st[1] * rec.st_row1[0] + rec.st_row2[0]
+    t = st[0] * rec.st_row0[1] + st[1] * rec.st_row1[1] + rec.st_row2[1]
+    # texel centres sit at half-integers; image rows run top to bottom, t bottom to top
+    x = s * float(rec.width) - 0.5
+    y = (1.0 - t) * float(rec.height) - 0.5
+    x0 = wp.floor(x)
+    y0 = wp.floor(y)
+    fx = x - x0
+    fy = y - y0
+    i = int(x0)
+    j = int(y0)
+    top = texel(texels, rec, i, j) * (1.0 - fx) + texel(texels, rec, i + 1, j) * fx
+    bottom = texel(texels, rec, i, j + 1) * (1.0 - fx) + texel(texels, rec, i + 1, j + 1) * fx
+    v = top * (1.0 - fy) + bottom * fy
+    return wp.cw_mul(v, rec.scale) + rec.bias
+
+
+@wp.func
+def texture_color(texels: wp.array(dtype=wp.vec4), rec: TextureRecord, st: wp.vec2) -> wp.vec3:
+    """A texture's colour output at st: rgb, or one channel broadcast."""
+    v = texture_rgba(texels, rec, st)
+    if rec.channel < 0:
+        return wp.vec3(v[0], v[1], v[2])
+    c = v[rec.channel]
+    return wp.vec3(c, c, c)
+
+
+@wp.func
+def texture_scalar(texels: wp.array(dtype=wp.vec4), rec: TextureRecord, st: wp.vec2) -> float:
+    """A texture's float output at st (its first channel when the input reads rgb)."""
+    v = texture_rgba(texels, rec, st)
+    return v[wp.max(rec.channel, 0)]
+
+
+@wp.func
+def corner_vec3(values: wp.array(dtype=wp.vec3), face: int, u: float, v: float) -> wp.vec3:
+    """A per-corner attribute at wp.mesh_query_ray's barycentrics (u, v): corners 0 and 1 weigh u and v."""
+    k = face * 3
+    return values[k] * u + values[k + 1] * v + values[k + 2] * (1.0 - u - v)
+
+
+@wp.func
+def corner_vec2(values: wp.array(dtype=wp.vec2), face: int, u: float, v: float) -> wp.vec2:
+    k = face * 3
+    return values[k] * u + values[k + 1] * v + values[k + 2] * (1.0 - u - v)
