@@ -219,7 +219,9 @@ def test_texture_stand_in_is_its_srgb_decoded_mean_with_scale_and_bias_and_all_f
     assert (tex.file, tex.wrap_s, tex.wrap_t, tex.st_primvar, tex.source_color_space) == (str(tmp_path / "tex.png"), "clamp", "useMetadata", "uv", "auto")
     # UsdTransform2d: scale (2, 3), then rotate 90 degrees counter-clockwise, then translate (0.5, 0.25)
     np.testing.assert_allclose(np.array([1.0, 0.0, 1.0]) @ tex.st_transform, [0.5, 2.25, 1.0], atol=1e-6)
-    assert any("textures are rendered as their mean colour" in w for w in warns)
+    # textures are looked up in the kernels now; only the st primvar's name is still approximated
+    assert not any("mean colour" in w for w in warns)
+    assert any("primvars:st, not primvars:uv" in w for w in warns)
 
 
 def test_a_missing_texture_uses_its_fallback_else_the_input_value(tmp_path):
@@ -256,6 +258,6 @@ def test_cut_outs_and_partial_opacity_warn_once_with_a_count():
     for k in range(3):
         bind(quad_mesh(stage, f"/World/Leaf{k}"), cut)
     scene, warns = load(stage)
-    cut_warns = [w for w in warns if "cut-outs" in w]
-    assert len(cut_warns) == 1 and "3 meshes" in cut_warns[0] and "/Looks/Leaf" in cut_warns[0]
+    # a constant opacity under its threshold cuts the whole mesh out, in the kernels: no warning
+    assert not any("cut-outs" in w for w in warns)
     assert all(m.opacity == pytest.approx(0.2) and m.opacity_threshold == 0.5 for m in scene.meshes)

@@ -66,9 +66,10 @@ def test_a_stage_without_light_warns_and_one_lit_only_by_a_dome_says_so():
     scene, warns = load(stage)
     (record,) = scene.dome_lights
     np.testing.assert_allclose(record.radiance, [4.0, 2.0, 1.0])
-    assert record.texture_file.endswith("sky.exr") and record.texture_format == "latlong"
+    assert record.texture_file is None and record.texture_format == "latlong"
     np.testing.assert_allclose(record.to_world[1, :3], [0, 0, -1], atol=1e-6)  # +Y turned to -Z
-    assert any("/Env" in w and "lit only by dome lights" in w for w in warns)
+    assert any("/Env" in w and "sky.exr not found" in w for w in warns)  # the dome is uniform, and rendered
+    assert not any("not rendered" in w for w in warns)
     assert not any("no lights" in w for w in warns)
     assert scene.lights == []
 

@@ -611,14 +611,25 @@ class _StageReader:
                 self.warn(prim, "ShapingAPI on a distant light is not supported: ignored")
 
     def read_dome(self, prim):
-        """A DomeLight, kept in Scene.dome_lights for the kernel work to come; not rendered yet."""
+        """A DomeLight: uniform, or a lat-long map (other formats and unreadable maps warn and light uniformly)."""
         light = self.UsdLux.DomeLight(prim)
         texture = self.get(light.GetTextureFileAttr())
         path = (texture.resolvedPath or texture.path) if texture is not None and texture.path else None
         radiance = self.emitted(prim, self.UsdLux.LightAPI(prim), 1.0)
         fmt = str(self.get(light.GetTextureFormatAttr(), "automatic"))
+        if path and fmt not in ("automatic", "latlong"):
+            self.warn(prim, f"dome texture format {fmt} is not supported (latlong only): the dome is uniform", "dome lights")
+            path = None
+        elif path and not os.path.isfile(path):
+            self.warn(prim, f"dome texture {path} not found: the dome is uniform", "dome lights")
+            path = None
+        elif path and not have_image_library():
+            self.warn(prim, "dome textures cannot be read without OpenImageIO (pip install warpmedia[textures]): the dome is uniform", "dome lights")
+            path = None
+        if self.dome_lights:
+            self.warn(prim, "only the first DomeLight is rendered: this one is skipped", "dome lights")
+            return
         self.dome_lights.append(DomeLight(radiance, path, fmt, self.world(prim), str(prim.GetPath())))
-        self.warn(prim, "DomeLights are not rendered yet: the dome is kept in Scene.dome_lights but lights nothing", "dome lights")
 
     def point_in_medium(self, point):
         """Whether ``point`` lies in the global medium or inside a medium boundary (by its winding number)."""
@@ -628,10 +639,8 @@ class _StageReader:
 
     def check_lights(self):
         """A stage that nothing lights renders black: say so."""
-        if self.lights or any(m.is_emissive for m in self.meshes):
+        if self.lights or self.dome_lights or any(m.is_emissive for m in self.meshes):
             return
-        if self.dome_lights:
-            self.warn(self.dome_lights[0].name, "the stage is lit only by dome lights, which are not rendered yet: the image will be black")
         else:
             self.warn(None, "the stage has no lights (no UsdLux light, no emissive surface): the image will be black")
 
@@ -923,7 +932,8 @@ class _StageReader:
         if isinstance(source, TextureSource):
             mesh.textures[name] = source.texture
             if source.readable:
-                notes.add("textures are rendered as their mean colour until textured shading lands")
+                if source.texture.st_primvar != "st":
+                    notes.add(f"textures are looked up with primvars:st, not primvars:{source.texture.st_primvar}")
             elif not source.texture.file:
                 self.warn(source.shader, "a UsdUVTexture without a file: its fallback is used")
             else:
@@ -946,6 +956,8 @@ class _StageReader:
                 mesh.colors, mesh.color_indices = values, indices[triangles]
             if interpolation == "constant":
                 return values[0]
+            if mesh.colors is not None and name == "diffuseColor" and source.name == "displayColor":
+                return values[indices[triangles]].reshape(-1, values.shape[1]).mean(axis=0)  # shaded per corner
             word = {"uniform": "per-face", "vertex": "per-vertex", "varying": "per-vertex", "faceVarying": "per-corner"}[interpolation]
             notes.add(f"{word} {source.name} averaged per mesh until textured shading lands")
             return values[indices[triangles]].reshape(-1, values.shape[1]).mean(axis=0)
@@ -971,8 +983,10 @@ class _StageReader:
         mesh.opacity_threshold = float(sources.get("opacityThreshold", 0.0))
         varying_opacity = "opacity" in mesh.textures or isinstance(sources.get("opacity"), PrimvarSource) and draw.geometry.primvars.get("displayOpacity") is not None
         where = prim if material is None else material.GetPrim()
-        if mesh.opacity_threshold > 0 and (varying_opacity or mesh.opacity < mesh.opacity_threshold):
-            self.warn(where, "opacity cut-outs (opacityThreshold) are not supported yet: rendered opaque", "meshes", mesh.instances)
+        if mesh.opacity_threshold > 0 and varying_opacity and "opacity" not in mesh.textures:
+            self.warn(where, "opacity cut-outs from a primvar (displayOpacity) are not supported: its mean opacity is used", "meshes", mesh.instances)
+        elif mesh.opacity_threshold > 0:
+            pass  # cut-outs by a texture or by a constant opacity are rendered
         elif mesh.opacity < 1 or (varying_opacity and mesh.opacity_threshold <= 0):
             self.warn(where, "partial opacity is not supported: rendered opaque", "meshes", mesh.instances)
 
