@@ -34,6 +34,7 @@ from .device import (
     sample_stream,
 )
 from .distant import no_light_point, sample_distant_product
+from .dome import dome_radiance
 from .integrator import (
     VERTEX_ESCAPED,
     PathVertex,
@@ -188,6 +189,10 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
             if seg.kind == SEGMENT_ESCAPE:
                 if t_far >= FLOAT_INF:
                     radiance = radiance + wp.cw_mul(beta, distant_radiance_seen(scene, d))
+                elif scene.dome.present != 0:
+                    # the dome is the background beyond the far clip too, through what lies past it
+                    beyond = wp.cw_mul(beta, segment_transmittance(scene, seg.medium, FLOAT_INF))
+                    radiance = radiance + wp.cw_mul(beyond, dome_radiance(scene.dome, scene.texels, d))
                 break
             if seg.kind == SEGMENT_SURFACE:
                 radiance, state = shade_camera_hit(scene, seg, beta, radiance, state)

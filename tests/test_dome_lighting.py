@@ -1,0 +1,102 @@
+"""Dome lights: furnaces under a uniform dome, a dome-only USD stage, the lat-long orientation UsdLux specifies."""
+
+import warnings
+
+import numpy as np
+import pytest
+import warp as wp
+
+import warpmedia as wm
+from warpmedia.render.dome import DomeData, dome_radiance
+from warpmedia.render.scene import DomeLight
+from warpmedia.render.upload import DeviceScene
+from render_scenes import icosphere, quad_mesh
+from test_render_correctness import assert_within, seeds_mean_and_error
+
+L = np.array([0.7, 1.0, 1.3])
+
+
+def test_lambert_plane_under_a_uniform_dome_reflects_albedo_times_L(device):
+    albedo = np.array([0.8, 0.5, 0.2])
+    floor = quad_mesh([0, 0, 0], [50, 0, 0], [0, 0, -50], albedo=albedo)
+    cam = wm.Camera.look_at([0, 2, 2], [0, 0, 0], fov_x_deg=40, resolution=(6, 4))
+    scene = wm.Scene(camera=cam, meshes=[floor], dome_lights=[DomeLight(L)])
+    mean, se = seeds_mean_and_error(scene, range(8), 32, device=device)
+    # E = pi L over the open hemisphere; Lambert radiance albedo E / pi
+    assert_within(mean, np.broadcast_to(albedo * L, mean.shape), se, what="dome over a Lambert plane")
+    assert np.all(se > 0)
+
+
+@pytest.mark.parametrize("g", [0.0, 0.7, -0.5])
+def test_a_non_absorbing_fog_sphere_under_a_uniform_dome_stays_at_L(device, g):
+    fog = wm.Medium(sigma_a=[0.0, 0.0, 0.0], sigma_s=[1.5, 2.0, 2.5], g=g)
+    sphere = icosphere(1.0, subdivisions=3, interior_medium=0)
+    cam = wm.Camera.look_at([0, 0, 4], [0, 0, 0], fov_x_deg=25, resolution=(5, 5))
+    scene = wm.Scene(camera=cam, meshes=[sphere], media=[fog], dome_lights=[DomeLight(L)])
+    images = np.array([wm.render(scene, spp=32, seed=s, max_depth=64, device=device).mean(axis=(0, 1)) for s in range(10)], dtype=np.float64)
+    # a furnace: nothing absorbs, everything around is radiance L, so every path carries L. The image mean is
+    # tested (per-pixel errors of anisotropic paths are heavy-tailed, so few seeds misjudge their spread)
+    mean, se = images.mean(axis=0), images.std(axis=0, ddof=1) / np.sqrt(len(images))
+    assert_within(mean, L, se, sigmas=5.0, what=f"fog furnace g={g}")
+    assert np.all(se < 0.05 * L)
+
+
+def test_a_stage_lit_only_by_a_dome_renders_lit(tmp_path):
+    from pxr import Gf, Usd, UsdGeom, UsdLux
+
+    stage = Usd.Stage.CreateNew(str(tmp_path / "dome.usda"))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    cam = UsdGeom.Camera.Define(stage, "/Cam")
+    cam.AddTranslateOp().Set(Gf.Vec3d(0, 0, 12))
+    plane = UsdGeom.Mesh.Define(stage, "/Card")
+    plane.CreatePointsAttr([(-1, -1, 0), (1, -1, 0), (1, 1, 0), (-1, 1, 0)])
+    plane.CreateFaceVertexCountsAttr([4])
+    plane.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
+    plane.CreateSubdivisionSchemeAttr("none")
+    dome = UsdLux.DomeLight.Define(stage, "/Sky")
+    dome.CreateIntensityAttr(0.5)
+    dome.CreateExposureAttr(1.0)
+    stage.Save()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        scene = wm.load_usd(str(tmp_path / "dome.usda"))
+    messages = [str(w.message) for w in caught]
+    assert not any("not rendered" in m or "black" in m for m in messages), messages
+    img = wm.render(scene, spp=256, seed=1, resolution=(8, 8)).astype(np.float64)
+    # a dome of radiance 0.5 x 2^1 = 1, seen beyond the camera's far clip; the card (no material: 0.5 grey) reflects 0.5 x 1
+    np.testing.assert_allclose(img[0, 0], 1.0, rtol=1e-6)
+    np.testing.assert_allclose(img[3:5, 3:5].mean(axis=(0, 1)), 0.5, rtol=0.06)
+
+
+@wp.kernel(enable_backward=False)
+def dome_lookup(dome: DomeData, texels: wp.array(dtype=wp.vec4), dirs: wp.array(dtype=wp.vec3), out: wp.array(dtype=wp.vec3)):
+    i = wp.tid()
+    out[i] = dome_radiance(dome, texels, dirs[i])
+
+
+def latlong_direction(u, v):
+    """The OpenEXR lat-long convention written out: longitude +pi at the left edge, latitude +pi/2 at the top."""
+    lon, lat = np.pi - 2 * np.pi * u, np.pi / 2 - np.pi * v
+    return np.stack([np.cos(lat) * np.sin(lon), np.sin(lat), np.cos(lat) * np.cos(lon)], axis=-1)
+
+
+@pytest.mark.parametrize("rotated", [False, True])
+def test_latlong_texel_centres_come_back_in_the_usdlux_orientation(device, tmp_path, rotated):
+    pytest.importorskip("OpenImageIO")
+    from test_shading_surfaces import write_image
+
+    rng = np.random.default_rng(2)
+    w, h = 16, 8
+    image = rng.uniform(0.1, 4.0, (h, w, 3)).astype(np.float32)
+    path = write_image(tmp_path / "sky.exr", image)
+    to_world = np.eye(4)
+    if rotated:  # 90 degrees about x: the dome's +Y pole turned to world -Z... rows are the local axes in world space
+        to_world[:3, :3] = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]], dtype=float)
+    scene = wm.Scene(camera=wm.Camera(), dome_lights=[DomeLight(np.full(3, 2.0), path, "latlong", to_world)])
+    ds = DeviceScene(scene, device=device)
+    cols, rows = np.meshgrid(np.arange(w), np.arange(h))
+    local = latlong_direction((cols + 0.5) / w, (rows + 0.5) / h).reshape(-1, 3)
+    world = local @ to_world[:3, :3]
+    out = wp.zeros(len(world), dtype=wp.vec3, device=device)
+    wp.launch(dome_lookup, dim=len(world), inputs=[ds.data.dome, ds.data.texels, wp.array(world.astype(np.float32), dtype=wp.vec3, device=device), out], device=device)
+    np.testing.assert_allclose(out.numpy(), 2.0 * image.reshape(-1, 3), rtol=2e-3)
