@@ -274,6 +274,65 @@ def distant_cloud(path):
     return stage
 
 
+# usd-wg's Mini Car Kit (Apache-2.0), the pieces shipped with the tests; paths relative to this folder
+DOME_CAR_KIT = "../tests/assets/usd-wg/Vehicles/USD_Mini_Car_Kit/assets"
+# where the kit's sedanFullAsset.usda places its four wheels (centimetres), and which are turned around
+DOME_CAR_WHEELS = [((60, 0, 134), False), ((60, 0, -128), False), ((-60, 0, -128), True), ((-60, 0, 134), True)]
+
+
+def write_sky(path, width=256, height=128):
+    """A procedural lat-long sky (linear HDR, EXR): a blue zenith, a bright hazy horizon, a dark ground and a low sun."""
+    import OpenImageIO as oiio
+
+    v = (np.arange(height) + 0.5) / height
+    u = (np.arange(width) + 0.5) / width
+    lat = np.pi / 2 - np.pi * v[:, None]
+    lon = np.pi - 2 * np.pi * u[None, :]
+    d = np.stack(np.broadcast_arrays(np.cos(lat) * np.sin(lon), np.sin(lat), np.cos(lat) * np.cos(lon)), axis=-1)
+    up = np.clip(d[..., 1], 0.0, 1.0)[..., None]
+    sky = np.array([1.0, 0.95, 0.85]) * (1 - up) ** 4 + np.array([0.25, 0.45, 0.9]) * (1 - (1 - up) ** 4)
+    sky = np.where(d[..., 1:2] >= 0, sky, np.array([0.08, 0.07, 0.06]))
+    sun = np.array([np.cos(0.6) * np.sin(2.2), np.sin(0.6), np.cos(0.6) * np.cos(2.2)])
+    sky = sky + np.array([900.0, 820.0, 680.0]) * (d @ sun > np.cos(np.radians(3.0)))[..., None]
+    pixels = np.ascontiguousarray(sky.astype(np.float32))
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    out = oiio.ImageOutput.create(path)
+    out.open(path, oiio.ImageSpec(width, height, 3, oiio.FLOAT))
+    out.write_image(pixels)
+    out.close()
+
+
+@scene("sedan_under_dome", "A real asset, usd-wg's Mini Car Kit sedan (GeomSubset materials, textured lights, native instances), in a box of haze under a lat-long sky dome.")
+def sedan_under_dome(path):
+    stage, settings = new_stage(path, 400, 240)
+    camera(stage, settings, eye=(5.6, 1.6, 5.2), target=(0.0, 0.8, 0.0))
+    floor(stage, size=16.0, material=surface_material(stage, "/World/Materials/Floor", (0.45, 0.45, 0.42)))
+    car = UsdGeom.Xform.Define(stage, "/World/Sedan")
+    # the kit is modelled in centimetres, its axles at height 0 (wheels of radius 55)
+    set_transform(car.GetPrim(), Gf.Matrix4d(1.0).SetScale(0.01) * Gf.Matrix4d(1.0).SetTranslate(Gf.Vec3d(0.0, 0.551, 0.0)))
+    stage.DefinePrim("/World/Sedan/Body").GetReferences().AddReference(f"{DOME_CAR_KIT}/vehicles/sedan/asset/sedanBodyAsset.usda")
+    for k, (position, turned) in enumerate(DOME_CAR_WHEELS):
+        wheel = UsdGeom.Xform.Define(stage, f"/World/Sedan/Wheel{k}")
+        wheel.GetPrim().GetReferences().AddReference(f"{DOME_CAR_KIT}/wheels/wheelNormal/asset/wheelNormalAsset.usda")
+        wheel.GetPrim().SetInstanceable(True)
+        turn = Gf.Matrix4d(1.0).SetRotate(Gf.Rotation(Gf.Vec3d(0, 1, 0), 180.0 if turned else 0.0))
+        set_transform(wheel.GetPrim(), turn * Gf.Matrix4d(1.0).SetTranslate(Gf.Vec3d(*position)))
+    haze = UsdGeom.Cube.Define(stage, "/World/Haze")
+    haze.CreateSizeAttr(1.0)
+    m = Gf.Matrix4d(1.0)
+    m.SetScale(Gf.Vec3d(9.0, 3.0, 9.0))
+    m.SetTranslateOnly(Gf.Vec3d(0.0, 1.501, 0.0))
+    set_transform(haze.GetPrim(), m)
+    bind(haze, medium_material(stage, "/World/Materials/Haze", (0.005, 0.005, 0.005), (0.06, 0.06, 0.06), 0.6))
+    sky_file = os.path.join(os.path.dirname(path), "textures", "sky_latlong.exr")
+    write_sky(sky_file)
+    dome = UsdLux.DomeLight.Define(stage, "/World/Sky")
+    dome.CreateTextureFileAttr(Sdf.AssetPath("./textures/sky_latlong.exr"))
+    dome.CreateTextureFormatAttr(UsdLux.Tokens.latlong)
+    dome.CreateIntensityAttr(1.0)
+    return stage
+
+
 def write_gallery(names=None):
     written = []
     for name, (description, build) in GALLERY.items():

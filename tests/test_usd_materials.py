@@ -55,7 +55,7 @@ def test_constant_display_color_is_the_albedo_exactly_and_is_inherited():
     assert not warns
 
 
-def test_vertex_display_color_is_kept_per_corner_averaged_as_a_stand_in_with_one_warning():
+def test_vertex_display_color_is_kept_per_corner_and_shaded_so_without_a_warning():
     stage = lit_stage()
     colours = [(1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 1, 1)]
     for name in ("A", "B"):
@@ -68,8 +68,9 @@ def test_vertex_display_color_is_kept_per_corner_averaged_as_a_stand_in_with_one
     expected_corners = np.array(colours, dtype=np.float64)[corner_points]
     np.testing.assert_array_equal(mesh.colors[mesh.color_indices], expected_corners)
     np.testing.assert_allclose(mesh.albedo, expected_corners.reshape(-1, 3).mean(axis=0))
-    averaged = [w for w in warns if "per-vertex displayColor averaged" in w]
-    assert len(averaged) == 1 and "2 meshes" in averaged[0] and "/World/A" in averaged[0]
+    # the kernels interpolate the corners' colours (tests/test_shading_surfaces.py); the mean is only the stand-in
+    # that light selection and the host see
+    assert not any("averaged" in w for w in warns)
 
 
 @pytest.mark.parametrize("interpolation", ["constant", "uniform", "vertex", "faceVarying"])

@@ -2,9 +2,10 @@
 
 A :class:`Scene` holds a camera, triangle meshes with Lambert materials (some of
 them emissive, some of them the boundaries of media), analytic lights and
-homogeneous media. Everything is in world space and in scene units. Meshes and
-dome lights also carry what the kernels cannot shade yet (shading normals, uvs,
-colours, textures, dome lights), read in full for the kernel work to come.
+homogeneous media. Everything is in world space and in scene units. Meshes also
+carry shading normals, uvs, colours, textures and cut-out opacity, and a scene
+its dome lights, which the renderer uploads as per-corner arrays, a texel atlas
+and a dome light.
 
 Conventions, as USD renderers have them:
 
@@ -108,12 +109,11 @@ class Mesh:
     into ``Scene.media``, the mesh is instead the transparent boundary of that
     medium.
 
-    The optional fields below describe shading the kernels do not use yet; the
-    renderer reads only the ones above. Each per-corner attribute is indexed as
+    The optional fields below describe the surface's shading. Each per-corner attribute is indexed as
     USD's indexed primvars are: ``values[indices[t, k]]`` is its value at corner
     ``k`` of triangle ``t``, which covers every interpolation (constant, uniform,
     vertex, varying, faceVarying). ``albedo`` and ``emission`` are then the
-    stand-in constants the renderer uses meanwhile (means of those values).
+    means of those values: what light selection and the host see.
 
     - ``normals`` (K, 3) world-space unit shading normals, ``normal_indices`` (T, 3);
     - ``uvs`` (K, 2) texture coordinates (primvar ``st``), ``uv_indices`` (T, 3);
@@ -121,7 +121,7 @@ class Mesh:
     - ``textures``: shader input name ("diffuseColor", "emissiveColor",
       "opacity") -> :class:`Texture`;
     - ``opacity`` and ``opacity_threshold`` (UsdPreviewSurface): a cut-out where
-      opacity < threshold, once the kernels do cut-outs;
+      opacity < threshold (the "opacity" texture, else the constant);
     - ``subdivision``: the mesh's subdivisionScheme ("none" when it is flat);
     - ``instances``: how many instances of one prototype this mesh holds.
     """
@@ -249,13 +249,13 @@ LIGHT_TYPES = (RectLight, DiskLight, SphereLight, PointLight, DistantLight)
 
 @dataclass
 class Texture:
-    """A UsdUVTexture feeding one shader input, as authored; the kernels do not sample it yet.
+    """A UsdUVTexture feeding one shader input, as authored; the kernels look it up per hit.
 
     ``file`` is the resolved path; ``channels`` the output read ("rgb", "r", "a", ...).
     ``scale``/``bias``/``fallback`` are RGBA. ``st_transform`` is the 3x3 matrix of
     a UsdTransform2d applied to (s, t, 1) as a row vector (identity without one).
     ``mean`` is the texture's mean value after colour-space decoding, scale and
-    bias (None when no image library could read it): the renderer's stand-in.
+    bias (None when no image library could read it): what light selection uses.
     """
 
     file: str
@@ -277,8 +277,8 @@ class DomeLight:
     """A UsdLux DomeLight: radiance ``radiance`` from every direction, times ``texture_file`` if set.
 
     ``to_world`` orients the map (USD row-vector layout); ``texture_format`` is
-    UsdLux's inputs:texture:format ("automatic", "latlong", ...). Not rendered yet:
-    kept in ``Scene.dome_lights``, apart from ``Scene.lights``.
+    UsdLux's inputs:texture:format ("automatic", "latlong"). Kept in
+    ``Scene.dome_lights``, apart from ``Scene.lights``; the renderer lights with the first.
     """
 
     radiance: np.ndarray

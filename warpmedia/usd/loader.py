@@ -10,9 +10,9 @@ per kind, with a count and one prim.
 Geometry is read once per prototype (native instances, PointInstancer
 prototypes, nested instancers) and placed by pxr's own transforms, all
 instances at once (one matmul). A mesh becomes one Scene mesh per material
-bound to it or to its GeomSubsets. What the kernels cannot shade yet (normals,
-uvs, per-point colours, textures, dome lights) is read into the Scene in full
-and rendered by a stand-in constant, with a warning.
+bound to it or to its GeomSubsets. Normals, uvs, per-corner colours, textures,
+cut-out opacity and dome lights are read into the Scene in full for the kernels;
+what they still cannot shade is rendered by a stand-in constant, with a warning.
 
 A camera that sits in a medium with no authored clippingRange gets a near plane
 of 0, not USD's fallback of 1 unit, so that the fog starts at the lens as in a

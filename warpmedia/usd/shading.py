@@ -11,9 +11,10 @@ source's output, never its own authored value. A source is one of
   scale, bias, fallback, colour space and the st primvar (possibly through a
   ``UsdTransform2d``) kept in a :class:`warpmedia.render.scene.Texture`.
 
-The kernels cannot look textures or colours up per point yet, so a texture is
-rendered as its mean colour, read with OpenImageIO (the ``textures`` extra);
-without it, as the texture's authored fallback.
+The kernels look textures up per hit; the loader keeps each texture's mean
+colour (read with OpenImageIO, the ``textures`` extra) as the mesh's constant,
+which light selection uses. Without OpenImageIO, the texture's authored
+fallback stands in, warned.
 """
 
 import math
