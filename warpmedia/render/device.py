@@ -58,7 +58,7 @@ class Light:
     spot_axis: wp.vec3
     cone_angle: wp.float32
     cone_start: wp.float32
-    face: wp.int32  # a triangle light's triangle, for its textured emission; -1 otherwise
+    textured_face: wp.int32  # 1 + a triangle light's triangle when its emission is textured; 0 otherwise
 
 
 @wp.struct
@@ -534,9 +534,9 @@ def sample_light(scene: SceneData, light: Light, u1: float, u2: float) -> LightS
             ls.radiance = wp.vec3(0.0, 0.0, 0.0)
         return ls
     ls = sample_light_shape(light, u1, u2)
-    if light.kind == LIGHT_TRIANGLE and light.face >= 0:
+    if light.kind == LIGHT_TRIANGLE and light.textured_face > 0:
         bary = triangle_barycentrics(light, ls.position)
-        ls.radiance = surface_emission(scene, light.face, bary[0], bary[1])
+        ls.radiance = surface_emission(scene, light.textured_face - 1, bary[0], bary[1])
     return ls
 
 

@@ -342,7 +342,6 @@ class DeviceScene:
             d.kind = dev.LIGHT_DOME
             d.cos_half_angle = 1.0
             d.cone_angle = -1.0
-            d.face = -1
             d.radiance = _v3(scene.dome_lights[0].radiance)
             lights.append(d)
             # the flux a dome of its mean radiance sends through the scene's bounding disk
@@ -356,7 +355,6 @@ class DeviceScene:
         if not lights:
             placeholder = dev.Light()
             placeholder.cone_angle = -1.0
-            placeholder.face = -1
             lights, power = [placeholder], np.ones(1)
         cdf = np.cumsum(power) / np.sum(power)
         cdf[-1] = 1.0
@@ -439,7 +437,6 @@ class DeviceScene:
                 raise ValueError(f"unknown light type {type(light).__name__}")
             d.area = float(area)
             d.cone_angle = -1.0
-            d.face = -1
             spot = getattr(light, "spot", None)
             if spot is not None:
                 cutoff = np.radians(float(spot.cone_angle_deg))
@@ -472,7 +469,7 @@ class DeviceScene:
                 d.cos_half_angle = 1.0
                 d.cone_angle = -1.0
                 # a textured emitter's radiance is looked up at each sample; it is picked by area x its mean
-                d.face = int(self.first_triangle[id(mesh)] + k) if textured else -1
+                d.textured_face = int(self.first_triangle[id(mesh)] + k + 1) if textured else 0
                 lights.append(d)
                 power.append(np.pi * areas[k] * _luminance(mesh.emission))
         power = np.maximum(np.asarray(power, dtype=np.float64), 0.0)
