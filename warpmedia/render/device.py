@@ -15,6 +15,7 @@ import warp as wp
 import warpmedia.sampling as ws
 
 from .dome import DomeData, dome_pdf, dome_radiance, sample_dome
+from .grid import GridDevice
 from .texture import SOURCE_CONSTANT, SOURCE_TEXTURE, SurfaceShading, TextureRecord, corner_vec2, corner_vec3, texture_color, texture_scalar
 
 wp.set_module_options({"enable_backward": False})
@@ -67,6 +68,7 @@ class MediumData:
     sigma_s: wp.vec3
     g: wp.float32
     sampler_sigma_t: wp.float32  # the scalar extinction the distance samplers see
+    grid: wp.int32  # -1: homogeneous; else an index into SceneData.grids (sigma_t, sigma_s at density 1)
 
 
 @wp.struct
@@ -107,6 +109,8 @@ class SceneData:
     cutout_root: wp.int32
     dome: DomeData
     media: wp.array(dtype=MediumData)
+    grids: wp.array(dtype=GridDevice)  # grid media (render/grid.py)
+    majorants: wp.array(dtype=wp.float32)  # every grid's majorant blocks, GridDevice.majorant_offset on
     global_medium: wp.int32  # -1: vacuum outside bounded media
     camera_medium: wp.int32
     lights: wp.array(dtype=Light)

@@ -14,6 +14,7 @@ import warp as wp
 from . import device as dev
 from . import texture as tex
 from .dome import DomeData
+from .grid import upload_grids
 from .images import read_rgba, wrap_code
 from .scene import DiskLight, DistantLight, Mesh, PointLight, RectLight, Scene, SphereLight
 
@@ -324,8 +325,10 @@ class DeviceScene:
         )
 
         media = []
-        for m in scene.media or []:
+        grid_index, self.arrays["grids"], self.arrays["majorants"], self._grid_volumes = upload_grids(scene.media or [], device, scene.global_medium)
+        for m, grid in zip(scene.media or [], grid_index):
             md = dev.MediumData()
+            md.grid = grid
             md.sigma_t = _v3(m.sigma_t)
             md.sigma_s = _v3(m.sigma_s)
             md.g = float(m.g)
@@ -333,6 +336,7 @@ class DeviceScene:
             media.append(md)
         if not media:
             media.append(dev.MediumData())
+            media[0].grid = -1
         self.arrays["media"] = wp.array(media, dtype=dev.MediumData, device=device)
 
         lights, power = self._lights(scene, shading)
