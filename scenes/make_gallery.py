@@ -145,6 +145,17 @@ def box(stage, path, lo, hi, material=None, inward=False):
     return mesh(stage, path, pts, faces, material)
 
 
+def cube(stage, path, scale, center):
+    """A UsdGeom.Cube of unit size, scaled and placed."""
+    prim = UsdGeom.Cube.Define(stage, path)
+    prim.CreateSizeAttr(1.0)
+    m = Gf.Matrix4d(1.0)
+    m.SetScale(Gf.Vec3d(*scale))
+    m.SetTranslateOnly(Gf.Vec3d(*center))
+    set_transform(prim.GetPrim(), m)
+    return prim
+
+
 def icosphere(subdivisions):
     t = (1 + 5**0.5) / 2
     verts = [np.array(v, float) / np.linalg.norm(v) for v in
@@ -215,12 +226,7 @@ def mesh_light_box(path):
     glow = surface_material(stage, "/World/Materials/Glow", (0.0, 0.0, 0.0), emissive=(8.0, 5.0, 2.5))
     ball = mesh(stage, "/World/Glow", verts * 0.25, faces, glow)
     set_transform(ball.GetPrim(), Gf.Matrix4d(1.0).SetTranslate(Gf.Vec3d(0.0, 0.7, 0.0)))
-    smoke = UsdGeom.Cube.Define(stage, "/World/SmokeBox")
-    smoke.CreateSizeAttr(1.0)
-    m = Gf.Matrix4d(1.0)
-    m.SetScale(Gf.Vec3d(1.6, 1.4, 1.6))
-    m.SetTranslateOnly(Gf.Vec3d(0.0, 0.7, 0.0))
-    set_transform(smoke.GetPrim(), m)
+    smoke = cube(stage, "/World/SmokeBox", (1.6, 1.4, 1.6), (0.0, 0.7, 0.0))
     bind(smoke, medium_material(stage, "/World/Materials/Smoke", (0.1, 0.1, 0.1), (1.2, 1.2, 1.2), 0.3))
     return stage
 
@@ -317,12 +323,7 @@ def sedan_under_dome(path):
         wheel.GetPrim().SetInstanceable(True)
         turn = Gf.Matrix4d(1.0).SetRotate(Gf.Rotation(Gf.Vec3d(0, 1, 0), 180.0 if turned else 0.0))
         set_transform(wheel.GetPrim(), turn * Gf.Matrix4d(1.0).SetTranslate(Gf.Vec3d(*position)))
-    haze = UsdGeom.Cube.Define(stage, "/World/Haze")
-    haze.CreateSizeAttr(1.0)
-    m = Gf.Matrix4d(1.0)
-    m.SetScale(Gf.Vec3d(9.0, 3.0, 9.0))
-    m.SetTranslateOnly(Gf.Vec3d(0.0, 1.501, 0.0))
-    set_transform(haze.GetPrim(), m)
+    haze = cube(stage, "/World/Haze", (9.0, 3.0, 9.0), (0.0, 1.501, 0.0))
     bind(haze, medium_material(stage, "/World/Materials/Haze", (0.005, 0.005, 0.005), (0.06, 0.06, 0.06), 0.6))
     sky_file = os.path.join(os.path.dirname(path), "textures", "sky_latlong.exr")
     write_sky(sky_file)

@@ -201,28 +201,41 @@ def camera_clip(cam: CameraData, d: wp.vec3, depth: float) -> float:
 
 
 @wp.func
-def query_hit(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float, root: int) -> Hit:
-    """The closest triangle of the BVH subtree ``root`` (-1: all of them) along a ray."""
+def no_hit() -> Hit:
     h = Hit()
     h.t = FLOAT_INF
     h.face = -1
     h.material = -1
+    return h
+
+
+@wp.func
+def query_hit(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float, root: int) -> Hit:
+    """The closest triangle of the BVH subtree ``root`` (-1: all of them) along a ray."""
+    h = no_hit()
     if scene.has_triangles == 0 or not (max_t > 0.0):
         return h
     if scene.has_cutouts != 0:
         return query_past_cutouts(scene, o, d, max_t, root)
     q = wp.mesh_query_ray(scene.mesh, o, d, wp.min(max_t, 3.0e38), root)
     if q.result:
-        h.t = q.t
-        h.face = q.face
-        h.u = q.u
-        h.v = q.v
-        h.material = scene.tri_material[q.face]
-        n = wp.normalize(q.normal)
-        h.normal = n
-        h.front = 0
-        if wp.dot(n, d) < 0.0:
-            h.front = 1
+        return hit_record(scene, q.t, q.face, q.u, q.v, q.normal, d)
+    return h
+
+
+@wp.func
+def hit_record(scene: SceneData, t: float, face: int, u: float, v: float, normal: wp.vec3, d: wp.vec3) -> Hit:
+    h = Hit()
+    h.t = t
+    h.face = face
+    h.u = u
+    h.v = v
+    h.material = scene.tri_material[face]
+    n = wp.normalize(normal)
+    h.normal = n
+    h.front = 0
+    if wp.dot(n, d) < 0.0:
+        h.front = 1
     return h
 
 
@@ -241,27 +254,14 @@ def cut_out(scene: SceneData, face: int, u: float, v: float) -> wp.bool:
 @wp.func
 def query_past_cutouts(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float, root: int) -> Hit:
     """The closest hit that is not cut out: the query is repeated from just past each cut-out hit."""
-    h = Hit()
-    h.t = FLOAT_INF
-    h.face = -1
-    h.material = -1
+    h = no_hit()
     base = float(0.0)
     q = wp.mesh_query_ray(scene.mesh, o, d, wp.min(max_t, 3.0e38), root)
     for k in range(MAX_CUTOUT_HITS):
         if not q.result:
             return h
         if not cut_out(scene, q.face, q.u, q.v):
-            h.t = base + q.t
-            h.face = q.face
-            h.u = q.u
-            h.v = q.v
-            h.material = scene.tri_material[q.face]
-            n = wp.normalize(q.normal)
-            h.normal = n
-            h.front = 0
-            if wp.dot(n, d) < 0.0:
-                h.front = 1
-            return h
+            return hit_record(scene, base + q.t, q.face, q.u, q.v, q.normal, d)
         p = o + d * (base + q.t)
         base = base + q.t + offset_length(scene, p)
         if not (base < max_t):
