@@ -8,6 +8,7 @@ import warp as wp
 
 import warpmedia as wm
 from warpmedia.render.dome import DomeData, dome_radiance
+from warpmedia.render.texture import TextureRecord
 from warpmedia.render.scene import DomeLight
 from warpmedia.render.upload import DeviceScene
 from render_scenes import icosphere, quad_mesh
@@ -69,9 +70,9 @@ def test_a_stage_lit_only_by_a_dome_renders_lit(tmp_path):
 
 
 @wp.kernel(enable_backward=False)
-def dome_lookup(dome: DomeData, texels: wp.array(dtype=wp.vec4), dirs: wp.array(dtype=wp.vec3), out: wp.array(dtype=wp.vec3)):
+def dome_lookup(dome: DomeData, textures: wp.array(dtype=TextureRecord), texels: wp.array(dtype=wp.vec4), dirs: wp.array(dtype=wp.vec3), out: wp.array(dtype=wp.vec3)):
     i = wp.tid()
-    out[i] = dome_radiance(dome, texels, dirs[i])
+    out[i] = dome_radiance(dome, textures, texels, dirs[i])
 
 
 def latlong_direction(u, v):
@@ -98,5 +99,5 @@ def test_latlong_texel_centres_come_back_in_the_usdlux_orientation(device, tmp_p
     local = latlong_direction((cols + 0.5) / w, (rows + 0.5) / h).reshape(-1, 3)
     world = local @ to_world[:3, :3]
     out = wp.zeros(len(world), dtype=wp.vec3, device=device)
-    wp.launch(dome_lookup, dim=len(world), inputs=[ds.data.dome, ds.data.texels, wp.array(world.astype(np.float32), dtype=wp.vec3, device=device), out], device=device)
+    wp.launch(dome_lookup, dim=len(world), inputs=[ds.data.dome, ds.data.textures, ds.data.texels, wp.array(world.astype(np.float32), dtype=wp.vec3, device=device), out], device=device)
     np.testing.assert_allclose(out.numpy(), 2.0 * image.reshape(-1, 3), rtol=2e-3)

@@ -11,6 +11,7 @@ import warp as wp
 
 import warpmedia as wm
 from warpmedia.render.dome import DomeData, dome_pdf, sample_dome
+from warpmedia.render.texture import TextureRecord
 from warpmedia.render.scene import DomeLight
 from warpmedia.render.upload import DeviceScene
 from render_reference import gauss
@@ -19,19 +20,28 @@ W, H = 16, 8
 
 
 @wp.kernel(enable_backward=False)
-def draw(dome: DomeData, texels: wp.array(dtype=wp.vec4), seed: int, dirs: wp.array(dtype=wp.vec3), pdfs: wp.array(dtype=wp.float32), again: wp.array(dtype=wp.float32)):
+def draw(
+    dome: DomeData,
+    textures: wp.array(dtype=TextureRecord),
+    texels: wp.array(dtype=wp.vec4),
+    table: wp.array(dtype=wp.float32),
+    seed: int,
+    dirs: wp.array(dtype=wp.vec3),
+    pdfs: wp.array(dtype=wp.float32),
+    again: wp.array(dtype=wp.float32),
+):
     i = wp.tid()
     state = wp.rand_init(seed, i)
-    s = sample_dome(dome, texels, wp.randf(state), wp.randf(state))
+    s = sample_dome(dome, textures, texels, table, wp.randf(state), wp.randf(state))
     dirs[i] = s.direction
     pdfs[i] = s.pdf
-    again[i] = dome_pdf(dome, s.direction)
+    again[i] = dome_pdf(dome, table, s.direction)
 
 
 @wp.kernel(enable_backward=False)
-def evaluate(dome: DomeData, dirs: wp.array(dtype=wp.vec3), pdfs: wp.array(dtype=wp.float32)):
+def evaluate(dome: DomeData, table: wp.array(dtype=wp.float32), dirs: wp.array(dtype=wp.vec3), pdfs: wp.array(dtype=wp.float32)):
     i = wp.tid()
-    pdfs[i] = dome_pdf(dome, dirs[i])
+    pdfs[i] = dome_pdf(dome, table, dirs[i])
 
 
 def sky(tmp_path, rotation):
@@ -63,7 +73,7 @@ def cell_probabilities(ds, rotation, n=6):
     local = np.stack([np.cos(lat) * np.sin(lon), np.sin(lat), np.cos(lat) * np.cos(lon)], axis=-1).reshape(-1, 3)
     world = local @ rotation
     out = wp.zeros(len(world), dtype=wp.float32)
-    wp.launch(evaluate, dim=len(world), inputs=[ds.data.dome, wp.array(world.astype(np.float32), dtype=wp.vec3), out])
+    wp.launch(evaluate, dim=len(world), inputs=[ds.data.dome, ds.data.dome_table, wp.array(world.astype(np.float32), dtype=wp.vec3), out])
     pdf = out.numpy().astype(np.float64).reshape(H, n, W, n)
     weight = np.sin(np.pi * vv).reshape(H, n, W, n) * 2 * np.pi**2 / (W * H) * wx[None, :, None, None] * wx[None, None, None, :]
     return (pdf * weight).sum(axis=(1, 3))
@@ -80,7 +90,7 @@ def test_the_dome_pdf_integrates_to_one_and_matches_its_samples(tmp_path, name):
     assert abs(probs.sum() - 1.0) < 2e-3
     n = 400_000
     dirs, pdfs, again = wp.zeros(n, dtype=wp.vec3), wp.zeros(n, dtype=wp.float32), wp.zeros(n, dtype=wp.float32)
-    wp.launch(draw, dim=n, inputs=[ds.data.dome, ds.data.texels, 7, dirs, pdfs, again])
+    wp.launch(draw, dim=n, inputs=[ds.data.dome, ds.data.textures, ds.data.texels, ds.data.dome_table, 7, dirs, pdfs, again])
     d = dirs.numpy().astype(np.float64)
     np.testing.assert_allclose(np.linalg.norm(d, axis=1), 1.0, atol=1e-5)
     # the pdf a sample carries is the density the lookup gives its direction (but within float rounding of a

@@ -15,7 +15,7 @@ import warp as wp
 import warpmedia.sampling as ws
 
 from .dome import DomeData, dome_pdf, dome_radiance, sample_dome
-from .texture import SOURCE_CONSTANT, SOURCE_TEXTURE, SurfaceShading, TextureRecord, corner_vec2, corner_vec3, texture_color, texture_scalar
+from .texture import SOURCE_CONSTANT, SOURCE_TEXTURE, SurfaceShading, TextureRecord, corner_value, texture_color, texture_scalar
 
 wp.set_module_options({"enable_backward": False})
 
@@ -97,15 +97,17 @@ class SceneData:
     mat_emission: wp.array(dtype=wp.vec3)
     mat_medium: wp.array(dtype=wp.int32)  # -1: opaque surface; else the medium inside this boundary
     mat_shading: wp.array(dtype=SurfaceShading)
-    # per-corner attributes, three entries per triangle (length 1 when no mesh has them)
-    corner_normal: wp.array(dtype=wp.vec3)
-    corner_uv: wp.array(dtype=wp.vec2)
-    corner_color: wp.array(dtype=wp.vec3)
+    # per-corner attributes, each a run of three entries per triangle, where some mesh has them (uvs as (s, t, 0))
+    corners: wp.array(dtype=wp.vec3)
+    corner_normal_offset: wp.int32
+    corner_uv_offset: wp.int32
+    corner_color_offset: wp.int32
     textures: wp.array(dtype=TextureRecord)
     texels: wp.array(dtype=wp.vec4)
     has_cutouts: wp.int32  # cut-out triangles are in BVH group 2, apart from the opaque ones
     cutout_root: wp.int32
     dome: DomeData
+    dome_table: wp.array(dtype=wp.float32)
     media: wp.array(dtype=MediumData)
     global_medium: wp.int32  # -1: vacuum outside bounded media
     camera_medium: wp.int32
@@ -247,7 +249,7 @@ def cut_out(scene: SceneData, face: int, u: float, v: float) -> wp.bool:
         return False
     opacity = sh.opacity
     if sh.opacity_source == SOURCE_TEXTURE:
-        opacity = texture_scalar(scene.texels, scene.textures[sh.opacity_texture], corner_vec2(scene.corner_uv, face, u, v))
+        opacity = texture_scalar(scene.texels, scene.textures[sh.opacity_texture], surface_uv(scene, face, u, v))
     return opacity < sh.opacity_threshold
 
 
@@ -346,7 +348,7 @@ def dome_light_pdf(scene: SceneData, d: wp.vec3) -> float:
     """The solid-angle density with which next-event estimation draws direction d from the dome (0 without one)."""
     if scene.dome.present == 0:
         return 0.0
-    return light_pick_probability(scene, scene.dome.light_index) * dome_pdf(scene.dome, d)
+    return light_pick_probability(scene, scene.dome.light_index) * dome_pdf(scene.dome, scene.dome_table, d)
 
 
 @wp.func
@@ -443,7 +445,8 @@ def surface_uv(scene: SceneData, face: int, u: float, v: float) -> wp.vec2:
     sh = scene.mat_shading[scene.tri_material[face]]
     if sh.has_uvs == 0:
         return wp.vec2(0.0, 0.0)
-    return corner_vec2(scene.corner_uv, face, u, v)
+    st = corner_value(scene.corners, scene.corner_uv_offset, face, u, v)
+    return wp.vec2(st[0], st[1])
 
 
 @wp.func
@@ -465,7 +468,7 @@ def surface_albedo(scene: SceneData, face: int, u: float, v: float) -> wp.vec3:
         c = texture_color(scene.texels, scene.textures[sh.diffuse_texture], surface_uv(scene, face, u, v))
         return wp.vec3(wp.clamp(c[0], 0.0, 1.0), wp.clamp(c[1], 0.0, 1.0), wp.clamp(c[2], 0.0, 1.0))
     if sh.diffuse_source != SOURCE_CONSTANT:
-        c = corner_vec3(scene.corner_color, face, u, v)
+        c = corner_value(scene.corners, scene.corner_color_offset, face, u, v)
         return wp.vec3(wp.clamp(c[0], 0.0, 1.0), wp.clamp(c[1], 0.0, 1.0), wp.clamp(c[2], 0.0, 1.0))
     return scene.mat_albedo[material]
 
@@ -476,7 +479,7 @@ def shading_normal(scene: SceneData, face: int, u: float, v: float, facing: wp.v
     sh = scene.mat_shading[scene.tri_material[face]]
     if sh.shading_normals == 0:
         return facing
-    n = corner_vec3(scene.corner_normal, face, u, v)
+    n = corner_value(scene.corners, scene.corner_normal_offset, face, u, v)
     length = wp.length(n)
     if not (length > 0.0):
         return facing
@@ -523,7 +526,7 @@ def sample_light(scene: SceneData, light: Light, u1: float, u2: float) -> LightS
     """A point on a light (a direction for distant lights and the dome), its density and its radiance there."""
     if light.kind == LIGHT_DOME:
         ls = LightSample()
-        ds = sample_dome(scene.dome, scene.texels, u1, u2)
+        ds = sample_dome(scene.dome, scene.textures, scene.texels, scene.dome_table, u1, u2)
         ls.distant = 1
         ls.direction = ds.direction
         ls.pdf = ds.pdf
@@ -688,7 +691,7 @@ def first_visible_light(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float) 
 @wp.func
 def distant_radiance_seen(scene: SceneData, d: wp.vec3) -> wp.vec3:
     """Radiance of the dome and of the distant lights whose cones contain direction d (escaping rays)."""
-    total = dome_radiance(scene.dome, scene.texels, d)
+    total = dome_radiance(scene.dome, scene.textures, scene.texels, d)
     for i in range(scene.light_count):
         light = scene.lights[i]
         if light.kind == LIGHT_DISTANT and light.cos_half_angle < 1.0:

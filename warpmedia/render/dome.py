@@ -30,15 +30,16 @@ class DomeData:
     light_index: wp.int32  # its entry in SceneData.lights
     radiance: wp.vec3  # colour x intensity x 2^exposure
     textured: wp.int32
-    texture: TextureRecord
+    texture: wp.int32  # its map's record in SceneData.textures
     axis_x: wp.vec3  # the dome frame's axes in world space (orthonormal)
     axis_y: wp.vec3
     axis_z: wp.vec3
     width: wp.int32  # the distribution's grid: one cell per texel
     height: wp.int32
-    func: wp.array(dtype=wp.float32)  # cell weights, rows top to bottom, normalised to mean 1
-    marginal_cdf: wp.array(dtype=wp.float32)  # height + 1 entries
-    conditional_cdf: wp.array(dtype=wp.float32)  # height rows of width + 1 entries
+    # the distribution's table (SceneData.dome_table), three runs one after the other: the cell weights
+    # (rows top to bottom, mean 1), the rows' CDF (height + 1 entries), each row's CDF (width + 1 entries)
+    marginal_offset: wp.int32
+    conditional_offset: wp.int32
 
 
 @wp.struct
@@ -84,18 +85,18 @@ def dome_uv(dome: DomeData, d: wp.vec3) -> wp.vec2:
 
 
 @wp.func
-def dome_radiance(dome: DomeData, texels: wp.array(dtype=wp.vec4), d: wp.vec3) -> wp.vec3:
+def dome_radiance(dome: DomeData, textures: wp.array(dtype=TextureRecord), texels: wp.array(dtype=wp.vec4), d: wp.vec3) -> wp.vec3:
     """The radiance arriving from world direction d (0 without a dome)."""
     if dome.present == 0:
         return wp.vec3(0.0, 0.0, 0.0)
     if dome.textured == 0:
         return dome.radiance
     uv = dome_uv(dome, d)
-    return wp.cw_mul(dome.radiance, texture_color(texels, dome.texture, wp.vec2(uv[0], 1.0 - uv[1])))
+    return wp.cw_mul(dome.radiance, texture_color(texels, textures[dome.texture], wp.vec2(uv[0], 1.0 - uv[1])))
 
 
 @wp.func
-def dome_pdf(dome: DomeData, d: wp.vec3) -> float:
+def dome_pdf(dome: DomeData, table: wp.array(dtype=wp.float32), d: wp.vec3) -> float:
     """The solid-angle density with which sample_dome draws direction d."""
     if dome.textured == 0:
         return INV_FOUR_PI
@@ -105,11 +106,13 @@ def dome_pdf(dome: DomeData, d: wp.vec3) -> float:
         return 0.0
     col = wp.min(int(uv[0] * float(dome.width)), dome.width - 1)
     row = wp.min(int(uv[1] * float(dome.height)), dome.height - 1)
-    return dome.func[row * dome.width + col] / (2.0 * PI * PI * sin_theta)
+    return table[row * dome.width + col] / (2.0 * PI * PI * sin_theta)
 
 
 @wp.func
-def sample_dome(dome: DomeData, texels: wp.array(dtype=wp.vec4), u1: float, u2: float) -> DomeSample:
+def sample_dome(
+    dome: DomeData, textures: wp.array(dtype=TextureRecord), texels: wp.array(dtype=wp.vec4), table: wp.array(dtype=wp.float32), u1: float, u2: float
+) -> DomeSample:
     """A direction toward the dome, its density and the radiance from it."""
     s = DomeSample()
     if dome.textured == 0:
@@ -120,19 +123,20 @@ def sample_dome(dome: DomeData, texels: wp.array(dtype=wp.vec4), u1: float, u2: 
         s.pdf = INV_FOUR_PI
         s.radiance = dome.radiance
         return s
-    row = find_interval(dome.marginal_cdf, 0, dome.height, u1)
-    c0 = dome.marginal_cdf[row]
-    dv = (u1 - c0) / wp.max(dome.marginal_cdf[row + 1] - c0, 1.0e-30)
-    offset = row * (dome.width + 1)
-    col = find_interval(dome.conditional_cdf, offset, dome.width, u2)
-    c1 = dome.conditional_cdf[offset + col]
-    du = (u2 - c1) / wp.max(dome.conditional_cdf[offset + col + 1] - c1, 1.0e-30)
+    m = dome.marginal_offset
+    row = find_interval(table, m, dome.height, u1)
+    c0 = table[m + row]
+    dv = (u1 - c0) / wp.max(table[m + row + 1] - c0, 1.0e-30)
+    offset = dome.conditional_offset + row * (dome.width + 1)
+    col = find_interval(table, offset, dome.width, u2)
+    c1 = table[offset + col]
+    du = (u2 - c1) / wp.max(table[offset + col + 1] - c1, 1.0e-30)
     u = (float(col) + wp.clamp(du, 0.0, 1.0)) / float(dome.width)
     v = (float(row) + wp.clamp(dv, 0.0, 1.0)) / float(dome.height)
     s.direction = dome_direction(dome, u, v)
     sin_theta = wp.sin(PI * v)
     s.pdf = 0.0
     if sin_theta > 0.0:
-        s.pdf = dome.func[row * dome.width + col] / (2.0 * PI * PI * sin_theta)
-    s.radiance = wp.cw_mul(dome.radiance, texture_color(texels, dome.texture, wp.vec2(u, 1.0 - v)))
+        s.pdf = table[row * dome.width + col] / (2.0 * PI * PI * sin_theta)
+    s.radiance = wp.cw_mul(dome.radiance, texture_color(texels, textures[dome.texture], wp.vec2(u, 1.0 - v)))
     return s

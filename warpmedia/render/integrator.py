@@ -323,15 +323,17 @@ def continue_path(scene: SceneData, first: PathVertex, throughput: wp.vec3, max_
         if nxt.kind == VERTEX_ESCAPED:
             # the dome seen by a path ray; the first vertex's direct light was estimated by next-event alone
             if depth > 2 and scene.dome.present != 0:
-                seen = wp.cw_mul(wp.cw_mul(beta, nxt.weight), dome_radiance(scene.dome, scene.texels, d))
+                seen = wp.cw_mul(wp.cw_mul(beta, nxt.weight), dome_radiance(scene.dome, scene.textures, scene.texels, d))
                 total = total + seen * power_heuristic(scatter_pdf, dome_light_pdf(scene, d))
             break
         beta = wp.cw_mul(beta, nxt.weight)
+        # MIS against the dome only where the path goes on to sample the complementary escape
+        mis = depth < max_depth
         if nxt.kind == VERTEX_MEDIUM:
-            direct, state = direct_at_medium(scene, nxt.position, nxt.medium, -d, True, state)
+            direct, state = direct_at_medium(scene, nxt.position, nxt.medium, -d, mis, state)
             total = total + wp.cw_mul(beta, direct)
         else:
-            direct, state = direct_at_surface(scene, nxt.position, nxt.normal, nxt.shading, nxt.albedo, nxt.medium, True, state)
+            direct, state = direct_at_surface(scene, nxt.position, nxt.normal, nxt.shading, nxt.albedo, nxt.medium, mis, state)
             total = total + wp.cw_mul(beta, direct)
         if depth >= 3:
             survive = wp.clamp(max3(beta), 0.05, 0.95)

@@ -192,7 +192,7 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
                 elif scene.dome.present != 0:
                     # the dome is the background beyond the far clip too, through what lies past it
                     beyond = wp.cw_mul(beta, segment_transmittance(scene, seg.medium, FLOAT_INF))
-                    radiance = radiance + wp.cw_mul(beyond, dome_radiance(scene.dome, scene.texels, d))
+                    radiance = radiance + wp.cw_mul(beyond, dome_radiance(scene.dome, scene.textures, scene.texels, d))
                 break
             if seg.kind == SEGMENT_SURFACE:
                 radiance, state = shade_camera_hit(scene, seg, beta, radiance, state)

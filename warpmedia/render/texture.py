@@ -10,8 +10,8 @@ st follows USD's convention: (0, 0) is the image's bottom-left corner.
 Per-material :class:`SurfaceShading` records say where each UsdPreviewSurface
 input comes from (the material's constant, the mesh's per-corner colours, or a
 texture), and whether the mesh has per-corner shading normals; the corner
-arrays hold three entries per triangle, interpolated with the hit's
-barycentrics. Nothing here depends on the rest of the renderer.
+attributes (normals, uvs, colours: one run of three entries per triangle each,
+in one array) are interpolated with the hit's barycentrics. Nothing here depends on the rest of the renderer.
 """
 
 import warp as wp
@@ -57,7 +57,7 @@ class SurfaceShading:
     opacity_texture: wp.int32
     opacity: wp.float32
     opacity_threshold: wp.float32  # > 0: a cut-out where opacity < threshold
-    shading_normals: wp.int32  # 1: corner_normal holds this mesh's per-corner shading normals
+    shading_normals: wp.int32  # 1: SceneData.corners holds this mesh's per-corner shading normals
     has_uvs: wp.int32
 
 
@@ -123,13 +123,7 @@ def texture_scalar(texels: wp.array(dtype=wp.vec4), rec: TextureRecord, st: wp.v
 
 
 @wp.func
-def corner_vec3(values: wp.array(dtype=wp.vec3), face: int, u: float, v: float) -> wp.vec3:
-    """A per-corner attribute at wp.mesh_query_ray's barycentrics (u, v): corners 0 and 1 weigh u and v."""
-    k = face * 3
-    return values[k] * u + values[k + 1] * v + values[k + 2] * (1.0 - u - v)
-
-
-@wp.func
-def corner_vec2(values: wp.array(dtype=wp.vec2), face: int, u: float, v: float) -> wp.vec2:
-    k = face * 3
+def corner_value(values: wp.array(dtype=wp.vec3), offset: int, face: int, u: float, v: float) -> wp.vec3:
+    """A per-corner attribute (its run starts at ``offset``) at wp.mesh_query_ray's barycentrics (u, v): corners 0 and 1 weigh u and v."""
+    k = offset + face * 3
     return values[k] * u + values[k + 1] * v + values[k + 2] * (1.0 - u - v)

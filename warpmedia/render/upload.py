@@ -179,13 +179,12 @@ def surface_shading(mesh, atlas):
     return sh
 
 
-def dome_data(scene, atlas, light_index, device):
-    """The first dome light's DomeData (a lat-long map's sampling distribution included); absent without one."""
+def dome_data(scene, atlas, light_index):
+    """The first dome light's DomeData and its sampling table (a lat-long map's distribution); absent without one."""
     d = DomeData()
-    d.present, d.light_index, d.textured, d.width, d.height = 0, -1, 0, 1, 1
-    d.texture = tex.TextureRecord()
-    one = np.ones(1, dtype=np.float32)
-    arrays = dict(func=one, marginal_cdf=np.array([0.0, 1.0], np.float32), conditional_cdf=np.array([0.0, 1.0], np.float32))
+    d.present, d.light_index, d.textured, d.texture, d.width, d.height = 0, -1, 0, 0, 1, 1
+    table = np.array([1.0, 0.0, 1.0, 0.0, 1.0], dtype=np.float32)
+    d.marginal_offset, d.conditional_offset = 1, 3
     if scene.dome_lights:
         dome = scene.dome_lights[0]
         d.present, d.light_index = 1, int(light_index)
@@ -196,16 +195,13 @@ def dome_data(scene, atlas, light_index, device):
         d.axis_x, d.axis_y, d.axis_z = _v3(axes[0]), _v3(axes[1]), _v3(axes[2])
         k = atlas.add(dome.texture_file, "auto", "repeat", "clamp") if dome.texture_file else None
         if k is not None:
-            d.textured, d.texture = 1, atlas.records[k]
-            func = dome_distribution(atlas, d.texture, dome.radiance)
+            d.textured, d.texture = 1, k
+            func = dome_distribution(atlas, atlas.records[k], dome.radiance)
             d.height, d.width = func.shape
-            marginal = func.sum(axis=1)
-            arrays["func"] = func.reshape(-1).astype(np.float32)
-            arrays["marginal_cdf"] = _cdf(marginal)
-            arrays["conditional_cdf"] = np.concatenate([_cdf(row) for row in func]).astype(np.float32)
-    for name, a in arrays.items():
-        setattr(d, name, wp.array(a, dtype=wp.float32, device=device))
-    return d, arrays
+            runs = [func.reshape(-1), _cdf(func.sum(axis=1))] + [_cdf(row) for row in func]
+            d.marginal_offset, d.conditional_offset = func.size, func.size + d.height + 1
+            table = np.concatenate(runs).astype(np.float32)
+    return d, table
 
 
 def _cdf(weights):
@@ -276,14 +272,20 @@ class DeviceScene:
                     corners[name].append((triangles, values[index].reshape(-1, width)))
                     used[name] = True
             triangles += n
-        self.corner_arrays = {}
-        for name, width in (("normal", 3), ("uv", 2), ("color", 3)):
-            # three entries per triangle where any mesh has the attribute, else one placeholder
-            a = np.zeros((3 * triangles if used[name] else 1, width), dtype=np.float32)
-            for first, values in corners[name]:
-                a[3 * first : 3 * first + len(values)] = values
-            self.corner_arrays[name] = a
+        # one run of three entries per triangle for each attribute some mesh has (uvs as (s, t, 0)), one placeholder else
+        runs, offsets = [np.zeros((1, 3), dtype=np.float32)], {}
+        size = 1
+        for name in ("normal", "uv", "color"):
+            offsets[name] = size if used[name] else 0
+            if used[name]:
+                a = np.zeros((3 * triangles, 3), dtype=np.float32)
+                for first, values in corners[name]:
+                    a[3 * first : 3 * first + len(values), : values.shape[1]] = values
+                runs.append(a)
+                size += len(a)
+        self.corners = np.concatenate(runs)
         data = dev.SceneData()
+        data.corner_normal_offset, data.corner_uv_offset, data.corner_color_offset = offsets["normal"], offsets["uv"], offsets["color"]
         self.triangle_count = int(sum(len(i) for i in indices))
         if self.triangle_count:
             grp = np.concatenate(groups)
@@ -318,9 +320,7 @@ class DeviceScene:
             mat_emission=wp.array(np.array(emission, dtype=np.float32), dtype=wp.vec3, device=device),
             mat_medium=wp.array(np.array(mat_medium, dtype=np.int32), dtype=wp.int32, device=device),
             mat_shading=wp.array(shading, dtype=tex.SurfaceShading, device=device),
-            corner_normal=wp.array(self.corner_arrays["normal"], dtype=wp.vec3, device=device),
-            corner_uv=wp.array(self.corner_arrays["uv"], dtype=wp.vec2, device=device),
-            corner_color=wp.array(self.corner_arrays["color"], dtype=wp.vec3, device=device),
+            corners=wp.array(self.corners, dtype=wp.vec3, device=device),
         )
 
         media = []
@@ -336,7 +336,8 @@ class DeviceScene:
         self.arrays["media"] = wp.array(media, dtype=dev.MediumData, device=device)
 
         lights, power = self._lights(scene, shading)
-        self.dome, self.dome_arrays = dome_data(scene, atlas, len(lights), device)
+        self.dome, dome_table = dome_data(scene, atlas, len(lights))
+        self.arrays["dome_table"] = wp.array(dome_table, dtype=wp.float32, device=device)
         if scene.dome_lights:
             d = dev.Light()
             d.kind = dev.LIGHT_DOME
@@ -347,7 +348,8 @@ class DeviceScene:
             # the flux a dome of its mean radiance sends through the scene's bounding disk
             mean = np.asarray(scene.dome_lights[0].radiance, dtype=np.float64)
             if self.dome.textured:
-                mean = mean * atlas.texels()[self.dome.texture.offset : self.dome.texture.offset + self.dome.width * self.dome.height, :3].mean(axis=0)
+                record = atlas.records[self.dome.texture]
+                mean = mean * atlas.texels()[record.offset : record.offset + record.width * record.height, :3].mean(axis=0)
             power = np.append(power, max(np.pi * _luminance(mean) * np.pi * self.radius**2, 0.0))
             if power.sum() <= 0:
                 power = np.ones(len(power))
