@@ -16,7 +16,7 @@ import warpmedia.sampling as ws
 
 from .dome import DomeData, dome_pdf, dome_radiance, sample_dome
 from .grid import GridDevice
-from .texture import SOURCE_CONSTANT, SOURCE_TEXTURE, SurfaceShading, TextureRecord, corner_vec2, corner_vec3, texture_color, texture_scalar
+from .texture import SOURCE_CONSTANT, SOURCE_TEXTURE, SurfaceShading, TextureRecord, corner_value, texture_color, texture_scalar
 
 wp.set_module_options({"enable_backward": False})
 
@@ -99,15 +99,17 @@ class SceneData:
     mat_emission: wp.array(dtype=wp.vec3)
     mat_medium: wp.array(dtype=wp.int32)  # -1: opaque surface; else the medium inside this boundary
     mat_shading: wp.array(dtype=SurfaceShading)
-    # per-corner attributes, three entries per triangle (length 1 when no mesh has them)
-    corner_normal: wp.array(dtype=wp.vec3)
-    corner_uv: wp.array(dtype=wp.vec2)
-    corner_color: wp.array(dtype=wp.vec3)
+    # per-corner attributes, each a run of three entries per triangle, where some mesh has them (uvs as (s, t, 0))
+    corners: wp.array(dtype=wp.vec3)
+    corner_normal_offset: wp.int32
+    corner_uv_offset: wp.int32
+    corner_color_offset: wp.int32
     textures: wp.array(dtype=TextureRecord)
     texels: wp.array(dtype=wp.vec4)
     has_cutouts: wp.int32  # cut-out triangles are in BVH group 2, apart from the opaque ones
     cutout_root: wp.int32
     dome: DomeData
+    dome_table: wp.array(dtype=wp.float32)
     media: wp.array(dtype=MediumData)
     grids: wp.array(dtype=GridDevice)  # grid media (render/grid.py)
     majorants: wp.array(dtype=wp.float32)  # every grid's majorant blocks, GridDevice.majorant_offset on
@@ -205,28 +207,41 @@ def camera_clip(cam: CameraData, d: wp.vec3, depth: float) -> float:
 
 
 @wp.func
-def query_hit(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float, root: int) -> Hit:
-    """The closest triangle of the BVH subtree ``root`` (-1: all of them) along a ray."""
+def no_hit() -> Hit:
     h = Hit()
     h.t = FLOAT_INF
     h.face = -1
     h.material = -1
+    return h
+
+
+@wp.func
+def query_hit(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float, root: int) -> Hit:
+    """The closest triangle of the BVH subtree ``root`` (-1: all of them) along a ray."""
+    h = no_hit()
     if scene.has_triangles == 0 or not (max_t > 0.0):
         return h
     if scene.has_cutouts != 0:
         return query_past_cutouts(scene, o, d, max_t, root)
     q = wp.mesh_query_ray(scene.mesh, o, d, wp.min(max_t, 3.0e38), root)
     if q.result:
-        h.t = q.t
-        h.face = q.face
-        h.u = q.u
-        h.v = q.v
-        h.material = scene.tri_material[q.face]
-        n = wp.normalize(q.normal)
-        h.normal = n
-        h.front = 0
-        if wp.dot(n, d) < 0.0:
-            h.front = 1
+        return hit_record(scene, q.t, q.face, q.u, q.v, q.normal, d)
+    return h
+
+
+@wp.func
+def hit_record(scene: SceneData, t: float, face: int, u: float, v: float, normal: wp.vec3, d: wp.vec3) -> Hit:
+    h = Hit()
+    h.t = t
+    h.face = face
+    h.u = u
+    h.v = v
+    h.material = scene.tri_material[face]
+    n = wp.normalize(normal)
+    h.normal = n
+    h.front = 0
+    if wp.dot(n, d) < 0.0:
+        h.front = 1
     return h
 
 
@@ -238,34 +253,21 @@ def cut_out(scene: SceneData, face: int, u: float, v: float) -> wp.bool:
         return False
     opacity = sh.opacity
     if sh.opacity_source == SOURCE_TEXTURE:
-        opacity = texture_scalar(scene.texels, scene.textures[sh.opacity_texture], corner_vec2(scene.corner_uv, face, u, v))
+        opacity = texture_scalar(scene.texels, scene.textures[sh.opacity_texture], surface_uv(scene, face, u, v))
     return opacity < sh.opacity_threshold
 
 
 @wp.func
 def query_past_cutouts(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float, root: int) -> Hit:
     """The closest hit that is not cut out: the query is repeated from just past each cut-out hit."""
-    h = Hit()
-    h.t = FLOAT_INF
-    h.face = -1
-    h.material = -1
+    h = no_hit()
     base = float(0.0)
     q = wp.mesh_query_ray(scene.mesh, o, d, wp.min(max_t, 3.0e38), root)
     for k in range(MAX_CUTOUT_HITS):
         if not q.result:
             return h
         if not cut_out(scene, q.face, q.u, q.v):
-            h.t = base + q.t
-            h.face = q.face
-            h.u = q.u
-            h.v = q.v
-            h.material = scene.tri_material[q.face]
-            n = wp.normalize(q.normal)
-            h.normal = n
-            h.front = 0
-            if wp.dot(n, d) < 0.0:
-                h.front = 1
-            return h
+            return hit_record(scene, base + q.t, q.face, q.u, q.v, q.normal, d)
         p = o + d * (base + q.t)
         base = base + q.t + offset_length(scene, p)
         if not (base < max_t):
@@ -350,7 +352,7 @@ def dome_light_pdf(scene: SceneData, d: wp.vec3) -> float:
     """The solid-angle density with which next-event estimation draws direction d from the dome (0 without one)."""
     if scene.dome.present == 0:
         return 0.0
-    return light_pick_probability(scene, scene.dome.light_index) * dome_pdf(scene.dome, d)
+    return light_pick_probability(scene, scene.dome.light_index) * dome_pdf(scene.dome, scene.dome_table, d)
 
 
 @wp.func
@@ -447,7 +449,8 @@ def surface_uv(scene: SceneData, face: int, u: float, v: float) -> wp.vec2:
     sh = scene.mat_shading[scene.tri_material[face]]
     if sh.has_uvs == 0:
         return wp.vec2(0.0, 0.0)
-    return corner_vec2(scene.corner_uv, face, u, v)
+    st = corner_value(scene.corners, scene.corner_uv_offset, face, u, v)
+    return wp.vec2(st[0], st[1])
 
 
 @wp.func
@@ -469,7 +472,7 @@ def surface_albedo(scene: SceneData, face: int, u: float, v: float) -> wp.vec3:
         c = texture_color(scene.texels, scene.textures[sh.diffuse_texture], surface_uv(scene, face, u, v))
         return wp.vec3(wp.clamp(c[0], 0.0, 1.0), wp.clamp(c[1], 0.0, 1.0), wp.clamp(c[2], 0.0, 1.0))
     if sh.diffuse_source != SOURCE_CONSTANT:
-        c = corner_vec3(scene.corner_color, face, u, v)
+        c = corner_value(scene.corners, scene.corner_color_offset, face, u, v)
         return wp.vec3(wp.clamp(c[0], 0.0, 1.0), wp.clamp(c[1], 0.0, 1.0), wp.clamp(c[2], 0.0, 1.0))
     return scene.mat_albedo[material]
 
@@ -480,7 +483,7 @@ def shading_normal(scene: SceneData, face: int, u: float, v: float, facing: wp.v
     sh = scene.mat_shading[scene.tri_material[face]]
     if sh.shading_normals == 0:
         return facing
-    n = corner_vec3(scene.corner_normal, face, u, v)
+    n = corner_value(scene.corners, scene.corner_normal_offset, face, u, v)
     length = wp.length(n)
     if not (length > 0.0):
         return facing
@@ -527,7 +530,7 @@ def sample_light(scene: SceneData, light: Light, u1: float, u2: float) -> LightS
     """A point on a light (a direction for distant lights and the dome), its density and its radiance there."""
     if light.kind == LIGHT_DOME:
         ls = LightSample()
-        ds = sample_dome(scene.dome, scene.texels, u1, u2)
+        ds = sample_dome(scene.dome, scene.textures, scene.texels, scene.dome_table, u1, u2)
         ls.distant = 1
         ls.direction = ds.direction
         ls.pdf = ds.pdf
@@ -692,7 +695,7 @@ def first_visible_light(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float) 
 @wp.func
 def distant_radiance_seen(scene: SceneData, d: wp.vec3) -> wp.vec3:
     """Radiance of the dome and of the distant lights whose cones contain direction d (escaping rays)."""
-    total = dome_radiance(scene.dome, scene.texels, d)
+    total = dome_radiance(scene.dome, scene.textures, scene.texels, d)
     for i in range(scene.light_count):
         light = scene.lights[i]
         if light.kind == LIGHT_DISTANT and light.cos_half_angle < 1.0:
