@@ -1,0 +1,25 @@
+"""A dome over a grid medium: the two features of branches shade and grid together, as a furnace."""
+
+import numpy as np
+import pytest
+
+import warpmedia as wm
+from warpmedia.render.scene import DomeLight
+from test_grid_render import box_grid
+
+L = np.array([0.7, 1.0, 1.3])
+
+
+@pytest.mark.parametrize("g", [0.0, 0.6])
+def test_a_non_absorbing_lumpy_grid_under_a_uniform_dome_stays_at_L(device, g):
+    # chromatic sigma_s, so that delta tracking's per-channel weights must reach every vertex, the escapes included
+    values = (0.2 + 1.8 * np.random.default_rng(4).random((5, 4, 6))).astype(np.float32)
+    grid = box_grid([-1, -1, -1], [1, 1, 1], (5, 4, 6), values=values, sigma_a=[0, 0, 0], sigma_s=[0.6, 0.8, 1.0], g=g, name="lumpy")
+    cam = wm.Camera.look_at([0, 0, 5], [0, 0, 0], fov_x_deg=20, resolution=(5, 5))
+    scene = wm.Scene(camera=cam, meshes=[grid.boundary(0)], media=[grid], dome_lights=[DomeLight(L)])
+    images = np.array([wm.render(scene, spp=64, seed=s, max_depth=64, device=device).mean(axis=(0, 1)) for s in range(40)], dtype=np.float64)
+    # nothing absorbs and everything around is radiance L: every path carries L (the image mean is tested, as
+    # in test_dome_lighting's fog furnace). Dropping the grid weights on escaping paths misses by about 10 se.
+    mean, se = images.mean(axis=0), images.std(axis=0, ddof=1) / np.sqrt(len(images))
+    assert np.all(np.abs(mean - L) <= 5.0 * se), (mean, se)
+    assert np.all(se < 0.02 * L)
