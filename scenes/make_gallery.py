@@ -25,9 +25,9 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 GALLERY = {}
 
 
-def scene(name, description):
+def scene(name, description, registry=GALLERY):
     def register(build):
-        GALLERY[name] = (description, build)
+        registry[name] = (description, build)
         return build
 
     return register
@@ -353,12 +353,12 @@ def sedan_under_dome(path):
     return stage
 
 
-def write_gallery(names=None):
+def write_gallery(names=None, registry=GALLERY, folder=HERE):
     written = []
-    for name, (description, build) in GALLERY.items():
+    for name, (description, build) in registry.items():
         if names and name not in names:
             continue
-        path = os.path.join(HERE, f"{name}.usda")
+        path = os.path.join(folder, f"{name}.usda")
         if os.path.exists(path):
             os.unlink(path)
         stage = build(path)
