@@ -522,8 +522,17 @@ def triangle_barycentrics(light: Light, p: wp.vec3) -> wp.vec2:
 
 
 @wp.func
-def sample_light(scene: SceneData, light: Light, u1: float, u2: float) -> LightSample:
-    """A point on a light (a direction for distant lights and the dome), its density and its radiance there."""
+def reads_maps(light: Light) -> wp.bool:
+    """Whether a light's samples need the scene's maps: the dome, and triangles of a textured emitter."""
+    return light.kind == LIGHT_DOME or light.textured_face > 0
+
+
+@wp.func
+def sample_mapped_light(scene: SceneData, light: Light, u1: float, u2: float) -> LightSample:
+    """A sample of a light that ``reads_maps``: a dome direction, or a point on a textured emitter with its radiance there.
+
+    Kept apart from ``sample_light`` so that the other lights' samples do not take the scene.
+    """
     if light.kind == LIGHT_DOME:
         ls = LightSample()
         ds = sample_dome(scene.dome, scene.textures, scene.texels, scene.dome_table, u1, u2)
@@ -536,15 +545,14 @@ def sample_light(scene: SceneData, light: Light, u1: float, u2: float) -> LightS
             ls.pdf = 1.0
             ls.radiance = wp.vec3(0.0, 0.0, 0.0)
         return ls
-    ls = sample_light_shape(light, u1, u2)
-    if light.kind == LIGHT_TRIANGLE and light.textured_face > 0:
-        bary = triangle_barycentrics(light, ls.position)
-        ls.radiance = surface_emission(scene, light.textured_face - 1, bary[0], bary[1])
+    ls = sample_light(light, u1, u2)
+    bary = triangle_barycentrics(light, ls.position)
+    ls.radiance = surface_emission(scene, light.textured_face - 1, bary[0], bary[1])
     return ls
 
 
 @wp.func
-def sample_light_shape(light: Light, u1: float, u2: float) -> LightSample:
+def sample_light(light: Light, u1: float, u2: float) -> LightSample:
     ls = LightSample()
     ls.radiance = light.radiance
     ls.distant = 0
@@ -587,18 +595,18 @@ def sample_light_shape(light: Light, u1: float, u2: float) -> LightSample:
 
 
 @wp.func
-def sample_light_from(scene: SceneData, light: Light, x: wp.vec3, u1: float, u2: float) -> LightSample:
+def sample_light_from(light: Light, x: wp.vec3, u1: float, u2: float) -> LightSample:
     """A light sample for next-event estimation at x: for a sphere seen from outside, uniform in the
     cone of directions it subtends (half the points of uniform area sampling are on its far side).
     The pdf stays in area measure: pdf_solid_angle * cos_light / r^2.
     """
     if light.kind != LIGHT_SPHERE:
-        return sample_light(scene, light, u1, u2)
+        return sample_light(light, u1, u2)
     to_center = light.position - x
     dist2 = wp.dot(to_center, to_center)
     r2 = light.radius * light.radius
     if dist2 <= r2 * 1.0001:
-        return sample_light(scene, light, u1, u2)
+        return sample_light(light, u1, u2)
     dist = wp.sqrt(dist2)
     axis = to_center / dist
     sin2_max = r2 / dist2
@@ -609,7 +617,7 @@ def sample_light_from(scene: SceneData, light: Light, x: wp.vec3, u1: float, u2:
     b = wp.dot(to_center, d)
     disc = b * b - (dist2 - r2)
     s = b - wp.sqrt(wp.max(disc, 0.0))
-    ls = sample_light(scene, light, u1, u2)
+    ls = sample_light(light, u1, u2)
     ls.position = x + d * s
     ls.normal = wp.normalize(ls.position - light.position)
     cos_light = wp.max(-wp.dot(ls.normal, d), 1.0e-6)

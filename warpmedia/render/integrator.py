@@ -47,7 +47,9 @@ from .device import (
     offset_along,
     phase_value,
     pick_light,
+    reads_maps,
     sample_light_from,
+    sample_mapped_light,
 )
 from .dome import dome_radiance
 from .medium import (
@@ -172,7 +174,11 @@ def light_seen_from(scene: SceneData, x: wp.vec3, rng: wp.uint32):
         return LightSample(), wp.vec3(0.0, 0.0, 1.0), 0.0, 0.0, 1.0, False, state
     index = pick_light(scene, u_pick)
     light = scene.lights[index]
-    ls = sample_light_from(scene, light, x, u1, u2)
+    ls = LightSample()
+    if reads_maps(light):
+        ls = sample_mapped_light(scene, light, u1, u2)
+    else:
+        ls = sample_light_from(light, x, u1, u2)
     d, dist = direction_to_light(ls, x)
     return ls, d, dist, light_geometry(ls, d, dist), light_pick_probability(scene, index), light.kind == LIGHT_DOME, state
 
@@ -295,6 +301,14 @@ def shade_camera_hit(scene: SceneData, seg: MediumSegment, beta: wp.vec3, radian
 
 
 @wp.func
+def scatter_density(scene: SceneData, v: PathVertex, d: wp.vec3) -> float:
+    """The solid-angle density with which continue_path draws direction d at vertex v (HG, or cosine about the shading normal)."""
+    if v.kind == VERTEX_MEDIUM:
+        return phase_value(scene, v.medium, d, -v.direction)
+    return wp.max(wp.dot(v.shading, d), 0.0) * INV_PI
+
+
+@wp.func
 def continue_path(scene: SceneData, first: PathVertex, throughput: wp.vec3, max_depth: int, rng: wp.uint32):
     """Radiance of the paths through ``first`` with 2 to max_depth vertices (next-event estimation from the second)."""
     state = rng
@@ -306,15 +320,12 @@ def continue_path(scene: SceneData, first: PathVertex, throughput: wp.vec3, max_
         u1 = wp.randf(state)
         u2 = wp.randf(state)
         d = wp.vec3()
-        scatter_pdf = float(0.0)  # the density of d, for MIS against the dome
         if v.kind == VERTEX_MEDIUM:
             d = ws.hg_sample(v.direction, scene.media[v.medium].g, u1, u2)
-            scatter_pdf = phase_value(scene, v.medium, d, -v.direction)
         else:
             d = cosine_direction(v.shading, u1, u2)
             beta = wp.cw_mul(beta, v.albedo)
             cos_s = wp.dot(v.shading, d)
-            scatter_pdf = cos_s * INV_PI
             if not (v.shading[0] == v.normal[0] and v.shading[1] == v.normal[1] and v.shading[2] == v.normal[2]):
                 # below the geometric surface nothing is reflected; above it, the terminator's shadowing
                 beta = beta * wp.where(cos_s > 0.0, lambert_cosine(v.normal, v.shading, d) / cos_s, 0.0)
@@ -324,7 +335,7 @@ def continue_path(scene: SceneData, first: PathVertex, throughput: wp.vec3, max_
             # the dome seen by a path ray; the first vertex's direct light was estimated by next-event alone
             if depth > 2 and scene.dome.present != 0:
                 seen = wp.cw_mul(wp.cw_mul(beta, nxt.weight), dome_radiance(scene.dome, scene.textures, scene.texels, d))
-                total = total + seen * power_heuristic(scatter_pdf, dome_light_pdf(scene, d))
+                total = total + seen * power_heuristic(scatter_density(scene, v, d), dome_light_pdf(scene, d))
             break
         beta = wp.cw_mul(beta, nxt.weight)
         # MIS against the dome only where the path goes on to sample the complementary escape

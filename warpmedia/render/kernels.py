@@ -30,7 +30,9 @@ from .device import (
     mean3,
     medium_params,
     pick_light,
+    reads_maps,
     sample_light,
+    sample_mapped_light,
     sample_stream,
 )
 from .distant import no_light_point, sample_distant_product
@@ -144,7 +146,9 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
             return zero, state
         index = pick_light(scene, u_pick)
         light = scene.lights[index]
-        ls = sample_light(scene, light, u1, u2)
+        ls = sample_light(light, u1, u2)
+        if reads_maps(light):
+            ls = sample_mapped_light(scene, light, u1, u2)
         lit = lit_interval(o, d, light, ls, seg.t0, seg.t1)
         if not (lit[1] > lit[0]):
             return zero, state
