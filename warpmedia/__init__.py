@@ -13,8 +13,8 @@ __version__ = "0.1.0"
 # public name -> the module that defines it
 _EXPORTS = {
     **{name: "warpmedia.render" for name in (
-        "Camera", "DiskLight", "DistantLight", "Medium", "Mesh", "PointLight", "RectLight", "Renderer", "Scene",
-        "SphereLight", "Spot", "rect_light", "render",
+        "Camera", "DiskLight", "DistantLight", "DomeLight", "Medium", "Mesh", "PointLight", "RectLight", "Renderer", "Scene",
+        "SphereLight", "Spot", "Texture", "rect_light", "render",
     )},
     **{name: "warpmedia.usd" for name in ("SceneError", "SceneWarning", "load_usd")},
 }

@@ -7,7 +7,8 @@ import importlib
 
 _EXPORTS = {
     **{name: "warpmedia.render.scene" for name in (
-        "Camera", "DiskLight", "DistantLight", "Medium", "Mesh", "PointLight", "RectLight", "Scene", "SphereLight", "Spot", "rect_light",
+        "Camera", "DiskLight", "DistantLight", "DomeLight", "Medium", "Mesh", "PointLight", "RectLight", "Scene", "SphereLight", "Spot",
+        "Texture", "rect_light",
     )},
     **{name: "warpmedia.render.techniques" for name in ("DEFAULT_TECHNIQUE", "PRODUCT", "resolve_technique", "technique_names")},
     "medium_at": "warpmedia.render.upload",
