@@ -93,10 +93,7 @@ class SceneData:
     opaque_root: wp.int32
     boundary_root: wp.int32
     tri_material: wp.array(dtype=wp.int32)
-    mat_albedo: wp.array(dtype=wp.vec3)
-    mat_emission: wp.array(dtype=wp.vec3)
-    mat_medium: wp.array(dtype=wp.int32)  # -1: opaque surface; else the medium inside this boundary
-    mat_shading: wp.array(dtype=SurfaceShading)
+    mat_shading: wp.array(dtype=SurfaceShading)  # one per material: constants, maps, medium
     # per-corner attributes, each a run of three entries per triangle, where some mesh has them (uvs as (s, t, 0))
     corners: wp.array(dtype=wp.vec3)
     corner_normal_offset: wp.int32
@@ -304,7 +301,7 @@ def occluded(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float) -> wp.bool:
 def medium_after_crossing(scene: SceneData, hit: Hit) -> wp.int32:
     """The medium on the far side of a boundary: inside it when entering through its front."""
     if hit.front != 0:
-        return scene.mat_medium[hit.material]
+        return scene.mat_shading[hit.material].medium
     return scene.global_medium
 
 
@@ -321,7 +318,7 @@ def offset_along(scene: SceneData, p: wp.vec3, d: wp.vec3) -> wp.vec3:
 
 @wp.func
 def is_boundary(scene: SceneData, material: wp.int32) -> wp.bool:
-    return scene.mat_medium[material] >= 0
+    return scene.mat_shading[material].medium >= 0
 
 
 # ---------------------------------------------------------------------------
@@ -456,7 +453,7 @@ def surface_emission(scene: SceneData, face: int, u: float, v: float) -> wp.vec3
     sh = scene.mat_shading[material]
     if sh.emission_source == SOURCE_TEXTURE:
         return texture_color(scene.texels, scene.textures[sh.emission_texture], surface_uv(scene, face, u, v))
-    return scene.mat_emission[material]
+    return sh.emission
 
 
 @wp.func
@@ -470,7 +467,7 @@ def surface_albedo(scene: SceneData, face: int, u: float, v: float) -> wp.vec3:
     if sh.diffuse_source != SOURCE_CONSTANT:
         c = corner_value(scene.corners, scene.corner_color_offset, face, u, v)
         return wp.vec3(wp.clamp(c[0], 0.0, 1.0), wp.clamp(c[1], 0.0, 1.0), wp.clamp(c[2], 0.0, 1.0))
-    return scene.mat_albedo[material]
+    return sh.albedo
 
 
 @wp.func

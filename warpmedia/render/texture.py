@@ -24,7 +24,7 @@ WRAP_MIRROR = wp.constant(2)
 WRAP_BLACK = wp.constant(3)
 
 # where a surface input comes from
-SOURCE_CONSTANT = wp.constant(0)  # the material's constant (mat_albedo, mat_emission, SurfaceShading.opacity)
+SOURCE_CONSTANT = wp.constant(0)  # the material's constant (SurfaceShading.albedo, .emission, .opacity)
 SOURCE_COLORS = wp.constant(1)  # the mesh's per-corner displayColor
 SOURCE_TEXTURE = wp.constant(2)  # a texture record
 
@@ -49,6 +49,11 @@ class TextureRecord:
 
 @wp.struct
 class SurfaceShading:
+    """A material: its constants, where each UsdPreviewSurface input comes from, and whether it bounds a medium."""
+
+    albedo: wp.vec3
+    emission: wp.vec3
+    medium: wp.int32  # -1: opaque surface; else the medium inside this boundary
     diffuse_source: wp.int32
     diffuse_texture: wp.int32
     emission_source: wp.int32

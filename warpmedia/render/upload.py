@@ -241,7 +241,7 @@ class DeviceScene:
 
         # triangles: one wp.Mesh, opaque surfaces in group 0, medium boundaries in group 1, cut-outs in group 2
         points, indices, materials, groups = [], [], [], []
-        albedo, emission, mat_medium, shading = [], [], [], []
+        shading = []  # one SurfaceShading record per material
         self.atlas = atlas = TextureAtlas()
         corners = {"normal": [], "uv": [], "color": []}
         used = {"normal": False, "uv": False, "color": False}
@@ -254,13 +254,13 @@ class DeviceScene:
             points.append(mesh.vertices)
             indices.append(mesh.triangles + offset)
             offset += len(mesh.vertices)
-            materials.append(np.full(len(mesh.triangles), len(albedo), dtype=np.int32))
+            materials.append(np.full(len(mesh.triangles), len(shading), dtype=np.int32))
             boundary = mesh.interior_medium is not None
             sh = surface_shading(mesh, atlas)
+            sh.albedo = _v3(mesh.albedo)
+            sh.emission = _v3(np.zeros(3) if boundary else mesh.emission)
+            sh.medium = int(mesh.interior_medium) if boundary else -1
             groups.append(np.full(len(mesh.triangles), 1 if boundary else (2 if sh.opacity_threshold > 0 else 0), dtype=np.int32))
-            albedo.append(mesh.albedo)
-            emission.append(np.zeros(3) if boundary else mesh.emission)
-            mat_medium.append(mesh.interior_medium if boundary else -1)
             shading.append(sh)
             n = len(mesh.triangles)
             for name, values, index, width, wanted in (
@@ -312,13 +312,10 @@ class DeviceScene:
             data.has_triangles = data.has_opaque = data.has_boundaries = data.has_cutouts = 0
             data.opaque_root = data.boundary_root = data.cutout_root = -1
             tri_material = np.zeros(1, dtype=np.int32)
-            albedo, emission, mat_medium = [np.zeros(3)], [np.zeros(3)], [-1]
             shading = [surface_shading(Mesh(np.zeros((0, 3)), np.zeros((0, 3))), atlas)]
+            shading[0].medium = -1
         self.arrays = dict(
             tri_material=wp.array(tri_material, dtype=wp.int32, device=device),
-            mat_albedo=wp.array(np.array(albedo, dtype=np.float32), dtype=wp.vec3, device=device),
-            mat_emission=wp.array(np.array(emission, dtype=np.float32), dtype=wp.vec3, device=device),
-            mat_medium=wp.array(np.array(mat_medium, dtype=np.int32), dtype=wp.int32, device=device),
             mat_shading=wp.array(shading, dtype=tex.SurfaceShading, device=device),
             corners=wp.array(self.corners, dtype=wp.vec3, device=device),
         )
