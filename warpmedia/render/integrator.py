@@ -174,11 +174,9 @@ def light_seen_from(scene: SceneData, x: wp.vec3, rng: wp.uint32):
         return LightSample(), wp.vec3(0.0, 0.0, 1.0), 0.0, 0.0, 1.0, False, state
     index = pick_light(scene, u_pick)
     light = scene.lights[index]
-    ls = LightSample()
+    ls = sample_light_from(light, x, u1, u2)
     if reads_maps(light):
         ls = sample_mapped_light(scene, light, u1, u2)
-    else:
-        ls = sample_light_from(light, x, u1, u2)
     d, dist = direction_to_light(ls, x)
     return ls, d, dist, light_geometry(ls, d, dist), light_pick_probability(scene, index), light.kind == LIGHT_DOME, state
 
