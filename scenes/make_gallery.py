@@ -6,8 +6,9 @@
 Every stage is in metres (metersPerUnit = 1), Y up. Media follow the MaterialX
 convention of docs/usd-conventions.md: a Material whose outputs:volume is an
 ND_anisotropic_vdf shader, bound to a UsdVol.Volume for fog everywhere or to a
-closed gprim for a bounded medium. ``sedan_in_fog`` references pieces of a real
-asset (usd-wg's Mini Car Kit, Apache-2.0) shipped in tests/assets/usd-wg.
+closed gprim for a bounded medium. ``sedan_in_fog`` and ``sedan_under_dome``
+reference pieces of a real asset (usd-wg's Mini Car Kit, Apache-2.0) shipped in
+tests/assets/usd-wg.
 """
 
 import argparse
@@ -146,6 +147,17 @@ def box(stage, path, lo, hi, material=None, inward=False):
     return mesh(stage, path, pts, faces, material)
 
 
+def cube(stage, path, scale, center):
+    """A UsdGeom.Cube of unit size, scaled and placed."""
+    prim = UsdGeom.Cube.Define(stage, path)
+    prim.CreateSizeAttr(1.0)
+    m = Gf.Matrix4d(1.0)
+    m.SetScale(Gf.Vec3d(*scale))
+    m.SetTranslateOnly(Gf.Vec3d(*center))
+    set_transform(prim.GetPrim(), m)
+    return prim
+
+
 def icosphere(subdivisions):
     t = (1 + 5**0.5) / 2
     verts = [np.array(v, float) / np.linalg.norm(v) for v in
@@ -216,12 +228,7 @@ def mesh_light_box(path):
     glow = surface_material(stage, "/World/Materials/Glow", (0.0, 0.0, 0.0), emissive=(8.0, 5.0, 2.5))
     ball = mesh(stage, "/World/Glow", verts * 0.25, faces, glow)
     set_transform(ball.GetPrim(), Gf.Matrix4d(1.0).SetTranslate(Gf.Vec3d(0.0, 0.7, 0.0)))
-    smoke = UsdGeom.Cube.Define(stage, "/World/SmokeBox")
-    smoke.CreateSizeAttr(1.0)
-    m = Gf.Matrix4d(1.0)
-    m.SetScale(Gf.Vec3d(1.6, 1.4, 1.6))
-    m.SetTranslateOnly(Gf.Vec3d(0.0, 0.7, 0.0))
-    set_transform(smoke.GetPrim(), m)
+    smoke = cube(stage, "/World/SmokeBox", (1.6, 1.4, 1.6), (0.0, 0.7, 0.0))
     bind(smoke, medium_material(stage, "/World/Materials/Smoke", (0.1, 0.1, 0.1), (1.2, 1.2, 1.2), 0.3))
     return stage
 
@@ -281,11 +288,8 @@ CAR_KIT = "../tests/assets/usd-wg/Vehicles/USD_Mini_Car_Kit/assets"
 WHEELS = [((60, 0, 134), False), ((60, 0, -128), False), ((-60, 0, -128), True), ((-60, 0, 134), True)]
 
 
-@scene("sedan_in_fog", "A real asset, usd-wg's Mini Car Kit sedan (GeomSubset materials, four native instances of one wheel), in fog under a rect light.")
-def sedan_in_fog(path):
-    stage, settings = new_stage(path, 400, 240)
-    camera(stage, settings, eye=(5.2, 2.0, 5.6), target=(0.0, 0.9, 0.0))
-    floor(stage, material=surface_material(stage, "/World/Materials/Floor", (0.5, 0.5, 0.5)))
+def place_sedan(stage):
+    """The kit's sedan body and its four instanced wheels at /World/Sedan, standing on y = 0."""
     car = UsdGeom.Xform.Define(stage, "/World/Sedan")
     # the kit is modelled in centimetres, its wheels' axles at height 0 (wheels of radius 55)
     set_transform(car.GetPrim(), Gf.Matrix4d(1.0).SetScale(0.01) * Gf.Matrix4d(1.0).SetTranslate(Gf.Vec3d(0.0, 0.551, 0.0)))
@@ -297,8 +301,55 @@ def sedan_in_fog(path):
         wheel.GetPrim().SetInstanceable(True)
         turn = Gf.Matrix4d(1.0).SetRotate(Gf.Rotation(Gf.Vec3d(0, 1, 0), 180.0 if turned else 0.0))
         set_transform(wheel.GetPrim(), turn * Gf.Matrix4d(1.0).SetTranslate(Gf.Vec3d(*position)))
+
+
+@scene("sedan_in_fog", "A real asset, usd-wg's Mini Car Kit sedan (GeomSubset materials, four native instances of one wheel), in fog under a rect light.")
+def sedan_in_fog(path):
+    stage, settings = new_stage(path, 400, 240)
+    camera(stage, settings, eye=(5.2, 2.0, 5.6), target=(0.0, 0.9, 0.0))
+    floor(stage, material=surface_material(stage, "/World/Materials/Floor", (0.5, 0.5, 0.5)))
+    place_sedan(stage)
     rect_light(stage, "/World/Lamp", (1.5, 3.8, 1.0), (-0.4, -1.0, -0.3), 1.5, 1.5, intensity=30.0)
     global_fog(stage, absorption=(0.02, 0.02, 0.02), scattering=(0.1, 0.1, 0.1), anisotropy=0.3)
+    return stage
+
+
+def write_sky(path, width=256, height=128):
+    """A procedural lat-long sky (linear HDR, EXR): a blue zenith, a bright hazy horizon, a dark ground and a low sun."""
+    import OpenImageIO as oiio
+
+    v = (np.arange(height) + 0.5) / height
+    u = (np.arange(width) + 0.5) / width
+    lat = np.pi / 2 - np.pi * v[:, None]
+    lon = np.pi - 2 * np.pi * u[None, :]
+    d = np.stack(np.broadcast_arrays(np.cos(lat) * np.sin(lon), np.sin(lat), np.cos(lat) * np.cos(lon)), axis=-1)
+    up = np.clip(d[..., 1], 0.0, 1.0)[..., None]
+    sky = np.array([1.0, 0.95, 0.85]) * (1 - up) ** 4 + np.array([0.25, 0.45, 0.9]) * (1 - (1 - up) ** 4)
+    sky = np.where(d[..., 1:2] >= 0, sky, np.array([0.08, 0.07, 0.06]))
+    sun = np.array([np.cos(0.6) * np.sin(2.2), np.sin(0.6), np.cos(0.6) * np.cos(2.2)])
+    sky = sky + np.array([900.0, 820.0, 680.0]) * (d @ sun > np.cos(np.radians(3.0)))[..., None]
+    pixels = np.ascontiguousarray(sky.astype(np.float32))
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    out = oiio.ImageOutput.create(path)
+    out.open(path, oiio.ImageSpec(width, height, 3, oiio.FLOAT))
+    out.write_image(pixels)
+    out.close()
+
+
+@scene("sedan_under_dome", "A real asset, usd-wg's Mini Car Kit sedan (GeomSubset materials, textured lights, native instances), in a box of haze under a lat-long sky dome.")
+def sedan_under_dome(path):
+    stage, settings = new_stage(path, 400, 240)
+    camera(stage, settings, eye=(5.6, 1.6, 5.2), target=(0.0, 0.8, 0.0))
+    floor(stage, size=16.0, material=surface_material(stage, "/World/Materials/Floor", (0.45, 0.45, 0.42)))
+    place_sedan(stage)
+    haze = cube(stage, "/World/Haze", (9.0, 3.0, 9.0), (0.0, 1.501, 0.0))
+    bind(haze, medium_material(stage, "/World/Materials/Haze", (0.005, 0.005, 0.005), (0.06, 0.06, 0.06), 0.6))
+    sky_file = os.path.join(os.path.dirname(path), "textures", "sky_latlong.exr")
+    write_sky(sky_file)
+    dome = UsdLux.DomeLight.Define(stage, "/World/Sky")
+    dome.CreateTextureFileAttr(Sdf.AssetPath("./textures/sky_latlong.exr"))
+    dome.CreateTextureFormatAttr(UsdLux.Tokens.latlong)
+    dome.CreateIntensityAttr(1.0)
     return stage
 
 

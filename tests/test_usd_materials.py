@@ -55,7 +55,7 @@ def test_constant_display_color_is_the_albedo_exactly_and_is_inherited():
     assert not warns
 
 
-def test_vertex_display_color_is_kept_per_corner_averaged_as_a_stand_in_with_one_warning():
+def test_vertex_display_color_is_kept_per_corner_and_shaded_so_without_a_warning():
     stage = lit_stage()
     colours = [(1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 1, 1)]
     for name in ("A", "B"):
@@ -68,8 +68,9 @@ def test_vertex_display_color_is_kept_per_corner_averaged_as_a_stand_in_with_one
     expected_corners = np.array(colours, dtype=np.float64)[corner_points]
     np.testing.assert_array_equal(mesh.colors[mesh.color_indices], expected_corners)
     np.testing.assert_allclose(mesh.albedo, expected_corners.reshape(-1, 3).mean(axis=0))
-    averaged = [w for w in warns if "per-vertex displayColor averaged" in w]
-    assert len(averaged) == 1 and "2 meshes" in averaged[0] and "/World/A" in averaged[0]
+    # the kernels interpolate the corners' colours (tests/test_shading_surfaces.py); the mean is only the stand-in
+    # that light selection and the host see
+    assert not any("averaged" in w for w in warns)
 
 
 @pytest.mark.parametrize("interpolation", ["constant", "uniform", "vertex", "faceVarying"])
@@ -225,7 +226,8 @@ def test_texture_stand_in_is_its_srgb_decoded_mean_with_scale_and_bias_and_all_f
     assert (tex.file, tex.wrap_s, tex.wrap_t, tex.st_primvar, tex.source_color_space) == (str(tmp_path / "tex.png"), "clamp", "useMetadata", "uv", "auto")
     # UsdTransform2d: scale (2, 3), then rotate 90 degrees counter-clockwise, then translate (0.5, 0.25)
     np.testing.assert_allclose(np.array([1.0, 0.0, 1.0]) @ tex.st_transform, [0.5, 2.25, 1.0], atol=1e-6)
-    assert any("textures are rendered as their mean colour" in w for w in warns)
+    # textures are looked up in the kernels now, in the uv set they read: nothing approximated, nothing warned
+    assert not any("mean colour" in w or "primvars:st" in w or "uv set" in w for w in warns)
 
 
 def test_a_missing_texture_uses_its_fallback_else_the_input_value(tmp_path):
@@ -262,8 +264,8 @@ def test_cut_outs_and_partial_opacity_warn_once_with_a_count():
     for k in range(3):
         bind(quad_mesh(stage, f"/World/Leaf{k}"), cut)
     scene, warns = load(stage)
-    cut_warns = [w for w in warns if "cut-outs" in w]
-    assert len(cut_warns) == 1 and "3 meshes" in cut_warns[0] and "/Looks/Leaf" in cut_warns[0]
+    # a constant opacity under its threshold cuts the whole mesh out, in the kernels: no warning
+    assert not any("cut-outs" in w for w in warns)
     assert all(m.opacity == pytest.approx(0.2) and m.opacity_threshold == 0.5 for m in scene.meshes)
 
 

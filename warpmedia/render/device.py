@@ -14,7 +14,9 @@ import warp as wp
 
 import warpmedia.sampling as ws
 
+from .dome import DomeData, dome_pdf, dome_radiance, sample_dome
 from .grid import GridDevice
+from .texture import SOURCE_CONSTANT, SOURCE_TEXTURE, SurfaceShading, TextureRecord, corner_value, texture_color, texture_scalar
 
 wp.set_module_options({"enable_backward": False})
 
@@ -24,6 +26,10 @@ LIGHT_SPHERE = wp.constant(2)
 LIGHT_POINT = wp.constant(3)
 LIGHT_DISTANT = wp.constant(4)
 LIGHT_TRIANGLE = wp.constant(5)
+LIGHT_DOME = wp.constant(6)
+
+# how many cut-out hits a closest-hit query looks past
+MAX_CUTOUT_HITS = 64
 
 # how many medium boundaries a ray may cross before it is given up
 MAX_CROSSINGS = 64
@@ -53,6 +59,7 @@ class Light:
     spot_axis: wp.vec3
     cone_angle: wp.float32
     cone_start: wp.float32
+    textured_face: wp.int32  # 1 + a triangle light's triangle when its emission is textured; 0 otherwise
 
 
 @wp.struct
@@ -88,9 +95,18 @@ class SceneData:
     opaque_root: wp.int32
     boundary_root: wp.int32
     tri_material: wp.array(dtype=wp.int32)
-    mat_albedo: wp.array(dtype=wp.vec3)
-    mat_emission: wp.array(dtype=wp.vec3)
-    mat_medium: wp.array(dtype=wp.int32)  # -1: opaque surface; else the medium inside this boundary
+    mat_shading: wp.array(dtype=SurfaceShading)  # one per material: constants, maps, medium
+    # per-corner attributes, each a run of three entries per triangle, where some mesh has them (uvs as (s, t, 0))
+    corners: wp.array(dtype=wp.vec3)
+    corner_normal_offset: wp.int32
+    corner_uv_offset: wp.int32
+    corner_color_offset: wp.int32
+    textures: wp.array(dtype=TextureRecord)
+    texels: wp.array(dtype=wp.vec4)
+    has_cutouts: wp.int32  # cut-out triangles are in BVH group 2, apart from the opaque ones
+    cutout_root: wp.int32
+    dome: DomeData
+    dome_table: wp.array(dtype=wp.float32)
     media: wp.array(dtype=MediumData)
     grids: wp.array(dtype=GridDevice)  # grid media (render/grid.py)
     majorants: wp.array(dtype=wp.float32)  # every grid's majorant blocks, GridDevice.majorant_offset on
@@ -129,6 +145,8 @@ class Hit:
     front: wp.int32  # 1 when the ray arrived from the front side
     material: wp.int32
     face: wp.int32
+    u: wp.float32  # wp.mesh_query_ray's barycentrics
+    v: wp.float32
 
 
 # ---------------------------------------------------------------------------
@@ -186,24 +204,72 @@ def camera_clip(cam: CameraData, d: wp.vec3, depth: float) -> float:
 
 
 @wp.func
-def query_hit(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float, root: int) -> Hit:
-    """The closest triangle of the BVH subtree ``root`` (-1: all of them) along a ray."""
+def no_hit() -> Hit:
     h = Hit()
     h.t = FLOAT_INF
     h.face = -1
     h.material = -1
+    return h
+
+
+@wp.func
+def query_hit(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float, root: int) -> Hit:
+    """The closest triangle of the BVH subtree ``root`` (-1: all of them) along a ray."""
+    h = no_hit()
     if scene.has_triangles == 0 or not (max_t > 0.0):
         return h
+    if scene.has_cutouts != 0:
+        return query_past_cutouts(scene, o, d, max_t, root)
     q = wp.mesh_query_ray(scene.mesh, o, d, wp.min(max_t, 3.0e38), root)
     if q.result:
-        h.t = q.t
-        h.face = q.face
-        h.material = scene.tri_material[q.face]
-        n = wp.normalize(q.normal)
-        h.normal = n
-        h.front = 0
-        if wp.dot(n, d) < 0.0:
-            h.front = 1
+        return hit_record(scene, q.t, q.face, q.u, q.v, q.normal, d)
+    return h
+
+
+@wp.func
+def hit_record(scene: SceneData, t: float, face: int, u: float, v: float, normal: wp.vec3, d: wp.vec3) -> Hit:
+    h = Hit()
+    h.t = t
+    h.face = face
+    h.u = u
+    h.v = v
+    h.material = scene.tri_material[face]
+    n = wp.normalize(normal)
+    h.normal = n
+    h.front = 0
+    if wp.dot(n, d) < 0.0:
+        h.front = 1
+    return h
+
+
+@wp.func
+def cut_out(scene: SceneData, face: int, u: float, v: float) -> wp.bool:
+    """Whether a hit on triangle ``face`` falls in a cut-out (opacity < opacityThreshold): rays pass it."""
+    sh = scene.mat_shading[scene.tri_material[face]]
+    if not (sh.opacity_threshold > 0.0):
+        return False
+    opacity = sh.opacity
+    if sh.opacity_source == SOURCE_TEXTURE:
+        opacity = texture_scalar(scene.texels, scene.textures[sh.opacity_texture], surface_uv(scene, face, u, v))
+    return opacity < sh.opacity_threshold
+
+
+@wp.func
+def query_past_cutouts(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float, root: int) -> Hit:
+    """The closest hit that is not cut out: the query is repeated from just past each cut-out hit."""
+    h = no_hit()
+    base = float(0.0)
+    q = wp.mesh_query_ray(scene.mesh, o, d, wp.min(max_t, 3.0e38), root)
+    for k in range(MAX_CUTOUT_HITS):
+        if not q.result:
+            return h
+        if not cut_out(scene, q.face, q.u, q.v):
+            return hit_record(scene, base + q.t, q.face, q.u, q.v, q.normal, d)
+        p = o + d * (base + q.t)
+        base = base + q.t + offset_length(scene, p)
+        if not (base < max_t):
+            return h
+        q = wp.mesh_query_ray(scene.mesh, o + d * base, d, wp.min(max_t - base, 3.0e38), root)
     return h
 
 
@@ -225,6 +291,11 @@ def occluded(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float) -> wp.bool:
     """Whether an opaque surface lies on the open segment o + t d, 0 < t < max_t."""
     if scene.has_opaque == 0 or not (max_t > 0.0):
         return False
+    if scene.has_cutouts != 0:
+        # opaque triangles by any hit (group 0), cut-out ones by closest hits past their holes (group 2)
+        if scene.opaque_root >= 0 and wp.mesh_query_ray_anyhit(scene.mesh, o, d, wp.min(max_t, 3.0e38), scene.opaque_root):
+            return True
+        return query_hit(scene, o, d, max_t, scene.cutout_root).t < max_t
     if scene.has_boundaries == 0:
         return wp.mesh_query_ray_anyhit(scene.mesh, o, d, wp.min(max_t, 3.0e38))
     return wp.mesh_query_ray_anyhit(scene.mesh, o, d, wp.min(max_t, 3.0e38), scene.opaque_root)
@@ -234,7 +305,7 @@ def occluded(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float) -> wp.bool:
 def medium_after_crossing(scene: SceneData, hit: Hit) -> wp.int32:
     """The medium on the far side of a boundary: inside it when entering through its front."""
     if hit.front != 0:
-        return scene.mat_medium[hit.material]
+        return scene.mat_shading[hit.material].medium
     return scene.global_medium
 
 
@@ -251,7 +322,7 @@ def offset_along(scene: SceneData, p: wp.vec3, d: wp.vec3) -> wp.vec3:
 
 @wp.func
 def is_boundary(scene: SceneData, material: wp.int32) -> wp.bool:
-    return scene.mat_medium[material] >= 0
+    return scene.mat_shading[material].medium >= 0
 
 
 # ---------------------------------------------------------------------------
@@ -271,6 +342,14 @@ def pick_light(scene: SceneData, u: float) -> int:
         else:
             hi = mid
     return lo
+
+
+@wp.func
+def dome_light_pdf(scene: SceneData, d: wp.vec3) -> float:
+    """The solid-angle density with which next-event estimation draws direction d from the dome (0 without one)."""
+    if scene.dome.present == 0:
+        return 0.0
+    return light_pick_probability(scene, scene.dome.light_index) * dome_pdf(scene.dome, scene.dome_table, d)
 
 
 @wp.func
@@ -360,6 +439,117 @@ def cone_interval(o: wp.vec3, d: wp.vec3, apex: wp.vec3, axis: wp.vec3, cone_ang
         else:
             hi = wp.min(hi, ra)
     return wp.vec2(lo, hi)
+
+
+@wp.func
+def surface_uv(scene: SceneData, face: int, u: float, v: float) -> wp.vec2:
+    sh = scene.mat_shading[scene.tri_material[face]]
+    if sh.has_uvs == 0:
+        return wp.vec2(0.0, 0.0)
+    st = corner_value(scene.corners, scene.corner_uv_offset, face, u, v)
+    return wp.vec2(st[0], st[1])
+
+
+@wp.func
+def surface_emission(scene: SceneData, face: int, u: float, v: float) -> wp.vec3:
+    """The radiance a surface emits toward its front at barycentrics (u, v) of triangle ``face``."""
+    material = scene.tri_material[face]
+    sh = scene.mat_shading[material]
+    if sh.emission_source == SOURCE_TEXTURE:
+        return texture_color(scene.texels, scene.textures[sh.emission_texture], surface_uv(scene, face, u, v))
+    return sh.emission
+
+
+@wp.func
+def surface_albedo(scene: SceneData, face: int, u: float, v: float) -> wp.vec3:
+    """The Lambert reflectance at barycentrics (u, v) of triangle ``face``: constant, displayColor or texture."""
+    material = scene.tri_material[face]
+    sh = scene.mat_shading[material]
+    if sh.diffuse_source == SOURCE_TEXTURE:
+        c = texture_color(scene.texels, scene.textures[sh.diffuse_texture], surface_uv(scene, face, u, v))
+        return wp.vec3(wp.clamp(c[0], 0.0, 1.0), wp.clamp(c[1], 0.0, 1.0), wp.clamp(c[2], 0.0, 1.0))
+    if sh.diffuse_source != SOURCE_CONSTANT:
+        c = corner_value(scene.corners, scene.corner_color_offset, face, u, v)
+        return wp.vec3(wp.clamp(c[0], 0.0, 1.0), wp.clamp(c[1], 0.0, 1.0), wp.clamp(c[2], 0.0, 1.0))
+    return sh.albedo
+
+
+@wp.func
+def shading_normal(scene: SceneData, face: int, u: float, v: float, facing: wp.vec3) -> wp.vec3:
+    """The interpolated shading normal, on the side of the geometric normal ``facing`` (``facing`` itself without one)."""
+    sh = scene.mat_shading[scene.tri_material[face]]
+    if sh.shading_normals == 0:
+        return facing
+    n = corner_value(scene.corners, scene.corner_normal_offset, face, u, v)
+    length = wp.length(n)
+    if not (length > 0.0):
+        return facing
+    n = n / length
+    if wp.dot(n, facing) < 0.0:
+        n = -n
+    return n
+
+
+@wp.func
+def lambert_cosine(ng: wp.vec3, ns: wp.vec3, wi: wp.vec3) -> float:
+    """The Lambert lobe's cosine toward wi with shading normal ns: 0 below either hemisphere.
+
+    Where ns differs from ng, the shadow terminator is softened by Chiang et al.'s
+    (2019) shadowing term, G = min(1, ng.wi / (ns.wi ng.ns)), weight -G^3 + G^2 + G.
+    """
+    cos_g = wp.dot(ng, wi)
+    if ns[0] == ng[0] and ns[1] == ng[1] and ns[2] == ng[2]:
+        return cos_g
+    cos_s = wp.dot(ns, wi)
+    if cos_g <= 0.0 or cos_s <= 0.0:
+        return 0.0
+    g = wp.min(1.0, cos_g / (cos_s * wp.max(wp.dot(ng, ns), 1.0e-6)))
+    return cos_s * (g * (1.0 + g * (1.0 - g)))
+
+
+@wp.func
+def triangle_barycentrics(light: Light, p: wp.vec3) -> wp.vec2:
+    """wp.mesh_query_ray's (u, v) of a point p on a triangle light (the weights of its corners 0 and 1)."""
+    w = p - light.position
+    d00 = wp.dot(light.axis_u, light.axis_u)
+    d01 = wp.dot(light.axis_u, light.axis_v)
+    d11 = wp.dot(light.axis_v, light.axis_v)
+    d20 = wp.dot(w, light.axis_u)
+    d21 = wp.dot(w, light.axis_v)
+    denom = d00 * d11 - d01 * d01
+    b1 = (d11 * d20 - d01 * d21) / denom
+    b2 = (d00 * d21 - d01 * d20) / denom
+    return wp.vec2(1.0 - b1 - b2, b1)
+
+
+@wp.func
+def reads_maps(light: Light) -> wp.bool:
+    """Whether a light's samples need the scene's maps: the dome, and triangles of a textured emitter."""
+    return light.kind == LIGHT_DOME or light.textured_face > 0
+
+
+@wp.func
+def sample_mapped_light(scene: SceneData, light: Light, u1: float, u2: float) -> LightSample:
+    """A sample of a light that ``reads_maps``: a dome direction, or a point on a textured emitter with its radiance there.
+
+    Kept apart from ``sample_light`` so that the other lights' samples do not take the scene.
+    """
+    if light.kind == LIGHT_DOME:
+        ls = LightSample()
+        ds = sample_dome(scene.dome, scene.textures, scene.texels, scene.dome_table, u1, u2)
+        ls.distant = 1
+        ls.direction = ds.direction
+        ls.pdf = ds.pdf
+        ls.radiance = ds.radiance
+        ls.cone_angle = -1.0
+        if not (ds.pdf > 0.0):
+            ls.pdf = 1.0
+            ls.radiance = wp.vec3(0.0, 0.0, 0.0)
+        return ls
+    ls = sample_light(light, u1, u2)
+    bary = triangle_barycentrics(light, ls.position)
+    ls.radiance = surface_emission(scene, light.textured_face - 1, bary[0], bary[1])
+    return ls
 
 
 @wp.func
@@ -509,8 +699,8 @@ def first_visible_light(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float) 
 
 @wp.func
 def distant_radiance_seen(scene: SceneData, d: wp.vec3) -> wp.vec3:
-    """Radiance of the distant lights whose cones contain direction d (escaping rays)."""
-    total = wp.vec3(0.0, 0.0, 0.0)
+    """Radiance of the dome and of the distant lights whose cones contain direction d (escaping rays)."""
+    total = dome_radiance(scene.dome, scene.textures, scene.texels, d)
     for i in range(scene.light_count):
         light = scene.lights[i]
         if light.kind == LIGHT_DISTANT and light.cos_half_angle < 1.0:

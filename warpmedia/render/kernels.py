@@ -30,10 +30,13 @@ from .device import (
     mean3,
     medium_params,
     pick_light,
+    reads_maps,
     sample_light,
+    sample_mapped_light,
     sample_stream,
 )
 from .distant import no_light_point, sample_distant_product
+from .dome import dome_radiance
 from .grid import grid_flight, segment_control_depth
 from .integrator import (
     VERTEX_ESCAPED,
@@ -160,6 +163,8 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
         index = pick_light(scene, u_pick)
         light = scene.lights[index]
         ls = sample_light(light, u1, u2)
+        if reads_maps(light):
+            ls = sample_mapped_light(scene, light, u1, u2)
         lit = lit_interval(o, d, light, ls, seg.t0, seg.t1)
         if not (lit[1] > lit[0]):
             return zero, state
@@ -236,6 +241,10 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
             if seg.kind == SEGMENT_ESCAPE:
                 if t_far >= FLOAT_INF:
                     radiance = radiance + wp.cw_mul(beta, distant_radiance_seen(scene, d))
+                elif scene.dome.present != 0:
+                    # the dome is the background beyond the far clip too, through what lies past it
+                    beyond = wp.cw_mul(beta, segment_transmittance(scene, seg.medium, FLOAT_INF))
+                    radiance = radiance + wp.cw_mul(beyond, dome_radiance(scene.dome, scene.textures, scene.texels, d))
                 break
             if seg.kind == SEGMENT_SURFACE:
                 radiance, state = shade_camera_hit(scene, seg, beta, radiance, state)

@@ -10,9 +10,9 @@ per kind, with a count and one prim.
 Geometry is read once per prototype (native instances, PointInstancer
 prototypes, nested instancers) and placed by pxr's own transforms, all
 instances at once (one matmul). A mesh becomes one Scene mesh per material
-bound to it or to its GeomSubsets. What the kernels cannot shade yet (normals,
-uvs, per-point colours, textures, dome lights) is read into the Scene in full
-and rendered by a stand-in constant, with a warning.
+bound to it or to its GeomSubsets. Normals, uvs, per-corner colours, textures,
+cut-out opacity and dome lights are read into the Scene in full for the kernels;
+what they still cannot shade is rendered by a stand-in constant, with a warning.
 
 A camera that sits in a medium with no authored clippingRange gets a near plane
 of 0, not USD's fallback of 1 unit, so that the fog starts at the lens as in a
@@ -29,7 +29,7 @@ import numpy as np
 from ..render.scene import Camera, DiskLight, DistantLight, DomeLight, Medium, Mesh, PointLight, RectLight, Scene, SphereLight, Spot
 from .geometry import transform_normals, transform_points, winding_number
 from .meshes import MeshReading
-from .shading import SurfaceShading, authored, material_path
+from .shading import SurfaceShading, authored, have_image_library, material_path
 
 MEDIUM_SHADER_ID = "ND_anisotropic_vdf"
 DEFAULT_WIDTH = 640
@@ -569,14 +569,25 @@ class _StageReader(MeshReading, SurfaceShading):
                 self.warn(prim, "ShapingAPI on a distant light is not supported: ignored")
 
     def read_dome(self, prim):
-        """A DomeLight, kept in Scene.dome_lights for the kernel work to come; not rendered yet."""
+        """A DomeLight: uniform, or a lat-long map (other formats and unreadable maps warn and light uniformly)."""
         light = self.UsdLux.DomeLight(prim)
         texture = self.get(light.GetTextureFileAttr())
         path = (texture.resolvedPath or texture.path) if texture is not None and texture.path else None
         radiance = self.emitted(prim, self.UsdLux.LightAPI(prim), 1.0)
         fmt = str(self.get(light.GetTextureFormatAttr(), "automatic"))
+        if path and fmt not in ("automatic", "latlong"):
+            self.warn(prim, f"dome texture format {fmt} is not supported (latlong only): the dome is uniform", "dome lights")
+            path = None
+        elif path and not os.path.isfile(path):
+            self.warn(prim, f"dome texture {path} not found: the dome is uniform", "dome lights")
+            path = None
+        elif path and not have_image_library():
+            self.warn(prim, "dome textures cannot be read without OpenImageIO (pip install warpmedia[textures]): the dome is uniform", "dome lights")
+            path = None
+        if self.dome_lights:
+            self.warn(prim, "only the first DomeLight is rendered: this one is skipped", "dome lights")
+            return
         self.dome_lights.append(DomeLight(radiance, path, fmt, self.world(prim), str(prim.GetPath())))
-        self.warn(prim, "DomeLights are not rendered yet: the dome is kept in Scene.dome_lights but lights nothing", "dome lights")
 
     def point_in_medium(self, point):
         """Whether ``point`` lies in the global medium or inside a medium boundary (by its winding number)."""
@@ -586,12 +597,9 @@ class _StageReader(MeshReading, SurfaceShading):
 
     def check_lights(self):
         """A stage that nothing lights renders black: say so."""
-        if self.lights or any(m.is_emissive for m in self.meshes):
+        if self.lights or self.dome_lights or any(m.is_emissive for m in self.meshes):
             return
-        if self.dome_lights:
-            self.warn(self.dome_lights[0].name, "the stage is lit only by dome lights, which are not rendered yet: the image will be black")
-        else:
-            self.warn(None, "the stage has no lights (no UsdLux light, no emissive surface): the image will be black")
+        self.warn(None, "the stage has no lights (no UsdLux light, no emissive surface): the image will be black")
 
     # -- geometry ----------------------------------------------------------
 

@@ -11,11 +11,13 @@ source's output, never its own authored value. A source is one of
   scale, bias, fallback, colour space and the st primvar (possibly through a
   ``UsdTransform2d``) kept in a :class:`warpmedia.render.scene.Texture`.
 
-The kernels cannot look textures or colours up per point yet, so a texture is
-rendered as its mean colour, read with OpenImageIO (the ``textures`` extra);
-without it, as the texture's authored fallback. :class:`SurfaceShading`, a mixin
-of the loader's stage reader, binds materials (GeomSubsets and binding strength
-through ``ComputeBoundMaterial``) and sets each Scene mesh's stand-ins.
+The kernels look textures up per hit; the loader keeps each texture's mean
+colour (read with OpenImageIO, the ``textures`` extra) as the mesh's constant,
+which light selection uses. Without OpenImageIO, the texture's authored
+fallback stands in, warned. :class:`SurfaceShading`, a mixin of the loader's
+stage reader, binds materials (GeomSubsets and binding strength through
+``ComputeBoundMaterial``) and sets each Scene mesh's shading records and
+constants.
 """
 
 import math
@@ -255,7 +257,7 @@ def material_path(material):
 
 
 class SurfaceShading:
-    """The loader's stage reader's materials: bindings, surface sources per material, and a Scene mesh's stand-ins."""
+    """The loader's stage reader's materials: bindings, surface sources per material, and a Scene mesh's shading."""
 
 
     def bound_material(self, prim):
@@ -312,8 +314,8 @@ class SurfaceShading:
         if isinstance(source, TextureSource):
             mesh.textures[name] = source.texture
             if source.readable:
-                notes.add("textures are rendered as their mean colour until textured shading lands")
-            elif not source.texture.file:
+                return source.texture.mean  # looked up per hit by the kernels, in the uv set the texture reads
+            if not source.texture.file:
                 self.warn(source.shader, "a UsdUVTexture without a file: its fallback is used")
             else:
                 stand_in = "its fallback" if source.fallback_authored else "the input's own value"
@@ -337,6 +339,8 @@ class SurfaceShading:
                 mesh.opacities, mesh.opacity_indices = values, indices[triangles]
             if interpolation == "constant":
                 return values[0]
+            if mesh.colors is not None and name == "diffuseColor" and source.name == "displayColor":
+                return values[indices[triangles]].reshape(-1, values.shape[1]).mean(axis=0)  # shaded per corner
             word = {"uniform": "per-face", "vertex": "per-vertex", "varying": "per-vertex", "faceVarying": "per-corner"}[interpolation]
             notes.add(f"{word} {source.name} averaged per mesh until textured shading lands")
             return values[indices[triangles]].reshape(-1, values.shape[1]).mean(axis=0)
@@ -362,7 +366,9 @@ class SurfaceShading:
         mesh.opacity_threshold = float(sources.get("opacityThreshold", 0.0))
         varying_opacity = "opacity" in mesh.textures or isinstance(sources.get("opacity"), PrimvarSource) and draw.geometry.primvars.get("displayOpacity") is not None
         where = prim if material is None else material.GetPrim()
-        if mesh.opacity_threshold > 0 and (varying_opacity or mesh.opacity < mesh.opacity_threshold):
-            self.warn(where, "opacity cut-outs (opacityThreshold) are not supported yet: rendered opaque", "meshes", mesh.instances)
+        if mesh.opacity_threshold > 0 and varying_opacity and "opacity" not in mesh.textures:
+            self.warn(where, "opacity cut-outs from a primvar (displayOpacity) are not supported: its mean opacity is used", "meshes", mesh.instances)
+        elif mesh.opacity_threshold > 0:
+            pass  # cut-outs by a texture or by a constant opacity are rendered
         elif mesh.opacity < 1 or (varying_opacity and mesh.opacity_threshold <= 0):
             self.warn(where, "partial opacity is not supported: rendered opaque", "meshes", mesh.instances)
