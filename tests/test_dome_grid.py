@@ -23,3 +23,24 @@ def test_a_non_absorbing_lumpy_grid_under_a_uniform_dome_stays_at_L(device, g):
     mean, se = images.mean(axis=0), images.std(axis=0, ddof=1) / np.sqrt(len(images))
     assert np.all(np.abs(mean - L) <= 5.0 * se), (mean, se)
     assert np.all(se < 0.02 * L)
+
+
+def test_the_dome_beyond_a_far_clip_is_seen_through_what_lies_past_it(device):
+    # the camera sits in a bounded, purely absorbing box; its far clip (1) lies inside the box (half-size 2)
+    from render_scenes import box_mesh
+
+    fog = wm.Medium(sigma_a=[0.1, 0.2, 0.3], sigma_s=[0.0, 0.0, 0.0], g=0.0)
+    images = {}
+    for name, far, wall in (("unclipped", np.inf, False), ("clipped", 1.0, False), ("walled", 1.0, True)):
+        cam = wm.Camera.look_at([0, 0, 0], [0, 0, -1], fov_x_deg=20, resolution=(4, 4))
+        cam.far = far
+        meshes = [box_mesh([-2, -2, -2], [2, 2, 2], interior_medium=0)]
+        if wall:  # an opaque card past the clip, inside the box
+            meshes.append(wm.Mesh(np.array([[-5, -5, -1.5], [5, -5, -1.5], [5, 5, -1.5], [-5, 5, -1.5]], float), np.array([[0, 1, 2], [0, 2, 3]])))
+        scene = wm.Scene(camera=cam, meshes=meshes, media=[fog], dome_lights=[DomeLight(L)])
+        images[name] = wm.render(scene, spp=4, seed=1, device=device).astype(np.float64)
+    # the same pixel rays: the transmittance to the clip times the one past it is the whole box's
+    assert images["unclipped"].min() > 0.5 * np.exp(-0.3 * 2.1) * L.min()
+    np.testing.assert_allclose(images["clipped"], images["unclipped"], rtol=1e-5)
+    # what lies past the clip still blocks the dome
+    assert np.all(images["walled"] == 0.0)

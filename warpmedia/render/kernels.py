@@ -60,6 +60,7 @@ from .medium import (
     flight_through,
     grid_of,
     segment_transmittance,
+    shadow_transmittance,
     transmittance_over,
     walk_begin,
     walk_next_segment,
@@ -242,9 +243,10 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
                 if t_far >= FLOAT_INF:
                     radiance = radiance + wp.cw_mul(beta, distant_radiance_seen(scene, d))
                 elif scene.dome.present != 0:
-                    # the dome is the background beyond the far clip too, through what lies past it
-                    beyond = wp.cw_mul(beta, segment_transmittance(scene, seg.medium, FLOAT_INF))
-                    radiance = radiance + wp.cw_mul(beyond, dome_radiance(scene.dome, scene.textures, scene.texels, d))
+                    # the dome is the background beyond the far clip too, through what lies past it: surfaces
+                    # block it, and the media on to infinity (bounded ones and grids included) attenuate it
+                    beyond, state = shadow_transmittance(scene, o + d * t_far, seg.medium, d, FLOAT_INF, state)
+                    radiance = radiance + wp.cw_mul(wp.cw_mul(beta, beyond), dome_radiance(scene.dome, scene.textures, scene.texels, d))
                 break
             if seg.kind == SEGMENT_SURFACE:
                 radiance, state = shade_camera_hit(scene, seg, beta, radiance, state)
