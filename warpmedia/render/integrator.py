@@ -251,7 +251,15 @@ def direct_at_surface(scene: SceneData, x: wp.vec3, n: wp.vec3, ns: wp.vec3, alb
     if cos_s <= 0.0 or geometry <= 0.0:
         return zero, state
     start = offset_along(scene, x, n)
-    tr, state = shadow_transmittance(scene, start, medium, d, dist, state)
+    # the shadow ray is aimed at the light point from the offset start: aimed along d over dist, as from x,
+    # it met the plane of a mesh light's own triangle before its stop-short margin at grazing angles
+    shadow_d = d
+    shadow_dist = dist
+    if dist < FLOAT_INF:
+        to_light = ls.position - start
+        shadow_dist = wp.length(to_light)
+        shadow_d = to_light / shadow_dist
+    tr, state = shadow_transmittance(scene, start, medium, shadow_d, shadow_dist, state)
     weight = geometry * cos_s * INV_PI / pick
     if mis and dome:
         weight = weight * power_heuristic(ls.pdf * pick, wp.max(wp.dot(ns, d), 0.0) * INV_PI)
