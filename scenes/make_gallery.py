@@ -380,12 +380,17 @@ def render_previews(paths, spp=64):
             )
 
 
-def main():
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def gallery_arguments(description, default_spp):
+    """The options every gallery script takes: --previews, --spp and the names of the scenes to write."""
+    parser = argparse.ArgumentParser(description=description, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--previews", action="store_true", help="also render previews/NAME.png")
-    parser.add_argument("--spp", type=int, default=256, help="samples per pixel of the previews")
+    parser.add_argument("--spp", type=int, default=default_spp, help="samples per pixel of the previews")
     parser.add_argument("names", nargs="*", help="only these scenes")
-    args = parser.parse_args()
+    return parser.parse_args()
+
+
+def main():
+    args = gallery_arguments(__doc__, 256)
     paths = write_gallery(args.names)
     for p in paths:
         print(p)

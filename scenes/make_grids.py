@@ -10,7 +10,6 @@ whose filePath is the .nvdb file beside it, and binds an ND_anisotropic_vdf
 material whose coefficients the density multiplies.
 """
 
-import argparse
 import os
 import sys
 
@@ -176,11 +175,7 @@ def write_grid_scenes(names=None, folder=HERE):
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--previews", action="store_true", help="also render previews/NAME.png")
-    parser.add_argument("--spp", type=int, default=64, help="samples per pixel of the previews")
-    parser.add_argument("names", nargs="*", help="only these scenes")
-    args = parser.parse_args()
+    args = mg.gallery_arguments(__doc__, 64)
     paths = write_grid_scenes(args.names)
     for p in paths:
         print(p, f"({sum(os.path.getsize(os.path.join(HERE, f)) for f in os.listdir(HERE) if f.startswith(os.path.basename(p)[:-5] + '_'))} bytes of grids)")

@@ -3,6 +3,7 @@
 import os
 import shutil
 import subprocess
+import sys
 import textwrap
 
 import numpy as np
@@ -120,14 +121,11 @@ def test_openvdb_transform_and_types(tmp_path):
         read_grid(tmp_path / "o.vdb", "flags")
 
 
-def test_blosc_nvdb_without_blosc_names_the_extra(tmp_path):
-    try:
-        import blosc  # noqa: F401
-    except ImportError:
-        pass
-    else:
-        pytest.skip("blosc is installed")
+def test_blosc_nvdb_without_blosc_names_the_extra(tmp_path, monkeypatch):
     import struct
+
+    # blosc absent, whether or not the vdb extra is installed: a None entry makes `import blosc` fail
+    monkeypatch.setitem(sys.modules, "blosc", None)
 
     # a NanoVDB file header (magic "NanoVDB0", version 32.x, no grids) that declares blosc compression
     (tmp_path / "b.nvdb").write_bytes(struct.pack("<QIHH", 0x304244566F6E614E, 32 << 21, 0, 2))
