@@ -212,7 +212,7 @@ def no_hit() -> Hit:
     return h
 
 
-@wp.func
+@wp.func(inline=True)
 def query_hit(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float, root: int) -> Hit:
     """The closest triangle of the BVH subtree ``root`` (-1: all of them) along a ray."""
     h = no_hit()
@@ -226,7 +226,7 @@ def query_hit(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float, root: int)
     return h
 
 
-@wp.func
+@wp.func(inline=True)
 def hit_record(scene: SceneData, t: float, face: int, u: float, v: float, normal: wp.vec3, d: wp.vec3) -> Hit:
     h = Hit()
     h.t = t
@@ -242,7 +242,7 @@ def hit_record(scene: SceneData, t: float, face: int, u: float, v: float, normal
     return h
 
 
-@wp.func
+@wp.func(inline=True)
 def cut_out(scene: SceneData, face: int, u: float, v: float) -> wp.bool:
     """Whether a hit on triangle ``face`` falls in a cut-out (opacity < opacityThreshold): rays pass it."""
     sh = scene.mat_shading[scene.tri_material[face]]
@@ -254,7 +254,7 @@ def cut_out(scene: SceneData, face: int, u: float, v: float) -> wp.bool:
     return opacity < sh.opacity_threshold
 
 
-@wp.func
+@wp.func(inline=True)
 def query_past_cutouts(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float, root: int) -> Hit:
     """The closest hit that is not cut out: the query is repeated from just past each cut-out hit."""
     h = no_hit()
@@ -273,12 +273,12 @@ def query_past_cutouts(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float, r
     return h
 
 
-@wp.func
+@wp.func(inline=True)
 def closest_hit(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float) -> Hit:
     return query_hit(scene, o, d, max_t, -1)
 
 
-@wp.func
+@wp.func(inline=True)
 def boundary_hit(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float) -> Hit:
     """The closest medium boundary along a ray (opaque surfaces ignored)."""
     if scene.has_boundaries == 0:
@@ -286,7 +286,7 @@ def boundary_hit(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float) -> Hit:
     return query_hit(scene, o, d, max_t, scene.boundary_root)
 
 
-@wp.func
+@wp.func(inline=True)
 def occluded(scene: SceneData, o: wp.vec3, d: wp.vec3, max_t: float) -> wp.bool:
     """Whether an opaque surface lies on the open segment o + t d, 0 < t < max_t."""
     if scene.has_opaque == 0 or not (max_t > 0.0):

@@ -141,7 +141,7 @@ def walk_next_segment(scene: SceneData, walk: MediumWalk):
     return seg, nxt
 
 
-@wp.func
+@wp.func(inline=True)
 def segment_transmittance(scene: SceneData, medium: wp.int32, length: float) -> wp.vec3:
     """RGB transmittance over ``length`` of a medium (1 in vacuum; 0 or 1 over an infinite length)."""
     if medium < 0:
@@ -149,10 +149,14 @@ def segment_transmittance(scene: SceneData, medium: wp.int32, length: float) -> 
     st = scene.media[medium].sigma_t
     if length >= FLOAT_INF:
         return wp.vec3(wp.where(st[0] > 0.0, 0.0, 1.0), wp.where(st[1] > 0.0, 0.0, 1.0), wp.where(st[2] > 0.0, 0.0, 1.0))
+    if st[0] == st[1] and st[1] == st[2]:
+        # a grey medium: one exp gives all three channels, and the same bits as three
+        grey = wp.exp(-st[0] * length)
+        return wp.vec3(grey, grey, grey)
     return wp.vec3(wp.exp(-st[0] * length), wp.exp(-st[1] * length), wp.exp(-st[2] * length))
 
 
-@wp.func
+@wp.func(inline=True)
 def grid_of(scene: SceneData, medium: wp.int32) -> wp.int32:
     """The index of the medium's grid in scene.grids, or -1 (vacuum, or a homogeneous medium)."""
     if medium < 0:
@@ -160,7 +164,7 @@ def grid_of(scene: SceneData, medium: wp.int32) -> wp.int32:
     return scene.media[medium].grid
 
 
-@wp.func
+@wp.func(inline=True)
 def transmittance_over(scene: SceneData, medium: wp.int32, o: wp.vec3, d: wp.vec3, t0: float, t1: float, length: float, rng: wp.uint32):
     """The RGB transmittance over [t0, t1] of the ray o + t d in ``medium``, and the RNG.
 
@@ -173,7 +177,7 @@ def transmittance_over(scene: SceneData, medium: wp.int32, o: wp.vec3, d: wp.vec
     return segment_transmittance(scene, medium, length), rng
 
 
-@wp.func
+@wp.func(inline=True)
 def shadow_transmittance(scene: SceneData, x: wp.vec3, medium: wp.int32, d: wp.vec3, dist: float, rng: wp.uint32):
     """RGB transmittance from x toward d over dist (inf for a distant light), 0 if an opaque surface blocks it; and the RNG."""
     zero = wp.vec3(0.0, 0.0, 0.0)

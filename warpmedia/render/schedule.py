@@ -14,6 +14,8 @@ float32 sums per pixel, the same float64 additions), which is how it is tested
 where no GPU is.
 """
 
+import itertools
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor, wait
 
@@ -42,11 +44,14 @@ def is_cuda(device):
 class PassRunner:
     """Runs passes of a render kernel over pixels ``first_pixel .. first_pixel + n_pixels - 1``.
 
-    On the CPU the pixels are split into chunks over ``threads`` threads; with
-    ``one_launch`` (the default on CUDA) a pass is one launch over them all.
-    ``accumulate`` adds each pass to a float64 sum: a numpy array on the CPU
-    path, an array on the device on the one-launch path, copied into the host
-    array only by ``finish``.
+    On the CPU the pixels are split into chunks, and each of ``threads`` workers
+    takes the next chunk from a shared counter until none is left: one task per
+    worker and pass, and per chunk a recorded launch whose sample range is the
+    only thing set anew (a full ``wp.launch`` costs about ten times as much on
+    the host). With ``one_launch`` (the default on CUDA) a pass is one launch
+    over them all. ``accumulate`` adds each pass to a float64 sum: a numpy array
+    on the CPU path, an array on the device on the one-launch path, copied into
+    the host array only by ``finish``.
     """
 
     def __init__(self, n_pixels, threads, device="cpu", first_pixel=0, one_launch=None):
@@ -58,45 +63,73 @@ class PassRunner:
         self.chunk = self.n_pixels if self.one_launch else max(1, -(-self.n_pixels // (self.threads * CHUNKS_PER_THREAD)))
         self.pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
         self.nonfinite = 0
+        # the kernel writes out[pixel] at the pixel's index in the image, every pixel of the range each pass
+        self._values = None
+        self._nonfinite_count = None
+        self._launches = {}
         self._device_sums = None
-        self._device_values = None
-        self._device_nonfinite = None
+
+    def _buffers(self):
+        if self._values is None:
+            self._values = wp.zeros(self.first_pixel + self.n_pixels, dtype=wp.vec3, device=self.device)
+            self._nonfinite_count = wp.zeros(1, dtype=wp.int32, device=self.device)
+        return self._values, self._nonfinite_count
+
+    def _chunk_launches(self, kernel, data, seed, max_depth):
+        """One recorded launch per chunk for this kernel and its fixed arguments (sample range set per pass)."""
+        key = (id(kernel), id(data), int(seed), int(max_depth))
+        if key not in self._launches:
+            values, nonfinite = self._buffers()
+            end = self.first_pixel + self.n_pixels
+            self._launches[key] = [
+                wp.launch(
+                    kernel,
+                    dim=min(self.chunk, end - first),
+                    inputs=[data, seed, first, 0, 0, max_depth, values, nonfinite],
+                    device=self.device,
+                    record_cmd=True,
+                )
+                for first in range(self.first_pixel, end, self.chunk)
+            ]
+        return self._launches[key]
 
     def run(self, kernel, data, seed, sample_start, count, max_depth):
         """(per-pixel sums float64 (n_pixels, 3), count of non-finite samples dropped) of one pass.
 
-        On KeyboardInterrupt the chunks not yet started are cancelled, the running
-        ones are waited for, and the interrupt propagates (the pass is lost).
+        On KeyboardInterrupt the workers take no more chunks, the running ones are
+        waited for, and the interrupt propagates (the pass is lost).
         """
-        # the kernel writes out[pixel] at the pixel's index in the image
-        end = self.first_pixel + self.n_pixels
-        out = wp.zeros(end, dtype=wp.vec3, device=self.device)
-        nonfinite = wp.zeros(1, dtype=wp.int32, device=self.device)
-
-        def launch(first):
-            wp.launch(
-                kernel,
-                dim=min(self.chunk, end - first),
-                inputs=[data, seed, first, sample_start, count, max_depth, out, nonfinite],
-                device=self.device,
-            )
-
-        starts = range(self.first_pixel, end, self.chunk)
+        launches = self._chunk_launches(kernel, data, seed, max_depth)
+        values, nonfinite = self._buffers()
+        nonfinite.zero_()
+        for cmd in launches:
+            cmd.set_param_at_index(3, int(sample_start))
+            cmd.set_param_at_index(4, int(count))
         if self.pool is None:
-            for first in starts:
-                launch(first)
+            for cmd in launches:
+                cmd.launch()
         else:
-            futures = [self.pool.submit(launch, first) for first in starts]
+            # next() of an itertools.count is atomic under the GIL: each chunk goes to exactly one worker
+            counter = itertools.count()
+            stop = threading.Event()
+
+            def work():
+                while not stop.is_set():
+                    i = next(counter)
+                    if i >= len(launches):
+                        return
+                    launches[i].launch()
+
+            futures = [self.pool.submit(work) for _ in range(self.threads)]
             try:
                 for f in futures:
                     f.result()
             except KeyboardInterrupt:
-                for f in futures:
-                    f.cancel()
+                stop.set()
                 wait(futures)
                 raise
         wp.synchronize_device(self.device)
-        return out.numpy()[self.first_pixel:].astype(np.float64), int(nonfinite.numpy()[0])
+        return values.numpy()[self.first_pixel:].astype(np.float64), int(nonfinite.numpy()[0])
 
     def accumulate(self, kernel, data, seed, sample_start, count, max_depth, sums):
         """Add one pass to ``sums`` (float64 (n_pixels, 3) on the host; on the one-launch path, to its device copy)."""
@@ -105,26 +138,26 @@ class PassRunner:
             sums += values
             self.nonfinite += bad
             return
+        values, nonfinite = self._buffers()
         if self._device_sums is None:
-            # once per render: the sums so far go to the device, the pass buffers are allocated
+            # once per render: the sums so far go to the device
             self._device_sums = wp.array(sums, dtype=wp.vec3d, device=self.device)
-            self._device_values = wp.zeros(self.first_pixel + self.n_pixels, dtype=wp.vec3, device=self.device)
-            self._device_nonfinite = wp.zeros(1, dtype=wp.int32, device=self.device)
+            nonfinite.zero_()
         wp.launch(
             kernel,
             dim=self.n_pixels,
-            inputs=[data, seed, self.first_pixel, sample_start, count, max_depth, self._device_values, self._device_nonfinite],
+            inputs=[data, seed, self.first_pixel, sample_start, count, max_depth, values, nonfinite],
             device=self.device,
         )
-        wp.launch(accumulate_pass, dim=self.n_pixels, inputs=[self._device_values, self.first_pixel, self._device_sums], device=self.device)
+        wp.launch(accumulate_pass, dim=self.n_pixels, inputs=[values, self.first_pixel, self._device_sums], device=self.device)
 
     def finish(self, sums):
         """Copy the device's sums into ``sums`` (one-launch path) and return the non-finite samples dropped since the start."""
         if self._device_sums is not None:
             wp.synchronize_device(self.device)
             sums[...] = self._device_sums.numpy()
-            self.nonfinite += int(self._device_nonfinite.numpy()[0])
-            self._device_sums = self._device_values = self._device_nonfinite = None
+            self.nonfinite += int(self._nonfinite_count.numpy()[0])
+            self._device_sums = None
         bad, self.nonfinite = self.nonfinite, 0
         return bad
 
