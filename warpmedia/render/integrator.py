@@ -238,7 +238,7 @@ def direct_at_medium(scene: SceneData, x: wp.vec3, medium: wp.int32, view_dir: w
     return wp.cw_mul(tr, ls.radiance) * weight, state
 
 
-@wp.func
+@wp.func(inline=True)
 def direct_at_surface(scene: SceneData, x: wp.vec3, n: wp.vec3, ns: wp.vec3, albedo: wp.vec3, medium: wp.int32, mis: wp.bool, rng: wp.uint32):
     """Next-event estimate of reflected light at a Lambert surface point (n faces the viewer, ns its shading normal).
 
@@ -301,7 +301,7 @@ def lit_interval(o: wp.vec3, d: wp.vec3, light: Light, ls: LightSample, t0: floa
     return wp.vec2(t0, t1)
 
 
-@wp.func
+@wp.func(inline=True)
 def in_scattered(scene: SceneData, o: wp.vec3, d: wp.vec3, seg: MediumSegment, ls: LightSample, pick: float, ds: ws.DistanceSample, rng: wp.uint32):
     """The single-scattering estimate at o + ds.t d: light from ``ls`` through its shadow ray, then to the camera.
 
