@@ -5,8 +5,8 @@ the render kernel's order and with its functions (integrator.py, medium.py,
 device.py, the technique's sampler), and folds every result into the pixel's
 sum so that the compiler keeps it. Step k's cost is probe k's time less probe
 k - 1's; the last row is the real render kernel less the last probe (what the
-probes leave out: the walk's loop, surface shading at the camera hit, the seen
-lights). The host's per pass overhead is a pass of zero samples. Used by
+probes leave out: the walk's loop, the seen
+lights, the bookkeeping of the estimate). The host's per pass overhead is a pass of zero samples. Used by
 ``test_render_benchmark.py``; ``python benchmarks/sample_profile.py SCENE`` prints one.
 """
 
@@ -21,13 +21,13 @@ import warp as wp
 import warpmedia as wm
 import warpmedia.sampling as ws
 from warpmedia.render.device import SceneData, light_pick_probability, medium_params, pick_light, reads_maps, sample_light, sample_mapped_light, sample_stream
-from warpmedia.render.integrator import camera_ray, clip_to_seen_light, in_scattered, lit_interval
+from warpmedia.render.integrator import camera_ray, clip_to_seen_light, lit_interval, shade_camera_hit
 from warpmedia.render.kernels import render_kernel
-from warpmedia.render.medium import walk_begin, walk_next_segment, shadow_transmittance, transmittance_over
+from warpmedia.render.medium import SEGMENT_SURFACE, walk_begin, walk_next_segment, shadow_transmittance, transmittance_over
 from warpmedia.render.device import direction_to_light, light_geometry, phase_value
 from warpmedia.render.schedule import PassRunner
 
-STEPS = ["sample stream and jitter", "camera ray", "closest hit", "light choice", "light point", "distance sample", "shadow ray", "camera transmittance and phase"]
+STEPS = ["sample stream and jitter", "camera ray", "closest hit", "light choice", "light point", "distance sample", "shadow ray", "camera transmittance and phase", "surface shading at the hit"]
 
 _KERNELS = {}
 
@@ -58,6 +58,8 @@ def probe_kernel(technique, steps):
                     seg, walk = walk_next_segment(scene, walk)
                     seg, seen = clip_to_seen_light(scene, seg, d)
                     total = total + wp.vec3(seg.t1, float(seen), 0.0)
+                    if wp.static(steps >= 9) and seg.kind == SEGMENT_SURFACE:
+                        total, rng = shade_camera_hit(scene, seg, wp.vec3(1.0, 1.0, 1.0), total, rng)
                     if wp.static(steps >= 4) and seg.medium >= 0:
                         u_pick = wp.randf(rng)
                         u1 = wp.randf(rng)
@@ -96,10 +98,11 @@ def probe_kernel(technique, steps):
 
 
 def time_launch(kernel, inputs, n, device="cpu"):
-    t0 = time.perf_counter()
+    """CPU seconds of one launch: a CPU launch runs on the calling thread, so other load on the machine is left out."""
+    t0 = time.thread_time()
     wp.launch(kernel, dim=n, inputs=inputs, device=device)
     wp.synchronize_device(device)
-    return time.perf_counter() - t0
+    return time.thread_time() - t0
 
 
 def profile(scene_path, technique="fitted_product", resolution=(160, 120), spp=8, rounds=7):

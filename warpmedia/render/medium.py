@@ -185,6 +185,9 @@ def shadow_transmittance(scene: SceneData, x: wp.vec3, medium: wp.int32, d: wp.v
     reach = dist * (1.0 - 2.0 * scene.epsilon)  # stop short of the light's own surface
     if occluded(scene, x, d, reach):
         return zero, state
+    if scene.has_boundaries == 0:
+        # one medium all the way: the walk below would make one segment of it, [0, reach]
+        return transmittance_over(scene, medium, x, d, 0.0, reach, reach, state)
     tr = wp.vec3(1.0, 1.0, 1.0)
     walk = walk_begin(x, d, 0.0, reach, medium, 1)
     for crossing in range(MAX_CROSSINGS):
