@@ -16,8 +16,14 @@ import pytest
 
 import warpmedia as wm
 from render_scenes_bench import fog_scene, triangle_count
+from sample_profile import STEPS, profile
 
 HERE = os.path.dirname(__file__)
+# the profile's stages: a gallery scene, and two quads (a 1 x 1 rect light and a wall) in thin fog
+PROFILE_STAGES = {
+    "isotropic_fog": os.path.join(HERE, "..", "scenes", "isotropic_fog.usda"),
+    "two_quad_thin_g0": os.path.join(HERE, "stages", "two_quad_thin_g0.usda"),
+}
 TECHNIQUES = ("equiangular", "equiangular_clamped", "point_normal", "taylor_tr_normal", "bezier_tr_taylor_phase_normal", "transmittance", "product", "mis:product", "fitted_product")
 
 
@@ -34,7 +40,7 @@ def samples_per_second(scene, technique, threads, spp=4, repeats=3, max_depth=1)
     return best
 
 
-def interleaved_speeds(scene, techniques, threads, rounds, spp=8):
+def interleaved_speeds(scene, techniques, threads, rounds, spp=8, resolution=None):
     """The median camera samples/s of each technique (or (technique, threads) pair) over rounds that
     take every one in turn, so that a shared machine's slow spells fall on all of them alike.
 
@@ -42,7 +48,7 @@ def interleaved_speeds(scene, techniques, threads, rounds, spp=8):
     alone, and it read the report's fitted_product at 1.24x and 1.43x equi-angular in two runs.
     """
     keys = [t if isinstance(t, tuple) else (t, threads) for t in techniques]
-    renderers = {t: wm.Renderer(scene, technique=k[0], threads=k[1]) for t, k in zip(techniques, keys)}
+    renderers = {t: wm.Renderer(scene, technique=k[0], threads=k[1], resolution=resolution) for t, k in zip(techniques, keys)}
     for r in renderers.values():
         r.compile()
     speeds = {t: [] for t in techniques}
@@ -71,7 +77,7 @@ def test_render_throughput(benchmark, scene, technique):
 
 
 def probe(args, cache_dir):
-    env = dict(os.environ, WARP_CACHE_PATH=cache_dir, PYTHONPATH=os.pathsep.join([HERE, os.path.join(HERE, "..", "tests")]))
+    env = dict(os.environ, WARP_CACHE_PATH=cache_dir, PYTHONPATH=os.pathsep.join([os.path.join(HERE, ".."), HERE, os.path.join(HERE, "..", "tests")]))
     out = subprocess.run([sys.executable, os.path.join(HERE, "render_probe.py"), *args], check=True, capture_output=True, text=True, env=env)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -103,6 +109,37 @@ def _timed_pass(r, spp=8):
     return (time.perf_counter() - t0) / (spp * r.width * r.height)
 
 
+def profile_lines(profiles, scaling, full):
+    """render.md's section on a camera sample's time (profiles: full mode only) and on thread scaling."""
+    rounds = 7 if full else 1
+    lines = ["## A camera sample's time, step by step", ""]
+    if profiles:
+        lines += [
+            "Nanoseconds per camera sample at 1 thread, max_depth 1, `fitted_product`, 160x120, by elimination: probe kernels run the first k steps",
+            "of a camera sample with the render kernel's own functions (`benchmarks/sample_profile.py`), and a step costs the difference between",
+            f"probes k and k - 1. CPU seconds of each launch, median of {rounds} interleaved rounds of 8 spp.",
+            "",
+            "| step | " + " | ".join(f"`{name}` (ns)" for name in profiles) + " |",
+            "|---|" + "---|" * len(profiles),
+        ]
+        for i, step in enumerate(STEPS + ["the rest of the render kernel"]):
+            lines.append(f"| {step} | " + " | ".join(f"{p['rows'][i]['ns']:.0f}" for p in profiles.values()) + " |")
+        lines.append("| **the camera sample** | " + " | ".join(f"**{p['total_ns']:.0f}**" for p in profiles.values()) + " |")
+        host = next(iter(profiles.values()))["host_pass_us"]
+        lines += [
+            "",
+            "The host's work per pass (a pass of zero samples: the launches, the copy to NumPy, the float64 sums), in microseconds: "
+            + ", ".join(f"{k} {v:.0f}" for k, v in host.items()) + ".",
+            "",
+        ]
+    lines += [
+        f"Threads on `isotropic_fog` (`fitted_product`, median of {rounds} interleaved rounds): 2 threads against 1 "
+        + ", ".join(f"**{v:.2f}x** at {w}x{h}" for (w, h), v in scaling.items()) + ".",
+        "",
+    ]
+    return lines
+
+
 def test_render_report(scene, full, results_dir):
     repeats = 3 if full else 1
     speeds = interleaved_speeds(scene, TECHNIQUES, threads=2, rounds=9 if full else 1, spp=16 if full else 2)
@@ -118,6 +155,14 @@ def test_render_report(scene, full, results_dir):
         small = probe(["big", "1000", "equiangular"], cache)
         big = probe(["big", str(big_triangles), "equiangular"], cache)
     modes = sigma_t_mode_efficiency() if full else sigma_t_mode_efficiency(seeds=3, spp=2, resolution=(24, 18))
+    # nine probe kernels per stage to compile: the profile is taken in full mode only
+    profiles = {name: profile(path) for name, path in PROFILE_STAGES.items()} if full else {}
+    # thread scaling on small renders too (previews, distributed tiles): spp enough for passes of 64 spp
+    gallery_fog = wm.load_usd(PROFILE_STAGES["isotropic_fog"])
+    scaling = {}
+    for size, spp in (((160, 120), 32), ((24, 16), 512)):
+        s = interleaved_speeds(gallery_fog, [("fitted_product", 1), ("fitted_product", 2)], threads=None, rounds=7 if full else 1, spp=spp if full else 2, resolution=size)
+        scaling[size] = s[("fitted_product", 2)] / s[("fitted_product", 1)]
 
     base = speeds["equiangular"]
     lines = [
@@ -140,6 +185,7 @@ def test_render_report(scene, full, results_dir):
         f"- Memory: peak resident {big['peak_rss_mb']:.0f} MB for a {big['triangles']:,}-triangle mesh "
         f"(upload and BVH build {big['upload']:.1f} s), against {small['peak_rss_mb']:.0f} MB for {small['triangles']:,} triangles.",
         "",
+        *profile_lines(profiles, scaling, full),
         "## The scalar extinction the samplers see, on a coloured fog (sigma_s = 0.1, 0.3, 0.8)",
         "",
         "Mean relative pixel variance over 16 seeds x 8 spp, and variance x time per sample (lower is better), `product`:",
