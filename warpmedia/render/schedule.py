@@ -22,8 +22,22 @@ from concurrent.futures import ThreadPoolExecutor, wait
 import numpy as np
 import warp as wp
 
-# chunks per thread and pass: enough for threads that finish early to take more
-CHUNKS_PER_THREAD = 8
+# guided chunks: each is this share of the pixels still unassigned per thread, so that the first are
+# large (few launches) and the last small (the threads finish a pass together) ...
+GUIDED_SHARE = 0.5
+# ... down to 1 / SMALLEST_CHUNK_SHARE of a thread's share of the pass
+SMALLEST_CHUNK_SHARE = 64
+
+
+def guided_chunks(first_pixel, n_pixels, threads):
+    """[(first pixel, pixel count)] covering the pixels: decreasing chunks, for workers that take the next one free."""
+    smallest = max(1, -(-n_pixels // (threads * SMALLEST_CHUNK_SHARE)))
+    chunks, first, end = [], first_pixel, first_pixel + n_pixels
+    while first < end:
+        size = min(end - first, max(smallest, int(GUIDED_SHARE * (end - first) / threads)))
+        chunks.append((first, size))
+        first += size
+    return chunks
 # passes grow by doubling toward this many seconds each, the same way for every thread count
 PASS_SECONDS = 0.25
 MAX_PASS_SPP = 64
@@ -44,8 +58,8 @@ def is_cuda(device):
 class PassRunner:
     """Runs passes of a render kernel over pixels ``first_pixel .. first_pixel + n_pixels - 1``.
 
-    On the CPU the pixels are split into chunks, and each of ``threads`` workers
-    takes the next chunk from a shared counter until none is left: one task per
+    On the CPU the pixels are split into decreasing chunks (``guided_chunks``), and
+    each of ``threads`` workers takes the next from a shared counter until none is left: one task per
     worker and pass, and per chunk a recorded launch whose sample range is the
     only thing set anew (a full ``wp.launch`` costs about ten times as much on
     the host). With ``one_launch`` (the default on CUDA) a pass is one launch
@@ -60,7 +74,7 @@ class PassRunner:
         self.device = device
         self.one_launch = is_cuda(device) if one_launch is None else bool(one_launch)
         self.threads = 1 if self.one_launch else int(threads)
-        self.chunk = self.n_pixels if self.one_launch else max(1, -(-self.n_pixels // (self.threads * CHUNKS_PER_THREAD)))
+        self.chunks = [(self.first_pixel, self.n_pixels)] if self.one_launch else guided_chunks(self.first_pixel, self.n_pixels, self.threads)
         self.pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
         self.nonfinite = 0
         # the kernel writes out[pixel] at the pixel's index in the image, every pixel of the range each pass
@@ -80,16 +94,9 @@ class PassRunner:
         key = (id(kernel), id(data), int(seed), int(max_depth))
         if key not in self._launches:
             values, nonfinite = self._buffers()
-            end = self.first_pixel + self.n_pixels
             self._launches[key] = [
-                wp.launch(
-                    kernel,
-                    dim=min(self.chunk, end - first),
-                    inputs=[data, seed, first, 0, 0, max_depth, values, nonfinite],
-                    device=self.device,
-                    record_cmd=True,
-                )
-                for first in range(self.first_pixel, end, self.chunk)
+                wp.launch(kernel, dim=size, inputs=[data, seed, first, 0, 0, max_depth, values, nonfinite], device=self.device, record_cmd=True)
+                for first, size in self.chunks
             ]
         return self._launches[key]
 
