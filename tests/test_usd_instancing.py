@@ -1,7 +1,7 @@
 """PointInstancers and native instances: counts and world bounds against pxr's own BBoxCache, shared geometry."""
 
 import numpy as np
-from pxr import Gf, Usd, UsdGeom, Vt
+from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 from usd_stages import lit_stage, load
 
 CUBE_TRIANGLES = 12
@@ -94,6 +94,17 @@ def test_invisible_and_inactive_ids_are_masked():
     assert cubes[0].instances == 1  # cubes were ids 0, 2, 3
     expected = np.array(pi.ComputeInstanceTransformsAtTime(Usd.TimeCode.Default(), Usd.TimeCode.Default()))
     assert len(expected) == 3
+
+
+def test_per_instance_primvars_are_named_in_a_warning_and_constant_ones_are_not():
+    stage, pi = instancer_stage()
+    colors = UsdGeom.PrimvarsAPI(pi).CreatePrimvar("displayColor", Sdf.ValueTypeNames.Color3fArray, UsdGeom.Tokens.vertex)
+    colors.Set([Gf.Vec3f(1, 0, 0)] * 5)
+    _, warned = load(stage)
+    assert [w for w in warned if "per-instance primvars (displayColor)" in w and "/World/Instancer" in w]
+    colors.SetInterpolation(UsdGeom.Tokens.constant)
+    _, warned = load(stage)
+    assert not [w for w in warned if "per-instance" in w]
 
 
 def test_nested_instancers_multiply():

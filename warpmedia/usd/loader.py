@@ -354,6 +354,12 @@ class _StageReader(MeshReading, SurfaceShading):
         if not len(transforms):
             return
         transforms = np.array(transforms, dtype=np.float64).reshape(-1, 4, 4)
+        # per-instance primvars (one value per instance: vertex, varying or uniform on the instancer) would
+        # override the prototypes' own; they are not applied
+        per_instance = [str(pv.GetPrimvarName()) for pv in UsdGeom.PrimvarsAPI(prim).GetPrimvarsWithAuthoredValues()
+                        if pv.GetInterpolation() in (UsdGeom.Tokens.vertex, UsdGeom.Tokens.varying, UsdGeom.Tokens.uniform)]
+        if per_instance:
+            self.warn(prim, f"per-instance primvars ({', '.join(sorted(per_instance))}) are not applied: the prototypes' own values are used", "instancers")
         placements = self.frames_of(prim, root, frames)
         for k, path in enumerate(prototypes):
             chosen = transforms[proto_indices == k]
