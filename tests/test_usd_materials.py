@@ -135,6 +135,15 @@ def test_subdivision_meshes_are_refined_with_smooth_normals_and_one_counted_warn
     assert len(sub) == 1 and "5 meshes" in sub[0] and "/World/S0" in sub[0] and "refined 2 levels" in sub[0]
 
 
+def test_loop_subdivision_says_it_is_refined_by_catmull_clark_rules():
+    stage = lit_stage()
+    quad_mesh(stage, "/World/Tri", scheme="loop")
+    quad_mesh(stage, "/World/Quad", scheme=None)
+    _, warns = load(stage)
+    loop = [w for w in warns if "loop subdivision" in w]
+    assert len(loop) == 1 and "/World/Tri" in loop[0] and "Catmull-Clark" in loop[0]
+
+
 def test_catmull_clark_moves_a_cube_s_corners_to_five_ninths():
     """One level on a closed cube of half-size 1: each corner goes to (F + 2R + (n - 3) P) / n = 5/9 of the way."""
     from warpmedia.usd.geometry import catmull_clark
