@@ -101,3 +101,26 @@ def test_latlong_texel_centres_come_back_in_the_usdlux_orientation(device, tmp_p
     out = wp.zeros(len(world), dtype=wp.vec3, device=device)
     wp.launch(dome_lookup, dim=len(world), inputs=[ds.data.dome, ds.data.textures, ds.data.texels, wp.array(world.astype(np.float32), dtype=wp.vec3, device=device), out], device=device)
     np.testing.assert_allclose(out.numpy(), 2.0 * image.reshape(-1, 3), rtol=2e-3)
+
+
+@pytest.mark.parametrize("max_depth", [2, 3])
+def test_dome_paths_of_few_vertices_match_an_emitting_sphere_around_the_scene(device, max_depth):
+    """At a small max_depth the dome's MIS (a path ray seeing it, against next-event estimation) must count
+    each path once. An inward-facing emitting sphere of radiance L around the scene lights it exactly as a
+    uniform dome does (rays that leave hit it, nothing comes back), through the code of mesh lights instead."""
+    fog = wm.Medium(sigma_a=[0.2, 0.2, 0.2], sigma_s=[1.0, 1.5, 2.0], g=0.5)
+    floor = quad_mesh([0, -1.2, 0], [3, 0, 0], [0, 0, -3], albedo=[0.6, 0.5, 0.4])
+    cam = wm.Camera.look_at([0, 0.5, 4], [0, -0.3, 0], fov_x_deg=35, resolution=(6, 4))
+
+    def image_mean(lighting, seeds):
+        sphere = icosphere(1.0, subdivisions=2, interior_medium=0)
+        scene = wm.Scene(camera=cam, meshes=[sphere, floor] + lighting["meshes"], media=[fog], dome_lights=lighting["domes"])
+        images = [wm.render(scene, spp=64, seed=s, max_depth=max_depth, device=device).mean(axis=(0, 1)) for s in seeds]
+        images = np.array(images, dtype=np.float64)
+        return images.mean(axis=0), images.std(axis=0, ddof=1) / np.sqrt(len(images))
+
+    dome, dome_se = image_mean({"meshes": [], "domes": [DomeLight(L)]}, range(8))
+    shell = icosphere(40.0, subdivisions=3, inward=True, albedo=[0, 0, 0], emission=L)
+    enclosed, enclosed_se = image_mean({"meshes": [shell], "domes": []}, range(100, 108))
+    assert_within(dome, enclosed, np.hypot(dome_se, enclosed_se), sigmas=4.0, what=f"dome against an emitting shell, max_depth {max_depth}")
+    assert np.all(dome_se < 0.05 * dome)
