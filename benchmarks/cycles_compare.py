@@ -357,7 +357,7 @@ def run_worker(job_path):
 
 def cycles_python(explicit=None):
     """The interpreter that has bpy: --cycles-python, $WARPMEDIA_CYCLES_PYTHON, or this one if it has bpy; None if none."""
-    candidates = [explicit, os.environ.get("WARPMEDIA_CYCLES_PYTHON"), sys.executable]
+    candidates = [explicit] if explicit else [os.environ.get("WARPMEDIA_CYCLES_PYTHON"), sys.executable]
     for exe in candidates:
         if exe and subprocess.run([exe, "-c", "import bpy"], capture_output=True).returncode == 0:
             return exe
@@ -446,7 +446,8 @@ def reference_key(desc, args, extra):
     h = hashlib.sha256()
     with open(desc["stage"], "rb") as f:
         h.update(f.read())
-    h.update(json.dumps([desc, args.reference_time, args.chunks, args.threads, extra], sort_keys=True).encode())
+    where = {k: v for k, v in desc.items() if k != "stage"}  # the same stage elsewhere reuses its references
+    h.update(json.dumps([where, args.reference_time, args.chunks, args.threads, extra], sort_keys=True).encode())
     return h.hexdigest()[:20]
 
 
@@ -460,7 +461,8 @@ def references(desc, scene, args, python, workdir, log):
     chunk_time = args.reference_time / args.chunks
     out = {}
     # warpmedia
-    key = reference_key(desc, args, ["warpmedia", WARPMEDIA_REFERENCE_TECHNIQUE, code_version(), args.sampler])
+    # always warpmedia's default sampler: the reference stays put while --sampler varies
+    key = reference_key(desc, args, ["warpmedia", WARPMEDIA_REFERENCE_TECHNIQUE, code_version()])
     paths = [os.path.join(workdir, f"ref-warpmedia-{key}-{k}.exr") for k in range(args.chunks)]
     chunks, spp, loads = [], [], []
     for k, path in enumerate(paths):
@@ -472,7 +474,7 @@ def references(desc, scene, args, python, workdir, log):
             continue
         log(f"reference: warpmedia {WARPMEDIA_REFERENCE_TECHNIQUE}, chunk {k + 1}/{args.chunks}, {chunk_time:.0f} s")
         load = os.getloadavg()[0]
-        r = warpmedia_renderer(scene, WARPMEDIA_REFERENCE_TECHNIQUE, REFERENCE_SEED_BASE + k, args.threads, args.sampler)
+        r = warpmedia_renderer(scene, WARPMEDIA_REFERENCE_TECHNIQUE, REFERENCE_SEED_BASE + k, args.threads, None)
         r.render(spp=None, time_budget=chunk_time)
         write_exr(path, r.image, {"warpmedia:spp": int(r.spp), "warpmedia:load": f"{load:.2f}"})
         chunks.append(r.image)
@@ -590,7 +592,7 @@ def write_report(path, desc, args, refs, agreement, rows, summary, info):
     L.append(f"- warpmedia: {info['warpmedia']}, max_depth 1, {args.threads} threads, sampler "
              f"{args.sampler or 'the default'}; `Renderer.render(time_budget=...)` after `compile()` (compile excluded).")
     L.append(f"- References: {args.chunks} independent chunks of {args.reference_time / args.chunks:.0f} s each, "
-             f"warpmedia `{WARPMEDIA_REFERENCE_TECHNIQUE}` ({sum(refs['warpmedia']['spp'])} spp in all) and Cycles "
+             f"warpmedia `{WARPMEDIA_REFERENCE_TECHNIQUE}` with its default sampler ({sum(refs['warpmedia']['spp'])} spp in all) and Cycles "
              f"`{CYCLES_REFERENCE_METHOD}` ({sum(refs['cycles']['spp'])} spp in all), seeds {REFERENCE_SEED_BASE} and up "
              "(no equal-time render uses them).")
     L.append(f"- Load average (1 min) on this shared 2-core machine: {info['load_start']:.2f} at the start, "
