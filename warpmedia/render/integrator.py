@@ -192,26 +192,32 @@ def free_flight(scene: SceneData, o: wp.vec3, d: wp.vec3, medium: wp.int32, rng:
 
 
 @wp.func
-def light_seen_from(scene: SceneData, x: wp.vec3, rng: wp.uint32):
-    """Next-event estimation's light sample at x: a light picked by power and a point on it.
-
-    Returns (sample, unit direction to it, distance, G / pdf, pick probability, whether it is the dome, advanced RNG).
-    G / pdf is 0 where nothing is lit, also in a scene without lights; the three
-    random numbers are drawn either way, so that the path's later draws do not move.
-    """
+def uniform3(rng: wp.uint32):
+    """Next-event estimation's three random numbers (light choice, light point u1, u2), and the advanced RNG."""
     state = rng
     u_pick = wp.randf(state)
     u1 = wp.randf(state)
     u2 = wp.randf(state)
+    return wp.vec3(u_pick, u1, u2), state
+
+
+@wp.func
+def light_seen_from(scene: SceneData, x: wp.vec3, u: wp.vec3):
+    """Next-event estimation's light sample at x: a light picked by power (u[0]) and a point on it (u[1], u[2]).
+
+    Returns (sample, unit direction to it, distance, G / pdf, pick probability, whether it is the dome).
+    G / pdf is 0 where nothing is lit, also in a scene without lights; callers draw
+    the three numbers either way, so that the path's later draws do not move.
+    """
     if scene.light_count == 0:
-        return LightSample(), wp.vec3(0.0, 0.0, 1.0), 0.0, 0.0, 1.0, False, state
-    index = pick_light(scene, u_pick)
+        return LightSample(), wp.vec3(0.0, 0.0, 1.0), 0.0, 0.0, 1.0, False
+    index = pick_light(scene, u[0])
     light = scene.lights[index]
-    ls = sample_light_from(light, x, u1, u2)
+    ls = sample_light_from(light, x, u[1], u[2])
     if reads_maps(light):
-        ls = sample_mapped_light(scene, light, u1, u2)
+        ls = sample_mapped_light(scene, light, u[1], u[2])
     d, dist = direction_to_light(ls, x)
-    return ls, d, dist, light_geometry(ls, d, dist), light_pick_probability(scene, index), light.kind == LIGHT_DOME, state
+    return ls, d, dist, light_geometry(ls, d, dist), light_pick_probability(scene, index), light.kind == LIGHT_DOME
 
 
 @wp.func
@@ -227,7 +233,8 @@ def direct_at_medium(scene: SceneData, x: wp.vec3, medium: wp.int32, view_dir: w
     With ``mis`` a dome sample is weighed by the power heuristic against phase sampling.
     """
     zero = wp.vec3(0.0, 0.0, 0.0)
-    ls, d, dist, geometry, pick, dome, state = light_seen_from(scene, x, rng)
+    u, state = uniform3(rng)
+    ls, d, dist, geometry, pick, dome = light_seen_from(scene, x, u)
     if geometry <= 0.0:
         return zero, state
     tr, state = shadow_transmittance(scene, x, medium, d, dist, state)
@@ -239,14 +246,15 @@ def direct_at_medium(scene: SceneData, x: wp.vec3, medium: wp.int32, view_dir: w
 
 
 @wp.func
-def direct_at_surface(scene: SceneData, x: wp.vec3, n: wp.vec3, ns: wp.vec3, albedo: wp.vec3, medium: wp.int32, mis: wp.bool, rng: wp.uint32):
+def direct_at_surface(scene: SceneData, x: wp.vec3, n: wp.vec3, ns: wp.vec3, albedo: wp.vec3, medium: wp.int32, mis: wp.bool, u: wp.vec3, rng: wp.uint32):
     """Next-event estimate of reflected light at a Lambert surface point (n faces the viewer, ns its shading normal).
 
-    Light below the geometric hemisphere gives nothing, whatever ns says; with
-    ``mis`` a dome sample is weighed by the power heuristic against cosine sampling.
+    ``u``: the light sample's numbers (``light_seen_from``). Light below the geometric hemisphere gives
+    nothing, whatever ns says; with ``mis`` a dome sample is weighed by the power heuristic against cosine sampling.
     """
     zero = wp.vec3(0.0, 0.0, 0.0)
-    ls, d, dist, geometry, pick, dome, state = light_seen_from(scene, x, rng)
+    state = rng
+    ls, d, dist, geometry, pick, dome = light_seen_from(scene, x, u)
     cos_s = lambert_cosine(n, ns, d)
     if cos_s <= 0.0 or geometry <= 0.0:
         return zero, state
@@ -348,8 +356,8 @@ def in_scattered_tracked(scene: SceneData, o: wp.vec3, d: wp.vec3, seg: MediumSe
 
 
 @wp.func
-def shade_camera_hit(scene: SceneData, seg: MediumSegment, beta: wp.vec3, radiance: wp.vec3, rng: wp.uint32):
-    """The radiance with the camera ray's opaque hit added: its emission (front side) and its direct light."""
+def shade_camera_hit(scene: SceneData, seg: MediumSegment, beta: wp.vec3, radiance: wp.vec3, u: wp.vec3, rng: wp.uint32):
+    """The radiance with the camera ray's opaque hit added: its emission (front side) and its direct light (numbers ``u``)."""
     state = rng
     total = radiance
     h = seg.hit
@@ -357,7 +365,7 @@ def shade_camera_hit(scene: SceneData, seg: MediumSegment, beta: wp.vec3, radian
         total = total + wp.cw_mul(beta, surface_emission(scene, h.face, h.u, h.v))
     albedo = surface_albedo(scene, h.face, h.u, h.v)
     n = facing_normal(h)
-    direct, state = direct_at_surface(scene, seg.end_point, n, shading_normal(scene, h.face, h.u, h.v, n), albedo, seg.medium, False, state)
+    direct, state = direct_at_surface(scene, seg.end_point, n, shading_normal(scene, h.face, h.u, h.v, n), albedo, seg.medium, False, u, state)
     return total + wp.cw_mul(beta, direct), state
 
 
@@ -410,7 +418,8 @@ def continue_path(scene: SceneData, first: PathVertex, throughput: wp.vec3, max_
             direct, state = direct_at_medium(scene, nxt.position, nxt.medium, -d, mis, state)
             total = total + wp.cw_mul(beta, direct)
         else:
-            direct, state = direct_at_surface(scene, nxt.position, nxt.normal, nxt.shading, nxt.albedo, nxt.medium, mis, state)
+            u, state = uniform3(state)
+            direct, state = direct_at_surface(scene, nxt.position, nxt.normal, nxt.shading, nxt.albedo, nxt.medium, mis, u, state)
             total = total + wp.cw_mul(beta, direct)
         if depth >= 3:
             survive = wp.clamp(max3(beta), 0.05, 0.95)

@@ -51,7 +51,9 @@ from .integrator import (
     scattering_vertex,
     shade_camera_hit,
     surface_vertex,
+    uniform3,
 )
+from .qmc import DECISION_CAMERA, DEFAULT_SAMPLER, SOBOL, PixelSample, pixel_sample, resolve_sampler, segment_numbers, sobol_2d, surface_numbers
 from .medium import (
     SEGMENT_ESCAPE,
     SEGMENT_SURFACE,
@@ -69,9 +71,9 @@ from .medium import (
 _CACHE = {}
 
 
-def render_kernel(iso_technique, aniso_technique, mis=False):
-    """The render kernel for a pair of techniques (compiled on first launch, then cached by Warp)."""
-    key = (iso_technique, aniso_technique, bool(mis))
+def render_kernel(iso_technique, aniso_technique, mis=False, sampler=DEFAULT_SAMPLER):
+    """The render kernel for a pair of techniques and a sampler (compiled on first launch, then cached by Warp)."""
+    key = (iso_technique, aniso_technique, bool(mis), resolve_sampler(sampler))
     if key in _CACHE:
         return _CACHE[key]
     iso_sample, iso_pdf = ws.technique_functions(iso_technique)
@@ -82,6 +84,7 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
     aniso_distant = ws.TECHNIQUE_INFO[aniso_technique].distant_product
     iso_free_flight = iso_technique == "transmittance"
     aniso_free_flight = aniso_technique == "transmittance"
+    sobol = sampler == SOBOL  # qmc.py's points for the decisions that stratify; independent: the PCG stream alone
 
     @wp.func
     def technique_sample(ray: ws.RaySegment, light: ws.LightPoint, medium: ws.MediumParams, u: float) -> ws.DistanceSample:
@@ -151,13 +154,20 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
         return wp.static(aniso_free_flight)
 
     @wp.func
-    def single_scatter(scene: SceneData, o: wp.vec3, d: wp.vec3, seg: MediumSegment, rng: wp.uint32):
+    def single_scatter(scene: SceneData, o: wp.vec3, d: wp.vec3, seg: MediumSegment, qs: PixelSample, crossing: int, rng: wp.uint32):
         """One estimate of the light scattered once toward the camera on [seg.t0, seg.t1] of the camera ray o + t d."""
         state = rng
-        u_pick = wp.randf(state)
-        u1 = wp.randf(state)
-        u2 = wp.randf(state)
-        u_dist = wp.randf(state)
+        if wp.static(sobol):
+            u = segment_numbers(qs, crossing)
+            u_pick = u[0]
+            u1 = u[1]
+            u2 = u[2]
+            u_dist = u[3]
+        else:
+            u_pick = wp.randf(state)
+            u1 = wp.randf(state)
+            u2 = wp.randf(state)
+            u_dist = wp.randf(state)
         zero = wp.vec3(0.0, 0.0, 0.0)
         if scene.light_count == 0 or mean3(scene.media[seg.medium].sigma_s) <= 0.0 or not (seg.t1 > seg.t0):
             return zero, state
@@ -194,7 +204,7 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
         return in_scattered(scene, o, d, seg, ls, light_pick_probability(scene, index), ds, state)
 
     @wp.func
-    def camera_sample(scene: SceneData, px: float, py: float, max_depth: int, rng: wp.uint32):
+    def camera_sample(scene: SceneData, px: float, py: float, max_depth: int, qs: PixelSample, rng: wp.uint32):
         """The radiance of one camera ray through film position (px, py), and the advanced RNG."""
         state = rng
         o, d, t_near, t_far = camera_ray(scene, px, py)
@@ -212,7 +222,7 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
             seg, walk = walk_next_segment(scene, walk)
             seg, light_index = clip_to_seen_light(scene, seg, d)
             if seg.medium >= 0:
-                ss, state = single_scatter(scene, o, d, seg, state)
+                ss, state = single_scatter(scene, o, d, seg, qs, crossing, state)
                 radiance = radiance + wp.cw_mul(beta, ss)
                 length = seg.t1 - seg.t0
                 gi = grid_of(scene, seg.medium)
@@ -249,7 +259,12 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
                     radiance = radiance + wp.cw_mul(wp.cw_mul(beta, beyond), dome_radiance(scene.dome, scene.textures, scene.texels, d))
                 break
             if seg.kind == SEGMENT_SURFACE:
-                radiance, state = shade_camera_hit(scene, seg, beta, radiance, state)
+                u_hit = wp.vec3()
+                if wp.static(sobol):
+                    u_hit = surface_numbers(qs)
+                else:
+                    u_hit, state = uniform3(state)
+                radiance, state = shade_camera_hit(scene, seg, beta, radiance, u_hit, state)
                 if track:
                     first = surface_vertex(scene, seg, d, flight_tr)
                     first.weight = wp.cw_mul(first.weight, grid_w)
@@ -278,9 +293,16 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
         total = wp.vec3(0.0, 0.0, 0.0)
         for s in range(sample_count):
             rng = sample_stream(seed, pixel, sample_start + s)
-            jx = wp.randf(rng)
-            jy = wp.randf(rng)
-            value, rng = camera_sample(scene, px + jx, py + jy, max_depth, rng)
+            qs = PixelSample()
+            if wp.static(sobol):
+                qs = pixel_sample(seed, pixel, sample_start + s)
+                jitter = sobol_2d(qs, DECISION_CAMERA)
+                jx = jitter[0]
+                jy = jitter[1]
+            else:
+                jx = wp.randf(rng)
+                jy = wp.randf(rng)
+            value, rng = camera_sample(scene, px + jx, py + jy, max_depth, qs, rng)
             # a non-finite sample would poison the pixel for good: it is dropped, and counted
             if wp.isfinite(value):
                 total = total + value

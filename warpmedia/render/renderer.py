@@ -20,6 +20,7 @@ import numpy as np
 import warp as wp
 
 from .kernels import render_kernel
+from .qmc import DEFAULT_SAMPLER, resolve_sampler
 from .runtime import init_warp, kernel_is_cached
 from .schedule import PassRunner, PassSizer
 from .techniques import DEFAULT_TECHNIQUE, resolve_technique
@@ -49,15 +50,21 @@ class Renderer:
     from a medium's RGB one: the channels' ``mean`` (as the paper's code), or
     ``max``, ``min``, ``luminance``. The estimator always uses the RGB
     transmittance, so every mode is unbiased.
+    ``sampler`` is where a camera sample's numbers come from: ``"sobol"``
+    (Owen-scrambled Sobol' points for the pixel jitter, the light choice and
+    point and the distance on camera segments, and the surface hit's light
+    sample; ``qmc.py``), or ``"independent"`` (the pixel's PCG stream alone).
+    Either way they depend only on (seed, pixel, sample index).
     ``verbose`` leaves Warp's banner and module-load lines on (None: the
     ``WARPMEDIA_VERBOSE`` environment variable; quiet by default).
     """
 
-    def __init__(self, scene, technique=DEFAULT_TECHNIQUE, max_depth=1, seed=0, threads=None, resolution=None, device="cpu", sigma_t_mode="mean", verbose=None):
+    def __init__(self, scene, technique=DEFAULT_TECHNIQUE, max_depth=1, seed=0, threads=None, resolution=None, device="cpu", sigma_t_mode="mean", verbose=None, sampler=DEFAULT_SAMPLER):
         if int(max_depth) < 1:
             raise ValueError(f"max_depth must be >= 1, got {max_depth}")
         self.technique = technique
         self.iso, self.aniso, self.mis = resolve_technique(technique)
+        self.sampler = resolve_sampler(sampler)
         self.max_depth = int(max_depth)
         self.seed = int(seed)
         self.threads = int(threads) if threads else (os.cpu_count() or 1)
@@ -89,13 +96,13 @@ class Renderer:
 
     def needs_compile(self):
         """True when the render kernel is neither loaded nor in Warp's kernel cache on disk (a compile of seconds)."""
-        return self._kernel is None and not kernel_is_cached(render_kernel(self.iso, self.aniso, self.mis))
+        return self._kernel is None and not kernel_is_cached(render_kernel(self.iso, self.aniso, self.mis, self.sampler))
 
     def compile(self):
         """Build and load the render kernel (cached by Warp on disk after the first time)."""
         if self._kernel is None:
             t0 = time.perf_counter()
-            kernel = render_kernel(self.iso, self.aniso, self.mis)
+            kernel = render_kernel(self.iso, self.aniso, self.mis, self.sampler)
             # one real launch, of no samples, loads the module exactly as the passes will use it
             scratch = wp.zeros(self.width * self.height, dtype=wp.vec3, device=self.device)
             flag = wp.zeros(1, dtype=wp.int32, device=self.device)
@@ -161,7 +168,7 @@ class Renderer:
         return render_range(self, pixels, samples, stop=stop)
 
 
-def render(scene, spp=64, technique=DEFAULT_TECHNIQUE, max_depth=1, seed=0, threads=None, resolution=None, time_budget=None, progress=None, device="cpu", sigma_t_mode="mean", stop=None, verbose=None):
+def render(scene, spp=64, technique=DEFAULT_TECHNIQUE, max_depth=1, seed=0, threads=None, resolution=None, time_budget=None, progress=None, device="cpu", sigma_t_mode="mean", stop=None, verbose=None, sampler=DEFAULT_SAMPLER):
     """Render ``scene`` and return a float32 (H, W, 3) array of linear radiance. See :class:`Renderer`."""
-    renderer = Renderer(scene, technique=technique, max_depth=max_depth, seed=seed, threads=threads, resolution=resolution, device=device, sigma_t_mode=sigma_t_mode, verbose=verbose)
+    renderer = Renderer(scene, technique=technique, max_depth=max_depth, seed=seed, threads=threads, resolution=resolution, device=device, sigma_t_mode=sigma_t_mode, verbose=verbose, sampler=sampler)
     return renderer.render(spp=spp, time_budget=time_budget, progress=progress, stop=stop)

@@ -1,0 +1,229 @@
+"""Quasi-Monte Carlo sample points: Owen-scrambled Sobol' points, padded per decision.
+
+With ``sampler="sobol"`` the decisions of a camera sample that stratify well
+take their numbers from here instead of the pixel's PCG stream: the pixel
+jitter (2D), and on each camera segment the light choice (1D), the point on
+the light (2D) and the distance (1D); where the camera ray ends on a surface,
+its next-event light choice (1D) and light point (2D). Each decision has a 1D
+or 2D Sobol' set of its own (the first two Sobol' dimensions: van der Corput
+and its (0,2)-sequence partner), with its own nested uniform (Owen) scramble
+and its own Owen-shuffled order of the sample indices, so that decisions are
+decorrelated as if independent ("padding", Burley 2020). Everything else
+(deeper bounces, delta and ratio tracking, Russian roulette) keeps the PCG
+stream of ``sample_stream``.
+
+The scramble is a hash that, on bit-reversed integers, flips each bit by a
+function of the lower ones only: a nested uniform scramble of the binary
+digits (Laine and Karras 2011, with the constants of Vegdahl 2021). It keeps
+a (0,m,2)-net's stratification and makes each point uniform on [0, 1)^2, so
+every estimate stays unbiased. The shuffle applies the same scramble to the
+index's bits from the top: the first 2^m shuffled indices fill one aligned
+block of 2^m, so any prefix of 2^m samples is still a (0,m,2)-net.
+
+A point depends only on (seed, pixel, sample index, decision), so images stay
+bit-identical for every thread count, pass size and tile split. The points of
+one pixel are a progressive sequence: any number of samples is stratified,
+a power of two best. docs/qmc.md derives the direction numbers and the scramble.
+"""
+
+import numpy as np
+import warp as wp
+
+from .device import GOLDEN, hash_u32
+
+SOBOL = "sobol"
+INDEPENDENT = "independent"
+SAMPLERS = (SOBOL, INDEPENDENT)
+DEFAULT_SAMPLER = SOBOL
+
+# the decisions of a camera sample; camera segment c uses DECISION_SEGMENT + DECISIONS_PER_SEGMENT * c + 0, 1, 2
+DECISION_CAMERA = wp.constant(0)  # 2D: the jitter in the pixel
+DECISION_SURFACE_LIGHT = wp.constant(1)  # 1D: the light picked for the camera ray's surface hit
+DECISION_SURFACE_POINT = wp.constant(2)  # 2D: the point on that light
+DECISION_SEGMENT = wp.constant(3)  # 1D light choice, 2D light point, 1D distance on the segment
+DECISIONS_PER_SEGMENT = wp.constant(3)
+
+# 24 bits of a point make a float32 in [0, 1) exactly, the largest being ONE_MINUS_EPSILON
+UNIT_24 = wp.constant(1.0 / 16777216.0)
+QMC_SALT = wp.constant(wp.uint32(0x68E31DA4))  # sets the pixel's scramble seed apart from its PCG stream
+
+HIGH_BIT = wp.constant(wp.uint32(0x80000000))
+MASK_1 = wp.constant(wp.uint32(0x55555555))
+MASK_2 = wp.constant(wp.uint32(0x33333333))
+MASK_4 = wp.constant(wp.uint32(0x0F0F0F0F))
+MASK_8 = wp.constant(wp.uint32(0x00FF00FF))
+# the scramble's multipliers (even: bit k of x * c depends on bits below k only)
+OWEN_MIX_1 = wp.constant(wp.uint32(0x3D20ADEA))
+OWEN_MIX_2 = wp.constant(wp.uint32(0x05526C56))
+OWEN_MIX_3 = wp.constant(wp.uint32(0x53A22864))
+
+
+@wp.struct
+class PixelSample:
+    """Where a camera sample sits in its pixel's point sets: the pixel's scramble seed and the sample's index."""
+
+    seed: wp.uint32
+    index: wp.uint32
+
+
+@wp.func
+def pixel_sample(seed: wp.int32, pixel: wp.int32, sample_index: wp.int32) -> PixelSample:
+    """The Sobol' coordinates of one camera sample: a function of (seed, pixel, sample index) only."""
+    p = PixelSample()
+    p.seed = hash_u32(wp.uint32(pixel) ^ hash_u32((wp.uint32(seed) ^ QMC_SALT) * GOLDEN))
+    p.index = wp.uint32(sample_index)
+    return p
+
+
+@wp.func
+def reverse_bits(x: wp.uint32) -> wp.uint32:
+    """x with its 32 bits in reverse order."""
+    r = ((x >> wp.uint32(1)) & MASK_1) | ((x & MASK_1) << wp.uint32(1))
+    r = ((r >> wp.uint32(2)) & MASK_2) | ((r & MASK_2) << wp.uint32(2))
+    r = ((r >> wp.uint32(4)) & MASK_4) | ((r & MASK_4) << wp.uint32(4))
+    r = ((r >> wp.uint32(8)) & MASK_8) | ((r & MASK_8) << wp.uint32(8))
+    return (r >> wp.uint32(16)) | (r << wp.uint32(16))
+
+
+@wp.func
+def owen_reversed(x: wp.uint32, seed: wp.uint32) -> wp.uint32:
+    """A nested uniform scramble of a bit-reversed integer: bit k flips by a hash of the seed and of bits 0..k-1."""
+    r = x ^ (x * OWEN_MIX_1)
+    r = r + seed
+    r = r * ((seed >> wp.uint32(16)) | wp.uint32(1))
+    r = r ^ (r * OWEN_MIX_2)
+    return r ^ (r * OWEN_MIX_3)
+
+
+@wp.func
+def owen_scramble(x: wp.uint32, seed: wp.uint32) -> wp.uint32:
+    """A nested uniform scramble of x as a binary fraction: bit k (from the top) flips by a hash of the bits above it."""
+    return reverse_bits(owen_reversed(reverse_bits(x), seed))
+
+
+@wp.func
+def sobol_partner(index: wp.uint32) -> wp.uint32:
+    """The second Sobol' dimension at ``index``, as a 32-bit binary fraction (generator matrix: Pascal's triangle mod 2).
+
+    Direction number k is v_{k+1} = v_k ^ (v_k >> 1) from v_0 = 1/2, the recurrence of the primitive polynomial x + 1.
+    """
+    y = wp.uint32(0)
+    v = HIGH_BIT
+    i = index
+    while i != wp.uint32(0):
+        if (i & wp.uint32(1)) != wp.uint32(0):
+            y = y ^ v
+        i = i >> wp.uint32(1)
+        v = v ^ (v >> wp.uint32(1))
+    return y
+
+
+@wp.func
+def to_unit(x: wp.uint32) -> float:
+    """A 32-bit binary fraction as a float32 in [0, 1): its top 24 bits, exactly."""
+    return float(x >> wp.uint32(8)) * UNIT_24
+
+
+@wp.func
+def decision_seed(p: PixelSample, decision: wp.int32) -> wp.uint32:
+    return hash_u32(p.seed ^ hash_u32(wp.uint32(decision) * GOLDEN))
+
+
+@wp.func
+def shuffled_index(p: PixelSample, seed: wp.uint32) -> wp.uint32:
+    """The sample's index in the decision's own Owen-shuffled order: bit k flips by a hash of the bits above it.
+
+    So the indices below 2^m go to one aligned block of 2^m indices, in some order.
+    """
+    return owen_scramble(p.index, seed)
+
+
+@wp.func
+def sobol_1d(p: PixelSample, decision: wp.int32) -> float:
+    """The decision's number in [0, 1): scrambled van der Corput at the shuffled index."""
+    seed = decision_seed(p, decision)
+    i = shuffled_index(p, seed)
+    # van der Corput is reverse_bits(i); its scramble works on reverse_bits of that, i itself
+    return to_unit(reverse_bits(owen_reversed(i, hash_u32(seed))))
+
+
+@wp.func
+def sobol_2d(p: PixelSample, decision: wp.int32) -> wp.vec2:
+    """The decision's point in [0, 1)^2: the first two Sobol' dimensions, scrambled, at the shuffled index."""
+    seed = decision_seed(p, decision)
+    i = shuffled_index(p, seed)
+    seed_x = hash_u32(seed)
+    seed_y = hash_u32(seed_x)
+    x = reverse_bits(owen_reversed(i, seed_x))
+    y = owen_scramble(sobol_partner(i), seed_y)
+    return wp.vec2(to_unit(x), to_unit(y))
+
+
+@wp.func
+def segment_numbers(p: PixelSample, crossing: int) -> wp.vec4:
+    """(light choice, light point u1, u2, distance) for the camera segment of medium crossing ``crossing``."""
+    first = DECISION_SEGMENT + DECISIONS_PER_SEGMENT * crossing
+    point = sobol_2d(p, first + 1)
+    return wp.vec4(sobol_1d(p, first), point[0], point[1], sobol_1d(p, first + 2))
+
+
+@wp.func
+def surface_numbers(p: PixelSample) -> wp.vec3:
+    """(light choice, light point u1, u2) of next-event estimation where the camera ray ends on a surface."""
+    point = sobol_2d(p, DECISION_SURFACE_POINT)
+    return wp.vec3(sobol_1d(p, DECISION_SURFACE_LIGHT), point[0], point[1])
+
+
+# ---------------------------------------------------------------------------
+# host access, for tests and figures
+# ---------------------------------------------------------------------------
+
+POINTS_RANDOMIZED = 0  # shuffled and scrambled, as the renderer draws them
+POINTS_SCRAMBLED = 1  # scrambled, in the sequence's own order
+POINTS_PLAIN = 2  # the Sobol' points themselves
+
+
+@wp.kernel(enable_backward=False)
+def points_kernel(seed: int, pixel: int, first: int, decision: int, dims: int, mode: int, out: wp.array(dtype=wp.vec2)):
+    k = wp.tid()
+    p = pixel_sample(seed, pixel, first + k)
+    if mode == POINTS_RANDOMIZED:
+        if dims == 1:
+            out[k] = wp.vec2(sobol_1d(p, decision), 0.0)
+        else:
+            out[k] = sobol_2d(p, decision)
+        return
+    i = p.index
+    x = reverse_bits(i)
+    y = sobol_partner(i)
+    if mode == POINTS_SCRAMBLED:
+        seed_x = hash_u32(decision_seed(p, decision))
+        x = reverse_bits(owen_reversed(i, seed_x))
+        y = owen_scramble(y, hash_u32(seed_x))
+    out[k] = wp.vec2(to_unit(x), to_unit(y))
+
+
+def sobol_points(n, seed=0, pixel=0, decision=0, dims=2, first=0, mode="randomized", device="cpu"):
+    """Points ``first .. first + n - 1`` of a pixel's decision as float64 (n, dims).
+
+    ``mode``: ``"randomized"`` (what the renderer draws), ``"scrambled"`` (Owen-scrambled, not shuffled)
+    or ``"plain"`` (the unscrambled Sobol' points, the same for every seed and pixel).
+    """
+    from .runtime import init_warp
+
+    modes = {"randomized": POINTS_RANDOMIZED, "scrambled": POINTS_SCRAMBLED, "plain": POINTS_PLAIN}
+    if mode not in modes:
+        raise ValueError(f"unknown mode {mode!r}; valid modes: {', '.join(modes)}")
+    if dims not in (1, 2):
+        raise ValueError(f"dims must be 1 or 2, got {dims}")
+    init_warp()
+    out = wp.zeros(int(n), dtype=wp.vec2, device=device)
+    wp.launch(points_kernel, dim=int(n), inputs=[int(seed), int(pixel), int(first), int(decision), int(dims), modes[mode], out], device=device)
+    return out.numpy().astype(np.float64)[:, :dims]
+
+
+def resolve_sampler(name):
+    """The sampler's name, checked; ValueError naming the valid ones otherwise."""
+    if name not in SAMPLERS:
+        raise ValueError(f"unknown sampler {name!r}; valid samplers: {', '.join(SAMPLERS)}")
+    return name
