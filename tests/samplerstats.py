@@ -158,15 +158,16 @@ def pdf_integral(technique, cfg, device="cpu"):
     return integrate_t(cfg, pdf_of(technique, cfg, device), lo, hi, kinks_of(technique, cfg))
 
 
-def sample(technique, cfg, n, seed, device="cpu"):
-    u = np.random.default_rng(seed).random(n)
+def sample(technique, cfg, n, seed, device="cpu", u=None):
+    """n distances drawn with uniform numbers ``u`` (default: NumPy's, from ``seed``)."""
+    u = np.random.default_rng(seed).random(n) if u is None else u
     t, p = ws.sample_distance(technique, u=u, device=device, **repeat_config(cfg, n))
     return t, p
 
 
-def estimate(technique, cfg, n, seed, device="cpu"):
+def estimate(technique, cfg, n, seed, device="cpu", u=None):
     """Samples of f(t)/p(t) (0 where p = 0), with the t and p they came from."""
-    t, p = sample(technique, cfg, n, seed, device)
+    t, p = sample(technique, cfg, n, seed, device, u)
     f = integrand(cfg, t.astype(np.float64))
     weights = np.where(p > 0, f / np.where(p > 0, p, 1.0), 0.0)
     return weights, t, p
@@ -191,9 +192,9 @@ def float32_bias_bound(cfg):
     return (ulp / max(hi - lo, 1e-30)) ** 2 + 1e-6
 
 
-def chi_square_pvalue(technique, cfg, n, seed, bins=40, device="cpu"):
+def chi_square_pvalue(technique, cfg, n, seed, bins=40, device="cpu", u=None):
     """Chi-square p-value of n samples against the technique's own pdf, on bins equal in theta."""
-    t, p = sample(technique, cfg, n, seed, device)
+    t, p = sample(technique, cfg, n, seed, device, u)
     t = t.astype(np.float64)[p > 0]
     delta, dist, _ = theta_breakpoints(cfg)
     th_lo = np.arctan2(cfg.tmin - delta, dist)

@@ -2,10 +2,10 @@
 
 With ``sampler="sobol"`` the decisions of a camera sample that stratify well
 take their numbers from here instead of the pixel's PCG stream: the pixel
-jitter (2D), and on each camera segment the light choice (1D), the point on
-the light (2D) and the distance (1D); where the camera ray ends on a surface,
-its next-event light choice (1D) and light point (2D). Each decision has a 1D
-or 2D Sobol' set of its own (the first two Sobol' dimensions: van der Corput
+jitter (2D), and on each camera segment the light choice with the distance
+(2D: each light's distances are then stratified too) and the point on the
+light (2D); where the camera ray ends on a surface, its next-event light
+choice (1D) and light point (2D). Each decision has a 1D or 2D Sobol' set of its own (the first two Sobol' dimensions: van der Corput
 and its (0,2)-sequence partner), with its own nested uniform (Owen) scramble
 and its own Owen-shuffled order of the sample indices, so that decisions are
 decorrelated as if independent ("padding", Burley 2020). Everything else
@@ -29,25 +29,25 @@ a power of two best. docs/qmc.md derives the direction numbers and the scramble.
 import numpy as np
 import warp as wp
 
-from .device import GOLDEN, hash_u32
+from .device import GOLDEN
 
 SOBOL = "sobol"
 INDEPENDENT = "independent"
 SAMPLERS = (SOBOL, INDEPENDENT)
 DEFAULT_SAMPLER = SOBOL
 
-# the decisions of a camera sample; camera segment c uses DECISION_SEGMENT + DECISIONS_PER_SEGMENT * c + 0, 1, 2
+# the decisions of a camera sample; camera segment c uses DECISION_SEGMENT + DECISIONS_PER_SEGMENT * c + 0, 1
 DECISION_CAMERA = wp.constant(0)  # 2D: the jitter in the pixel
 DECISION_SURFACE_LIGHT = wp.constant(1)  # 1D: the light picked for the camera ray's surface hit
 DECISION_SURFACE_POINT = wp.constant(2)  # 2D: the point on that light
-DECISION_SEGMENT = wp.constant(3)  # 1D light choice, 2D light point, 1D distance on the segment
-DECISIONS_PER_SEGMENT = wp.constant(3)
+# 2D (light choice, distance): one set, so that each light's distances are stratified; then 2D light point
+DECISION_SEGMENT = wp.constant(3)
+DECISIONS_PER_SEGMENT = wp.constant(2)
 
 # 24 bits of a point make a float32 in [0, 1) exactly, the largest being ONE_MINUS_EPSILON
 UNIT_24 = wp.constant(1.0 / 16777216.0)
 QMC_SALT = wp.constant(wp.uint32(0x68E31DA4))  # sets the pixel's scramble seed apart from its PCG stream
 
-HIGH_BIT = wp.constant(wp.uint32(0x80000000))
 MASK_1 = wp.constant(wp.uint32(0x55555555))
 MASK_2 = wp.constant(wp.uint32(0x33333333))
 MASK_4 = wp.constant(wp.uint32(0x0F0F0F0F))
@@ -56,6 +56,9 @@ MASK_8 = wp.constant(wp.uint32(0x00FF00FF))
 OWEN_MIX_1 = wp.constant(wp.uint32(0x3D20ADEA))
 OWEN_MIX_2 = wp.constant(wp.uint32(0x05526C56))
 OWEN_MIX_3 = wp.constant(wp.uint32(0x53A22864))
+# MurmurHash3's finalizer: every output bit depends on every input bit (a scramble seed's bits all matter)
+FMIX_1 = wp.constant(wp.uint32(0x85EBCA6B))
+FMIX_2 = wp.constant(wp.uint32(0xC2B2AE35))
 
 
 @wp.struct
@@ -67,10 +70,18 @@ class PixelSample:
 
 
 @wp.func
+def mix_u32(x: wp.uint32) -> wp.uint32:
+    """A full-avalanche 32-bit mixer (MurmurHash3's finalizer), for scramble seeds."""
+    h = (x ^ (x >> wp.uint32(16))) * FMIX_1
+    h = (h ^ (h >> wp.uint32(13))) * FMIX_2
+    return h ^ (h >> wp.uint32(16))
+
+
+@wp.func
 def pixel_sample(seed: wp.int32, pixel: wp.int32, sample_index: wp.int32) -> PixelSample:
     """The Sobol' coordinates of one camera sample: a function of (seed, pixel, sample index) only."""
     p = PixelSample()
-    p.seed = hash_u32(wp.uint32(pixel) ^ hash_u32((wp.uint32(seed) ^ QMC_SALT) * GOLDEN))
+    p.seed = mix_u32((wp.uint32(pixel) * GOLDEN) ^ mix_u32(wp.uint32(seed) + QMC_SALT))
     p.index = wp.uint32(sample_index)
     return p
 
@@ -102,20 +113,19 @@ def owen_scramble(x: wp.uint32, seed: wp.uint32) -> wp.uint32:
 
 
 @wp.func
-def sobol_partner(index: wp.uint32) -> wp.uint32:
-    """The second Sobol' dimension at ``index``, as a 32-bit binary fraction (generator matrix: Pascal's triangle mod 2).
+def sobol_partner_reversed(index: wp.uint32) -> wp.uint32:
+    """The second Sobol' dimension at ``index``, bit-reversed: bit r is digit r + 1 of the binary fraction.
 
-    Direction number k is v_{k+1} = v_k ^ (v_k >> 1) from v_0 = 1/2, the recurrence of the primitive polynomial x + 1.
+    Index bit c adds direction number v_c, whose digits r are those with C(c, r) odd, i.e. (Lucas) with the
+    bits of r a subset of the bits of c. So bit r is the parity of the index bits c that are supersets of r:
+    a superset-sum transform, one butterfly per bit of r (docs/qmc.md).
     """
-    y = wp.uint32(0)
-    v = HIGH_BIT
-    i = index
-    while i != wp.uint32(0):
-        if (i & wp.uint32(1)) != wp.uint32(0):
-            y = y ^ v
-        i = i >> wp.uint32(1)
-        v = v ^ (v >> wp.uint32(1))
-    return y
+    y = index
+    y = y ^ ((y >> wp.uint32(1)) & MASK_1)
+    y = y ^ ((y >> wp.uint32(2)) & MASK_2)
+    y = y ^ ((y >> wp.uint32(4)) & MASK_4)
+    y = y ^ ((y >> wp.uint32(8)) & MASK_8)
+    return y ^ (y >> wp.uint32(16))
 
 
 @wp.func
@@ -126,7 +136,13 @@ def to_unit(x: wp.uint32) -> float:
 
 @wp.func
 def decision_seed(p: PixelSample, decision: wp.int32) -> wp.uint32:
-    return hash_u32(p.seed ^ hash_u32(wp.uint32(decision) * GOLDEN))
+    return mix_u32(p.seed ^ mix_u32(wp.uint32(decision) * GOLDEN + QMC_SALT))
+
+
+@wp.func
+def next_seed(seed: wp.uint32) -> wp.uint32:
+    """Another scramble seed from one (the mixer's fixed point 0 is stepped over)."""
+    return mix_u32(seed + GOLDEN)
 
 
 @wp.func
@@ -144,7 +160,7 @@ def sobol_1d(p: PixelSample, decision: wp.int32) -> float:
     seed = decision_seed(p, decision)
     i = shuffled_index(p, seed)
     # van der Corput is reverse_bits(i); its scramble works on reverse_bits of that, i itself
-    return to_unit(reverse_bits(owen_reversed(i, hash_u32(seed))))
+    return to_unit(reverse_bits(owen_reversed(i, next_seed(seed))))
 
 
 @wp.func
@@ -152,10 +168,10 @@ def sobol_2d(p: PixelSample, decision: wp.int32) -> wp.vec2:
     """The decision's point in [0, 1)^2: the first two Sobol' dimensions, scrambled, at the shuffled index."""
     seed = decision_seed(p, decision)
     i = shuffled_index(p, seed)
-    seed_x = hash_u32(seed)
-    seed_y = hash_u32(seed_x)
+    seed_x = next_seed(seed)
+    seed_y = next_seed(seed_x)
     x = reverse_bits(owen_reversed(i, seed_x))
-    y = owen_scramble(sobol_partner(i), seed_y)
+    y = reverse_bits(owen_reversed(sobol_partner_reversed(i), seed_y))
     return wp.vec2(to_unit(x), to_unit(y))
 
 
@@ -163,8 +179,9 @@ def sobol_2d(p: PixelSample, decision: wp.int32) -> wp.vec2:
 def segment_numbers(p: PixelSample, crossing: int) -> wp.vec4:
     """(light choice, light point u1, u2, distance) for the camera segment of medium crossing ``crossing``."""
     first = DECISION_SEGMENT + DECISIONS_PER_SEGMENT * crossing
+    pick_distance = sobol_2d(p, first)
     point = sobol_2d(p, first + 1)
-    return wp.vec4(sobol_1d(p, first), point[0], point[1], sobol_1d(p, first + 2))
+    return wp.vec4(pick_distance[0], point[0], point[1], pick_distance[1])
 
 
 @wp.func
@@ -194,13 +211,12 @@ def points_kernel(seed: int, pixel: int, first: int, decision: int, dims: int, m
             out[k] = sobol_2d(p, decision)
         return
     i = p.index
-    x = reverse_bits(i)
-    y = sobol_partner(i)
+    y = sobol_partner_reversed(i)
     if mode == POINTS_SCRAMBLED:
-        seed_x = hash_u32(decision_seed(p, decision))
-        x = reverse_bits(owen_reversed(i, seed_x))
-        y = owen_scramble(y, hash_u32(seed_x))
-    out[k] = wp.vec2(to_unit(x), to_unit(y))
+        seed_x = next_seed(decision_seed(p, decision))
+        i = owen_reversed(i, seed_x)
+        y = owen_reversed(y, next_seed(seed_x))
+    out[k] = wp.vec2(to_unit(reverse_bits(i)), to_unit(reverse_bits(y)))
 
 
 def sobol_points(n, seed=0, pixel=0, decision=0, dims=2, first=0, mode="randomized", device="cpu"):
