@@ -268,3 +268,38 @@ def test_sobol_lowers_the_error_of_single_scattering(device):
     scene, _ = open_medium_scene(0.0)
     spread = {s: seed_images(scene, range(8), 64, technique="equiangular", sampler=s, device=device).std(axis=0, ddof=1).mean() for s in SAMPLERS}
     assert spread["sobol"] < 0.5 * spread["independent"], spread
+
+
+# ---------------------------------------------------------------------------
+# the option, end to end
+# ---------------------------------------------------------------------------
+
+
+def test_defaults_agree():
+    from warpmedia.cli import main
+    from warpmedia.cli.jobs import Job
+    from warpmedia.render.qmc import DEFAULT_SAMPLER
+
+    assert main.SAMPLERS == SAMPLERS
+    assert main.DEFAULT_SAMPLER == DEFAULT_SAMPLER == Job(scene="s", spp=1, technique="t").sampler == wm.Renderer.__init__.__defaults__[-1]
+
+
+def test_the_command_line_renders_with_the_sampler_asked_for_and_records_it(tmp_path):
+    import subprocess
+    import sys
+
+    from test_cli import GALLERY_SCENE
+    from warpmedia.io import read_exr
+    from warpmedia.usd import load_usd
+
+    images = {}
+    for sampler in SAMPLERS:
+        out = tmp_path / f"{sampler}.exr"
+        r = subprocess.run([sys.executable, "-m", "warpmedia.cli.main", "render", GALLERY_SCENE, "-o", str(out), "--spp", "2", "--resolution", "16x12", "--sampler", sampler, "--seed", "4", "--quiet"], capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr
+        images[sampler], header = read_exr(out)
+        assert header["warpmedia:sampler"] == sampler
+        np.testing.assert_array_equal(images[sampler], wm.render(load_usd(GALLERY_SCENE), spp=2, seed=4, resolution=(16, 12), sampler=sampler))
+    assert not np.array_equal(images["sobol"], images["independent"])
+    bad = subprocess.run([sys.executable, "-m", "warpmedia.cli.main", "render", GALLERY_SCENE, "-o", str(tmp_path / "x.exr"), "--sampler", "halton"], capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "invalid choice: 'halton'" in bad.stderr and "Traceback" not in bad.stderr

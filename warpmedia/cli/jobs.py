@@ -9,7 +9,7 @@ it, in one piece or in tiles, and however often it is retried.
 
 ``finished`` is the resume check: an output is done when its header says it
 holds the job's frame, finished (not interrupted) at the job's spp, technique,
-seed, depth, size and camera.
+sampler, seed, depth, size and camera.
 """
 
 import dataclasses
@@ -32,6 +32,7 @@ class Job:
     camera: str = None
     resolution: tuple = None
     threads: int = 1
+    sampler: str = "sobol"
 
 
 def frame_attributes(job, frame, render_seconds, compile_seconds, samples=None, interrupted=False):
@@ -39,6 +40,7 @@ def frame_attributes(job, frame, render_seconds, compile_seconds, samples=None, 
     attributes = {
         "warpmedia:version": __version__,
         "warpmedia:technique": job.technique,
+        "warpmedia:sampler": job.sampler,
         "warpmedia:spp": int(job.spp if samples is None else samples[1] - samples[0]),
         "warpmedia:seed": int(job.seed),
         "warpmedia:max_depth": int(job.max_depth),
@@ -68,6 +70,7 @@ def finished(path, job, frame):
         "warpmedia:interrupted": 0,
         "warpmedia:spp": job.spp,
         "warpmedia:technique": job.technique,
+        "warpmedia:sampler": job.sampler,
         "warpmedia:seed": job.seed,
         "warpmedia:max_depth": job.max_depth,
         "warpmedia:scene": job.scene,
@@ -97,7 +100,7 @@ def renderer_for(job, frame):
             warnings.simplefilter("ignore")  # the command printed the loader's warnings before sending the job
             scene = load_usd(_STAGES[job.scene], camera=job.camera, time=frame)
         _RENDERER.clear()
-        _RENDERER[key] = Renderer(scene, technique=job.technique, max_depth=job.max_depth, seed=job.seed, threads=job.threads, resolution=job.resolution)
+        _RENDERER[key] = Renderer(scene, technique=job.technique, max_depth=job.max_depth, seed=job.seed, threads=job.threads, resolution=job.resolution, sampler=job.sampler)
     renderer = _RENDERER[key]
     renderer.compile()
     return renderer

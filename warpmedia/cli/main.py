@@ -23,6 +23,9 @@ from .partial import add_render_options as add_partial_options
 EXIT_BAD_INPUT = 2
 # warpmedia.render.DEFAULT_TECHNIQUE, spelled out so that --help needs no Warp import (a test keeps them equal)
 DEFAULT_TECHNIQUE = "fitted_product"
+# warpmedia.render.qmc's SAMPLERS and DEFAULT_SAMPLER, spelled out for the same reason
+SAMPLERS = ("sobol", "independent")
+DEFAULT_SAMPLER = "sobol"
 DEFAULT_SPP = 64
 # a kernel load that takes longer than this is reported as a compile
 COMPILE_NOTICE_SECONDS = 1.0
@@ -140,6 +143,10 @@ def build_parser():
     budget.add_argument("--time", type=positive_float, metavar="SECONDS", help="render passes for this long instead")
     r.add_argument("--technique", default=DEFAULT_TECHNIQUE, metavar="NAME", help=f"distance sampling technique, or mis:NAME (default {DEFAULT_TECHNIQUE}; 'product' is the paper's choice; see 'warpmedia techniques')")
     r.add_argument("--max-depth", type=positive_int, default=1, metavar="K", help="scattering and bounce vertices per path (default 1: single scattering)")
+    r.add_argument(
+        "--sampler", choices=SAMPLERS, default=DEFAULT_SAMPLER,
+        help=f"where a sample's numbers come from: Owen-scrambled Sobol' points for the pixel jitter, the light choice and point and the distance, or independent random numbers (default {DEFAULT_SAMPLER})",
+    )
     r.add_argument("--resolution", type=parse_resolution, metavar="WxH", help="image size, overriding the stage's render settings")
     r.add_argument("--camera", metavar="PRIM_PATH", help="the camera prim to render from")
     r.add_argument("--threads", type=positive_int, metavar="K", help="worker threads (default: every core)")
@@ -320,7 +327,7 @@ def render_frame(args, scene, label=None):
     from warpmedia.render import Renderer
 
     try:
-        renderer = INTERRUPTS.run(lambda: Renderer(scene, technique=args.technique, max_depth=args.max_depth, seed=args.seed, threads=args.threads, resolution=args.resolution))
+        renderer = INTERRUPTS.run(lambda: Renderer(scene, technique=args.technique, max_depth=args.max_depth, seed=args.seed, threads=args.threads, resolution=args.resolution, sampler=args.sampler))
     except ValueError as e:
         raise BadInput(f"{args.scene}: {e}") from None
     INTERRUPTS.pause_at("compile")
@@ -360,6 +367,7 @@ def write_frame(args, renderer, frame, outputs, exr, png):
     attributes = {
         "warpmedia:version": _version(),
         "warpmedia:technique": args.technique,
+        "warpmedia:sampler": args.sampler,
         "warpmedia:spp": int(renderer.spp),
         "warpmedia:seed": int(args.seed),
         "warpmedia:max_depth": int(args.max_depth),

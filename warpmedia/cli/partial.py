@@ -34,7 +34,7 @@ def add_merge_parser(sub):
         "merge",
         help="merge partial renders into one image",
         description="Add the sums and sample counts of partial renders (warpmedia render --samples) and write the image "
-        "they make. The parts must be of the same stage, frame, size, technique, seed, depth and camera, hold no sample "
+        "they make. The parts must be of the same stage, frame, size, technique, sampler, seed, depth and camera, hold no sample "
         "twice, and together cover every pixel.",
     )
     m.add_argument("parts", metavar="PART.exr", nargs="+")
@@ -46,7 +46,7 @@ def add_merge_parser(sub):
 def job_of(args, spp):
     from .jobs import Job
 
-    return Job(scene=os.path.abspath(args.scene), spp=int(spp), technique=args.technique, seed=int(args.seed), max_depth=int(args.max_depth), camera=args.camera, resolution=tuple(args.resolution) if args.resolution else None, threads=int(args.threads or os.cpu_count() or 1))
+    return Job(scene=os.path.abspath(args.scene), spp=int(spp), technique=args.technique, seed=int(args.seed), max_depth=int(args.max_depth), camera=args.camera, resolution=tuple(args.resolution) if args.resolution else None, threads=int(args.threads or os.cpu_count() or 1), sampler=args.sampler)
 
 
 def make_renderer(args, job, scene, main):
@@ -54,7 +54,7 @@ def make_renderer(args, job, scene, main):
     from warpmedia.render import Renderer
 
     try:
-        renderer = main.INTERRUPTS.run(lambda: Renderer(scene, technique=job.technique, max_depth=job.max_depth, seed=job.seed, threads=job.threads, resolution=job.resolution))
+        renderer = main.INTERRUPTS.run(lambda: Renderer(scene, technique=job.technique, max_depth=job.max_depth, seed=job.seed, threads=job.threads, resolution=job.resolution, sampler=job.sampler))
     except ValueError as e:
         raise main.BadInput(f"{args.scene}: {e}") from None
     main.compile_kernel(renderer)

@@ -6,8 +6,8 @@ needs rather than an average: ``sum.R.hi``/``sum.R.lo`` (and G, B) are the two
 merge reads back exactly the bits that were rendered; ``count`` is the samples
 per pixel; ``RGB`` is the average so far (0 where no samples), for viewers.
 The file covers the whole image; pixels outside the part's range have count 0.
-The header names what the part belongs to (stage, frame, size, technique, seed,
-depth, camera) and which pixels and samples it holds, each as FIRST:STOP
+The header names what the part belongs to (stage, frame, size, technique, sampler,
+seed, depth, camera) and which pixels and samples it holds, each as FIRST:STOP
 (``warpmedia:pixels`` of the row-major image, ``warpmedia:samples`` indices).
 """
 
@@ -18,7 +18,7 @@ from .files import OutputError, PendingOutputs
 PARTIAL_ATTRIBUTE = "warpmedia:partial"
 CHANNELS = "RGB"
 # header attributes two parts of one image must agree on
-IDENTITY = ("warpmedia:scene", "warpmedia:frame", "warpmedia:technique", "warpmedia:seed", "warpmedia:max_depth", "warpmedia:camera", "warpmedia:sigma_t_mode")
+IDENTITY = ("warpmedia:scene", "warpmedia:frame", "warpmedia:technique", "warpmedia:sampler", "warpmedia:seed", "warpmedia:max_depth", "warpmedia:camera", "warpmedia:sigma_t_mode")
 
 
 def _channels(sums, counts, width, height):
