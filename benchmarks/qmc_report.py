@@ -3,12 +3,15 @@
 Writes benchmarks/results/qmc.md. Per scene (the gallery and the unseen stage,
 max_depth 1, and one scene at max_depth 4):
 
-- the time per camera sample of each sampler, from interleaved rounds (the
-  samplers take turns, the median round of each), as a ratio;
+- the time per camera sample of each sampler, from interleaved rounds at one
+  thread (the samplers take turns, the median round of each), as a ratio;
+  and, apart, the cost of the points themselves against the PCG draws they
+  replace, in a kernel that computes nothing else (load barely moves it);
 - SMAPE and relMSE against a reference, over 3 seeds: Sobol' at N spp,
   independent sampling at N x that ratio spp (equal time, computed from the
   per-sample cost, which the shared machine's load distorts much less than a
-  wall-clock budget) and at N spp (equal spp);
+  wall-clock budget) and at N spp (equal spp); SMAPE is the mean over the
+  seeds, relMSE the median (one firefly in one seed would otherwise set it);
 - the reference: Sobol' at 16 N spp, as two halves of fresh seeds; relMSE
   between the halves / 4 is its own relMSE (independent halves), the floor
   under every figure of the row;
@@ -45,8 +48,8 @@ class Mode:
     deep: list  # (scene, max_depth)
     convergence: list
     seeds: int = 3
-    rounds: int = 7
-    round_samples: int = 200_000
+    rounds: int = 15
+    round_samples: int = 100_000
     reference_factor: int = 16
 
 
@@ -58,7 +61,7 @@ def modes():
     return {
         "full": Mode("full", (96, 64), 256, GALLERY + ["unseen_lamp_g09"], [("foggy_room", 4)], ["isotropic_fog", "unseen_lamp_g09"]),
         "quick": Mode("quick", (24, 16), 16, ["isotropic_fog", "unseen_lamp_g09"], [("isotropic_fog", 2)], ["unseen_lamp_g09"],
-                      seeds=2, rounds=3, round_samples=4000, reference_factor=8),
+                      seeds=2, rounds=3, round_samples=20_000, reference_factor=8),
     }
 
 
@@ -88,7 +91,7 @@ def seconds_per_sample(scene, mode, max_depth):
 
     pixels = mode.resolution[0] * mode.resolution[1]
     spp = max(1, mode.round_samples // pixels)
-    renderers = {s: Renderer(scene, resolution=mode.resolution, threads=2, max_depth=max_depth, sampler=s) for s in SAMPLERS}
+    renderers = {s: Renderer(scene, resolution=mode.resolution, threads=1, max_depth=max_depth, sampler=s) for s in SAMPLERS}
     for r in renderers.values():
         r.render(spp=1)  # compiled and warm
     times = {s: [] for s in SAMPLERS}
@@ -101,9 +104,59 @@ def seconds_per_sample(scene, mode, max_depth):
 
 
 def errors(reference, images):
+    """(mean SMAPE, median relMSE) over the images."""
     from warpmedia.io import relmse, smape
 
-    return float(np.mean([smape(reference, i) for i in images])), float(np.mean([relmse(reference, i) for i in images]))
+    return float(np.mean([smape(reference, i) for i in images])), float(np.median([relmse(reference, i) for i in images]))
+
+
+POINTS_SAMPLES = 20_000
+
+
+def points_cost(rounds=7):
+    """ns per camera sample of (Sobol' points, PCG draws) for the decisions of a camera ray with one segment and a surface hit.
+
+    The Sobol' kernel computes what sampler="sobol" adds (the pixel's seed, the jitter, one segment's
+    and one surface hit's numbers); the PCG kernel what it saves (sample_stream's state is made either
+    way, so only the 9 draws). Best of ``rounds``: the kernels are pure arithmetic, and load only slows them.
+    """
+    import warp as wp
+
+    from warpmedia.render.qmc import DECISION_CAMERA, pixel_sample, segment_numbers, sobol_2d, surface_numbers
+
+    @wp.kernel(enable_backward=False)
+    def sobol_points_kernel(n: int, out: wp.array(dtype=float)):
+        tid = wp.tid()
+        acc = float(0.0)
+        for s in range(n):
+            p = pixel_sample(7, tid, s)
+            j = sobol_2d(p, DECISION_CAMERA)
+            u = segment_numbers(p, 0)
+            h = surface_numbers(p)
+            acc += j[0] + j[1] + u[0] + u[1] + u[2] + u[3] + h[0] + h[1] + h[2]
+        out[tid] = acc
+
+    @wp.kernel(enable_backward=False)
+    def pcg_draws_kernel(n: int, out: wp.array(dtype=float)):
+        tid = wp.tid()
+        acc = float(0.0)
+        rng = wp.rand_init(7, tid)
+        for s in range(n):
+            for k in range(9):
+                acc += wp.randf(rng)
+        out[tid] = acc
+
+    out = wp.zeros(64, dtype=float)
+    best = {}
+    for name, kernel in (("sobol", sobol_points_kernel), ("pcg", pcg_draws_kernel)):
+        wp.launch(kernel, dim=64, inputs=[1, out])
+    for _ in range(rounds):
+        for name, kernel in (("sobol", sobol_points_kernel), ("pcg", pcg_draws_kernel)):
+            t0 = time.perf_counter()
+            wp.launch(kernel, dim=64, inputs=[POINTS_SAMPLES, out])
+            wp.synchronize()
+            best[name] = min(best.get(name, float("inf")), (time.perf_counter() - t0) / (64 * POINTS_SAMPLES) * 1e9)
+    return best["sobol"], best["pcg"]
 
 
 def measure(name, mode, max_depth=1, log=print):
@@ -147,7 +200,7 @@ def convergence(name, reference, mode):
     while spp <= mode.spp:
         counts.append(spp)
         spp *= 4
-    return {s: [(c, float(np.mean([relmse(reference, render(scene, s, c, seed, mode, 1)) for seed in range(mode.seeds)]))) for c in counts] for s in SAMPLERS}
+    return {s: [(c, float(np.median([relmse(reference, render(scene, s, c, seed, mode, 1)) for seed in range(mode.seeds)]))) for c in counts] for s in SAMPLERS}
 
 
 def slope(points):
@@ -164,7 +217,7 @@ def run(mode, out_dir, log=print):
         rows.append(row)
     deep = [measure(name, mode, max_depth=depth, log=log)[0] for name, depth in mode.deep]
     curves = {name: convergence(name, references[name], mode) for name in mode.convergence}
-    summary = {"rows": rows, "deep": deep, "curves": curves, "load": (load_start, os.getloadavg()), "minutes": (time.perf_counter() - t0) / 60}
+    summary = {"rows": rows, "deep": deep, "curves": curves, "points_ns": points_cost(), "load": (load_start, os.getloadavg()), "minutes": (time.perf_counter() - t0) / 60}
     os.makedirs(out_dir, exist_ok=True)
     write_report(os.path.join(out_dir, "qmc.md"), mode, summary)
     return summary
@@ -197,11 +250,14 @@ def write_report(path, mode, summary):
         f"Generated by `python -m benchmarks.qmc_report{'' if mode.name == 'full' else ' --quick'}` on {datetime.date.today().isoformat()} "
         f"with warpmedia {__version__}, in {summary['minutes']:.1f} minutes. Load average (1 and 5 minutes) {l1:.1f} / {l5:.1f} at the start, "
         f"{e1:.1f} / {e5:.1f} at the end, on {os.cpu_count()} cores: the machine was shared, so the wall-clock costs per sample carry that noise; "
-        "their ratio comes from interleaved rounds (the two samplers taking turns, the median round of each).",
+        "their ratio comes from interleaved rounds at one thread (the two samplers taking turns, the median round of each). "
+        f"The points alone cost {summary['points_ns'][0]:.0f} ns per camera sample (a segment and a surface hit: 4 decisions of 2D, 1 of 1D, "
+        f"and the pixel's seed), where the 9 PCG draws they replace cost {summary['points_ns'][1]:.0f} ns (best of 7 rounds of a kernel that "
+        "computes nothing else): the rest of a cost ratio's distance from 1 is the machine's noise, or the compiler's doing.",
         "",
         f"Every image is {mode.resolution[0]}x{mode.resolution[1]}, 2 threads, `fitted_product`. Sobol' renders {mode.spp} spp; independent "
         "sampling renders the spp that take the same time at the measured cost ratio (*equal time*), and also "
-        f"{mode.spp} spp (*equal spp*). Errors are the mean over {mode.seeds} seeds against a reference of {mode.reference_factor} x "
+        f"{mode.spp} spp (*equal spp*). Errors are over {mode.seeds} seeds (SMAPE their mean, relMSE their median, which one firefly does not set) against a reference of {mode.reference_factor} x "
         f"{mode.spp} spp of Sobol' (two halves of fresh seeds; its own relMSE, from the halves' difference, is the last column: "
         "the floor under each row's figures). SMAPE is the paper's (on luminance), relMSE is (I - R)^2 / (R^2 + 0.01). "
         "'ratio' is Sobol' over independent at equal time: below 1, Sobol' is better.",
@@ -222,7 +278,7 @@ def write_report(path, mode, summary):
         "",
         "## Convergence",
         "",
-        "relMSE (mean over the seeds) against spp, and its slope in log-log (independent sampling: -1; stratified sampling of a smooth integrand: steeper).",
+        "relMSE (median over the seeds) against spp, and its slope in log-log (independent sampling: -1; stratified sampling of a smooth integrand: steeper).",
         "",
         "| scene | sampler | " + " | ".join(f"{c} spp" for c, _ in next(iter(summary["curves"].values()))["sobol"]) + " | slope |",
         "|---|---|" + "---|" * (len(next(iter(summary["curves"].values()))["sobol"]) + 1),
