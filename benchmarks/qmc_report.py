@@ -26,14 +26,14 @@ import datetime
 import os
 import sys
 import time
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
+from benchmarks.report import load
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 RESULTS = os.path.join(HERE, "results")
-SCENES = os.path.join(os.path.dirname(HERE), "scenes")
 SAMPLERS = ("sobol", "independent")
 # the issue's figure: SMAPE with Sobol' at most this fraction of independent sampling's at equal time
 TARGET_RATIO = 0.7
@@ -63,19 +63,6 @@ def modes():
         "quick": Mode("quick", (24, 16), 16, ["isotropic_fog", "unseen_lamp_g09"], [("isotropic_fog", 2)], ["unseen_lamp_g09"],
                       seeds=2, rounds=3, round_samples=20_000, reference_factor=8),
     }
-
-
-def scene_path(name):
-    path = os.path.join(SCENES, f"{name}.usda")
-    return path if os.path.exists(path) else os.path.join(HERE, "stages", f"{name}.usda")
-
-
-def load(name):
-    from warpmedia.usd import load_usd
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return load_usd(scene_path(name))
 
 
 def render(scene, sampler, spp, seed, mode, max_depth):

@@ -2,28 +2,28 @@
 
 With ``sampler="sobol"`` the decisions of a camera sample that stratify well
 take their numbers from here instead of the pixel's PCG stream: the pixel
-jitter (2D), and on each camera segment the light choice with the distance
-(2D: each light's distances are then stratified too) and the point on the
-light (2D); where the camera ray ends on a surface, its next-event light
-choice (1D) and light point (2D). Each decision has a 1D or 2D Sobol' set of its own (the first two Sobol' dimensions: van der Corput
-and its (0,2)-sequence partner), with its own nested uniform (Owen) scramble
-and its own Owen-shuffled order of the sample indices, so that decisions are
-decorrelated as if independent ("padding", Burley 2020). Everything else
-(deeper bounces, delta and ratio tracking, Russian roulette) keeps the PCG
-stream of ``sample_stream``.
+jitter (2D); on each camera segment the light choice with the distance (one 2D
+set, so that each light's distances are stratified too) and the point on the
+light (2D); where the camera ray ends on a surface, next-event estimation's
+light choice (1D) and light point (2D). Everything else (the path past its
+first vertex, delta and ratio tracking, Russian roulette) keeps the PCG stream
+of ``sample_stream``.
 
-The scramble is a hash that, on bit-reversed integers, flips each bit by a
-function of the lower ones only: a nested uniform scramble of the binary
-digits (Laine and Karras 2011, with the constants of Vegdahl 2021). It keeps
-a (0,m,2)-net's stratification and makes each point uniform on [0, 1)^2, so
-every estimate stays unbiased. The shuffle applies the same scramble to the
-index's bits from the top: the first 2^m shuffled indices fill one aligned
-block of 2^m, so any prefix of 2^m samples is still a (0,m,2)-net.
+Each decision draws from its own copy of the first two Sobol' dimensions (van
+der Corput and its (0,2)-sequence partner), with its own nested uniform (Owen)
+scramble and its own Owen-shuffled order of the sample indices ("padding", as
+in Burley 2020 and pbrt-v4's PaddedSobol). The scramble is a hash that, on
+bit-reversed integers, flips each bit by a function of the lower ones only
+(Laine and Karras 2011, with Vegdahl's 2021 constants): it keeps every
+(0,m,2)-net a net and makes each point uniform, so estimates stay unbiased.
+The shuffle scrambles the index's bits from the top: the first 2^m samples
+fill one aligned block of 2^m indices, so every prefix of 2^m samples of a
+decision is still a net, and different decisions are decorrelated.
 
-A point depends only on (seed, pixel, sample index, decision), so images stay
-bit-identical for every thread count, pass size and tile split. The points of
-one pixel are a progressive sequence: any number of samples is stratified,
-a power of two best. docs/qmc.md derives the direction numbers and the scramble.
+A point depends only on (seed, pixel, sample index, decision): images stay
+bit-identical for every thread count, pass size and tile split. A pixel's
+points are a progressive sequence: any spp is stratified, powers of two best.
+docs/qmc.md derives the direction numbers, the scramble and the shuffle.
 """
 
 import numpy as np
