@@ -119,7 +119,35 @@ def piece_and_bin_counts():
            f"| `fitted_product` | beyond the paper | N warped by a {pieces}-piece linear fit of ρ·T over the actual lit range |"
 
 
+def qmc_tables():
+    """qmc.md's two tables (max_depth 1, max_depth > 1): scene -> SMAPE ratio at equal time, as printed."""
+    text = read("benchmarks", "results", "qmc.md")
+    tables, current = [], None
+    for line in text.splitlines():
+        if line.startswith("| scene | spp Sobol'"):
+            current = {}
+            tables.append(current)
+        elif current is not None and line.startswith("|") and not line.startswith("|---"):
+            cells = [c.strip() for c in line.strip().strip("|").split("|")]
+            current[cells[0]] = cells[5].strip("*").rstrip("x")
+        else:
+            current = None if not line.startswith("|") else current
+    return tables
+
+
+def qmc_at_equal_time():
+    flat, deep = qmc_tables()
+    grids = ("smoke_plume", "cloud_sun")
+    homogeneous = sorted((float(v), v) for k, v in flat.items() if k not in grids + ("unseen_lamp_g09",))
+    return (
+        "At equal time Sobol' points bring SMAPE to {}x to {}x of independent sampling's on the gallery's homogeneous media "
+        "at max_depth 1 ({}x on the unseen fog-lamp stage); they help little in grid media, whose delta and ratio tracking "
+        "stay random ({}x, {}x), and at max_depth 4, where the bounces carry the noise ({}x)"
+    ).format(homogeneous[0][1], homogeneous[-1][1], flat["unseen_lamp_g09"], flat["smoke_plume"], flat["cloud_sun"], deep["foggy_room"])
+
+
 CLAIMS = {
+    "Sobol' points against independent sampling (qmc.md)": qmc_at_equal_time,
     "the paper's techniques and fitted_product against equi-angular (REPORT.md)": paper_reductions,
     "fitted_product against the paper's best (REPORT.md)": fitted_against_the_papers_best,
     "fitted_product's variance and cost (fitted.md, sampling.md, REPORT.md)": fitted_variance_and_cost,
