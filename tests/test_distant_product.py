@@ -191,7 +191,8 @@ def test_fog_box_reference_is_converged():
 @pytest.fixture(scope="module")
 def fog_box_renders(device):
     scene = fog_box_scene()
-    return {t: seeds_mean_and_error(scene, range(16), 32, technique=t, device=device) for t in ("fitted_product", "transmittance")}
+    # independent numbers: the variance ratio below is the distance samplers' (tests/test_qmc.py renders the box with Sobol' points)
+    return {t: seeds_mean_and_error(scene, range(16), 32, technique=t, device=device, sampler="independent") for t in ("fitted_product", "transmittance")}
 
 
 @pytest.mark.parametrize("technique", ["fitted_product", "transmittance"])

@@ -28,7 +28,7 @@ from reference import is_lit
 from samplerstats import chi_square_pvalue, estimate, float32_bias_bound, reference
 from test_distance_samplers import ONE_PER_KIND
 from test_render_correctness import mixed_scene, open_medium_reference, open_medium_scene
-from warpmedia.render.qmc import SAMPLERS, sobol_points
+from warpmedia.render.qmc import SAMPLERS, continuous_mixture_u, sobol_points
 
 
 def sobol_by_direction_numbers(indices):
@@ -254,6 +254,60 @@ def test_sobol_and_independent_renders_converge_to_the_same_image(device):
     sobol = seed_images(scene, range(16), 16, sampler="sobol", max_depth=3, device=device)
     independent = seed_images(scene, range(100, 116), 32, sampler="independent", max_depth=3, device=device)
     assert_unbiased(sobol, None, ref_images=independent, what="sobol vs independent, mixed scene")
+
+
+def test_sobol_furnace_is_unbiased_at_max_depth_200(device):
+    """Black walls of radiance 1 around a non-absorbing medium: the image's mean over 64 seeds is 1 within 4 standard errors.
+
+    Its next-event estimates near the walls have a heavy tail: per pixel, 16 seeds' spread understates the error.
+    """
+    from render_scenes import icosphere
+
+    walls = icosphere(1.0, 2, inward=True, albedo=(0, 0, 0), emission=(1.0, 1.0, 1.0), name="walls")
+    cam = wm.Camera.look_at([0.0, 0.0, 0.0], [0.0, 0.0, -1.0], fov_x_deg=60, resolution=(6, 4))
+    scene = wm.Scene(camera=cam, meshes=[walls], media=[wm.Medium(0.0, [1.5, 1.0, 0.6], 0.5)], global_medium=0)
+    means = seed_images(scene, range(64), 32, max_depth=200, sampler="sobol", device=device).mean(axis=(1, 2, 3))
+    se = means.std(ddof=1) / np.sqrt(len(means))
+    assert abs(means.mean() - 1.0) <= 4.0 * se, f"furnace: {means.mean():.4f}, {abs(means.mean() - 1) / se:.1f} standard errors"
+    assert se < 0.05
+
+
+def test_sobol_renders_of_a_fog_box_under_a_distant_light_match_quadrature(device):
+    """The distant product's one-sample mixture, drawn with its second piece reversed (continuous_mixture_u)."""
+    from test_distant_product import fog_box_reference, fog_box_scene
+
+    images = seed_images(fog_box_scene(), range(16), 32, technique="fitted_product", sampler="sobol", device=device)
+    ref = fog_box_reference()
+    assert np.all(ref > 0)
+    assert_unbiased(images[..., :1], ref[..., None], what="sobol, fog box under a distant light")
+
+
+def test_sobol_one_sample_mis_matches_quadrature(device):
+    scene, light = open_medium_scene(-0.7)
+    ref = open_medium_reference(light, -0.7)[..., None] * np.ones(3)
+    assert_unbiased(seed_images(scene, range(16), 32, technique="mis:point_normal", sampler="sobol", device=device), ref, what="sobol, mis:point_normal")
+
+
+@wp.kernel
+def mixture_u_kernel(u: wp.array(dtype=float), share: float, out: wp.array(dtype=float)):
+    i = wp.tid()
+    out[i] = continuous_mixture_u(u[i], share)
+
+
+def test_continuous_mixture_u_reflects_the_second_piece():
+    """Below the share u is kept, above it reflected: uniform numbers stay uniform, and the two pieces meet at the share's end."""
+    u = (np.arange(2**16) + 0.5) / 2**16
+    for share in (0.1, 0.5):
+        out = wp.zeros(len(u), dtype=float)
+        wp.launch(mixture_u_kernel, dim=len(u), inputs=[wp.array(u.astype(np.float32), dtype=float), share, out])
+        v = out.numpy().astype(np.float64)
+        below = u < share
+        np.testing.assert_array_equal(v[below], u.astype(np.float32)[below])
+        np.testing.assert_allclose(v[~below], 1.0 + share - u[~below], atol=2e-7)
+        assert np.all(v[~below] >= np.float32(share)) and np.all(v < 1.0)
+        # a reflection of [share, 1): every cell of 1/1024 still holds the same count
+        counts = np.bincount(np.floor(v * 1024).astype(np.int64), minlength=1024)
+        assert counts.max() - counts.min() <= 2
 
 
 def test_sobol_is_bit_identical_at_one_and_two_threads_and_differs_from_independent(device):

@@ -183,7 +183,9 @@ def test_furnace_albedo_one_medium_in_an_emitting_enclosure(device):
     walls = icosphere(1.0, 2, inward=True, albedo=(0, 0, 0), emission=(1.0, 1.0, 1.0), name="walls")
     cam = wm.Camera.look_at([0.0, 0.0, 0.0], [0.0, 0.0, -1.0], fov_x_deg=60, resolution=(6, 4))
     scene = wm.Scene(camera=cam, meshes=[walls], media=[wm.Medium(0.0, [1.5, 1.0, 0.6], 0.5)], global_medium=0)
-    mean, se = seeds_mean_and_error(scene, range(16), 32, max_depth=200, device=device)
+    # independent numbers: near the emitting walls next-event estimates have a heavy tail, and where Sobol' points
+    # shrink the rest of the spread, 16 seeds' spread understates the error (tests/test_qmc.py: the Sobol' furnace)
+    mean, se = seeds_mean_and_error(scene, range(16), 32, max_depth=200, device=device, sampler="independent")
     assert_within(mean, np.ones_like(mean), se, what="furnace")
     # single scattering alone misses part of it: the test can tell max_depth apart
     single = wm.render(scene, spp=128, max_depth=1, device=device)

@@ -35,7 +35,7 @@ from .device import (
     sample_mapped_light,
     sample_stream,
 )
-from .distant import no_light_point, sample_distant_product
+from .distant import DEFENSIVE_SHARE, no_light_point, sample_distant_product
 from .dome import dome_radiance
 from .grid import grid_flight, segment_control_depth
 from .integrator import (
@@ -53,7 +53,7 @@ from .integrator import (
     surface_vertex,
     uniform3,
 )
-from .qmc import DECISION_CAMERA, DEFAULT_SAMPLER, SOBOL, PixelSample, pixel_sample, resolve_sampler, segment_numbers, sobol_2d, surface_numbers
+from .qmc import DECISION_CAMERA, DEFAULT_SAMPLER, SOBOL, PixelSample, continuous_mixture_u, pixel_sample, resolve_sampler, segment_numbers, sobol_2d, surface_numbers
 from .medium import (
     SEGMENT_ESCAPE,
     SEGMENT_SURFACE,
@@ -115,6 +115,8 @@ def render_kernel(iso_technique, aniso_technique, mis=False, sampler=DEFAULT_SAM
             if medium.g == 0.0:
                 applies = wp.static(iso_distant)
             if applies:
+                if wp.static(sobol):
+                    return sample_distant_product(scene, ray, medium, toward, start_outward, end_outward, continuous_mixture_u(u, float(DEFENSIVE_SHARE)))
                 return sample_distant_product(scene, ray, medium, toward, start_outward, end_outward, u)
         return ws.sample_transmittance(ray, no_light_point(ray), medium, u)
 
@@ -122,6 +124,8 @@ def render_kernel(iso_technique, aniso_technique, mis=False, sampler=DEFAULT_SAM
     def camera_segment_sample(ray: ws.RaySegment, light: ws.LightPoint, medium: ws.MediumParams, u: float) -> ws.DistanceSample:
         if wp.static(use_mis):
             # one-sample MIS, balance heuristic, between free-flight and the technique
+            if wp.static(sobol):
+                u = continuous_mixture_u(u, 0.5)
             ds = ws.DistanceSample()
             if u < 0.5:
                 ds = ws.sample_transmittance(ray, light, medium, wp.min(2.0 * u, ws.ONE_MINUS_EPSILON))

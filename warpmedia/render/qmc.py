@@ -29,6 +29,8 @@ docs/qmc.md derives the direction numbers, the scramble and the shuffle.
 import numpy as np
 import warp as wp
 
+import warpmedia.sampling as ws
+
 from .device import GOLDEN
 
 SOBOL = "sobol"
@@ -189,6 +191,18 @@ def surface_numbers(p: PixelSample) -> wp.vec3:
     """(light choice, light point u1, u2) of next-event estimation where the camera ray ends on a surface."""
     point = sobol_2d(p, DECISION_SURFACE_POINT)
     return wp.vec3(sobol_1d(p, DECISION_SURFACE_LIGHT), point[0], point[1])
+
+
+@wp.func
+def continuous_mixture_u(u: float, share: float) -> float:
+    """u for a one-sample mixture that draws piece 1 for u < share and piece 2 above, each sweeping the segment forward.
+
+    Piece 2 runs backward instead, so the distance is a continuous function of u across the split and
+    stratified numbers keep their gain there; u stays uniform (the map is a reflection of [share, 1)).
+    """
+    if u < share:
+        return u
+    return wp.min(1.0 + share - u, ws.ONE_MINUS_EPSILON)
 
 
 # ---------------------------------------------------------------------------
