@@ -97,6 +97,14 @@ def errors(reference, images):
     return float(np.mean([smape(reference, i) for i in images])), float(np.median([relmse(reference, i) for i in images]))
 
 
+def median_variance_ratio(images, baseline):
+    """The median over pixels of the seeds' variance of ``images`` over that of ``baseline`` (channels averaged): what a typical pixel sees, which a firefly does not set."""
+    v = np.var(np.array(images), axis=0, ddof=1).mean(-1)
+    b = np.var(np.array(baseline), axis=0, ddof=1).mean(-1)
+    ok = b > 0
+    return float(np.median(v[ok] / b[ok]))
+
+
 POINTS_SAMPLES = 20_000
 
 
@@ -163,14 +171,17 @@ def measure(name, mode, max_depth=1, log=print):
     sobol = [render(scene, "sobol", n, s, mode, max_depth) for s in seeds]
     independent = [render(scene, "independent", n, s, mode, max_depth) for s in seeds]
     independent_time = independent if equal_time_spp == n else [render(scene, "independent", equal_time_spp, s, mode, max_depth) for s in seeds]
+    from warpmedia.render.grid import GridMedium
+
     row = {
-        "scene": name, "max_depth": max_depth, "spp": n, "independent_spp": equal_time_spp, "reference_spp": 2 * half,
+        "scene": name, "max_depth": max_depth, "grid": any(isinstance(m, GridMedium) for m in scene.media), "spp": n, "independent_spp": equal_time_spp, "reference_spp": 2 * half,
         "ns_sobol": cost["sobol"] * 1e9, "ns_independent": cost["independent"] * 1e9, "cost_ratio": ratio,
         "floor_relmse": relmse(ref_a, ref_b) / 4.0,
     }
     row["smape_sobol"], row["relmse_sobol"] = errors(reference, sobol)
     row["smape_independent"], row["relmse_independent"] = errors(reference, independent_time)
     row["smape_independent_spp"], row["relmse_independent_spp"] = errors(reference, independent)
+    row["variance_ratio"] = median_variance_ratio(sobol, independent)
     row["smape_ratio"] = row["smape_sobol"] / row["smape_independent"]
     row["relmse_ratio"] = row["relmse_sobol"] / row["relmse_independent"]
     log(f"{name} (max_depth {max_depth}): SMAPE {row['smape_sobol']:.4g} vs {row['smape_independent']:.4g} ({row['smape_ratio']:.2f}x), cost {ratio:.3f}x")
@@ -287,10 +298,26 @@ def reading(rows, deep):
         f"{worst['scene']} ({worst['smape_ratio']:.2f}x SMAPE, {worst['relmse_ratio']:.2f}x relMSE).",
         f"- Their cost per sample is {min(r['cost_ratio'] for r in rows):.2f}x to {max(r['cost_ratio'] for r in rows):.2f}x independent sampling's.",
     ]
+    short = [r for r in rows if r["smape_ratio"] > TARGET_RATIO]
+    grids = [r["scene"] for r in short if r["grid"]]
+    if grids:
+        out.append(
+            f"- Short of {TARGET_RATIO}x: {', '.join(grids)}, grid media. Their transmittances are ratio-tracking estimates and, "
+            "under a distant light, their distances come from delta tracking: both draw from the PCG stream, and their noise is "
+            "most of the error. Sobol' points stratify only the jitter, the light point and, where a technique samples the "
+            "control medium, the distance."
+        )
+    for r in short:
+        if not r["grid"]:
+            out.append(f"- Short of {TARGET_RATIO}x: {r['scene']}, a homogeneous scene (see docs/decisions.md).")
     for r in deep:
         flat = next((x for x in rows if x["scene"] == r["scene"]), None)
         at_one = f", where at max_depth 1 it is {flat['smape_ratio']:.2f}x" if flat else ""
-        out.append(f"- At max_depth {r['max_depth']} on {r['scene']} the SMAPE ratio is {r['smape_ratio']:.2f}x (relMSE {r['relmse_ratio']:.2f}x){at_one}.")
+        out.append(
+            f"- At max_depth {r['max_depth']} on {r['scene']} the SMAPE ratio is {r['smape_ratio']:.2f}x{at_one}: the path past its first "
+            f"vertex draws from the PCG stream and carries most of the variance. At the median pixel the seeds' variance at equal spp is "
+            f"{r['variance_ratio']:.2f}x independent sampling's; the relMSE ratio ({r['relmse_ratio']:.2f}x) is set by the fireflies of a few seeds."
+        )
     out.append("- docs/decisions.md (2026-12-17) discusses why, scene by scene.")
     return out
 
