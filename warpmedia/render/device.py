@@ -175,6 +175,15 @@ def sample_stream(seed: wp.int32, pixel: wp.int32, sample_index: wp.int32) -> wp
     return wp.rand_init(wp.int32(h), sample_index)
 
 
+@wp.func(inline=True)
+def skip_draws(rng: wp.uint32, count: int) -> wp.uint32:
+    """The RNG state after ``count`` draws of wp.randf (whose step is this hash), without making the numbers."""
+    state = rng
+    for i in range(count):
+        state = hash_u32(state)
+    return state
+
+
 # ---------------------------------------------------------------------------
 # camera
 # ---------------------------------------------------------------------------

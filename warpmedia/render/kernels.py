@@ -34,6 +34,7 @@ from .device import (
     sample_light,
     sample_mapped_light,
     sample_stream,
+    skip_draws,
 )
 from .distant import no_light_point, sample_distant_product
 from .dome import dome_radiance
@@ -56,6 +57,7 @@ from .medium import (
     SEGMENT_ESCAPE,
     SEGMENT_SURFACE,
     MediumSegment,
+    FreeFlight,
     begin_free_flight,
     flight_through,
     grid_of,
@@ -200,8 +202,13 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
         o, d, t_near, t_far = camera_ray(scene, px, py)
         radiance = wp.vec3(0.0, 0.0, 0.0)
         beta = wp.vec3(1.0, 1.0, 1.0)
-        # the first free-flight vertex along the camera ray, for paths of two vertices and more
-        flight, state = begin_free_flight(state)
+        # the first free-flight vertex along the camera ray, for paths of two vertices and more; at max_depth 1
+        # its two numbers are skipped unused, so that the draws after them are the same at every depth
+        flight = FreeFlight()
+        if max_depth > 1:
+            flight, state = begin_free_flight(state)
+        else:
+            state = skip_draws(state, 2)
         first = PathVertex()
         first.kind = VERTEX_ESCAPED
         track = max_depth > 1
