@@ -34,7 +34,7 @@ import sys
 
 import warp as wp
 
-from .basic import angle_span, no_sample
+from .basic import angle_span, no_sample, point_normal_on, point_normal_pdf_on
 from .fused import fma32, fma64
 from .frame import F64_HALF_PI, F64_INF, SegmentFrame, dist_to_light, hg_beta, in_support, make_frame, support_point, to_ray_t
 from .types import DistanceSample, LightPoint, MediumParams, RaySegment
@@ -44,6 +44,11 @@ from .types import DistanceSample, LightPoint, MediumParams, RaySegment
 FIT_BINS = globals().get("VARIANT_FIT_BINS", 10)
 NODE_COUNT = FIT_BINS + 1  # a plain constant: Warp unrolls range(NODE_COUNT), not range(FIT_BINS + 1)
 FIT_STEP = wp.constant(wp.float64(1.0 / FIT_BINS))
+# Where ln(rho . T) varies by at most this over the lit range, the base N is sampled alone
+# (``fit_cannot_pay``): N's relative variance on the segment is then at most sinh^2(1/2) = 0.27, and
+# about 1/12 where ln(rho . T) is close to linear in N's mass, which the light point's own noise
+# dwarfs in renders, while the fit costs about 15% more per camera sample (docs/decisions.md, 2026-12-17)
+FLAT_LOG_RANGE = wp.constant(wp.float64(globals().get("VARIANT_FLAT_LOG_RANGE", 1.0)))
 # a rounding step of t below this fraction of the distance to the light moves x to first order
 ROUNDING_STEP_MAX = wp.constant(wp.float64(1.0e-6))
 # the end-node correction c(lambda) = END_FIT_A (1 - lambda) / (1 + END_FIT_B lambda), fitted to the exact
@@ -522,11 +527,43 @@ def fitted_density_at(fr: SegmentFrame, fit: ProductFit, t: wp.float32, draw: Fi
 
 
 @wp.func
+def fit_cannot_pay(fr: SegmentFrame) -> wp.bool:
+    """Whether ln(rho . T) varies by at most FLAT_LOG_RANGE over the lit range, by a bound of a few flops.
+
+    ln T falls by sigma_t ((s_hi - s_lo) + (r_hi - r_lo)) across the range; rho is proportional to
+    q^(-3/2), q = 1 + g^2 + 2 g sin theta, and ln rho changes by at most 0.75 |x - 1/x|, x the ratio
+    of q at the two ends (docs/sampling-math.md, section 3.6). q r_lo r_hi at each end keeps every
+    division out. A function of the segment alone, so sampler and pdf function choose alike.
+    """
+    one = wp.float64(1.0)
+    r_lo = dist_to_light(fr, fr.s_lo)
+    # an open end: sin theta = 1 there, and T falls to 0 unless sigma_t = 0
+    r_hi = one
+    s_hi = one
+    depth = wp.where(fr.sigma_t > wp.float64(0.0), F64_INF, wp.float64(0.0))
+    if fr.s_hi < F64_INF:
+        r_hi = dist_to_light(fr, fr.s_hi)
+        s_hi = fr.s_hi
+        depth = fr.sigma_t * ((fr.s_hi - fr.s_lo) + (r_hi - r_lo))
+    q_even = one + fr.g * fr.g
+    q_odd = fr.g + fr.g
+    q_hi = (q_even * r_hi + q_odd * s_hi) * r_lo
+    q_lo = (q_even * r_lo + q_odd * fr.s_lo) * r_hi
+    # false where the right side is -inf or NaN (an open end, |g| = 1): the fit is then built
+    return wp.float64(0.75) * wp.abs(q_hi * q_hi - q_lo * q_lo) <= (FLAT_LOG_RANGE - depth) * q_hi * q_lo
+
+
+@wp.func
 def sample_fitted_product(ray: RaySegment, light: LightPoint, medium: MediumParams, u: wp.float32) -> DistanceSample:
-    """rho . T . N+: point-normal (equi-angular for a point emitter) warped by a piecewise-linear fit of rho . T."""
+    """rho . T . N+: point-normal (equi-angular for a point emitter) warped by a piecewise-linear fit of rho . T.
+
+    Where rho . T is nearly flat over the lit range (``fit_cannot_pay``) the base alone.
+    """
     fr = make_frame(ray, light, medium)
     if fr.lit == 0:
         return no_sample(ray)
+    if fit_cannot_pay(fr):
+        return point_normal_on(fr, ray, fr.s_lo, fr.s_hi, u)
     fit = build_fit(fr)
     if not (fit.cum_total > wp.float64(0.0)):
         return no_sample(ray)
@@ -542,23 +579,29 @@ def pdf_fitted_product(ray: RaySegment, light: LightPoint, medium: MediumParams,
     fr = make_frame(ray, light, medium)
     if fr.lit == 0:
         return wp.float32(0.0)
+    if fit_cannot_pay(fr):
+        return point_normal_pdf_on(fr, fr.s_lo, fr.s_hi, t)
     fit = build_fit(fr)
     if not (fit.cum_total > wp.float64(0.0)):
         return wp.float32(0.0)
     return wp.float32(fitted_density_at(fr, fit, t, no_draw()))
 
 
-def fitted_variant(bins):
-    """This module built with ``bins`` pieces instead of FIT_BINS, as a Python and Warp module of its own.
+def fitted_variant(bins, flat_log_range=None):
+    """This module built with ``bins`` pieces instead of FIT_BINS (and FLAT_LOG_RANGE as given), as a Python and Warp module of its own.
 
     Its ``sample_fitted_product`` and ``pdf_fitted_product`` can be called from any kernel, beside the
-    technique's default, which is unchanged. For benchmarks (``benchmarks/fitted_variant.py``).
+    technique's default, which is unchanged. A negative ``flat_log_range`` never leaves the fit out.
+    For benchmarks (``benchmarks/fitted_variant.py``).
     """
-    name = f"{__name__}_{int(bins)}_pieces"
+    flat = "" if flat_log_range is None else f"_flat_{float(flat_log_range):g}".replace("-", "m").replace(".", "p")
+    name = f"{__name__}_{int(bins)}_pieces{flat}"
     if name not in sys.modules:
         spec = importlib.util.spec_from_file_location(name, __file__)
         module = importlib.util.module_from_spec(spec)
         module.VARIANT_FIT_BINS = int(bins)
+        if flat_log_range is not None:
+            module.VARIANT_FLAT_LOG_RANGE = float(flat_log_range)
         sys.modules[name] = module
         spec.loader.exec_module(module)
     return sys.modules[name]
