@@ -8,7 +8,7 @@ edge-on), the closest point before, inside or beyond the segment, and one segmen
 import numpy as np
 
 import warpmedia.sampling as ws
-from reference import Config, is_lit
+from reference import Config, closest_point, hg, is_lit, lit_interval
 
 # the paper's practical techniques: its oracle is the yardstick, not a contender
 PAPER_PRACTICAL = tuple(t for t in ws.PAPER_TECHNIQUES if t != "tabulated_product")
@@ -33,3 +33,39 @@ def fitted_battery(count=48, seed=2026):
         if is_lit(cfg):
             configs.append(cfg)
     return configs
+
+
+def log_range_bound(cfg):
+    """The bound on the variation of ln(rho . T) over the lit range that fitted_product tests (docs/sampling-math.md 3.6), in NumPy.
+
+    sigma_t times the growth of s + r, plus 1.5 |ln(q_hi / q_lo)| <= 0.75 |x - 1/x| for the phase
+    function's q = 1 + g^2 + 2 g sin theta; inf on an open segment with sigma_t > 0.
+    """
+    lo, hi = lit_interval(cfg)
+    delta, dist = closest_point(cfg)
+    s_lo, s_hi = lo - delta, hi - delta
+    r_lo = np.hypot(dist, s_lo)
+    if np.isinf(s_hi):
+        depth, sin_hi = (np.inf if cfg.sigma_t > 0 else 0.0), 1.0
+    else:
+        r_hi = np.hypot(dist, s_hi)
+        depth, sin_hi = cfg.sigma_t * ((s_hi - s_lo) + (r_hi - r_lo)), s_hi / r_hi
+    q_lo = 1.0 + cfg.g**2 + 2.0 * cfg.g * s_lo / r_lo
+    q_hi = 1.0 + cfg.g**2 + 2.0 * cfg.g * sin_hi
+    x = q_hi / q_lo
+    return depth + 0.75 * abs(x - 1.0 / x)
+
+
+def log_range(cfg, points=20001):
+    """max - min of ln(rho . T) over the lit range, on a dense grid in theta: what ``log_range_bound`` bounds."""
+    lo, hi = lit_interval(cfg)
+    delta, dist = closest_point(cfg)
+    theta = np.linspace(np.arctan2(lo - delta, dist), np.pi / 2 if np.isinf(hi) else np.arctan2(hi - delta, dist), points)
+    if np.isinf(hi):
+        if cfg.sigma_t > 0:
+            return np.inf
+        theta = theta[:-1]
+    s = dist * np.tan(theta)
+    r = np.hypot(dist, s)
+    log_rho_t = np.log(hg(-s / r, cfg.g)) - cfg.sigma_t * (s + r)
+    return float(log_rho_t.max() - log_rho_t.min())

@@ -17,16 +17,20 @@ this fits rho . T on the whole lit range, in the primary space of the base N
    polynomial exp) and a point emitter's knots (polynomial atan) only shape the
    proposal, never the exactness of the pdf.
 
-The code is written for latency: a sample is one chain of dependent square
-roots, divisions and polynomials, so the node loop is branch-free, in float32
-where only the proposal's shape depends on it, with fused multiply-adds
-(``fused.py``). The math is in docs/sampling-math.md (section 3.6); why 10
-pieces, tau-spaced nodes and the end corrections, with the variants measured
-and dropped, is in docs/decisions.md. Figures: benchmarks/results/fitted.md.
+Where ln(rho . T) varies by at most FLAT_LOG_RANGE over the lit range, a bound
+of a few flops (``fit_cannot_pay``) says the fit cannot pay, and N alone is
+sampled; the pdf function makes the same choice, a function of the segment.
 
-Where it loses: where the paper's Taylor products are already near exact (thin,
-weakly anisotropic media), and open segments in thin media, where T drops
-inside the last piece.
+The code is written for latency, a sample being one chain of dependent roots,
+divisions and polynomials: the node loop is branch-free, in float32 where only
+the proposal's shape depends on it, with fused multiply-adds (``fused.py``).
+Math: docs/sampling-math.md 3.6; why 10 pieces, tau-spaced nodes, the end
+corrections and the flatness test: docs/decisions.md; figures:
+benchmarks/results/fitted.md.
+
+Where it loses: to the paper's Taylor products in variance where they are
+already near exact (thin, weakly anisotropic media), and open segments in thin
+media, where T drops inside the last piece.
 """
 
 import importlib.util
@@ -46,9 +50,12 @@ NODE_COUNT = FIT_BINS + 1  # a plain constant: Warp unrolls range(NODE_COUNT), n
 FIT_STEP = wp.constant(wp.float64(1.0 / FIT_BINS))
 # Where ln(rho . T) varies by at most this over the lit range, the base N is sampled alone
 # (``fit_cannot_pay``): N's relative variance on the segment is then at most sinh^2(1/2) = 0.27, and
-# about 1/12 where ln(rho . T) is close to linear in N's mass, which the light point's own noise
-# dwarfs in renders, while the fit costs about 15% more per camera sample (docs/decisions.md, 2026-12-17)
-FLAT_LOG_RANGE = wp.constant(wp.float64(globals().get("VARIANT_FLAT_LOG_RANGE", 1.0)))
+# about 1/12 where ln(rho . T) is close to linear in N's mass. In renders the light point's own noise
+# dwarfs that, while the fit costs some 10-15% more per camera sample (docs/decisions.md, 2026-12-17).
+# A variant built with a negative value has no test at all (the sampler before it, for benchmarks)
+FLAT_LOG_RANGE_VALUE = float(globals().get("VARIANT_FLAT_LOG_RANGE", 1.0))
+FLAT_LOG_RANGE = wp.constant(wp.float64(FLAT_LOG_RANGE_VALUE))
+ADAPTIVE = wp.constant(1 if FLAT_LOG_RANGE_VALUE >= 0.0 else 0)
 # a rounding step of t below this fraction of the distance to the light moves x to first order
 ROUNDING_STEP_MAX = wp.constant(wp.float64(1.0e-6))
 # the end-node correction c(lambda) = END_FIT_A (1 - lambda) / (1 + END_FIT_B lambda), fitted to the exact
@@ -562,8 +569,9 @@ def sample_fitted_product(ray: RaySegment, light: LightPoint, medium: MediumPara
     fr = make_frame(ray, light, medium)
     if fr.lit == 0:
         return no_sample(ray)
-    if fit_cannot_pay(fr):
-        return point_normal_on(fr, ray, fr.s_lo, fr.s_hi, u)
+    if ADAPTIVE != 0:
+        if fit_cannot_pay(fr):
+            return point_normal_on(fr, ray, fr.s_lo, fr.s_hi, u)
     fit = build_fit(fr)
     if not (fit.cum_total > wp.float64(0.0)):
         return no_sample(ray)
@@ -579,8 +587,9 @@ def pdf_fitted_product(ray: RaySegment, light: LightPoint, medium: MediumParams,
     fr = make_frame(ray, light, medium)
     if fr.lit == 0:
         return wp.float32(0.0)
-    if fit_cannot_pay(fr):
-        return point_normal_pdf_on(fr, fr.s_lo, fr.s_hi, t)
+    if ADAPTIVE != 0:
+        if fit_cannot_pay(fr):
+            return point_normal_pdf_on(fr, fr.s_lo, fr.s_hi, t)
     fit = build_fit(fr)
     if not (fit.cum_total > wp.float64(0.0)):
         return wp.float32(0.0)
@@ -591,8 +600,8 @@ def fitted_variant(bins, flat_log_range=None):
     """This module built with ``bins`` pieces instead of FIT_BINS (and FLAT_LOG_RANGE as given), as a Python and Warp module of its own.
 
     Its ``sample_fitted_product`` and ``pdf_fitted_product`` can be called from any kernel, beside the
-    technique's default, which is unchanged. A negative ``flat_log_range`` never leaves the fit out.
-    For benchmarks (``benchmarks/fitted_variant.py``).
+    technique's default, which is unchanged. A negative ``flat_log_range`` builds the fit on every
+    segment, without the test (the sampler as it was before the test). For benchmarks (``benchmarks/fitted_variant.py``).
     """
     flat = "" if flat_log_range is None else f"_flat_{float(flat_log_range):g}".replace("-", "m").replace(".", "p")
     name = f"{__name__}_{int(bins)}_pieces{flat}"
