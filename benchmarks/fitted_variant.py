@@ -1,7 +1,13 @@
-"""One fitted_product variant, measured in its own process: ``python fitted_variant.py BINS``.
+"""One fitted_product variant, measured in its own process: ``python fitted_variant.py BINS [FLAT_LOG_RANGE]``.
 
-The variant is ``warpmedia.sampling.fitted.fitted_variant(BINS)``: the technique
-built with BINS pieces, as a module of its own beside the default. Prints one
+``python fitted_variant.py --flatness`` measures instead what the flatness test
+costs and saves: ns per sample of fitted_product with it and without it (the
+variant with a negative threshold), beside equiangular and point_normal, on the
+lamp battery and on its thinned copy, where N is sampled alone.
+
+The variant is ``warpmedia.sampling.fitted.fitted_variant(BINS, FLAT_LOG_RANGE)``:
+the technique built with BINS pieces (and that flatness threshold; negative: the
+fit on every segment), as a module of its own beside the default. Prints one
 JSON object: the relative variance of each configuration of the fitted battery
 (by quadrature of the variant's own pdf), and the cost per sample against
 equiangular on the sampler benchmark's lamp battery, each in its own kernel
@@ -52,7 +58,7 @@ def variant_pdf_distance(kernel):
     return pdf_distance
 
 
-def measure(bins):
+def measure(bins, flat_log_range=None):
     sys.path.insert(0, os.path.join(ROOT, "tests"))
     sys.path.insert(0, HERE)
     import numpy as np
@@ -67,7 +73,7 @@ def measure(bins):
     from sampler_battery import BATTERY
     from warpmedia.sampling.fitted import fitted_variant
 
-    variant = fitted_variant(bins)
+    variant = fitted_variant(bins, flat_log_range)
     samplerstats.FIT_BINS = bins  # the quadrature's breakpoints follow the variant's nodes
     pdf_distance = variant_pdf_distance(pdf_rows_kernel(variant.pdf_fitted_product))
     relvar = [samplerstats.relative_variance_exact("fitted_product", c, pdf_distance=pdf_distance) for c in fitted_battery()]
@@ -86,11 +92,49 @@ def measure(bins):
             wp.launch(kernels[name], dim=n, inputs=[inputs, u, *out])
             wp.synchronize()
             best[name] = min(best.get(name, np.inf), time.perf_counter() - t0)
-    return {"bins": bins, "module": variant.__name__, "relvar": relvar, "cost": best["fitted_product"] / best["equiangular"]}
+    return {"bins": bins, "flat_log_range": flat_log_range, "module": variant.__name__, "relvar": relvar, "cost": best["fitted_product"] / best["equiangular"]}
+
+
+def measure_flatness(rounds=7, n=400_000):
+    sys.path.insert(0, os.path.join(ROOT, "tests"))
+    sys.path.insert(0, HERE)
+    import numpy as np
+    import warp as wp
+
+    wp.config.quiet = True
+    import warpmedia.sampling as ws
+    from configs import battery_inputs
+    from direct_kernels import sample_kernel
+    from sampler_battery import BATTERY, thin_lamp_battery
+    from warpmedia.sampling.fitted import fitted_variant
+
+    before = fitted_variant(10, flat_log_range=-1.0)
+    samplers = {name: ws.technique_functions(name)[0] for name in ("equiangular", "point_normal", "fitted_product")}
+    samplers["fitted_product without the test"] = before.sample_fitted_product
+    # every kernel built before the first launch: a kernel added to a loaded module recompiles it
+    kernels = {name: sample_kernel(f) for name, f in samplers.items()}
+    batteries = {"lamp battery": [c for group in BATTERY.values() for c in group], "thinned lamp battery": thin_lamp_battery()}
+    u = wp.array(np.random.default_rng(1).random(n).astype(np.float32))
+    out = [wp.zeros(n, dtype=float), wp.zeros(n, dtype=float)]
+    result = {}
+    for label, configs in batteries.items():
+        inputs = battery_inputs(configs, n)
+        best = {}
+        for _ in range(rounds):
+            for name, kernel in kernels.items():
+                t0 = time.perf_counter()
+                wp.launch(kernel, dim=n, inputs=[inputs, u, *out])
+                wp.synchronize()
+                best[name] = min(best.get(name, np.inf), (time.perf_counter() - t0) / n * 1e9)
+        result[label] = best
+    return {"ns_per_sample": result, "load": os.getloadavg()}
 
 
 def main():
-    print(json.dumps(measure(int(sys.argv[1]))))
+    if sys.argv[1] == "--flatness":
+        print(json.dumps(measure_flatness()))
+    else:
+        print(json.dumps(measure(int(sys.argv[1]), float(sys.argv[2]) if len(sys.argv) > 2 else None)))
 
 
 if __name__ == "__main__":

@@ -33,6 +33,10 @@ TARGETS = [
     ("anisotropic_fog", "bezier_tr_taylor_phase_normal", 0.26, "B_T(T_rho*N) vs equi-angular, anisotropic (slides: -26%)"),
 ]
 BEST_TARGETS = {"isotropic_fog": 0.20, "anisotropic_fog": 0.26, "unseen_lamp_g09": 0.10}
+# how far fitted_product's SMAPE may sit above the paper's best technique's (0: it must be below). On the
+# thin g = 0 stage rho . T is nearly flat, fitted_product samples N alone on most segments, and the
+# issue asks for at most 1.02x the best technique there
+FITTED_ALLOWANCE = {"two_quad_thin_g0": 0.02}
 
 
 @dataclass
@@ -66,7 +70,7 @@ def all_techniques():
 
 
 def modes():
-    gallery = ["isotropic_fog", "anisotropic_fog", "mesh_light_box", "foggy_room", "distant_cloud", "unseen_lamp_g09"]
+    gallery = ["isotropic_fog", "anisotropic_fog", "mesh_light_box", "foggy_room", "distant_cloud", "unseen_lamp_g09", "two_quad_thin_g0"]
     best = ["equiangular", "point_normal", "product", "transmittance"]
     techniques = all_techniques()
     if "fitted_product" in techniques:
@@ -302,7 +306,8 @@ def target_rows(summary):
         else:
             f, b, seeds = fitted, best["smape"], ""
         measured = 1.0 - f / b
-        out.append((f"`fitted_product` vs the paper's best here (`{best['technique']}`{seeds}) on {scene_name}", 0.0, measured, measured > 0.0))
+        allowance = FITTED_ALLOWANCE.get(scene_name, 0.0)
+        out.append((f"`fitted_product` vs the paper's best here (`{best['technique']}`{seeds}) on {scene_name}", -allowance, measured, f < b if allowance == 0 else f <= (1.0 + allowance) * b))
     for scene_name, technique, cost in best_technique_costs(summary):
         # reported as a reduction like the others: 1.3x is a -30% "reduction" at most
         out.append((f"time per sample of the best technique (`{technique}`) vs equi-angular on {scene_name}", -0.3, 1.0 - cost, cost <= 1.3))

@@ -24,3 +24,18 @@ def lamp_battery(g, count=12, seed=2021):
 
 
 BATTERY = {"isotropic": lamp_battery(0.0), "anisotropic g=0.9": lamp_battery(0.9, seed=2022)}
+
+
+def thin_lamp_battery(log_range=0.5):
+    """The isotropic lamp battery with each segment's fog thinned until ln(rho . T) varies by ``log_range`` over its lit range
+    (vacuum on open segments): where fitted_product samples N alone."""
+    from dataclasses import replace
+
+    from fitted_battery import log_range_bound
+
+    configs = []
+    for cfg in lamp_battery(0.0):
+        unit = log_range_bound(replace(cfg, sigma_t=1.0))
+        sigma_t = log_range / unit if np.isfinite(unit) else 0.0
+        configs.append(replace(cfg, sigma_t=float(np.float32(sigma_t)), label=cfg.label + " thinned").as_float32())
+    return configs
