@@ -30,8 +30,8 @@ def run_variant(*args):
 
 def percentile_row(label, ratios, fitted, cost):
     """A row of the issue's figures; ``fitted`` marks the configurations where the variant builds its fit."""
-    return (f"| {label} | {np.median(ratios):.4f} | {np.percentile(ratios, 90):.3f} | {np.percentile(ratios[fitted], 90):.3f} | "
-            f"{int(np.sum(ratios > 1))} | {int(np.sum(~fitted))} | {cost} |")
+    return (f"| {label} | {np.median(ratios):.4f} | {np.percentile(ratios, 90):.3f} | {np.median(ratios[fitted]):.4f} | "
+            f"{np.percentile(ratios[fitted], 90):.3f} | {int(np.sum(ratios > 1))} | {int(np.sum(~fitted))} | {cost} |")
 
 
 def flatness_lines(measured):
@@ -76,8 +76,8 @@ def test_fitted_report(full, results_dir):
         f"Where ln(rho . T) varies by at most FLAT_LOG_RANGE = {float(FLAT_LOG_RANGE):g} over the lit range, fitted_product samples N alone "
         "(docs/sampling-math.md 3.6); the paper's Taylor products, near exact there, then win in variance, by design.",
         "",
-        "| pieces | median ratio | 90th percentile | 90th percentile where the fit is built | configurations lost | N alone | cost x equiangular |",
-        "|---|---|---|---|---|---|---|",
+        "| pieces | median ratio | 90th percentile | where the fit is built: median | and 90th percentile | configurations lost | N alone | cost x equiangular |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for v in variants:
         r = np.array(v["relvar"]) / best_var
@@ -86,7 +86,7 @@ def test_fitted_report(full, results_dir):
     if everywhere is not None:
         lines.append(percentile_row(f"{DEFAULT_PIECES}, the fit on every segment (until 2026-12-17)", np.array(everywhere["relvar"]) / best_var,
                                     np.ones(len(battery), dtype=bool), f"{everywhere['cost']:.2f}"))
-    lines += ["", "Targets: median at most 0.5, 90th percentile where the fit is built at most 1.0, cost at most 2x.", ""]
+    lines += ["", "Targets: median at most 0.5 and, where the fit is built, 90th percentile at most 1.0; cost at most 2x.", ""]
     if flatness is not None:
         load = ", ".join(f"{x:.1f}" for x in flatness["load"])
         lines += ["## What the flatness test costs and saves", "",
