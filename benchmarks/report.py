@@ -307,7 +307,7 @@ def target_rows(summary):
             f, b, seeds = fitted, best["smape"], ""
         measured = 1.0 - f / b
         allowance = FITTED_ALLOWANCE.get(scene_name, 0.0)
-        out.append((f"`fitted_product` vs the paper's best here (`{best['technique']}`{seeds}) on {scene_name}", -allowance, measured, f < b if allowance == 0 else f <= (1.0 + allowance) * b))
+        out.append((f"`fitted_product` vs the paper's best here (`{best['technique']}`{seeds}) on {scene_name}", -allowance if allowance else 0.0, measured, f < b if allowance == 0 else f <= (1.0 + allowance) * b))
     for scene_name, technique, cost in best_technique_costs(summary):
         # reported as a reduction like the others: 1.3x is a -30% "reduction" at most
         out.append((f"time per sample of the best technique (`{technique}`) vs equi-angular on {scene_name}", -0.3, 1.0 - cost, cost <= 1.3))
