@@ -66,7 +66,8 @@ def fitted_default():
     text = read("benchmarks", "results", "fitted.md")
     row = next(r for r in table_rows(text, "| pieces |") if r[0].endswith("(default)"))
     battery = re.search(r"(\d+) lit configurations, sigma_t D from ([0-9.]+) to ([0-9.]+), g from -([0-9.]+) to ([0-9.]+)", text)
-    return {"pieces": row[0].split()[0], "median": float(row[1]), "p90": float(row[2]), "battery": battery.groups()}
+    # the figures where the fit is built, and how many configurations take N alone
+    return {"pieces": row[0].split()[0], "median": float(row[3]), "p90": float(row[4]), "n_alone": int(row[6]), "battery": battery.groups()}
 
 
 def paper_reductions():
@@ -89,9 +90,10 @@ def fitted_against_the_papers_best():
     far = [against(s) for s in ("anisotropic_fog", "unseen_lamp_g09", "distant_cloud")]
     return (
         "below the paper's best technique's on every scene of the report: by {}% to {}% on the g = 0.9 stages "
-        "and on the distant-light scene, by {}% and {}% on foggy_room and isotropic_fog, and narrowly ({}%) "
-        "on the mesh light box"
-    ).format(*(half_up(x, 0) for x in (min(far), max(far), against("foggy_room"), against("isotropic_fog"), against("mesh_light_box"))))
+        "and on the distant-light scene, by {}% and {}% on foggy_room and isotropic_fog, narrowly ({}%) "
+        "on the mesh light box, and by {}% on the thin g = 0 stage"
+    ).format(*(half_up(x, 0) for x in (min(far), max(far), against("foggy_room"), against("isotropic_fog"), against("mesh_light_box"),
+                                       against("two_quad_thin_g0"))))
 
 
 def fitted_variance_and_cost():
@@ -100,14 +102,15 @@ def fitted_variance_and_cost():
     assert g_lo == g_hi
     renders = report_time_per_sample("fitted_product").values()
     return (
-        "On {} random configurations (σt·D from {} to {}, g from −{} to {}, every light orientation) its variance is a "
-        "median {:.2g}× that of the best of the paper's techniques chosen per configuration (90th percentile {:.2f}×); "
-        "see [benchmarks/results/fitted.md](benchmarks/results/fitted.md). It costs {}× equi-angular as a sampler "
+        "On {} random configurations (σt·D from {} to {}, g from −{} to {}, every light orientation) it builds its fit on "
+        "{}, where its variance is a median {:.2g}× that of the best of the paper's techniques chosen per configuration "
+        "(90th percentile {:.2f}×); on the other {}, where ρ·T varies by less than a factor e over the lit range, it "
+        "samples N alone; see [benchmarks/results/fitted.md](benchmarks/results/fitted.md). It costs {}× equi-angular as a sampler "
         "(the paper's T_T·N {}×, B_T(T_ρ·N) {}×; [sampling.md](benchmarks/results/sampling.md)) and {:.2f}× to "
         "{:.2f}× in full renders"
     ).format(
-        n, lo, hi, g_lo, g_hi, f["median"], f["p90"], half_up(sampling_cost("fitted_product"), 1), half_up(sampling_cost("taylor_tr_normal"), 1),
-        half_up(sampling_cost("bezier_tr_taylor_phase_normal"), 1), min(renders), max(renders),
+        n, lo, hi, g_lo, g_hi, int(n) - f["n_alone"], f["median"], f["p90"], f["n_alone"], half_up(sampling_cost("fitted_product"), 1),
+        half_up(sampling_cost("taylor_tr_normal"), 1), half_up(sampling_cost("bezier_tr_taylor_phase_normal"), 1), min(renders), max(renders),
     )
 
 
