@@ -3,7 +3,8 @@
 ``python fitted_variant.py --flatness`` measures instead what the flatness test
 costs and saves: ns per sample of fitted_product with it and without it (the
 variant with a negative threshold), beside equiangular and point_normal, on the
-lamp battery and on its thinned copy, where N is sampled alone.
+lamp battery's configurations where the fit is built and on its thinned copy,
+where N is sampled alone.
 
 The variant is ``warpmedia.sampling.fitted.fitted_variant(BINS, FLAT_LOG_RANGE)``:
 the technique built with BINS pieces (and that flatness threshold; negative: the
@@ -113,7 +114,13 @@ def measure_flatness(rounds=7, n=400_000):
     samplers["fitted_product without the test"] = before.sample_fitted_product
     # every kernel built before the first launch: a kernel added to a loaded module recompiles it
     kernels = {name: sample_kernel(f) for name, f in samplers.items()}
-    batteries = {"lamp battery": [c for group in BATTERY.values() for c in group], "thinned lamp battery": thin_lamp_battery()}
+    from fitted_battery import log_range_bound
+    from warpmedia.sampling.fitted import FLAT_LOG_RANGE
+
+    lamps = [c for group in BATTERY.values() for c in group]
+    # the lamp battery where the fit is built (all of it but one configuration): there the test is pure overhead
+    batteries = {"lamp battery, where the fit is built": [c for c in lamps if log_range_bound(c) > float(FLAT_LOG_RANGE)],
+                 "thinned lamp battery": thin_lamp_battery()}
     u = wp.array(np.random.default_rng(1).random(n).astype(np.float32))
     out = [wp.zeros(n, dtype=float), wp.zeros(n, dtype=float)]
     result = {}

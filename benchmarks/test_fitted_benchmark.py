@@ -91,7 +91,7 @@ def test_fitted_report(full, results_dir):
         load = ", ".join(f"{x:.1f}" for x in flatness["load"])
         lines += ["## What the flatness test costs and saves", "",
                   f"ns per sample, best of 7 interleaved runs of 400k samples in one process (`fitted_variant.py --flatness`; load average {load} at the end). "
-                  "The lamp battery is the sampler benchmark's (`benchmarks/sampler_battery.py`), where the fit is built on every segment; "
+                  "The lamp battery is the sampler benchmark's (`benchmarks/sampler_battery.py`), less the one configuration where N is sampled alone; "
                   "its thinned copy has each segment's fog thinned until ln(rho . T) varies by 0.5 over the lit range, where N is sampled alone.", ""]
         lines += flatness_lines(flatness) + [""]
     lines += ["## Per configuration (default piece count)", "",
