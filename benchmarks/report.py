@@ -37,6 +37,10 @@ BEST_TARGETS = {"isotropic_fog": 0.20, "anisotropic_fog": 0.26, "unseen_lamp_g09
 # thin g = 0 stage rho . T is nearly flat, fitted_product samples N alone on most segments, and the
 # issue asks for at most 1.02x the best technique there
 FITTED_ALLOWANCE = {"two_quad_thin_g0": 0.02}
+# the paper's experiment is run with independent random numbers, as the paper's was: with Sobol' points (the
+# renderer's default) every technique's error falls, by scene-dependent factors (qmc.md), and the ranking
+# of the techniques is no longer the paper's
+SAMPLER = "independent"
 
 
 @dataclass
@@ -117,7 +121,7 @@ def relative_variance_per_sample(scene, technique, mode):
 
     images = []
     for seed in range(mode.efficiency_seeds):
-        r = Renderer(scene, technique=technique, seed=1000 + seed, resolution=mode.resolution)
+        r = Renderer(scene, technique=technique, seed=1000 + seed, resolution=mode.resolution, sampler=SAMPLER)
         images.append(r.render(spp=mode.efficiency_spp).astype(np.float64))
     images = np.array(images)
     mean = images.mean(axis=0)
@@ -143,7 +147,7 @@ def interleaved_throughput(scene, techniques, threads, resolution, rounds=9, sam
 
     pixels = resolution[0] * resolution[1]
     spp = max(1, samples_per_pass // pixels)
-    renderers = {t: Renderer(scene, technique=t, threads=threads, resolution=resolution) for t in techniques}
+    renderers = {t: Renderer(scene, technique=t, threads=threads, resolution=resolution, sampler=SAMPLER) for t in techniques}
     for r in renderers.values():
         r.compile()
         r.render(spp=1)
@@ -161,7 +165,7 @@ def convergence(scene, technique, reference, mode):
     from warpmedia.io import smape
     from warpmedia.render import Renderer
 
-    r = Renderer(scene, technique=technique, resolution=mode.resolution)
+    r = Renderer(scene, technique=technique, resolution=mode.resolution, sampler=SAMPLER)
     r.compile()
     points, spp, t0 = [], 1, time.perf_counter()
     while r.spp < mode.convergence_max_spp:
@@ -237,7 +241,7 @@ def run(mode, out_dir, log=print):
         ref, ref_spp, cached = reference_image(scene, scene_path(name), mode.resolution, 1, None, mode.reference_seconds)
         references[name] = (scene, ref, ref_spp)
         log(f"{name}: equal time, {len(mode.techniques)} techniques x {mode.seconds} s")
-        rows = equal_time(scene, mode.techniques, mode.seconds, ref, resolution=mode.resolution)
+        rows = equal_time(scene, mode.techniques, mode.seconds, ref, resolution=mode.resolution, sampler=SAMPLER)
         summary["scenes"][name] = {"rows": rows, "reference_spp": ref_spp, "reference_cached": cached, "repeats": {}}
         paper = [r for r in rows if is_paper_technique(r["technique"])]
         if mode.repeat_seeds and paper and "fitted_product" in mode.techniques:
@@ -248,7 +252,7 @@ def run(mode, out_dir, log=print):
             pair = ("fitted_product", best)
             repeats = {t: [] for t in pair}
             for seed in range(1, mode.repeat_seeds + 1):
-                for row in equal_time(scene, pair, mode.seconds, ref, resolution=mode.resolution, seed=seed):
+                for row in equal_time(scene, pair, mode.seconds, ref, resolution=mode.resolution, seed=seed, sampler=SAMPLER):
                     repeats[row["technique"]].append(row["smape"])
             summary["scenes"][name]["repeats"] = repeats
         write_crops(os.path.join(out_dir, f"crops_{name}.png"), name, ref, rows)
@@ -359,7 +363,7 @@ def write_report(path, mode, summary, version, reference_technique, format_table
         f"with warpmedia {version}, in {summary['elapsed'] / 60:.1f} minutes.",
         f"Machine: {machine()}.",
         "",
-        f"Every technique renders each scene for **{mode.seconds:g} s** of wall-clock time (2 threads, max_depth 1, "
+        f"Every technique renders each scene for **{mode.seconds:g} s** of wall-clock time (2 threads, max_depth 1, {SAMPLER} random numbers as in the paper, "
         f"{mode.resolution[0]}x{mode.resolution[1]}; kernel compilation excluded; the techniques take turns in slices of "
         f"{SLICE_SECONDS:g} s, so that a slow spell of the shared machine falls on all of them), and is compared with a reference: "
         f"`{reference_technique}` for {mode.reference_seconds:g} s, cached under a key of the scene's content and the code's hash. "

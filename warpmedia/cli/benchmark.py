@@ -80,8 +80,10 @@ def flip(reference, image):
 SLICE_SECONDS = 0.5
 
 
-def equal_time(scene, techniques, seconds, reference, resolution=None, max_depth=1, seed=0, compile_first=True, slice_seconds=SLICE_SECONDS):
+def equal_time(scene, techniques, seconds, reference, resolution=None, max_depth=1, seed=0, compile_first=True, slice_seconds=SLICE_SECONDS, sampler=None):
     """Render each technique for ``seconds`` and compare with ``reference``: a list of result dicts.
+
+    ``sampler``: the renderer's sample pattern (None: its default, Sobol' points).
 
     The techniques take turns, ``slice_seconds`` at a time, until each has had
     ``seconds`` of rendering, so that on a shared machine a neighbour's load
@@ -90,7 +92,8 @@ def equal_time(scene, techniques, seconds, reference, resolution=None, max_depth
     from warpmedia.io import relmse, smape
     from warpmedia.render import Renderer
 
-    renderers = [Renderer(scene, technique=name, max_depth=max_depth, seed=seed, resolution=resolution) for name in techniques]
+    options = {} if sampler is None else {"sampler": sampler}
+    renderers = [Renderer(scene, technique=name, max_depth=max_depth, seed=seed, resolution=resolution, **options) for name in techniques]
     if compile_first:
         for r in renderers:
             r.compile()  # compilation is not part of the budget
