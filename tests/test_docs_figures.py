@@ -92,8 +92,8 @@ def fitted_against_the_papers_best():
         "below the paper's best technique's on every scene of the report: by {}% to {}% on the g = 0.9 stages "
         "and on the distant-light scene, by {}% and {}% on foggy_room and isotropic_fog, narrowly ({}%) "
         "on the mesh light box, and by {}% on the thin g = 0 stage"
-    ).format(*(half_up(x, 0) for x in (min(far), max(far), against("foggy_room"), against("isotropic_fog"), against("mesh_light_box"),
-                                       against("two_quad_thin_g0"))))
+    ).format(*(half_up(x, 0) for x in (min(far), max(far), against("foggy_room"), against("isotropic_fog"))),
+             *(half_up(against(s), 1) for s in ("mesh_light_box", "two_quad_thin_g0")))
 
 
 def fitted_variance_and_cost():
