@@ -21,7 +21,7 @@ import warp as wp
 import warpmedia as wm
 import warpmedia.sampling as ws
 from warpmedia.render.device import SceneData, light_pick_probability, medium_params, pick_light, reads_maps, sample_light, sample_mapped_light, sample_stream
-from warpmedia.render.integrator import camera_ray, clip_to_seen_light, lit_interval, shade_camera_hit
+from warpmedia.render.integrator import camera_ray, clip_to_seen_light, lit_interval, shade_camera_hit, uniform3
 from warpmedia.render.kernels import render_kernel
 from warpmedia.render.medium import SEGMENT_SURFACE, walk_begin, walk_next_segment, shadow_transmittance, transmittance_over
 from warpmedia.render.device import direction_to_light, light_geometry, phase_value
@@ -59,7 +59,8 @@ def probe_kernel(technique, steps):
                     seg, seen = clip_to_seen_light(scene, seg, d)
                     total = total + wp.vec3(seg.t1, float(seen), 0.0)
                     if wp.static(steps >= 9) and seg.kind == SEGMENT_SURFACE:
-                        total, rng = shade_camera_hit(scene, seg, wp.vec3(1.0, 1.0, 1.0), total, rng)
+                        u_hit, rng = uniform3(rng)
+                        total, rng = shade_camera_hit(scene, seg, wp.vec3(1.0, 1.0, 1.0), total, u_hit, rng)
                     if wp.static(steps >= 4) and seg.medium >= 0:
                         u_pick = wp.randf(rng)
                         u1 = wp.randf(rng)
@@ -108,13 +109,14 @@ def time_launch(kernel, inputs, n, device="cpu"):
 def profile(scene_path, technique="fitted_product", resolution=(160, 120), spp=8, rounds=7):
     """Per-step nanoseconds per camera sample (median of ``rounds`` interleaved rounds) and the per-pass host overhead."""
     scene = wm.load_usd(scene_path)
-    r = wm.Renderer(scene, technique=technique, threads=1, resolution=resolution)
+    # independent numbers, as the probes draw them
+    r = wm.Renderer(scene, technique=technique, threads=1, resolution=resolution, sampler="independent")
     data = r.scene.data
     n = r.width * r.height
     out = wp.zeros(n, dtype=wp.vec3)
     flag = wp.zeros(1, dtype=wp.int32)
     kernels = [probe_kernel(technique, k) for k in range(1, len(STEPS) + 1)]
-    full = render_kernel(r.iso, r.aniso, r.mis)
+    full = render_kernel(r.iso, r.aniso, r.mis, sampler="independent")
     launches = [(k, [data, 1, spp, out]) for k in kernels] + [(full, [data, 1, 0, 0, spp, 1, out, flag])]
     for k, inputs in launches:  # compile and warm
         time_launch(k, inputs, n)

@@ -83,6 +83,8 @@ class Renderer:
         self.interrupted = False
         self.nonfinite_samples = 0
         self._kernel = None
+        # the pass runner (its worker threads and recorded launches) is kept from one render call to the next
+        self._runner = None
 
     @property
     def image(self):
@@ -130,7 +132,9 @@ class Renderer:
         self.interrupted = False
         first_spp = self.spp
         sizer = PassSizer(None if spp is None else self.spp + int(spp), time_budget)
-        runner = PassRunner(self.width * self.height, self.threads, self.device)
+        if self._runner is None:
+            self._runner = PassRunner(self.width * self.height, self.threads, self.device)
+        runner = self._runner
         try:
             while True:
                 if should_stop():
@@ -154,8 +158,13 @@ class Renderer:
                     break
         finally:
             self.nonfinite_samples += runner.finish(self.accum)
-            runner.close()
         return self.image
+
+    def close(self):
+        """Let the worker threads go now (they also go when the renderer is garbage-collected)."""
+        if self._runner is not None:
+            self._runner.close()
+            self._runner = None
 
     def render_range(self, pixels=slice(None), samples=(0, 64), stop=None):
         """(sums float64 (n, 3), counts int64 (n,)) of pixels ``pixels`` (a slice of the row-major image) over samples ``start .. start + count - 1``.
