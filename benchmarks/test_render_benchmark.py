@@ -157,10 +157,10 @@ def test_render_report(scene, full, results_dir):
     modes = sigma_t_mode_efficiency() if full else sigma_t_mode_efficiency(seeds=3, spp=2, resolution=(24, 18))
     # nine probe kernels per stage to compile: the profile is taken in full mode only
     profiles = {name: profile(path) for name, path in PROFILE_STAGES.items()} if full else {}
-    # thread scaling on small renders too (previews, distributed tiles): spp enough for passes of 64 spp
+    # thread scaling on small renders too (previews, distributed tiles): spp enough for full-size passes
     gallery_fog = wm.load_usd(PROFILE_STAGES["isotropic_fog"])
     scaling = {}
-    for size, spp in (((160, 120), 32), ((24, 16), 512)):
+    for size, spp in (((160, 120), 32), ((24, 16), 2048)):
         s = interleaved_speeds(gallery_fog, [("fitted_product", 1), ("fitted_product", 2)], threads=None, rounds=7 if full else 1, spp=spp if full else 2, resolution=size)
         scaling[size] = s[("fitted_product", 2)] / s[("fitted_product", 1)]
 

@@ -112,7 +112,7 @@ def test_passes_double_while_short_and_stop_at_the_target():
         counts.append(count)
         done += count
         sizer.done_pass(count, 0.01)
-    assert counts == [1, 2, 4, 8, 16, 32, 37] and MAX_PASS_SPP == 64
+    assert counts == [1, 2, 4, 8, 16, 32, 37] and MAX_PASS_SPP == 256
     slow = PassSizer(target_spp=10)
     slow.done_pass(1, 1.0)
     assert slow.next_count(1) == 1  # a pass of a second does not grow

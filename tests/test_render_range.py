@@ -46,7 +46,7 @@ def test_pass_boundaries_are_the_sizers_schedule_when_passes_are_short():
     assert [n for _, n in pass_boundaries(0, 400)] == sizes
     # a range starting inside a pass cuts it there and goes on on the same boundaries
     assert pass_boundaries(5, 12) == [(5, 2), (7, 8), (15, 2)]
-    assert pass_boundaries(200, 100) == [(200, 55), (255, 45)] and MAX_PASS_SPP == 64
+    assert pass_boundaries(200, 100) == [(200, 55), (255, 45)] and MAX_PASS_SPP == 256
 
 
 def test_pixel_tiles_merge_bit_identically_to_one_render(renderer):

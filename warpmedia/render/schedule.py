@@ -38,9 +38,13 @@ def guided_chunks(first_pixel, n_pixels, threads):
         chunks.append((first, size))
         first += size
     return chunks
-# passes grow by doubling toward this many seconds each, the same way for every thread count
+
+
+# passes grow by doubling toward this many seconds each, the same way for every thread count, up to
+# MAX_PASS_SPP: small images (previews, tiles) reach it, and a kernel sums at most that many samples of a
+# pixel in float32 (relative rounding below 256 x 2^-24) before the float64 sum takes them
 PASS_SECONDS = 0.25
-MAX_PASS_SPP = 64
+MAX_PASS_SPP = 256
 
 
 @wp.kernel(enable_backward=False)
