@@ -17,20 +17,16 @@ this fits rho . T on the whole lit range, in the primary space of the base N
    polynomial exp) and a point emitter's knots (polynomial atan) only shape the
    proposal, never the exactness of the pdf.
 
-Where ln(rho . T) varies by at most FLAT_LOG_RANGE over the lit range, a bound
-of a few flops (``fit_cannot_pay``) says the fit cannot pay, and N alone is
-sampled; the pdf function makes the same choice, a function of the segment.
+Where ln(rho . T) varies by at most FLAT_LOG_RANGE over the lit range, N alone
+is sampled (``fit_cannot_pay``), and the pdf function makes the same choice.
 
-The code is written for latency, a sample being one chain of dependent roots,
-divisions and polynomials: the node loop is branch-free, in float32 where only
-the proposal's shape depends on it, with fused multiply-adds (``fused.py``).
-Math: docs/sampling-math.md 3.6; why 10 pieces, tau-spaced nodes, the end
-corrections and the flatness test: docs/decisions.md; figures:
-benchmarks/results/fitted.md.
+Written for latency (a sample is one chain of dependent roots and divisions):
+a branch-free node loop, float32 where only the proposal's shape depends on it,
+fused multiply-adds (``fused.py``). Math: docs/sampling-math.md 3.6; the
+choices measured: docs/decisions.md; figures: benchmarks/results/fitted.md.
 
-Where it loses: to the paper's Taylor products in variance where they are
-already near exact (thin, weakly anisotropic media), and open segments in thin
-media, where T drops inside the last piece.
+Where it loses: to the Taylor products where they are near exact (thin, weakly
+anisotropic media), and on open segments in thin media.
 """
 
 import importlib.util
@@ -51,7 +47,7 @@ FIT_STEP = wp.constant(wp.float64(1.0 / FIT_BINS))
 # Where ln(rho . T) varies by at most this over the lit range, the base N is sampled alone
 # (``fit_cannot_pay``): N's relative variance on the segment is then at most sinh^2(1/2) = 0.27, and
 # about 1/12 where ln(rho . T) is close to linear in N's mass. In renders the light point's own noise
-# dwarfs that, while the fit costs some 10-15% more per camera sample (docs/decisions.md, 2026-12-17).
+# dwarfs that, while the fit costs some 10-15% more per camera sample (docs/decisions.md).
 # A variant built with a negative value has no test at all (the sampler before it, for benchmarks)
 FLAT_LOG_RANGE_VALUE = float(globals().get("VARIANT_FLAT_LOG_RANGE", 1.0))
 FLAT_LOG_RANGE = wp.constant(wp.float64(FLAT_LOG_RANGE_VALUE))
