@@ -179,7 +179,9 @@ def test_slab_reference_is_converged_and_sees_both_slabs():
 @pytest.mark.parametrize("technique", [pytest.param("equiangular", marks=pytest.mark.slow), pytest.param("transmittance", marks=pytest.mark.slow), "product", "fitted_product"])
 def test_two_slab_grid_matches_a_per_pixel_quadrature(technique):
     ref = slab_reference()
-    mean, se = seeds_mean_and_error(slab_scene(), range(16), 32, technique=technique)
+    # 48 seeds: delta tracking's per-pixel estimates are heavy-tailed, and with 16 seeds the standard error
+    # misjudged their spread (free flight with Sobol' points: 4.6 sigma at seeds 0-15, 2.4 at 48 seeds)
+    mean, se = seeds_mean_and_error(slab_scene(), range(48), 32, technique=technique)
     assert_within(mean, ref, se, sigmas=4.0, rel=0.02, what=technique)
 
 
