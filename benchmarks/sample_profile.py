@@ -15,7 +15,6 @@ import statistics
 import sys
 import time
 
-import numpy as np
 import warp as wp
 
 import warpmedia as wm

@@ -79,7 +79,7 @@ def main():
     lines = [
         "# Camera samples per second: this version against an older one",
         "",
-        f"Written by `python benchmarks/speed_versions.py` (method in its docstring): 1 thread, 160x120, max_depth 1, the default technique,",
+        "Written by `python benchmarks/speed_versions.py` (method in its docstring): 1 thread, 160x120, max_depth 1, the default technique,",
         f"{args.spp} spp per render, median of {args.rounds} interleaved rounds, CPU seconds of the passes. Older version: {args.label}",
         f"(`{files['old']}`); this version: `{files['new']}`. Load average at the end: {load[0]:.1f}, {load[1]:.1f}, {load[2]:.1f}.",
         "",

@@ -96,13 +96,16 @@ class PassRunner:
     def _chunk_launches(self, kernel, data, seed, max_depth):
         """One recorded launch per chunk for this kernel and its fixed arguments (sample range set per pass)."""
         key = (id(kernel), id(data), int(seed), int(max_depth))
-        if key not in self._launches:
+        # the kernel and data are held with their launches, so that their ids cannot be reused meanwhile
+        held = self._launches.get(key)
+        if held is None:
             values, nonfinite = self._buffers()
-            self._launches[key] = [
+            launches = [
                 wp.launch(kernel, dim=size, inputs=[data, seed, first, 0, 0, max_depth, values, nonfinite], device=self.device, record_cmd=True)
                 for first, size in self.chunks
             ]
-        return self._launches[key]
+            held = self._launches[key] = (kernel, data, launches)
+        return held[2]
 
     def run(self, kernel, data, seed, sample_start, count, max_depth):
         """(per-pixel sums float64 (n_pixels, 3), count of non-finite samples dropped) of one pass.
