@@ -7,8 +7,10 @@ import time
 
 import numpy as np
 import pytest
+import warp as wp
 
 import warpmedia as wm
+from warpmedia.render.kernels import all_finite
 from render_scenes import quad_mesh
 
 
@@ -65,7 +67,8 @@ def test_progress_callback_sees_every_pass(device):
 
 def test_ctrl_c_keeps_the_passes_done(device):
     r = wm.Renderer(small_scene((96, 72)), technique="product", max_depth=4, device=device)
-    r.compile()
+    # a pass first, so that every module a pass needs is built: a SIGINT during Warp's compile is Warp's to handle
+    r.render(spp=1)
 
     def interrupt():
         time.sleep(1.0)
@@ -102,3 +105,18 @@ def test_equal_time_comparison_takes_turns_until_each_has_its_budget(monkeypatch
         assert row["seconds"] >= 0.6 and row["spp"] > 0
         assert row["seconds"] < 0.6 + 3.0  # a pass or so past the budget, as a single render
         assert 0.0 < row["smape"] < 1.0
+
+
+@wp.kernel(enable_backward=False, module="unique")
+def all_finite_kernel(values: wp.array(dtype=wp.vec3), out: wp.array(dtype=wp.int32)):
+    i = wp.tid()
+    out[i] = wp.where(all_finite(values[i]), 1, 0)
+
+
+def test_the_kernel_drops_exactly_the_samples_numpy_calls_non_finite(device):
+    big = np.float32(3.4028235e38)
+    rows = [(1, 2, 3), (0, -0.0, 1e-45), (big, -big, 0), (np.inf, 0, 0), (0, -np.inf, 0), (0, 0, np.nan), (np.nan, np.inf, 1)]
+    values = np.array(rows, dtype=np.float32)
+    out = wp.zeros(len(rows), dtype=wp.int32, device=device)
+    wp.launch(all_finite_kernel, dim=len(rows), inputs=[wp.array(values, dtype=wp.vec3, device=device), out], device=device)
+    np.testing.assert_array_equal(out.numpy(), np.all(np.isfinite(values), axis=1).astype(np.int32))

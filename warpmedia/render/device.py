@@ -13,12 +13,14 @@ advanced one.
 import warp as wp
 
 import warpmedia.sampling as ws
+from warpmedia import warp_codegen
 
 from .dome import DomeData, dome_pdf, dome_radiance, sample_dome
 from .grid import GridDevice
 from .texture import SOURCE_CONSTANT, SOURCE_TEXTURE, SurfaceShading, TextureRecord, corner_value, texture_color, texture_scalar
 
 wp.set_module_options({"enable_backward": False})
+warp_codegen.install()  # struct arguments by reference (warpmedia/warp_codegen.py)
 
 LIGHT_RECT = wp.constant(0)
 LIGHT_DISK = wp.constant(1)

@@ -71,6 +71,13 @@ from .medium import (
 )
 
 _CACHE = {}
+FLOAT_MAX = wp.constant(3.4028234663852886e38)
+
+
+@wp.func(inline=True)
+def all_finite(v: wp.vec3) -> wp.bool:
+    """Whether no component is inf or NaN (NaN fails every comparison): wp.isfinite, without its call into Warp's runtime."""
+    return wp.abs(v[0]) <= FLOAT_MAX and wp.abs(v[1]) <= FLOAT_MAX and wp.abs(v[2]) <= FLOAT_MAX
 
 
 def render_kernel(iso_technique, aniso_technique, mis=False, sampler=DEFAULT_SAMPLER):
@@ -159,7 +166,7 @@ def render_kernel(iso_technique, aniso_technique, mis=False, sampler=DEFAULT_SAM
             return wp.static(iso_free_flight)
         return wp.static(aniso_free_flight)
 
-    @wp.func
+    @wp.func(inline=True)
     def single_scatter(scene: SceneData, o: wp.vec3, d: wp.vec3, seg: MediumSegment, qs: PixelSample, crossing: int, rng: wp.uint32):
         """One estimate of the light scattered once toward the camera on [seg.t0, seg.t1] of the camera ray o + t d."""
         state = rng
@@ -209,7 +216,7 @@ def render_kernel(iso_technique, aniso_technique, mis=False, sampler=DEFAULT_SAM
             return zero, state
         return in_scattered(scene, o, d, seg, ls, light_pick_probability(scene, index), ds, state)
 
-    @wp.func
+    @wp.func(inline=True)
     def camera_sample(scene: SceneData, px: float, py: float, max_depth: int, qs: PixelSample, rng: wp.uint32):
         """The radiance of one camera ray through film position (px, py), and the advanced RNG."""
         state = rng
@@ -315,7 +322,7 @@ def render_kernel(iso_technique, aniso_technique, mis=False, sampler=DEFAULT_SAM
                 jy = wp.randf(rng)
             value, rng = camera_sample(scene, px + jx, py + jy, max_depth, qs, rng)
             # a non-finite sample would poison the pixel for good: it is dropped, and counted
-            if wp.isfinite(value):
+            if all_finite(value):
                 total = total + value
             else:
                 wp.atomic_add(nonfinite, 0, 1)
