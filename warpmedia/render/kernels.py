@@ -167,11 +167,13 @@ def render_kernel(iso_technique, aniso_technique, mis=False, sampler=DEFAULT_SAM
         return wp.static(aniso_free_flight)
 
     @wp.func(inline=True)
-    def single_scatter(scene: SceneData, o: wp.vec3, d: wp.vec3, seg: MediumSegment, qs: PixelSample, crossing: int, rng: wp.uint32):
+    def single_scatter(scene: SceneData, o: wp.vec3, d: wp.vec3, seg: MediumSegment, qs: PixelSample, crossing: int, first_numbers: wp.vec4, rng: wp.uint32):
         """One estimate of the light scattered once toward the camera on [seg.t0, seg.t1] of the camera ray o + t d."""
         state = rng
         if wp.static(sobol):
-            u = segment_numbers(qs, crossing)
+            u = first_numbers
+            if crossing > 0:
+                u = segment_numbers(qs, crossing)
             u_pick = u[0]
             u1 = u[1]
             u2 = u[2]
@@ -220,6 +222,13 @@ def render_kernel(iso_technique, aniso_technique, mis=False, sampler=DEFAULT_SAM
     def camera_sample(scene: SceneData, px: float, py: float, max_depth: int, qs: PixelSample, rng: wp.uint32):
         """The radiance of one camera ray through film position (px, py), and the advanced RNG."""
         state = rng
+        # the Sobol' numbers of the first camera segment and of a surface hit, before the BVH query: they
+        # depend on the sample alone, and their chains of integer hashes then overlap the traversal
+        first_numbers = wp.vec4()
+        hit_numbers = wp.vec3()
+        if wp.static(sobol):
+            first_numbers = segment_numbers(qs, 0)
+            hit_numbers = surface_numbers(qs)
         o, d, t_near, t_far = camera_ray(scene, px, py)
         radiance = wp.vec3(0.0, 0.0, 0.0)
         beta = wp.vec3(1.0, 1.0, 1.0)
@@ -240,7 +249,7 @@ def render_kernel(iso_technique, aniso_technique, mis=False, sampler=DEFAULT_SAM
             seg, walk = walk_next_segment(scene, walk)
             seg, light_index = clip_to_seen_light(scene, seg, d)
             if seg.medium >= 0:
-                ss, state = single_scatter(scene, o, d, seg, qs, crossing, state)
+                ss, state = single_scatter(scene, o, d, seg, qs, crossing, first_numbers, state)
                 radiance = radiance + wp.cw_mul(beta, ss)
                 length = seg.t1 - seg.t0
                 gi = grid_of(scene, seg.medium)
@@ -279,7 +288,7 @@ def render_kernel(iso_technique, aniso_technique, mis=False, sampler=DEFAULT_SAM
             if seg.kind == SEGMENT_SURFACE:
                 u_hit = wp.vec3()
                 if wp.static(sobol):
-                    u_hit = surface_numbers(qs)
+                    u_hit = hit_numbers
                 else:
                     u_hit, state = uniform3(state)
                 radiance, state = shade_camera_hit(scene, seg, beta, radiance, u_hit, state)
