@@ -21,7 +21,7 @@ import warpmedia as wm
 import warpmedia.sampling as ws
 from warpmedia.render.device import SceneData, light_pick_probability, medium_params, pick_light, reads_maps, sample_light, sample_mapped_light, sample_stream
 from warpmedia.render.integrator import camera_ray, clip_to_seen_light, lit_interval, shade_camera_hit, uniform3
-from warpmedia.render.kernels import render_kernel
+from warpmedia.render.kernels import render_inputs, render_kernel
 from warpmedia.render.medium import SEGMENT_SURFACE, walk_begin, walk_next_segment, shadow_transmittance, transmittance_over
 from warpmedia.render.device import direction_to_light, light_geometry, phase_value
 from warpmedia.render.schedule import PassRunner
@@ -116,7 +116,7 @@ def profile(scene_path, technique="fitted_product", resolution=(160, 120), spp=8
     flag = wp.zeros(1, dtype=wp.int32)
     kernels = [probe_kernel(technique, k) for k in range(1, len(STEPS) + 1)]
     full = render_kernel(r.iso, r.aniso, r.mis, sampler="independent")
-    launches = [(k, [data, 1, spp, out]) for k in kernels] + [(full, [data, 1, 0, 0, spp, 1, out, flag])]
+    launches = [(k, [data, 1, spp, out]) for k in kernels] + [(full, render_inputs(data, 1, 0, n, 1, 0, spp, 1, out, flag))]
     for k, inputs in launches:  # compile and warm
         time_launch(k, inputs, n)
     times = [[] for _ in launches]

@@ -71,6 +71,9 @@ from .medium import (
 )
 
 _CACHE = {}
+# the render kernel's parameters that a pass sets anew on a recorded launch
+PARAM_SAMPLE_START = 5
+PARAM_SAMPLE_COUNT = 6
 FLOAT_MAX = wp.constant(3.4028234663852886e38)
 
 
@@ -78,6 +81,18 @@ FLOAT_MAX = wp.constant(3.4028234663852886e38)
 def all_finite(v: wp.vec3) -> wp.bool:
     """Whether no component is inf or NaN (NaN fails every comparison): wp.isfinite, without its call into Warp's runtime."""
     return wp.abs(v[0]) <= FLOAT_MAX and wp.abs(v[1]) <= FLOAT_MAX and wp.abs(v[2]) <= FLOAT_MAX
+
+
+def render_inputs(data, seed, first_pixel, n_pixels, pixels_per_task, sample_start, sample_count, max_depth, out, nonfinite):
+    """The render kernel's inputs, in its order, for pixels ``first_pixel .. first_pixel + n_pixels - 1``.
+
+    Launch it over ``task_count(n_pixels, pixels_per_task)`` tasks.
+    """
+    return [data, seed, first_pixel, first_pixel + n_pixels, pixels_per_task, sample_start, sample_count, max_depth, out, nonfinite]
+
+
+def task_count(n_pixels, pixels_per_task):
+    return -(-int(n_pixels) // int(pixels_per_task))
 
 
 def render_kernel(iso_technique, aniso_technique, mis=False, sampler=DEFAULT_SAMPLER):
@@ -307,35 +322,40 @@ def render_kernel(iso_technique, aniso_technique, mis=False, sampler=DEFAULT_SAM
         scene: SceneData,
         seed: int,
         first_pixel: int,
+        pixel_end: int,
+        pixels_per_task: int,
         sample_start: int,
         sample_count: int,
         max_depth: int,
         out: wp.array(dtype=wp.vec3),
         nonfinite: wp.array(dtype=wp.int32),
     ):
+        # each task renders pixels_per_task pixels of first_pixel .. pixel_end - 1: on the CPU a task copies
+        # the launch's arguments (SceneData among them), some 40 ns, which a run of pixels shares
         tid = wp.tid()
-        pixel = first_pixel + tid
-        px = float(pixel % scene.width)
-        py = float(pixel // scene.width)
-        total = wp.vec3(0.0, 0.0, 0.0)
-        for s in range(sample_count):
-            rng = sample_stream(seed, pixel, sample_start + s)
-            qs = PixelSample()
-            if wp.static(sobol):
-                qs = pixel_sample(seed, pixel, sample_start + s)
-                jitter = sobol_2d(qs, DECISION_CAMERA)
-                jx = jitter[0]
-                jy = jitter[1]
-            else:
-                jx = wp.randf(rng)
-                jy = wp.randf(rng)
-            value, rng = camera_sample(scene, px + jx, py + jy, max_depth, qs, rng)
-            # a non-finite sample would poison the pixel for good: it is dropped, and counted
-            if all_finite(value):
-                total = total + value
-            else:
-                wp.atomic_add(nonfinite, 0, 1)
-        out[pixel] = total
+        begin = first_pixel + tid * pixels_per_task
+        for pixel in range(begin, wp.min(begin + pixels_per_task, pixel_end)):
+            px = float(pixel % scene.width)
+            py = float(pixel // scene.width)
+            total = wp.vec3(0.0, 0.0, 0.0)
+            for s in range(sample_count):
+                rng = sample_stream(seed, pixel, sample_start + s)
+                qs = PixelSample()
+                if wp.static(sobol):
+                    qs = pixel_sample(seed, pixel, sample_start + s)
+                    jitter = sobol_2d(qs, DECISION_CAMERA)
+                    jx = jitter[0]
+                    jy = jitter[1]
+                else:
+                    jx = wp.randf(rng)
+                    jy = wp.randf(rng)
+                value, rng = camera_sample(scene, px + jx, py + jy, max_depth, qs, rng)
+                # a non-finite sample would poison the pixel for good: it is dropped, and counted
+                if all_finite(value):
+                    total = total + value
+                else:
+                    wp.atomic_add(nonfinite, 0, 1)
+            out[pixel] = total
 
     _CACHE[key] = render
     return render

@@ -19,7 +19,7 @@ import time
 import numpy as np
 import warp as wp
 
-from .kernels import render_kernel
+from .kernels import render_inputs, render_kernel
 from .qmc import DEFAULT_SAMPLER, resolve_sampler
 from .runtime import init_warp, kernel_is_cached
 from .schedule import PassRunner, PassSizer
@@ -108,7 +108,7 @@ class Renderer:
             # one real launch, of no samples, loads the module exactly as the passes will use it
             scratch = wp.zeros(self.width * self.height, dtype=wp.vec3, device=self.device)
             flag = wp.zeros(1, dtype=wp.int32, device=self.device)
-            wp.launch(kernel, dim=1, inputs=[self.scene.data, self.seed, 0, 0, 0, self.max_depth, scratch, flag], device=self.device)
+            wp.launch(kernel, dim=1, inputs=render_inputs(self.scene.data, self.seed, 0, 1, 1, 0, 0, self.max_depth, scratch, flag), device=self.device)
             self._kernel = kernel
             self.timings["compile"] += time.perf_counter() - t0
         return self._kernel

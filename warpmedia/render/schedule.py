@@ -22,11 +22,16 @@ from concurrent.futures import ThreadPoolExecutor, wait
 import numpy as np
 import warp as wp
 
+from .kernels import PARAM_SAMPLE_COUNT, PARAM_SAMPLE_START, render_inputs, task_count
+
 # guided chunks: each is this share of the pixels still unassigned per thread, so that the first are
 # large (few launches) and the last small (the threads finish a pass together) ...
 GUIDED_SHARE = 0.5
 # ... down to 1 / SMALLEST_CHUNK_SHARE of a thread's share of the pass
 SMALLEST_CHUNK_SHARE = 64
+# pixels per task of a CPU launch: a task copies the launch's arguments (some 40 ns), which they share;
+# on CUDA a thread per pixel
+CPU_PIXELS_PER_TASK = 16
 
 
 def guided_chunks(first_pixel, n_pixels, threads):
@@ -100,8 +105,10 @@ class PassRunner:
         held = self._launches.get(key)
         if held is None:
             values, nonfinite = self._buffers()
+            per_task = CPU_PIXELS_PER_TASK
             launches = [
-                wp.launch(kernel, dim=size, inputs=[data, seed, first, 0, 0, max_depth, values, nonfinite], device=self.device, record_cmd=True)
+                wp.launch(kernel, dim=task_count(size, per_task), inputs=render_inputs(data, seed, first, size, per_task, 0, 0, max_depth, values, nonfinite),
+                          device=self.device, record_cmd=True)
                 for first, size in self.chunks
             ]
             held = self._launches[key] = (kernel, data, launches)
@@ -117,8 +124,8 @@ class PassRunner:
         values, nonfinite = self._buffers()
         nonfinite.zero_()
         for cmd in launches:
-            cmd.set_param_at_index(3, int(sample_start))
-            cmd.set_param_at_index(4, int(count))
+            cmd.set_param_at_index(PARAM_SAMPLE_START, int(sample_start))
+            cmd.set_param_at_index(PARAM_SAMPLE_COUNT, int(count))
         if self.pool is None:
             for cmd in launches:
                 cmd.launch()
@@ -160,7 +167,7 @@ class PassRunner:
         wp.launch(
             kernel,
             dim=self.n_pixels,
-            inputs=[data, seed, self.first_pixel, sample_start, count, max_depth, values, nonfinite],
+            inputs=render_inputs(data, seed, self.first_pixel, self.n_pixels, 1, sample_start, count, max_depth, values, nonfinite),
             device=self.device,
         )
         wp.launch(accumulate_pass, dim=self.n_pixels, inputs=[values, self.first_pixel, self._device_sums], device=self.device)
