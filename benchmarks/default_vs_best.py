@@ -22,7 +22,7 @@ import warnings
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.dirname(HERE))
+sys.path.append(os.path.dirname(HERE))  # after PYTHONPATH, so that another tree can be measured
 
 from benchmarks.report import all_techniques, scene_path  # noqa: E402
 
@@ -38,8 +38,11 @@ def main(argv=None):
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--resolution", default="96x64")
     parser.add_argument("--scenes", default=",".join(STAGES))
+    parser.add_argument("--out", default=RESULTS, help="where to write the table")
     args = parser.parse_args(argv)
     import warpmedia as wm
+
+    print(f"warpmedia from {os.path.dirname(wm.__file__)}", flush=True)
     from warpmedia.cli.benchmark import REFERENCE_TECHNIQUE, equal_time, reference_image
     from warpmedia.render.techniques import DEFAULT_TECHNIQUE
 
@@ -77,10 +80,10 @@ def main(argv=None):
     ]
     for name, ref_spp, default, best, best_smape, ratio, spread in rows:
         lines.append(f"| {name} | {ref_spp} | {default:.5f} | `{best}` | {best_smape:.5f} | **{ratio:.3f}** | {spread * 100:.1f}% | {'yes' if ratio <= ALLOWED else 'no'} |")
-    os.makedirs(os.path.dirname(RESULTS), exist_ok=True)
-    with open(RESULTS, "w") as f:
+    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+    with open(args.out, "w") as f:
         f.write("\n".join(lines) + "\n")
-    print(f"wrote {RESULTS}")
+    print(f"wrote {args.out}")
 
 
 if __name__ == "__main__":

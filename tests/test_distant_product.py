@@ -237,14 +237,39 @@ def distant_draws_kernel(
         wp.atomic_add(mass, i, quad_w[k] * (ray.tmax - ray.tmin) * distant.pdf_distant_product(scene, ray, medium, toward, start_outward, none, t))
 
 
+@wp.kernel
+def distant_t_kernel(
+    scene: SceneData,
+    origins: wp.array(dtype=wp.vec3),
+    dirs: wp.array(dtype=wp.vec3),
+    spans: wp.array(dtype=wp.vec2),
+    toward: wp.vec3,
+    us: wp.array(dtype=float),
+    t_out: wp.array2d(dtype=float),
+):
+    i, k = wp.tid()
+    ray = ws.RaySegment(origin=origins[i], direction=dirs[i], tmin=spans[i][0], tmax=spans[i][1])
+    none = wp.vec3(0.0, 0.0, 0.0)
+    t_out[i, k] = distant.sample_distant_product(scene, ray, ws.MediumParams(sigma_t=1.0, g=0.5), toward, none, none, us[k]).t
+
+
 def test_product_sampler_density_is_normalised_and_is_the_pdf_at_the_sample(device):
     renderer = Renderer(fog_box_scene(), device=device)
     rng = np.random.default_rng(3)
     n_rays = 24
     origins = rng.uniform(-1.9, 1.9, (n_rays, 3))
+    origins[:6] = rng.uniform(-0.2, 0.2, (6, 3))  # the cut spans below: 1.8 from any face
     dirs = rng.normal(size=(n_rays, 3))
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
     spans = np.stack([np.zeros(n_rays), exit_distance(origins, dirs)], axis=1)
+    # sigma_t = 1 in the kernel: segments on both sides of the switch to free flight (product_cannot_pay),
+    # and just above, at and just below it
+    threshold = float(distant.THIN_SEGMENT_DEPTH)
+    lengths = np.array([0.25, 0.5, threshold * (1 - 1e-6), threshold, threshold * (1 + 1e-6), 1.5])
+    spans[:len(lengths), 1] = np.minimum(spans[:len(lengths), 1], lengths)
+    assert np.all(spans[:len(lengths), 1] == lengths), "the short spans must fit in the box"
+    thin = spans[:, 1] - spans[:, 0] <= threshold
+    assert thin.sum() >= 3 and (~thin).sum() >= 10
     us = rng.random(4096)
     # 8 pieces of 32 Gauss points: the density has kinks at the middle and at the free-flight share's ends
     xs, wq = gauss(32)
@@ -272,6 +297,16 @@ def test_product_sampler_density_is_normalised_and_is_the_pdf_at_the_sample(devi
     )
     np.testing.assert_allclose(sampled.numpy(), again.numpy(), rtol=1e-6)
     np.testing.assert_allclose(mass.numpy(), 1.0, rtol=2e-5)
+    # free flight alone on the thin segments: its density in closed form, sigma_t e^(-sigma_t t) / (1 - e^(-sigma_t L));
+    # on the others the product's, which is not
+    ts = wp.zeros((n_rays, len(us)), dtype=float, device=device)
+    wp.launch(distant_t_kernel, dim=(n_rays, len(us)), inputs=[renderer.scene.data, wp.array(origins, dtype=wp.vec3, device=device),
+              wp.array(dirs, dtype=wp.vec3, device=device), wp.array(spans, dtype=wp.vec2, device=device), wp.vec3(*(-TRAVEL)),
+              wp.array(us, dtype=float, device=device)], outputs=[ts], device=device)
+    length = (spans[:, 1] - spans[:, 0])[:, None]
+    free = np.exp(-ts.numpy()) / -np.expm1(-length)
+    np.testing.assert_allclose(sampled.numpy()[thin], free[thin], rtol=1e-5)
+    assert np.all(np.abs(sampled.numpy()[~thin] / free[~thin] - 1).max(axis=1) > 1e-3)
 
 
 @wp.kernel

@@ -17,6 +17,13 @@ x(t) to the medium's boundary toward the light, fitted through three nodes
 - at any other end, the depth is that tangent plane's (where the plane faces
   the light), or the middle's.
 
+Where the lit segment's own optical depth is at most ``THIN_SEGMENT_DEPTH``
+the product cannot pay for its boundary query and fit: the light's optical depth
+varies along such a segment about as little (for a convex medium lit through
+one face, by the segment's depth times |d . n| / |toward . n|), and free flight
+alone is sampled there (``product_cannot_pay``). The choice depends on the
+segment alone, so the pdf function makes the same one.
+
 The fit only shapes the proposal; the shadow ray at the sampled point still
 measures the light's transmittance exactly. A share ``DEFENSIVE_SHARE`` of the
 samples is plain free flight, so that wherever the fit is wrong (a concave
@@ -31,6 +38,9 @@ import warpmedia.sampling as ws
 from .device import FLOAT_INF, SceneData, boundary_hit
 
 DEFENSIVE_SHARE = wp.constant(wp.float64(0.1))
+# lit segments of at most this optical depth are sampled by free flight alone (product_cannot_pay): as
+# for fitted_product's flat ranges, the proposal's mismatch is then at most about e^(1/2) either way
+THIN_SEGMENT_DEPTH = wp.constant(1.0)
 # the tangent plane is read only where the boundary it leaves through faces the light by this cosine
 PLANE_COS_MIN = wp.constant(1.0e-3)
 
@@ -49,6 +59,12 @@ def end_depth(outward: wp.vec3, toward: wp.vec3, mid_depth: float, slope: float,
     if plane:
         return wp.max(mid_depth + slope * dt, 0.0)
     return mid_depth
+
+
+@wp.func
+def product_cannot_pay(ray: ws.RaySegment, medium: ws.MediumParams) -> wp.bool:
+    """Whether the segment is too thin for the product to pay (a function of the segment alone)."""
+    return medium.sigma_t * (ray.tmax - ray.tmin) <= THIN_SEGMENT_DEPTH
 
 
 @wp.func
@@ -101,6 +117,8 @@ def sample_distant_product(
 ) -> ws.DistanceSample:
     """A distance on the segment for a distant light toward ``toward``: the fit, or free flight for a share."""
     no_light = no_light_point(ray)
+    if product_cannot_pay(ray, medium):
+        return ws.sample_transmittance(ray, no_light, medium, u)
     fit = distant_product_fit(scene, ray, toward, medium.sigma_t, start_outward, end_outward)
     if not (fit.total > wp.float64(0.0)):
         return ws.sample_transmittance(ray, no_light, medium, u)
@@ -118,6 +136,8 @@ def sample_distant_product(
 def pdf_distant_product(
     scene: SceneData, ray: ws.RaySegment, medium: ws.MediumParams, toward: wp.vec3, start_outward: wp.vec3, end_outward: wp.vec3, t: float
 ) -> wp.float32:
+    if product_cannot_pay(ray, medium):
+        return ws.pdf_transmittance(ray, no_light_point(ray), medium, t)
     fit = distant_product_fit(scene, ray, toward, medium.sigma_t, start_outward, end_outward)
     if not (fit.total > wp.float64(0.0)):
         return ws.pdf_transmittance(ray, no_light_point(ray), medium, t)

@@ -183,7 +183,10 @@ def render_kernel(iso_technique, aniso_technique, mis=False, sampler=DEFAULT_SAM
 
     @wp.func(inline=True)
     def single_scatter(scene: SceneData, o: wp.vec3, d: wp.vec3, seg: MediumSegment, qs: PixelSample, crossing: int, first_numbers: wp.vec4, rng: wp.uint32):
-        """One estimate of the light scattered once toward the camera on [seg.t0, seg.t1] of the camera ray o + t d."""
+        """One estimate of the light scattered once toward the camera on [seg.t0, seg.t1] of the camera ray o + t d.
+
+        ``first_numbers``: with Sobol' points, ``segment_numbers(qs, 0)``, which the caller makes early.
+        """
         state = rng
         if wp.static(sobol):
             u = first_numbers
