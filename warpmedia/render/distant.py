@@ -17,12 +17,10 @@ x(t) to the medium's boundary toward the light, fitted through three nodes
 - at any other end, the depth is that tangent plane's (where the plane faces
   the light), or the middle's.
 
-Where the lit segment's own optical depth is at most ``THIN_SEGMENT_DEPTH``
-the product cannot pay for its boundary query and fit: the light's optical depth
-varies along such a segment about as little (for a convex medium lit through
-one face, by the segment's depth times |d . n| / |toward . n|), and free flight
-alone is sampled there (``product_cannot_pay``). The choice depends on the
-segment alone, so the pdf function makes the same one.
+On a lit segment of optical depth at most ``THIN_SEGMENT_DEPTH`` the light's
+optical depth varies about as little (through one face of a convex medium, by
+the segment's times |d . n| / |toward . n|): free flight alone is sampled
+there (``product_cannot_pay``), a choice of the segment's that the pdf shares.
 
 The fit only shapes the proposal; the shadow ray at the sampled point still
 measures the light's transmittance exactly. A share ``DEFENSIVE_SHARE`` of the
