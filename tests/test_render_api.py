@@ -1,8 +1,9 @@
 """The render API: options, time budgets, progress, Ctrl-C."""
 
+import json
 import os
-import signal
-import threading
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -65,20 +66,39 @@ def test_progress_callback_sees_every_pass(device):
     assert [c[0] for c in calls] == sorted(c[0] for c in calls)
 
 
+CTRL_C_SCRIPT = """
+import json, os, signal, sys, threading, time
+# as a shell starts a program: SIGINT unblocked and Python's own handler, whatever the test process left
+signal.pthread_sigmask(signal.SIG_UNBLOCK, [signal.SIGINT])
+signal.signal(signal.SIGINT, signal.default_int_handler)
+import numpy as np
+sys.path.insert(0, sys.argv[1])
+import warpmedia as wm
+from test_render_api import small_scene
+r = wm.Renderer(small_scene((96, 72)), technique="product", max_depth=4, device=sys.argv[2])
+r.render(spp=1)  # every module a pass needs is built: a SIGINT during Warp's compile is Warp's to handle
+threading.Timer(1.0, os.kill, (os.getpid(), signal.SIGINT)).start()
+img = r.render(spp=None, time_budget=60.0)
+print(json.dumps({"interrupted": r.interrupted, "spp": r.spp, "seconds": r.timings["render"],
+                  "finite": bool(np.all(np.isfinite(img))), "max": float(img.max())}))
+"""
+
+
 def test_ctrl_c_keeps_the_passes_done(device):
-    r = wm.Renderer(small_scene((96, 72)), technique="product", max_depth=4, device=device)
-    # a pass first, so that every module a pass needs is built: a SIGINT during Warp's compile is Warp's to handle
-    r.render(spp=1)
+    """A Ctrl-C during a render ends it after the pass under way and keeps the passes done.
 
-    def interrupt():
-        time.sleep(1.0)
-        os.kill(os.getpid(), signal.SIGINT)
-
-    threading.Thread(target=interrupt, daemon=True).start()
-    img = r.render(spp=100000)
-    assert r.interrupted
-    assert 0 < r.spp < 100000
-    assert np.all(np.isfinite(img)) and img.max() > 0
+    In a fresh interpreter, with SIGINT unblocked and Python's handler in place as a
+    shell would start it: in full-suite runs something leaves the test process with
+    SIGINT unanswered, and a child inherits a blocked mask (docs/decisions.md).
+    """
+    here = os.path.dirname(os.path.abspath(__file__))
+    out = subprocess.run([sys.executable, "-c", CTRL_C_SCRIPT, here, device], capture_output=True, text=True, timeout=300)
+    lines = [line for line in out.stdout.splitlines() if line.startswith("{")]
+    assert out.returncode == 0 and lines, out.stderr[-2000:]
+    result = json.loads(lines[-1])
+    assert result["interrupted"], result
+    assert result["spp"] > 1 and result["seconds"] < 30.0, result
+    assert result["finite"] and result["max"] > 0, result
 
 
 def test_equal_time_comparison_takes_turns_until_each_has_its_budget(monkeypatch):
