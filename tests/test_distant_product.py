@@ -224,6 +224,7 @@ def distant_draws_kernel(
     sampled_pdf: wp.array2d(dtype=float),
     pdf_again: wp.array2d(dtype=float),
     mass: wp.array(dtype=float),
+    sampled_t: wp.array2d(dtype=float),
 ):
     i, k = wp.tid()
     ray = ws.RaySegment(origin=origins[i], direction=dirs[i], tmin=spans[i][0], tmax=spans[i][1])
@@ -231,26 +232,11 @@ def distant_draws_kernel(
     none = wp.vec3(0.0, 0.0, 0.0)
     ds = distant.sample_distant_product(scene, ray, medium, toward, start_outward, none, us[k])
     sampled_pdf[i, k] = ds.pdf
+    sampled_t[i, k] = ds.t
     pdf_again[i, k] = distant.pdf_distant_product(scene, ray, medium, toward, start_outward, none, ds.t)
     if k < quad.shape[0]:
         t = ray.tmin + quad[k] * (ray.tmax - ray.tmin)
         wp.atomic_add(mass, i, quad_w[k] * (ray.tmax - ray.tmin) * distant.pdf_distant_product(scene, ray, medium, toward, start_outward, none, t))
-
-
-@wp.kernel
-def distant_t_kernel(
-    scene: SceneData,
-    origins: wp.array(dtype=wp.vec3),
-    dirs: wp.array(dtype=wp.vec3),
-    spans: wp.array(dtype=wp.vec2),
-    toward: wp.vec3,
-    us: wp.array(dtype=float),
-    t_out: wp.array2d(dtype=float),
-):
-    i, k = wp.tid()
-    ray = ws.RaySegment(origin=origins[i], direction=dirs[i], tmin=spans[i][0], tmax=spans[i][1])
-    none = wp.vec3(0.0, 0.0, 0.0)
-    t_out[i, k] = distant.sample_distant_product(scene, ray, ws.MediumParams(sigma_t=1.0, g=0.5), toward, none, none, us[k]).t
 
 
 def test_product_sampler_density_is_normalised_and_is_the_pdf_at_the_sample(device):
@@ -278,6 +264,7 @@ def test_product_sampler_density_is_normalised_and_is_the_pdf_at_the_sample(devi
     sampled = wp.zeros((n_rays, len(us)), dtype=float, device=device)
     again = wp.zeros((n_rays, len(us)), dtype=float, device=device)
     mass = wp.zeros(n_rays, dtype=float, device=device)
+    ts = wp.zeros((n_rays, len(us)), dtype=float, device=device)
     wp.launch(
         distant_draws_kernel,
         dim=(n_rays, len(us)),
@@ -292,17 +279,13 @@ def test_product_sampler_density_is_normalised_and_is_the_pdf_at_the_sample(devi
             wp.array(quad, dtype=float, device=device),
             wp.array(quad_w, dtype=float, device=device),
         ],
-        outputs=[sampled, again, mass],
+        outputs=[sampled, again, mass, ts],
         device=device,
     )
     np.testing.assert_allclose(sampled.numpy(), again.numpy(), rtol=1e-6)
     np.testing.assert_allclose(mass.numpy(), 1.0, rtol=2e-5)
     # free flight alone on the thin segments: its density in closed form, sigma_t e^(-sigma_t t) / (1 - e^(-sigma_t L));
     # on the others the product's, which is not
-    ts = wp.zeros((n_rays, len(us)), dtype=float, device=device)
-    wp.launch(distant_t_kernel, dim=(n_rays, len(us)), inputs=[renderer.scene.data, wp.array(origins, dtype=wp.vec3, device=device),
-              wp.array(dirs, dtype=wp.vec3, device=device), wp.array(spans, dtype=wp.vec2, device=device), wp.vec3(*(-TRAVEL)),
-              wp.array(us, dtype=float, device=device)], outputs=[ts], device=device)
     length = (spans[:, 1] - spans[:, 0])[:, None]
     free = np.exp(-ts.numpy()) / -np.expm1(-length)
     np.testing.assert_allclose(sampled.numpy()[thin], free[thin], rtol=1e-5)

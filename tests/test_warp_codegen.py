@@ -14,7 +14,6 @@ import re
 import textwrap
 
 import numpy as np
-import pytest
 import warp as wp
 
 import warp._src.codegen as warp_codegen_internals
@@ -94,8 +93,8 @@ def test_struct_arguments_keep_their_values_and_copies(monkeypatch):
     module = pair_kernel.module
     folder = os.path.join(wp.config.kernel_cache_dir, module.get_module_identifier(1))
     sources = glob.glob(os.path.join(folder, "*.cpp"))
-    if not sources:
-        pytest.skip("the module was loaded without its generated source in the kernel cache")
+    # Warp writes a module's C++ into its cache folder before it compiles it
+    assert sources, f"no generated source in {folder}"
     text = open(sources[0]).read()
 
     def header(name):
