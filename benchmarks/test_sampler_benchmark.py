@@ -47,7 +47,8 @@ def run_technique(name, launch_inputs, count=SAMPLES, kernels=None):
     """One launch: through the host API's by-id kernel, or through the technique's own kernel in ``kernels``."""
     wa, u, out_t, out_pdf = launch_inputs
     if kernels is None:
-        wp.launch(sample_distance_kernel, dim=count, inputs=[ws.technique_id(name), wa, u, out_t, out_pdf])
+        # the weights go to out_t after the distances: only the time is measured
+        wp.launch(sample_distance_kernel, dim=count, inputs=[ws.technique_id(name), wa, u, out_t, out_pdf, out_t])
     else:
         wp.launch(kernels[name], dim=count, inputs=[wa, u, out_t, out_pdf])
     wp.synchronize()

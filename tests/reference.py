@@ -110,6 +110,30 @@ def hg(cos_theta, g):
     return (1.0 - g * g) / (4.0 * np.pi * (1.0 + g * g - 2.0 * g * cos_theta) ** 1.5)
 
 
+def transport(cfg: Config, t):
+    """rho . T(o -> x) . T(x -> p) at t: the integrand's factors other than G (Le = sigma_s = 1)."""
+    t = np.asarray(t, dtype=np.float64)
+    x = cfg.origin[None, :] + t[:, None] * cfg.direction[None, :]
+    d = x - cfg.light_position[None, :]
+    r = np.sqrt(np.einsum("ij,ij->i", d, d))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cos_scatter = -((d / r[:, None]) @ cfg.direction)
+        f = hg(cos_scatter, cfg.g) * np.exp(-cfg.sigma_t * (t - cfg.tmin + r))
+    return np.where(np.isfinite(f), f, 0.0)
+
+
+def geometry(cfg: Config, t):
+    """G(t): the light's cosine toward x(t) (1 for an isotropic point) over the squared distance."""
+    t = np.asarray(t, dtype=np.float64)
+    x = cfg.origin[None, :] + t[:, None] * cfg.direction[None, :]
+    d = x - cfg.light_position[None, :]
+    r2 = np.einsum("ij,ij->i", d, d)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cosine = np.ones_like(r2) if np.dot(cfg.light_normal, cfg.light_normal) == 0.0 else np.maximum((d / np.sqrt(r2)[:, None]) @ cfg.light_normal, 0.0)
+        g = cosine / r2
+    return np.where(np.isfinite(g) & np.isfinite(t), g, 0.0)
+
+
 def integrand(cfg: Config, t):
     """f(t) = rho . T(o -> x) . T(x -> p) . G(x, p), with Le = sigma_s = 1."""
     t = np.asarray(t, dtype=np.float64)

@@ -41,6 +41,9 @@ def random_robustness_configs(n, seed):
     g = rng.uniform(-0.999, 0.999, n)
     g[rng.random(n) < 0.2] = 0.0
     u = rng.random(n)
+    # one row in 32 takes u = 0 and one u = 1 - 2^-24: the ends of [0, 1) that float32 numbers reach
+    u[0::32] = 0.0
+    u[1::32] = 1.0 - 2.0**-24
     u[rng.random(n) < 0.01] = 0.0
     arrays = dict(
         origin=origin, direction=direction, tmin=tmin, tmax=tmax, light_position=light_position,

@@ -5,7 +5,7 @@ from scipy import stats
 
 import warpmedia.sampling as ws
 from configs import repeat_config
-from reference import adaptive_quad, closest_point, integrand, integrate_in_theta, lit_interval, theta_breakpoints
+from reference import transport, adaptive_quad, closest_point, integrand, integrate_in_theta, lit_interval, theta_breakpoints
 
 # Below this many float32 values in a segment, integrals of a pdf are exact sums
 # over the float32 lattice: an adaptive rule cannot resolve a float32 staircase.
@@ -158,19 +158,32 @@ def pdf_integral(technique, cfg, device="cpu"):
     return integrate_t(cfg, pdf_of(technique, cfg, device), lo, hi, kinks_of(technique, cfg))
 
 
-def sample(technique, cfg, n, seed, device="cpu", u=None):
-    """n distances drawn with uniform numbers ``u`` (default: NumPy's, from ``seed``)."""
-    u = np.random.default_rng(seed).random(n) if u is None else u
-    t, p = ws.sample_distance(technique, u=u, device=device, **repeat_config(cfg, n))
-    return t, p
+# the ends of [0, 1) that a float32 uniform number takes (the first two of every seeded batch)
+EDGE_U = (0.0, 1.0 - 2.0**-24)
+
+
+def seeded_u(n, seed):
+    """n uniform numbers from ``seed``, the first two of them the ends of [0, 1) (EDGE_U)."""
+    u = np.random.default_rng(seed).random(n)
+    u[: min(n, len(EDGE_U))] = EDGE_U[: min(n, len(EDGE_U))]
+    return u
+
+
+def sample(technique, cfg, n, seed, device="cpu", u=None, weights=False):
+    """n distances drawn with uniform numbers ``u`` (default: ``seeded_u(n, seed)``), their pdfs (and weights)."""
+    u = seeded_u(n, seed) if u is None else u
+    return ws.sample_distance(technique, u=u, device=device, weights=weights, **repeat_config(cfg, n))
 
 
 def estimate(technique, cfg, n, seed, device="cpu", u=None):
-    """Samples of f(t)/p(t) (0 where p = 0), with the t and p they came from."""
-    t, p = sample(technique, cfg, n, seed, device, u)
-    f = integrand(cfg, t.astype(np.float64))
-    weights = np.where(p > 0, f / np.where(p > 0, p, 1.0), 0.0)
-    return weights, t, p
+    """Samples of f(t)/p(t) as the renderer forms them (0 where p = 0), with the t and p they came from.
+
+    f / p = (rho . T)(t) times the sample's own G / p (``DistanceSample.weight``): the renderer multiplies
+    its transport by that weight, so that is what must average to the integral.
+    """
+    t, p, w = sample(technique, cfg, n, seed, device, u, weights=True)
+    f_over_p = np.where(p > 0, transport(cfg, t.astype(np.float64)) * w.astype(np.float64), 0.0)
+    return f_over_p, t, p
 
 
 def reference(cfg):

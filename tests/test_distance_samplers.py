@@ -98,8 +98,11 @@ def test_unbiased_against_quadrature(technique, settings, device):
         # a sample that the technique declines (pdf 0) must sit where the integrand vanishes
         declined = p == 0
         if ref > 0 and declined.any():
+            # where the integrand is 1e-12 of its largest among the samples or less (the far end of a thick
+            # segment, which u = 1 - 2^-24 reaches), the density underflows float32 with it: not a lit sample
             f = integrand(cfg, t[declined].astype(np.float64))
-            assert np.count_nonzero(f) <= 1e-5 * n, f"{technique} declined lit samples on {cfg.label}"
+            largest = integrand(cfg, t[~declined].astype(np.float64)).max() if (~declined).any() else 0.0
+            assert np.count_nonzero(f > 1e-12 * largest) <= 1e-5 * n, f"{technique} declined lit samples on {cfg.label}"
 
 
 ROBUSTNESS_SETS = {}
@@ -116,11 +119,13 @@ def robustness_set(n):
 @pytest.mark.parametrize("technique", TECHNIQUES)
 def test_robust_over_random_configurations(technique, n, device):
     arrays, u = robustness_set(n)
-    t, p = ws.sample_distance(technique, u=u, device=device, **arrays)
+    t, p, w = ws.sample_distance(technique, u=u, device=device, weights=True, **arrays)
     tmin = arrays["tmin"].astype(np.float32)
     tmax = arrays["tmax"].astype(np.float32)
     assert np.all(np.isfinite(t)), f"{technique}: non-finite t"
     assert np.all(np.isfinite(p)), f"{technique}: non-finite pdf"
+    assert np.all(np.isfinite(w)) and np.all(w >= 0), f"{technique}: a non-finite or negative weight"
+    assert np.all((w > 0) <= (p > 0)), f"{technique}: a weight where there is no sample"
     assert np.all(p >= 0)
     assert np.all((t >= tmin) & (t <= tmax)), f"{technique}: t outside [tmin, tmax]"
     assert np.mean(p > 0) > 0.3, "most random configurations are lit"

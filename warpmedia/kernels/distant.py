@@ -131,7 +131,8 @@ def sample_distant_product(
     else:
         drawn = ws.sample_two_piece_exponential(fit, (uu - DEFENSIVE_SHARE) / (wp.float64(1.0) - DEFENSIVE_SHARE))
         t = wp.min(wp.max(wp.float32(drawn), ray.tmin), ray.tmax)
-    return ws.DistanceSample(t=t, pdf=mixture_pdf(fit, ray, medium, t))
+    pdf = mixture_pdf(fit, ray, medium, t)
+    return ws.DistanceSample(t=t, pdf=pdf, weight=wp.where(pdf > wp.float32(0.0), wp.float32(1.0) / pdf, wp.float32(0.0)))
 
 
 @wp.func

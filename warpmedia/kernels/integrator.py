@@ -300,15 +300,19 @@ def in_scattered(
     """The single-scattering estimate at o + ds.t d: light from ``ls`` through its shadow ray, then to the camera.
 
     ``pick``: the probability of having picked the light; the camera's transmittance runs from the segment's start.
-    In a grid medium both transmittances are ratio-tracking estimates and sigma_s is the density's at x:
-    unbiased for any distance pdf that is positive where the integrand is.
+    The light's cosine over r^2 over the distance's pdf is the technique's own ``ds.weight``, formed where
+    its factors cancel: a cosine recomputed here at the float32 point carries a rounding error that the
+    pdf, vanishing with the cosine at the lit range's ends, does not share (a sample there would weigh
+    1e9 times its pixel). In a grid medium both transmittances are ratio-tracking estimates and sigma_s
+    is the density's at x: unbiased for any distance pdf that is positive where the integrand is.
     """
     zero = wp.vec3(0.0, 0.0, 0.0)
     m = scene.media[seg.medium]
     x = o + d * ds.t
     to_light, dist = direction_to_light(ls, x)
-    geometry = light_geometry(ls, to_light, dist)
-    if geometry <= 0.0:
+    # G / (pdf_t pdf_light): the technique's G / pdf_t, the spot's cone, the light point's own density
+    geometry = ds.weight * cone_factor(ls.spot_axis, ls.cone_angle, ls.cone_start, -to_light) / ls.pdf
+    if not (geometry > 0.0):
         return zero
     sigma_s = m.sigma_s
     gi = grid_of(scene, seg.medium)
@@ -318,7 +322,7 @@ def in_scattered(
             return zero
     tr_light = shadow_transmittance(scene, x, seg.medium, to_light, dist, rng)
     tr_camera = transmittance_over(scene, seg.medium, o, d, seg.t0, ds.t, ds.t - seg.t0, rng)
-    weight = geometry * phase_value(scene, seg.medium, to_light, -d) / (ds.pdf * pick)
+    weight = geometry * phase_value(scene, seg.medium, to_light, -d) / pick
     return wp.cw_mul(wp.cw_mul(wp.cw_mul(tr_camera, sigma_s), tr_light), ls.radiance) * weight
 
 

@@ -113,7 +113,10 @@ def distance_choice(iso_technique, aniso_technique, mis=False):
                 ds = technique_sample(ray, light, medium, wp.min(2.0 * u - 1.0, ws.ONE_MINUS_EPSILON))
             if not (ds.pdf > 0.0):
                 return ds  # "no sample": the technique finds nothing lit, so the integrand is zero here
-            ds.pdf = 0.5 * (ws.pdf_transmittance(ray, light, medium, ds.t) + technique_pdf(ray, light, medium, ds.t))
+            mixture = 0.5 * (ws.pdf_transmittance(ray, light, medium, ds.t) + technique_pdf(ray, light, medium, ds.t))
+            # G / mixture from the drawn piece's G / pdf: at most twice it, as the mixture is at least half its pdf
+            ds.weight = ds.weight * (ds.pdf / mixture)
+            ds.pdf = mixture
             return ds
         return technique_sample(ray, light, medium, u)
 
@@ -124,8 +127,10 @@ def distance_choice(iso_technique, aniso_technique, mis=False):
         """A distance on the camera segment ``ray`` for the light sample ``ls``, from this technique."""
         if ls.distant != 0:
             # the light point is at infinity: of the techniques only free-flight sampling applies, alone
-            # or times the light's transmittance
-            return distant_light_sample(scene, ray, params, ls.direction, seg.start_outward, seg.end_outward, u, sobol)
+            # or times the light's transmittance; G is 1 there (the light's own density is per solid angle)
+            ds = distant_light_sample(scene, ray, params, ls.direction, seg.start_outward, seg.end_outward, u, sobol)
+            ds.weight = wp.where(ds.pdf > 0.0, 1.0 / ds.pdf, 0.0)
+            return ds
         return camera_segment_sample(ray, ws.LightPoint(position=ls.position, normal=ls.normal), params, u, sobol)
 
     @wp.func

@@ -3,18 +3,21 @@
 Each technique NAME has ``sample_NAME(ray, light, medium, u) -> DistanceSample``
 and ``pdf_NAME(ray, light, medium, t) -> float32``. The ``*_on`` helpers work on
 any sub-range ``[s0, s1]`` of a frame, so that the composed techniques reuse them.
+A sample's ``weight`` (G / pdf) is formed where the factors cancel: N over
+N's density is its mass over D, equi-angular's 1 / r^2 over its density is its
+angle span over D (pbrt's form of equi-angular's f / pdf).
 """
 
 import warp as wp
 
-from .frame import F64_INF, SegmentFrame, dist_to_light, in_support, make_frame, support_point, to_ray_t
+from .frame import F64_INF, SegmentFrame, dist_to_light, geometry_at, in_support, light_cosine_at, make_frame, support_point, to_ray_t
 from .types import DistanceSample, LightPoint, MediumParams, RaySegment
 
 
 @wp.func
 def no_sample(ray: RaySegment) -> DistanceSample:
     """The answer of a technique that finds nothing lit: pdf 0."""
-    return DistanceSample(t=ray.tmin, pdf=wp.float32(0.0))
+    return DistanceSample(t=ray.tmin, pdf=wp.float32(0.0), weight=wp.float32(0.0))
 
 
 # ---------------------------------------------------------------------------
@@ -64,7 +67,10 @@ def equiangular_on(fr: SegmentFrame, ray: RaySegment, s0: wp.float64, s1: wp.flo
     if s >= F64_INF:
         return no_sample(ray)  # the point at infinity, where nothing scatters
     t = to_ray_t(fr, s, ray)
-    return DistanceSample(t=t, pdf=wp.float32(equiangular_density(fr.dist, span, support_point(fr, s0, s1, t))))
+    sc = support_point(fr, s0, s1, t)
+    # G / pdf = cos / r^2 over D / (r^2 span): the cosine times span / D
+    weight = light_cosine_at(fr, sc) * span / fr.dist
+    return DistanceSample(t=t, pdf=wp.float32(equiangular_density(fr.dist, span, sc)), weight=wp.float32(weight))
 
 
 @wp.func
@@ -121,7 +127,8 @@ def sample_uniform(ray: RaySegment, light: LightPoint, medium: MediumParams, u: 
     if not (length > wp.float64(0.0)):
         return no_sample(ray)
     t = to_ray_t(fr, fr.s_min + wp.float64(u) * length, ray)
-    return DistanceSample(t=t, pdf=wp.float32(wp.float64(1.0) / length))
+    weight = geometry_at(fr, support_point(fr, fr.s_min, fr.s_max, t)) * length
+    return DistanceSample(t=t, pdf=wp.float32(wp.float64(1.0) / length), weight=wp.float32(weight))
 
 
 @wp.func
@@ -172,7 +179,8 @@ def sample_transmittance(ray: RaySegment, light: LightPoint, medium: MediumParam
     depth = -wp.log(wp.float64(1.0) - wp.float64(u) * mass) / fr.sigma_t
     t = to_ray_t(fr, fr.s_min + depth, ray)
     pdf = fr.sigma_t * wp.exp(-fr.sigma_t * (wp.float64(t) - fr.tmin)) / mass
-    return DistanceSample(t=t, pdf=wp.float32(pdf))
+    weight = geometry_at(fr, support_point(fr, fr.s_min, fr.s_max, t)) / pdf
+    return DistanceSample(t=t, pdf=wp.float32(pdf), weight=wp.float32(weight))
 
 
 @wp.func
@@ -229,6 +237,10 @@ def normal_mass(fr: SegmentFrame, s0: wp.float64, s1: wp.float64) -> wp.float64:
 @wp.func
 def normal_invert(fr: SegmentFrame, s0: wp.float64, s1: wp.float64, mass: wp.float64) -> wp.float64:
     """The s in [s0, s1] where the mass of N from s0 reaches ``mass``."""
+    if not (mass > wp.float64(0.0)):
+        # u = 0: the range's start. Where N vanishes there (a range that starts at the light's plane),
+        # the quadratic's root below would be 0 / 0
+        return s0
     r0 = dist_to_light(fr, s0)
     n0 = (fr.a * fr.dist + fr.b * s0) / r0
     f0 = (fr.a * s0 - fr.b * fr.dist) / r0
@@ -258,7 +270,10 @@ def point_normal_on(fr: SegmentFrame, ray: RaySegment, s0: wp.float64, s1: wp.fl
     if s >= F64_INF:
         return no_sample(ray)
     t = to_ray_t(fr, s, ray)
-    return DistanceSample(t=t, pdf=wp.float32(normal_density(fr, norm, support_point(fr, s0, s1, t))))
+    pdf = normal_density(fr, norm, support_point(fr, s0, s1, t))
+    # G / pdf = (N / r^2) / (N D / (r^2 norm)): N's mass over D, wherever the density is positive
+    weight = wp.where(pdf > wp.float64(0.0), norm / fr.dist, wp.float64(0.0))
+    return DistanceSample(t=t, pdf=wp.float32(pdf), weight=wp.float32(weight))
 
 
 @wp.func

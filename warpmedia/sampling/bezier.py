@@ -28,6 +28,7 @@ from .taylor import (
     taylor_density,
     taylor_invert,
     taylor_is_empty,
+    taylor_weight,
     theta_after_rounding,
     transmittance_pieces,
     uses_normal,
@@ -110,18 +111,23 @@ def fit_warp(fr: SegmentFrame, tp: TaylorPieces, kind: wp.int32) -> wp.vec3d:
 
 
 @wp.func
-def composed_density_at(fr: SegmentFrame, tp: TaylorPieces, w: wp.vec3d, t: wp.float32, s_known: wp.float64, theta_known: wp.float64) -> wp.float64:
-    """p_S(t) w(S^-1(t)) at a float32 t; samplers and pdf functions share it (see pieces_density_at)."""
+def composed_density_at(fr: SegmentFrame, tp: TaylorPieces, w: wp.vec3d, t: wp.float32, s_known: wp.float64, theta_known: wp.float64) -> wp.vec2d:
+    """(p_S(t) w(S^-1(t)), G over it) at a float32 t; samplers and pdf functions share it (see pieces_density_at)."""
+    zero = wp.float64(0.0)
     if not in_support(fr, tp.s_lo, tp.s_hi, t):
-        return wp.float64(0.0)
+        return wp.vec2d(zero, zero)
     s = support_point(fr, tp.s_lo, tp.s_hi, t)
     theta = theta_after_rounding(fr, s_known, theta_known, s)
     if theta <= THETA_UNKNOWN and s <= tp.s_b and s >= tp.s_a:
         theta = wp.atan2(s, fr.dist)
     base = taylor_density(fr, tp, s, theta)
-    if base <= wp.float64(0.0):
-        return wp.float64(0.0)
-    return base * bernstein_density(w, taylor_cdf(fr, tp, s, theta))
+    if base <= zero:
+        return wp.vec2d(zero, zero)
+    warp_factor = bernstein_density(w, taylor_cdf(fr, tp, s, theta))
+    if not (warp_factor > zero):
+        return wp.vec2d(zero, zero)
+    # G / (p_S w) = (G / p_S) / w: the base's cancellation (taylor_weight), over the warp's factor
+    return wp.vec2d(base * warp_factor, taylor_weight(fr, tp, s, theta) / warp_factor)
 
 
 @wp.func
@@ -133,14 +139,15 @@ def sample_composed(fr: SegmentFrame, tp: TaylorPieces, kind: wp.int32, ray: Ray
     if st[0] >= F64_INF:
         return no_sample(ray)
     t = to_ray_t(fr, st[0], ray)
-    return DistanceSample(t=t, pdf=wp.float32(composed_density_at(fr, tp, w, t, st[0], st[1])))
+    dw = composed_density_at(fr, tp, w, t, st[0], st[1])
+    return DistanceSample(t=t, pdf=wp.float32(dw[0]), weight=wp.float32(dw[1]))
 
 
 @wp.func
 def composed_pdf(fr: SegmentFrame, tp: TaylorPieces, kind: wp.int32, t: wp.float32) -> wp.float32:
     if taylor_is_empty(tp):
         return wp.float32(0.0)
-    return wp.float32(composed_density_at(fr, tp, fit_warp(fr, tp, kind), t, wp.float64(0.0), THETA_UNKNOWN))
+    return wp.float32(composed_density_at(fr, tp, fit_warp(fr, tp, kind), t, wp.float64(0.0), THETA_UNKNOWN)[0])
 
 
 @wp.func

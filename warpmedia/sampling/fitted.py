@@ -519,8 +519,11 @@ def fitted_technique(bins=FIT_BINS):
 
 
     @wp.func
-    def fitted_density_at(fr: SegmentFrame, fit: ProductFit, t: wp.float32, draw: FitDraw) -> wp.float64:
-        """p_base(t) w(m(t)) at a float32 t; samplers and pdf functions share it.
+    def fitted_density_at(fr: SegmentFrame, fit: ProductFit, t: wp.float32, draw: FitDraw) -> wp.vec2d:
+        """(p_base(t) w(m(t)), G over it) at a float32 t; samplers and pdf functions share it.
+
+        G over the density is 1 / (D w(m) inv_norm) for both bases: the cosine and 1 / r^2 of
+        point-normal's density, and equi-angular's 1 / r^2, are G's own factors.
 
         A sampler passes the draw that t rounds. Where the rounding step is under
         1e-6 of the distance to the light and stays in the drawn piece, N is taken
@@ -532,7 +535,7 @@ def fitted_technique(bins=FIT_BINS):
         """
         zero = wp.float64(0.0)
         if not in_support(fr, fit.s_lo, fit.s_hi, t) or t >= wp.float32(wp.inf):
-            return zero
+            return wp.vec2d(zero, zero)
         s_t = wp.float64(t) - fr.delta
         if draw.inv_r > zero and s_t >= fit.s_lo and s_t <= fit.s_hi:
             step = s_t - draw.s
@@ -546,7 +549,11 @@ def fitted_technique(bins=FIT_BINS):
                 # D r^-3 w inv_norm = scale (w + (w d ln r^-3 / ds + dw/ds) step), d ln r^-3 / ds = -3 s / r^2
                 at_draw = scale * w_drawn
                 slope = scale * fma64(wp.float64(-3.0) * draw.s * inv_r2, w_drawn, draw.slope * rate)
-                return wp.max(fma64(fr.b, s_t, fr.a * fr.dist), zero) * fma64(slope, step, at_draw)
+                density = wp.max(fma64(fr.b, s_t, fr.a * fr.dist), zero) * fma64(slope, step, at_draw)
+                if not (density > zero):
+                    return wp.vec2d(zero, zero)
+                w_t = fma64(draw.slope * rate, step, w_drawn)  # w at m(t), to the same first order
+                return wp.vec2d(density, wp.float64(1.0) / (fr.dist * w_t * fit.inv_norm))
         s = support_point(fr, fit.s_lo, fit.s_hi, t)
         step = s - draw.s
         r2 = fma64(fr.dist, fr.dist, s * s)
@@ -564,8 +571,11 @@ def fitted_technique(bins=FIT_BINS):
             else:
                 m = angle_span(fr.dist, fit.s_lo, s)
         if not (base > zero):
-            return zero
-        return base * fit_weight(fit, m) * fit.inv_norm
+            return wp.vec2d(zero, zero)
+        w_m = fit_weight(fit, m)
+        if not (w_m > zero):
+            return wp.vec2d(zero, zero)
+        return wp.vec2d(base * w_m * fit.inv_norm, wp.float64(1.0) / (fr.dist * w_m * fit.inv_norm))
 
 
     @wp.func(inline=True)
@@ -578,7 +588,8 @@ def fitted_technique(bins=FIT_BINS):
         if draw.s >= F64_INF:
             return no_sample(ray)  # the point at infinity, where nothing scatters
         t = to_ray_t(fr, draw.s, ray)
-        return DistanceSample(t=t, pdf=wp.float32(fitted_density_at(fr, fit, t, draw)))
+        dw = fitted_density_at(fr, fit, t, draw)
+        return DistanceSample(t=t, pdf=wp.float32(dw[0]), weight=wp.float32(dw[1]))
 
 
     @wp.func(inline=True)
@@ -586,7 +597,7 @@ def fitted_technique(bins=FIT_BINS):
         fit = build_fit(fr)
         if not (fit.cum_total > wp.float64(0.0)):
             return wp.float32(0.0)
-        return wp.float32(fitted_density_at(fr, fit, t, no_draw()))
+        return wp.float32(fitted_density_at(fr, fit, t, no_draw())[0])
 
 
     @wp.func

@@ -143,6 +143,21 @@ def transmittance_rel(fr: SegmentFrame, s: wp.float64, s_ref: wp.float64) -> wp.
 
 
 @wp.func
+def light_cosine_at(fr: SegmentFrame, s: wp.float64) -> wp.float64:
+    """The light's cosine toward x(s), (a D + b s) / r clamped at 0, or 1 for an isotropic point emitter."""
+    if fr.isotropic != 0:
+        return wp.float64(1.0)
+    return wp.max(fr.a * fr.dist + fr.b * s, wp.float64(0.0)) / dist_to_light(fr, s)
+
+
+@wp.func
+def geometry_at(fr: SegmentFrame, s: wp.float64) -> wp.float64:
+    """G(s) = the light's cosine over r^2, in float64."""
+    r = dist_to_light(fr, s)
+    return light_cosine_at(fr, s) / (r * r)
+
+
+@wp.func
 def hg_beta(g: wp.float64) -> wp.float64:
     """beta = 2 g / (1 + g^2): HG in theta is proportional to (1 + beta sin theta)^(-3/2)."""
     return wp.float64(2.0) * g / (wp.float64(1.0) + g * g)

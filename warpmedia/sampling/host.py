@@ -64,12 +64,14 @@ def sample_distance_kernel(
     u: wp.array(dtype=float),
     out_t: wp.array(dtype=float),
     out_pdf: wp.array(dtype=float),
+    out_weight: wp.array(dtype=float),
 ):
     i = wp.tid()
     ray, light, medium = segment_row(rows, i)
     ds = sample_distance_by_id(technique, ray, light, medium, u[i])
     out_t[i] = ds.t
     out_pdf[i] = ds.pdf
+    out_weight[i] = ds.weight
 
 
 @wp.kernel
@@ -136,11 +138,12 @@ def _prepare(technique, values, last_name):
     return tech, n, arrays
 
 
-def sample_distance(technique, origin, direction, tmin, tmax, light_position, light_normal, sigma_t, g, u, device="cpu"):
-    """Draw one distance per row with ``technique``; returns float32 arrays ``(t, pdf)``.
+def sample_distance(technique, origin, direction, tmin, tmax, light_position, light_normal, sigma_t, g, u, device="cpu", weights=False):
+    """Draw one distance per row with ``technique``; returns float32 arrays ``(t, pdf)``, and ``weight`` with ``weights``.
 
     ``u`` holds uniform numbers in [0, 1). ``pdf`` is the t-density of the sample,
-    and 0 where the technique finds nothing lit. Raises ValueError for an unknown
+    and 0 where the technique finds nothing lit; ``weight`` is G / pdf, the light's
+    cosine over r^2 over pdf (``DistanceSample.weight``). Raises ValueError for an unknown
     technique, mismatched shapes, |g| >= 1, a negative sigma_t or a non-unit direction.
     """
     values = dict(
@@ -154,7 +157,10 @@ def sample_distance(technique, origin, direction, tmin, tmax, light_position, li
     u = wp.array(arrays["u"], dtype=float, device=device)
     out_t = wp.zeros(n, dtype=float, device=device)
     out_pdf = wp.zeros(n, dtype=float, device=device)
-    wp.launch(sample_distance_kernel, dim=n, inputs=[tech, segment_rows(arrays, device), u, out_t, out_pdf], device=device)
+    out_weight = wp.zeros(n, dtype=float, device=device)
+    wp.launch(sample_distance_kernel, dim=n, inputs=[tech, segment_rows(arrays, device), u, out_t, out_pdf, out_weight], device=device)
+    if weights:
+        return out_t.numpy(), out_pdf.numpy(), out_weight.numpy()
     return out_t.numpy(), out_pdf.numpy()
 
 

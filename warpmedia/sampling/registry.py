@@ -116,7 +116,7 @@ def _dispatch(kind, arg, returns, fallback, doc):
 
 
 sample_distance_by_id = _dispatch(
-    "sample", "u", "DistanceSample", "DistanceSample(t=ray.tmin, pdf=wp.float32(0.0))",
+    "sample", "u", "DistanceSample", "DistanceSample(t=ray.tmin, pdf=wp.float32(0.0), weight=wp.float32(0.0))",
     "Sample a distance with the technique of id ``technique`` (its index in ``TECHNIQUES``); pdf 0 past the table.",
 )
 pdf_distance_by_id = _dispatch("pdf", "t", "wp.float32", "wp.float32(0.0)", "The t-density of technique ``technique`` at t.")

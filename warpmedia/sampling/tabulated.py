@@ -13,7 +13,7 @@ is positive wherever the integrand is, even where T underflows.
 import warp as wp
 
 from .basic import advance_angle, angle_span, no_sample
-from .frame import F64_INF, SegmentFrame, dist_to_light, in_support, make_frame, phase_rel, support_point, to_ray_t, transmittance_rel
+from .frame import F64_INF, SegmentFrame, dist_to_light, geometry_at, in_support, make_frame, phase_rel, support_point, to_ray_t, transmittance_rel
 from .types import DistanceSample, LightPoint, MediumParams, RaySegment
 
 TABLE_BINS = 64
@@ -111,7 +111,11 @@ def sample_tabulated_product(ray: RaySegment, light: LightPoint, medium: MediumP
     if s >= F64_INF:
         return no_sample(ray)
     t = to_ray_t(fr, s, ray)
-    return DistanceSample(t=t, pdf=wp.float32(table_density(fr, tab, support_point(fr, fr.s_lo, fr.s_hi, t))))
+    sc = support_point(fr, fr.s_lo, fr.s_hi, t)
+    density = table_density(fr, tab, sc)
+    # the table's nodes are floored above 0, so G over it in float64 at sc is bounded and vanishes with the cosine
+    weight = wp.where(density > wp.float64(0.0), geometry_at(fr, sc) / density, wp.float64(0.0))
+    return DistanceSample(t=t, pdf=wp.float32(density), weight=wp.float32(weight))
 
 
 @wp.func

@@ -48,6 +48,7 @@ from .frame import (
     dist_to_light,
     hg_beta,
     in_support,
+    light_cosine_at,
     make_frame,
     phase_rel,
     support_point,
@@ -190,6 +191,14 @@ def base_density(fr: SegmentFrame, with_normal: wp.int32, norm: wp.float64, s: w
     if with_normal != 0:
         return normal_density(fr, norm, s)
     return equiangular_density(fr.dist, norm, s)
+
+
+@wp.func
+def base_weight(fr: SegmentFrame, with_normal: wp.int32, norm: wp.float64, s: wp.float64) -> wp.float64:
+    """G over the base density: N's mass over D with N; the cosine times the angle span over D with equi-angular."""
+    if with_normal != 0:
+        return norm / fr.dist
+    return light_cosine_at(fr, s) * norm / fr.dist
 
 
 @wp.func
@@ -404,13 +413,32 @@ def theta_after_rounding(fr: SegmentFrame, s: wp.float64, theta: wp.float64, s_r
 
 
 @wp.func
+def in_low_tail(tp: TaylorPieces, s: wp.float64) -> wp.bool:
+    """Whether s falls in the first piece (plain N before the window): before the window, or anywhere when
+    no later piece has probability (the whole lit range then, its end included)."""
+    zero = wp.float64(0.0)
+    if not (tp.p_low > zero):
+        return False
+    return s < tp.s_a or not (wp.float64(1.0) - tp.p_low > zero)
+
+
+@wp.func
+def in_poly_piece(tp: TaylorPieces, s: wp.float64) -> wp.bool:
+    """Whether s falls in the polynomial's piece (s past in_low_tail): inside the window, or past it where the
+    last piece has no probability, as at a lit range's end that the window's rounded end falls short of."""
+    if not (tp.p_poly > wp.float64(0.0)):
+        return False
+    return s <= tp.s_b or not (wp.float64(1.0) - tp.p_low - tp.p_poly > wp.float64(0.0))
+
+
+@wp.func
 def taylor_density(fr: SegmentFrame, tp: TaylorPieces, s: wp.float64, theta: wp.float64) -> wp.float64:
     """The three-piece density at s, in t-measure. theta is theta(s), or THETA_UNKNOWN to compute it."""
     if s < tp.s_lo or s > tp.s_hi or s >= F64_INF:
         return wp.float64(0.0)
-    if s < tp.s_a:
+    if in_low_tail(tp, s):
         return tp.p_low * base_density(fr, tp.with_normal, tp.norm_low, s)
-    if s <= tp.s_b and tp.p_poly > wp.float64(0.0):
+    if in_poly_piece(tp, s):
         r = dist_to_light(fr, s)
         th = theta
         if th <= THETA_UNKNOWN:
@@ -421,6 +449,35 @@ def taylor_density(fr: SegmentFrame, tp: TaylorPieces, s: wp.float64, theta: wp.
     if p_high <= wp.float64(0.0):
         return wp.float64(0.0)
     return p_high * base_density(fr, tp.with_normal, tp.norm_high, s)
+
+
+@wp.func
+def taylor_weight(fr: SegmentFrame, tp: TaylorPieces, s: wp.float64, theta: wp.float64) -> wp.float64:
+    """G / taylor_density at s (theta as there): each piece's shared factors cancelled, N's with N.
+
+    The polynomial piece's density is p_poly P N D / (mass r^2), so G / density there is
+    mass / (p_poly P D), times the cosine where N is not a factor of the density.
+    """
+    zero = wp.float64(0.0)
+    if s < tp.s_lo or s > tp.s_hi or s >= F64_INF:
+        return zero
+    if in_low_tail(tp, s):
+        return base_weight(fr, tp.with_normal, tp.norm_low, s) / tp.p_low
+    if in_poly_piece(tp, s):
+        th = theta
+        if th <= THETA_UNKNOWN:
+            th = wp.atan2(s, fr.dist)
+        p = poly6(tp.poly, th)
+        if not (p > zero):
+            return zero
+        cosine = wp.float64(1.0)
+        if tp.with_normal == 0:
+            cosine = light_cosine_at(fr, s)
+        return cosine * tp.mass_poly / (tp.p_poly * p * fr.dist)
+    p_high = wp.float64(1.0) - tp.p_low - tp.p_poly
+    if p_high <= zero:
+        return zero
+    return base_weight(fr, tp.with_normal, tp.norm_high, s) / p_high
 
 
 @wp.func
@@ -464,15 +521,21 @@ def uses_normal(fr: SegmentFrame) -> wp.int32:
 
 
 @wp.func
-def pieces_density_at(fr: SegmentFrame, tp: TaylorPieces, t: wp.float32, s_known: wp.float64, theta_known: wp.float64) -> wp.float64:
-    """The three-piece density at a float32 t; samplers and pdf functions share it.
+def pieces_density_at(fr: SegmentFrame, tp: TaylorPieces, t: wp.float32, s_known: wp.float64, theta_known: wp.float64) -> wp.vec2d:
+    """(density, G / density) of the three pieces at a float32 t; samplers and pdf functions share it.
 
-    A sampler passes the (s, theta) it produced before rounding t, which saves an atan2.
+    A sampler passes the (s, theta) it produced before rounding t, which saves an atan2;
+    a pdf function passes THETA_UNKNOWN and ignores the weight.
     """
+    zero = wp.float64(0.0)
     if not in_support(fr, tp.s_lo, tp.s_hi, t):
-        return wp.float64(0.0)
+        return wp.vec2d(zero, zero)
     s = support_point(fr, tp.s_lo, tp.s_hi, t)
-    return taylor_density(fr, tp, s, theta_after_rounding(fr, s_known, theta_known, s))
+    theta = theta_after_rounding(fr, s_known, theta_known, s)
+    density = taylor_density(fr, tp, s, theta)
+    if not (density > zero):
+        return wp.vec2d(zero, zero)
+    return wp.vec2d(density, taylor_weight(fr, tp, s, theta))
 
 
 @wp.func
@@ -483,14 +546,15 @@ def sample_pieces(fr: SegmentFrame, tp: TaylorPieces, ray: RaySegment, u: wp.flo
     if st[0] >= F64_INF:
         return no_sample(ray)
     t = to_ray_t(fr, st[0], ray)
-    return DistanceSample(t=t, pdf=wp.float32(pieces_density_at(fr, tp, t, st[0], st[1])))
+    dw = pieces_density_at(fr, tp, t, st[0], st[1])
+    return DistanceSample(t=t, pdf=wp.float32(dw[0]), weight=wp.float32(dw[1]))
 
 
 @wp.func
 def pieces_pdf(fr: SegmentFrame, tp: TaylorPieces, t: wp.float32) -> wp.float32:
     if taylor_is_empty(tp):
         return wp.float32(0.0)
-    return wp.float32(pieces_density_at(fr, tp, t, wp.float64(0.0), THETA_UNKNOWN))
+    return wp.float32(pieces_density_at(fr, tp, t, wp.float64(0.0), THETA_UNKNOWN)[0])
 
 
 @wp.func

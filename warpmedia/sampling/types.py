@@ -47,13 +47,20 @@ class MediumParams:
 
 @wp.struct
 class DistanceSample:
-    """A sampled distance along the ray and its density in t-measure.
+    """A sampled distance along the ray, its density in t-measure, and the light's geometry over that density.
 
     ``pdf == 0`` means "no sample": the technique found nothing lit on the segment.
+    ``weight`` is G / pdf at the sample, G = the light point's cosine toward it (1 for an
+    isotropic point) over the squared distance: what single scattering multiplies by, in
+    place of a G of its own over ``pdf``. Each technique computes it where the factors it
+    shares with G cancel (point-normal's N, for one), in float64 at the sampled point: G
+    evaluated anew at the float32 t, where the cosine vanishes at the lit range's ends,
+    carries a rounding error the pdf does not, and their ratio has no bound there.
     """
 
     t: wp.float32
     pdf: wp.float32
+    weight: wp.float32
 
 
 @wp.struct
