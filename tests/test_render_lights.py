@@ -30,8 +30,10 @@ def render_floor(lights, device, spp=32):
     return seeds_mean_and_error(wm.Scene(camera=cam, meshes=[floor], lights=lights), range(16), spp, device=device)
 
 
-def test_sphere_light_closed_form(device):
-    c, r, L = np.array([0.4, 1.2, -0.3]), 0.3, 2.0
+# a small sphere far off: its cone of directions is 1e-8 of the sky, and a float32 intersection by
+# b^2 - (|c|^2 - r^2) left its point to rounding (4e4 times the light; the cone's cosine at the light is now exact)
+@pytest.mark.parametrize("c, r, L", [(np.array([0.4, 1.2, -0.3]), 0.3, 2.0), (np.array([0.4, 30.0, -0.3]), 0.003, 2e5)], ids=["near", "small and far"])
+def test_sphere_light_closed_form(c, r, L, device):
     mean, se = render_floor([wm.SphereLight(c, r, [L, L, L])], device)
 
     def irradiance(x):

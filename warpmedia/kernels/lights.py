@@ -25,8 +25,6 @@ SPOT_CLIP_MAX_ANGLE = wp.constant(1.5)
 # a point within this squared distance of a sphere light's centre, in units of r^2, is on or inside it:
 # its cone of directions is undefined, and the sphere's area is sampled instead
 SPHERE_CONE_MIN_DISTANCE2 = wp.constant(1.0001)
-# the smallest light cosine a cone sample of a sphere's near side is given (rounding can put it at 0)
-SPHERE_COSINE_FLOOR = wp.constant(1.0e-6)
 
 
 @wp.struct
@@ -42,6 +40,9 @@ class LightSample:
     spot_axis: wp.vec3
     cone_angle: wp.float32
     cone_start: wp.float32
+    # a sample drawn by solid angle (a sphere's cone of directions): 1 / its solid-angle density, which is G / pdf
+    # (times the spot's cone) without recomputing the cosine at the light; 0 for the others
+    solid_angle: wp.float32
 
 
 @wp.func
@@ -238,7 +239,10 @@ def sample_light(light: wp.ref[Light], u1: float, u2: float) -> LightSample:
 def sample_light_from(light: wp.ref[Light], x: wp.vec3, u1: float, u2: float) -> LightSample:
     """A light sample for next-event estimation at x: for a sphere seen from outside, uniform in the
     cone of directions it subtends (half the points of uniform area sampling are on its far side).
-    The pdf stays in area measure: pdf_solid_angle * cos_light / r^2.
+    The pdf stays in area measure, pdf_solid_angle * cos_light / r^2, and ``solid_angle`` holds
+    G / pdf = 1 / pdf_solid_angle. The intersection is found from the ray's distance to the centre,
+    not from b^2 - (|c|^2 - r^2): for a small sphere far away those two differ in their 8th digit, and
+    float32 left the point, and the cosine at it, to rounding (pixels lit 4e4 times too brightly).
     """
     if light.kind != LIGHT_SPHERE:
         return sample_light(light, u1, u2)
@@ -253,15 +257,19 @@ def sample_light_from(light: wp.ref[Light], x: wp.vec3, u1: float, u2: float) ->
     cos_max = wp.sqrt(wp.max(0.0, 1.0 - sin2_max))
     one_minus_cos_max = sin2_max / (1.0 + cos_max)
     d = sample_cone(axis, cos_max, u1, u2)
-    # the near intersection of x + s d with the sphere (tangent when rounding misses it)
+    # the near intersection of x + s d with the sphere (tangent when rounding misses it): perp is the
+    # centre's offset from the ray's line, so r^2 - |perp|^2 = (half the chord)^2, free of cancellation
     b = wp.dot(to_center, d)
-    disc = b * b - (dist2 - r2)
-    s = b - wp.sqrt(wp.max(disc, 0.0))
+    perp = to_center - d * b
+    half_chord = wp.sqrt(wp.max(r2 - wp.dot(perp, perp), 0.0))
+    s = b - half_chord
     ls = sample_light(light, u1, u2)
     ls.position = x + d * s
-    ls.normal = wp.normalize(ls.position - light.position)
-    cos_light = wp.max(-wp.dot(ls.normal, d), SPHERE_COSINE_FLOOR)
-    ls.pdf = cos_light / (s * s * TWO_PI * one_minus_cos_max)
+    # position - centre = -(perp + d half_chord), of length r: its cosine with -d is half_chord / r
+    ls.normal = -(perp + d * half_chord) / light.radius
+    cos_light = half_chord / light.radius
+    ls.solid_angle = TWO_PI * one_minus_cos_max
+    ls.pdf = cos_light / (s * s * ls.solid_angle)
     return ls
 
 
@@ -280,6 +288,8 @@ def light_geometry(ls: wp.ref[LightSample], d: wp.vec3, dist: float) -> float:
     """G / pdf: cosine at the light (and its spot cone) over r^2 over the area pdf (1/pdf for distant lights)."""
     if ls.distant != 0:
         return 1.0 / ls.pdf
+    if ls.solid_angle > 0.0:
+        return ls.solid_angle * cone_factor(ls.spot_axis, ls.cone_angle, ls.cone_start, -d)
     cosine = float(1.0)
     if wp.length_sq(ls.normal) > 0.0:
         cosine = wp.max(-wp.dot(ls.normal, d), 0.0)
