@@ -118,7 +118,7 @@ def profile(scene_path, technique="fitted_product", resolution=(160, 120), spp=8
     out = wp.zeros(n, dtype=wp.vec3)
     kernels = [probe_kernel(technique, k) for k in range(1, len(STEPS) + 1)]
     full = render_kernel(r.iso, r.aniso, r.mis)
-    launches = [(k, [data, 1, spp, out]) for k in kernels] + [(full, render_inputs(data, 1, 0, n, 1, 0, spp, 1, "independent", out))]
+    launches = [(k, [data, 1, spp, out]) for k in kernels] + [(full, render_inputs(data, 1, 0, n, 1, 0, spp, 1, "independent", out, wp.zeros(n, dtype=float)))]
     for k, inputs in launches:  # compile and warm
         time_launch(k, inputs, n)
     times = [[] for _ in launches]

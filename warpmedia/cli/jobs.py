@@ -33,6 +33,7 @@ class Job:
     resolution: tuple = None
     threads: int = 1
     sampler: str = "sobol"
+    clamp: float = None  # the largest luminance a camera sample keeps (None: no clamp)
 
 
 def frame_attributes(job, frame, render_seconds, compile_seconds, samples=None, interrupted=False):
@@ -51,6 +52,8 @@ def frame_attributes(job, frame, render_seconds, compile_seconds, samples=None, 
     }
     if job.camera:
         attributes["warpmedia:camera"] = job.camera
+    if job.clamp is not None:
+        attributes["warpmedia:clamp"] = float(job.clamp)
     if frame is not None:
         attributes["warpmedia:frame"] = float(frame)
     return attributes
@@ -75,6 +78,7 @@ def finished(path, job, frame):
         "warpmedia:max_depth": job.max_depth,
         "warpmedia:scene": job.scene,
         "warpmedia:camera": job.camera or None,
+        "warpmedia:clamp": None if job.clamp is None else float(job.clamp),
     }
     if any(header.get(k) != v for k, v in expected.items()) or header.get("warpmedia:partial"):
         return False
@@ -100,7 +104,7 @@ def renderer_for(job, frame):
             warnings.simplefilter("ignore")  # the command printed the loader's warnings before sending the job
             scene = load_usd(_STAGES[job.scene], camera=job.camera, time=frame)
         _RENDERER.clear()
-        _RENDERER[key] = Renderer(scene, technique=job.technique, max_depth=job.max_depth, seed=job.seed, threads=job.threads, resolution=job.resolution, sampler=job.sampler)
+        _RENDERER[key] = Renderer(scene, technique=job.technique, max_depth=job.max_depth, seed=job.seed, threads=job.threads, resolution=job.resolution, sampler=job.sampler, clamp=job.clamp)
     renderer = _RENDERER[key]
     renderer.compile()
     return renderer

@@ -116,6 +116,11 @@ def build_parser():
     r.add_argument("--camera", metavar="PRIM_PATH", help="the camera prim to render from")
     r.add_argument("--threads", type=positive_int, metavar="K", help="worker threads (default: every core)")
     r.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0)")
+    r.add_argument(
+        "--clamp", type=positive_float, metavar="L",
+        help="cap each camera sample's luminance at L, as Cycles' sample clamp does: fewer fireflies, a biased image "
+        "(off by default; recorded in the EXR header)",
+    )
     frames = r.add_mutually_exclusive_group()
     frames.add_argument("--frame", type=parse_frame, metavar="F", help="render at USD time code F (default: the stage's start time code when anything is animated); a run of '#' in OUT takes F")
     frames.add_argument(
@@ -232,7 +237,7 @@ def render_frame(args, scene, label=None):
     from warpmedia.renderer import Renderer
 
     try:
-        renderer = INTERRUPTS.run(lambda: Renderer(scene, technique=args.technique, max_depth=args.max_depth, seed=args.seed, threads=args.threads, resolution=args.resolution, sampler=args.sampler))
+        renderer = INTERRUPTS.run(lambda: Renderer(scene, technique=args.technique, max_depth=args.max_depth, seed=args.seed, threads=args.threads, resolution=args.resolution, sampler=args.sampler, clamp=args.clamp))
     except ValueError as e:
         raise BadInput(f"{args.scene}: {e}") from None
     INTERRUPTS.pause_at("compile")
@@ -259,6 +264,18 @@ def render_frame(args, scene, label=None):
     return renderer
 
 
+def outlier_note(renderer):
+    """The summary's note on outlier samples and the clamp, or nothing."""
+    from warpmedia.kernels.render_kernel import OUTLIER_FACTOR
+
+    notes = []
+    if renderer.outlier_samples:
+        notes.append(f"{renderer.outlier_samples} outlier sample(s) of over {float(OUTLIER_FACTOR):.0e}x their pixel's mean")
+    if renderer.clamp is not None:
+        notes.append(f"samples clamped at luminance {renderer.clamp:g}")
+    return "; " + "; ".join(notes) if notes else ""
+
+
 def write_frame(args, renderer, frame, outputs, exr, png):
     from warpmedia.io import OutputError, tonemap_srgb
 
@@ -275,7 +292,11 @@ def write_frame(args, renderer, frame, outputs, exr, png):
         "warpmedia:compile_seconds": float(renderer.timings["compile"]),
         "warpmedia:interrupted": int(renderer.interrupted),
         "warpmedia:scene": os.path.abspath(args.scene),
+        # samples of over OUTLIER_FACTOR times their pixel's mean so far: counted, never altered
+        "warpmedia:outlier_samples": int(renderer.outlier_samples),
     }
+    if renderer.clamp is not None:
+        attributes["warpmedia:clamp"] = float(renderer.clamp)
     if frame is not None:
         attributes["warpmedia:frame"] = float(frame)
     image = renderer.image
@@ -294,7 +315,8 @@ def write_frame(args, renderer, frame, outputs, exr, png):
     compiled = renderer.timings["compile"]
     sys.stderr.write(
         f"{exr}: {state} {renderer.spp} spp in {renderer.timings['render']:.1f} s ({renderer.samples_per_second / 1e6:.2f} M samples/s, "
-        f"{args.technique}, {renderer.width}x{renderer.height}); kernels {'compiled' if compiled > COMPILE_NOTICE_SECONDS else 'loaded'} in {compiled:.1f} s\n"
+        f"{args.technique}, {renderer.width}x{renderer.height}); kernels {'compiled' if compiled > COMPILE_NOTICE_SECONDS else 'loaded'} in {compiled:.1f} s"
+        f"{outlier_note(renderer)}\n"
     )
     if INTERRUPTS.stop.is_set() and not renderer.interrupted:
         # Ctrl-C came while the last pass ended or the files were written: they are kept, and the command stops here

@@ -50,7 +50,7 @@ def add_merge_parser(sub):
 def job_of(args, spp):
     from .jobs import Job
 
-    return Job(scene=os.path.abspath(args.scene), spp=int(spp), technique=args.technique, seed=int(args.seed), max_depth=int(args.max_depth), camera=args.camera, resolution=tuple(args.resolution) if args.resolution else None, threads=int(args.threads or os.cpu_count() or 1), sampler=args.sampler)
+    return Job(scene=os.path.abspath(args.scene), spp=int(spp), technique=args.technique, seed=int(args.seed), max_depth=int(args.max_depth), camera=args.camera, resolution=tuple(args.resolution) if args.resolution else None, threads=int(args.threads or os.cpu_count() or 1), sampler=args.sampler, clamp=args.clamp)
 
 
 def make_renderer(args, job, scene):
@@ -58,7 +58,7 @@ def make_renderer(args, job, scene):
     from warpmedia.renderer import Renderer
 
     try:
-        renderer = INTERRUPTS.run(lambda: Renderer(scene, technique=job.technique, max_depth=job.max_depth, seed=job.seed, threads=job.threads, resolution=job.resolution, sampler=job.sampler))
+        renderer = INTERRUPTS.run(lambda: Renderer(scene, technique=job.technique, max_depth=job.max_depth, seed=job.seed, threads=job.threads, resolution=job.resolution, sampler=job.sampler, clamp=job.clamp))
     except ValueError as e:
         raise BadInput(f"{args.scene}: {e}") from None
     compile_kernel(renderer)

@@ -39,7 +39,8 @@ CHANNEL_RGB = wp.constant(-1)
 COUNTER_NONFINITE = wp.constant(0)  # camera samples dropped because they were not finite
 COUNTER_CROSSINGS = wp.constant(1)  # rays that crossed MAX_CROSSINGS medium boundaries and were given up there
 COUNTER_CUTOUT_HITS = wp.constant(2)  # closest-hit queries that looked past MAX_CUTOUT_HITS cut-out hits and stopped
-COUNTERS = 3
+COUNTER_OUTLIERS = wp.constant(3)  # camera samples of over OUTLIER_FACTOR times their pixel's mean so far (render_kernel.py)
+COUNTERS = 4
 
 
 @wp.struct

@@ -18,7 +18,7 @@ from .files import OutputError
 PARTIAL_ATTRIBUTE = "warpmedia:partial"
 CHANNELS = "RGB"
 # header attributes two parts of one image must agree on
-IDENTITY = ("warpmedia:scene", "warpmedia:frame", "warpmedia:technique", "warpmedia:sampler", "warpmedia:seed", "warpmedia:max_depth", "warpmedia:camera", "warpmedia:sigma_t_mode")
+IDENTITY = ("warpmedia:scene", "warpmedia:frame", "warpmedia:technique", "warpmedia:sampler", "warpmedia:seed", "warpmedia:max_depth", "warpmedia:camera", "warpmedia:sigma_t_mode", "warpmedia:clamp")
 
 
 def _channels(sums, counts, width, height):

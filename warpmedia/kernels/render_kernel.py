@@ -14,34 +14,43 @@ transmittance (``distant.py``).
 ``render_kernel`` builds (and caches) the kernel that sums a run of pixels'
 camera samples. Each kernel is its own Warp module, so a render compiles only
 the technique it uses; the sampler (Sobol' points or independent numbers) is a
-launch parameter.
+launch parameter. The kernel counts the samples whose luminance exceeds
+OUTLIER_FACTOR times their pixel's mean so far (a guard that reports, never
+alters), and with ``clamp`` > 0 caps each sample's luminance there, as
+Cycles' sample clamp does (off unless asked for).
 """
 
 import warp as wp
 
 import warpmedia.sampling as ws
 
-from ..device.structs import COUNTER_NONFINITE, SceneData
+from ..device.structs import COUNTER_NONFINITE, COUNTER_OUTLIERS, SceneData
 from .distant import DEFENSIVE_SHARE, no_light_point, sample_distant_product
 from .integrator import camera_sample
 from .lights import LightSample
 from .medium import MediumSegment
 from .qmc import DECISION_CAMERA, SAMPLER_CODES, PixelSample, continuous_mixture_u, pixel_sample, resolve_sampler, sobol_2d
-from .rgb import all_finite
+from .rgb import all_finite, luminance
 from .rng import sample_stream, uniform
 
 _CACHE = {}
-# the render kernel's parameters that a pass sets anew on a recorded launch (Launch.set_param_by_name)
-PASS_PARAMETERS = ("sample_start", "sample_count")
+# a camera sample is counted as an outlier when its luminance exceeds this many times its pixel's mean
+# luminance so far (the passes before and the samples before it in its pass), once the pixel has
+# OUTLIER_MIN_SAMPLES samples and a positive mean
+OUTLIER_FACTOR = wp.constant(1.0e4)
+OUTLIER_MIN_SAMPLES = wp.constant(64)
 
 
-def render_inputs(data, seed, first_pixel, n_pixels, pixels_per_task, sample_start, sample_count, max_depth, sampler, out):
+def render_inputs(data, seed, first_pixel, n_pixels, pixels_per_task, sample_start, sample_count, max_depth, sampler, out, prior_mean, prior_count=0, clamp=0.0):
     """The render kernel's inputs, in its order, for pixels ``first_pixel .. first_pixel + n_pixels - 1``.
 
-    ``sampler``: a name of ``qmc.SAMPLERS``. Launch it over ``task_count(n_pixels, pixels_per_task)`` tasks.
+    ``sampler``: a name of ``qmc.SAMPLERS``. ``prior_mean``: each pixel's mean luminance over its
+    ``prior_count`` samples before this launch (an array like ``out``). ``clamp``: the largest luminance
+    a sample keeps (0: no clamp). Launch it over ``task_count(n_pixels, pixels_per_task)`` tasks.
     """
     code = SAMPLER_CODES[resolve_sampler(sampler)]
-    return [data, seed, first_pixel, first_pixel + n_pixels, pixels_per_task, sample_start, sample_count, max_depth, code, out]
+    return [data, seed, first_pixel, first_pixel + n_pixels, pixels_per_task, sample_start, sample_count, max_depth, code, out,
+            prior_mean, int(prior_count), float(clamp)]
 
 
 def task_count(n_pixels, pixels_per_task):
@@ -164,6 +173,9 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
         max_depth: int,
         sobol: int,
         out: wp.array(dtype=wp.vec3),
+        prior_mean: wp.array(dtype=float),
+        prior_count: int,
+        clamp: float,
     ):
         # each task renders pixels_per_task pixels of first_pixel .. pixel_end - 1: on the CPU a task copies
         # the launch's arguments (SceneData among them), some 40 ns, which a run of pixels shares
@@ -189,6 +201,14 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
                 value = camera_sample(scene, px + jx, py + jy, max_depth, qs, sobol, rng, segment_distance, tracks_distance)
                 # a non-finite sample would poison the pixel for good: it is dropped, and counted
                 if all_finite(value):
+                    lum = luminance(value)
+                    seen = prior_count + s
+                    if seen >= OUTLIER_MIN_SAMPLES:
+                        mean = (prior_mean[pixel] * float(prior_count) + luminance(total)) / float(seen)
+                        if mean > 0.0 and lum > OUTLIER_FACTOR * mean:
+                            wp.atomic_add(scene.counters, COUNTER_OUTLIERS, 1)
+                    if clamp > 0.0 and lum > clamp:
+                        value = value * (clamp / lum)
                     total = total + value
                 else:
                     wp.atomic_add(scene.counters, COUNTER_NONFINITE, 1)

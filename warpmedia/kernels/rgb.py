@@ -2,7 +2,11 @@
 
 import warp as wp
 
-from ..constants import FLOAT_MAX
+from ..constants import FLOAT_MAX, LUMINANCE
+
+LUMINANCE_R = wp.constant(float(LUMINANCE[0]))
+LUMINANCE_G = wp.constant(float(LUMINANCE[1]))
+LUMINANCE_B = wp.constant(float(LUMINANCE[2]))
 
 wp.set_module_options({"enable_backward": False})
 
@@ -23,3 +27,7 @@ def all_finite(v: wp.vec3) -> wp.bool:
     return wp.abs(v[0]) <= FLOAT_MAX and wp.abs(v[1]) <= FLOAT_MAX and wp.abs(v[2]) <= FLOAT_MAX
 
 
+@wp.func(inline=True)
+def luminance(v: wp.vec3) -> float:
+    """The luminance of linear RGB (warpmedia.constants.LUMINANCE)."""
+    return LUMINANCE_R * v[0] + LUMINANCE_G * v[1] + LUMINANCE_B * v[2]

@@ -83,7 +83,7 @@ def render_range(renderer, pixels=slice(None), samples=(0, 64), stop=None, progr
                 renderer.interrupted = True
                 break
             try:
-                runner.accumulate(kernel, renderer.scene, renderer.seed, sample_start, n, renderer.max_depth, sums, renderer.sampler)
+                runner.accumulate(kernel, renderer.scene, renderer.seed, sample_start, n, renderer.max_depth, sums, renderer.sampler, done, renderer.clamp or 0.0)
             except KeyboardInterrupt:
                 renderer.interrupted = True
                 break

@@ -21,7 +21,7 @@ import warnings
 import numpy as np
 import warp as wp
 
-from ..device.structs import COUNTER_CROSSINGS, COUNTER_CUTOUT_HITS, COUNTER_NONFINITE, COUNTERS
+from ..device.structs import COUNTER_CROSSINGS, COUNTER_CUTOUT_HITS, COUNTER_NONFINITE, COUNTER_OUTLIERS, COUNTERS
 from ..device.upload import SIGMA_T_MODES, DeviceScene
 from ..kernels.geometry import MAX_CUTOUT_HITS
 from ..kernels.medium import MAX_CROSSINGS
@@ -73,9 +73,12 @@ class Renderer:
     Either way they depend only on (seed, pixel, sample index).
     ``verbose`` leaves Warp's banner and module-load lines on (None: the
     ``WARPMEDIA_VERBOSE`` environment variable; quiet by default).
+    ``clamp``: the largest luminance a camera sample keeps (None: no clamp, the default; a clamp
+    biases the image, as Cycles' does). Either way the render counts the samples whose luminance
+    exceeds OUTLIER_FACTOR times their pixel's mean so far (``outlier_samples``).
     """
 
-    def __init__(self, scene, technique=DEFAULT_TECHNIQUE, max_depth=1, seed=0, threads=None, resolution=None, device="cpu", sigma_t_mode="mean", verbose=None, sampler=DEFAULT_SAMPLER):
+    def __init__(self, scene, technique=DEFAULT_TECHNIQUE, max_depth=1, seed=0, threads=None, resolution=None, device="cpu", sigma_t_mode="mean", verbose=None, sampler=DEFAULT_SAMPLER, clamp=None):
         if int(max_depth) < 1:
             raise ValueError(f"max_depth must be >= 1, got {max_depth}")
         self.technique = technique
@@ -87,6 +90,9 @@ class Renderer:
         if self.threads < 1:
             raise ValueError("threads must be >= 1")
         self.device = device
+        if clamp is not None and not float(clamp) > 0.0:
+            raise ValueError(f"clamp must be a positive luminance, got {clamp}")
+        self.clamp = None if clamp is None else float(clamp)
         if sigma_t_mode not in SIGMA_T_MODES:
             raise ValueError(f"unknown sigma_t mode {sigma_t_mode!r}; valid modes: {', '.join(SIGMA_T_MODES)}")
         init_warp(verbose)
@@ -111,6 +117,11 @@ class Renderer:
         return img.reshape(self.height, self.width, 3).astype(np.float32)
 
     @property
+    def outlier_samples(self):
+        """Camera samples so far whose luminance exceeded OUTLIER_FACTOR times their pixel's mean before them."""
+        return int(self.events[COUNTER_OUTLIERS])
+
+    @property
     def samples_per_second(self):
         return self.spp * self.width * self.height / self.timings["render"] if self.timings["render"] > 0 else 0.0
 
@@ -121,7 +132,8 @@ class Renderer:
             kernel = render_kernel(self.iso, self.aniso, self.mis)
             # one real launch, of no samples, loads the module exactly as the passes will use it
             scratch = wp.zeros(self.width * self.height, dtype=wp.vec3, device=self.device)
-            wp.launch(kernel, dim=1, inputs=render_inputs(self.scene.data, self.seed, 0, 1, 1, 0, 0, self.max_depth, self.sampler, scratch), device=self.device)
+            prior = wp.zeros(self.width * self.height, dtype=float, device=self.device)
+            wp.launch(kernel, dim=1, inputs=render_inputs(self.scene.data, self.seed, 0, 1, 1, 0, 0, self.max_depth, self.sampler, scratch, prior), device=self.device)
             self._kernel = kernel
             self.timings["compile"] += time.perf_counter() - t0
         return self._kernel
@@ -158,7 +170,7 @@ class Renderer:
                     break
                 t_pass = time.perf_counter()
                 try:
-                    runner.accumulate(kernel, self.scene, self.seed, self.spp, count, self.max_depth, self.accum, self.sampler)
+                    runner.accumulate(kernel, self.scene, self.seed, self.spp, count, self.max_depth, self.accum, self.sampler, self.spp, self.clamp or 0.0)
                 except KeyboardInterrupt:
                     self.interrupted = True
                     break

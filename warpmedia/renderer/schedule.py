@@ -22,6 +22,7 @@ from concurrent.futures import ThreadPoolExecutor, wait
 import numpy as np
 import warp as wp
 
+from ..constants import luminance
 from ..device.structs import COUNTERS
 from ..kernels.qmc import DEFAULT_SAMPLER
 from ..kernels.render_kernel import render_inputs, task_count
@@ -90,8 +91,10 @@ class PassRunner:
         self.chunks = [(self.first_pixel, self.n_pixels)] if self.one_launch else guided_chunks(self.first_pixel, self.n_pixels, self.threads)
         self.pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
         self.counts = np.zeros(COUNTERS, dtype=np.int64)
-        # the kernel writes out[pixel] at the pixel's index in the image, every pixel of the range each pass
+        # the kernel writes out[pixel] at the pixel's index in the image, every pixel of the range each pass,
+        # and reads each pixel's mean luminance before the pass from prior[pixel]
         self._values = None
+        self._prior = None
         self._launches = {}
         self._device_sums = None
         self._device_scene = None
@@ -99,11 +102,20 @@ class PassRunner:
     def _buffer(self):
         if self._values is None:
             self._values = wp.zeros(self.first_pixel + self.n_pixels, dtype=wp.vec3, device=self.device)
+            self._prior = wp.zeros(self.first_pixel + self.n_pixels, dtype=float, device=self.device)
         return self._values
 
-    def _chunk_launches(self, kernel, scene, seed, max_depth, sampler):
+    def _set_prior(self, sums, prior_count):
+        """Each pixel's mean luminance over the ``prior_count`` samples already in ``sums`` (float64 (n_pixels, 3))."""
+        self._buffer()
+        if prior_count > 0:
+            means = np.zeros(self.first_pixel + self.n_pixels, dtype=np.float32)
+            means[self.first_pixel:] = luminance(sums) / prior_count
+            self._prior.assign(means)
+
+    def _chunk_launches(self, kernel, scene, seed, max_depth, sampler, clamp):
         """(recorded launches, their counters): one per chunk for this kernel and its fixed arguments (sample range set per pass)."""
-        key = (id(kernel), id(scene), int(seed), int(max_depth), sampler)
+        key = (id(kernel), id(scene), int(seed), int(max_depth), sampler, float(clamp))
         # the kernel and scene are held with their launches, so that their ids cannot be reused meanwhile
         held = self._launches.get(key)
         if held is None:
@@ -112,24 +124,27 @@ class PassRunner:
             launches, counters = [], []
             for first, size in self.chunks:
                 counts = wp.zeros(COUNTERS, dtype=wp.int32, device=self.device)
-                inputs = render_inputs(scene.with_counters(counts), seed, first, size, per_task, 0, 0, max_depth, sampler, values)
+                inputs = render_inputs(scene.with_counters(counts), seed, first, size, per_task, 0, 0, max_depth, sampler, values, self._prior, 0, clamp)
                 launches.append(wp.launch(kernel, dim=task_count(size, per_task), inputs=inputs, device=self.device, record_cmd=True))
                 counters.append(counts)
             held = self._launches[key] = (kernel, scene, launches, counters)
         return held[2], held[3]
 
-    def run(self, kernel, scene, seed, sample_start, count, max_depth, sampler=DEFAULT_SAMPLER):
+    def run(self, kernel, scene, seed, sample_start, count, max_depth, sampler=DEFAULT_SAMPLER, prior=None, prior_count=0, clamp=0.0):
         """(per-pixel sums float64 (n_pixels, 3), the COUNTERS event counts) of one pass over a DeviceScene.
 
-        On KeyboardInterrupt the workers take no more chunks, the running ones are
-        waited for, and the interrupt propagates (the pass is lost).
+        ``prior``: the sums of the ``prior_count`` samples each pixel has already (for the outlier count);
+        ``clamp``: the largest luminance a sample keeps (0: none). On KeyboardInterrupt the workers take
+        no more chunks, the running ones are waited for, and the interrupt propagates (the pass is lost).
         """
-        launches, counters = self._chunk_launches(kernel, scene, seed, max_depth, sampler)
+        launches, counters = self._chunk_launches(kernel, scene, seed, max_depth, sampler, clamp)
         values = self._buffer()
+        self._set_prior(prior, prior_count if prior is not None else 0)
         for cmd, counts in zip(launches, counters):
             counts.zero_()
             cmd.set_param_by_name("sample_start", int(sample_start))
             cmd.set_param_by_name("sample_count", int(count))
+            cmd.set_param_by_name("prior_count", int(prior_count if prior is not None else 0))
         if self.pool is None:
             for cmd in launches:
                 cmd.launch()
@@ -157,10 +172,13 @@ class PassRunner:
         events = sum(c.numpy().astype(np.int64) for c in counters)
         return values.numpy()[self.first_pixel:].astype(np.float64), events
 
-    def accumulate(self, kernel, scene, seed, sample_start, count, max_depth, sums, sampler=DEFAULT_SAMPLER):
-        """Add one pass to ``sums`` (float64 (n_pixels, 3) on the host; on the one-launch path, to its device copy)."""
+    def accumulate(self, kernel, scene, seed, sample_start, count, max_depth, sums, sampler=DEFAULT_SAMPLER, prior_count=0, clamp=0.0):
+        """Add one pass to ``sums`` (float64 (n_pixels, 3) on the host; on the one-launch path, to its device copy).
+
+        ``prior_count``: how many samples of each pixel ``sums`` holds already.
+        """
         if not self.one_launch:
-            values, events = self.run(kernel, scene, seed, sample_start, count, max_depth, sampler)
+            values, events = self.run(kernel, scene, seed, sample_start, count, max_depth, sampler, sums, prior_count, clamp)
             sums += values
             self.counts += events
             return
@@ -170,10 +188,12 @@ class PassRunner:
             self._device_sums = wp.array(sums, dtype=wp.vec3d, device=self.device)
             self._device_scene = scene
             scene.data.counters.zero_()
+        # this path keeps its sums on the device until the end: its outlier count looks at each pass alone
+        prior = self._prior
         wp.launch(
             kernel,
             dim=self.n_pixels,
-            inputs=render_inputs(scene.data, seed, self.first_pixel, self.n_pixels, 1, sample_start, count, max_depth, sampler, values),
+            inputs=render_inputs(scene.data, seed, self.first_pixel, self.n_pixels, 1, sample_start, count, max_depth, sampler, values, prior, 0, clamp),
             device=self.device,
         )
         wp.launch(accumulate_pass, dim=self.n_pixels, inputs=[values, self.first_pixel, self._device_sums], device=self.device)
