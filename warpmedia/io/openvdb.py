@@ -293,6 +293,8 @@ def _blosc_module(path, grid_name):
 def _data(s, dtype, count, compression):
     """io::readData: ``count`` values, uncompressed or in one zip or blosc chunk (size < 0: stored uncompressed)."""
     nbytes = dtype.itemsize * count
+    if count == 0 and dtype == np.dtype("<f2"):
+        return np.empty(0, dtype=dtype)  # io::HalfReader reads nothing for no values
     if compression & (COMPRESS_BLOSC | COMPRESS_ZIP):
         size = s.unpack("q")
         if size <= 0:
