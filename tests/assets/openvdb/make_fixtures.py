@@ -2,9 +2,9 @@
 
     /usr/bin/python3 tests/assets/openvdb/make_fixtures.py
 
-Needs Debian's python3-openvdb and libopenvdb-tools (OpenVDB 10: pyopenvdb writes the
+Needs Debian's python3-openvdb, libopenvdb-tools and libnanovdb-tools (OpenVDB 10: pyopenvdb writes the
 grids, ``vdb_tool -write codec=... bits=...`` rewrites them with each compression and
-as half floats). The files and expected.npz are committed, so the tests need neither.
+as half floats; ``nanovdb_convert`` writes a NanoVDB file of three segments). The files and expected.npz are committed, so the tests need neither.
 """
 
 import os
@@ -62,6 +62,8 @@ def main():
     for codec in ("zip", "blosc"):
         subprocess.run(["vdb_tool", "-quiet", "-read", small, "-write", "bits=16", f"codec={codec}", os.path.join(HERE, f"density_half_{codec}.vdb")], check=True)
     os.unlink(small)
+    # NanoVDB's own converter writes one segment per grid: the three grids of density_zip.vdb, zip-compressed
+    subprocess.run(["nanovdb_convert", "-f", "-z", os.path.join(HERE, "density_zip.vdb"), os.path.join(HERE, "segments.nvdb")], check=True, capture_output=True)
     # the values OpenVDB itself reads back, over each grid's index box, and the index-to-world map of the density
     expected = {"matrix": matrix, "world_of_1_2_3": np.array(density.transform.indexToWorld((1, 2, 3)))}
     for name in os.listdir(HERE):
