@@ -136,10 +136,14 @@ def read_headers(path, data=None):
         raise GridError(f"{path}: not a readable OpenVDB file ({err})") from None
 
 
-def read_vdb(path, header=None, name=None, index=0):
-    """Read one scalar grid of a .vdb file: the header given, or the ``index``-th grid named ``name`` (any name if None)."""
+def read_vdb(path, header=None, name=None, index=0, data=None):
+    """Read one scalar grid of a .vdb file: the header given, or the ``index``-th grid named ``name`` (any name if None).
+
+    ``data``: the file's bytes, when the caller has read them already.
+    """
     path = os.fspath(path)
-    data = _read_bytes(path)
+    if data is None:
+        data = _read_bytes(path)
     headers = read_headers(path, data)
     if header is None:
         header = select(path, headers, name, index)

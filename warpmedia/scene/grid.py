@@ -8,6 +8,11 @@ NanoVDB and ``wp.volume_sample_f`` compute). A :class:`GridMedium` is a
 density 1 and whose ``density`` is a DenseGrid; its box is its boundary. The
 readers of grid files are in ``warpmedia.io.vdb``; the device's copy (a
 ``wp.Volume`` and a majorant grid) is built on upload (``device/grids.py``).
+
+Emission is held on the host for the renderer to come (the kernels do not read
+it yet): ``temperature`` (kelvin, for blackbody emission) and ``emission`` (a
+scalar field) times ``emission_color`` (radiance per scene unit per unit of
+the field, RGB), each a DenseGrid in its own index space.
 """
 
 from dataclasses import dataclass
@@ -70,11 +75,19 @@ class GridMedium(Medium):
 
     density: DenseGrid = None
     temperature: DenseGrid = None
+    emission: DenseGrid = None
+    emission_color: np.ndarray = None
 
     def __post_init__(self):
         super().__post_init__()
         if not isinstance(self.density, DenseGrid):
             raise ValueError(f"{self.name}: a grid medium needs a density grid")
+        for name in ("temperature", "emission"):
+            if getattr(self, name) is not None and not isinstance(getattr(self, name), DenseGrid):
+                raise ValueError(f"{self.name}: {name} must be a DenseGrid")
+        self.emission_color = np.broadcast_to(np.asarray(1.0 if self.emission_color is None else self.emission_color, dtype=np.float64), (3,)).copy()
+        if not np.all(np.isfinite(self.emission_color)) or np.any(self.emission_color < 0):
+            raise ValueError(f"{self.name}: emission_color must be finite and non-negative")
 
     @property
     def box_to_world(self):

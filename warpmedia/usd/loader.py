@@ -771,18 +771,18 @@ class _StageReader(MeshReading, SurfaceShading):
 
     def read_volume(self, prim):
         vol = self.UsdVol.Volume(prim)
+        if vol.GetFieldPaths():
+            from .volume import read_field_volume  # a grid medium, with or without a material we read (usd/volume.py)
+
+            return read_field_volume(self, prim)
         material = self.bound_material(prim)
         if material is None:
-            self.warn(prim, "a Volume without a bound medium material: skipped")
+            self.warn(prim, "a Volume without fields and without a bound medium material: nothing to render, skipped")
             return
         index = self.medium(material)
         if index is None:
             self.warn(prim, "the bound material has no volume output: skipped")
             return
-        if vol.GetFieldPaths():
-            from .volume import read_field_volume  # a grid medium (usd/volume.py)
-
-            return read_field_volume(self, prim, self.media[index])
         if self.global_medium is not None and self.global_medium != index:
             self.warn(prim, "a second global medium: skipped (the first one fills the scene)")
             return
