@@ -347,7 +347,6 @@ def _child_offsets(log2, child_dim):
 
 _UPPER_OFFSETS = _child_offsets(UPPER_LOG2, 1 << (LOWER_LOG2 + LEAF_LOG2))
 _LOWER_OFFSETS = _child_offsets(LOWER_LOG2, 1 << LEAF_LOG2)
-_LEAF_OFFSETS = _child_offsets(LEAF_LOG2, 1)
 UPPER_DIM = 1 << (UPPER_LOG2 + LOWER_LOG2 + LEAF_LOG2)  # 4096 voxels per internal node of the upper level
 
 
@@ -417,7 +416,6 @@ def _assemble(leaf_values, leaf_origins, tiles, background, path, grid_name):
     for origin, width, value in tiles:
         a = origin - lo
         dense[a[0] : a[0] + width, a[1] : a[1] + width, a[2] : a[2] + width] = value
-    if len(leaf_origins):
-        where = (leaf_origins - lo)[:, None, :] + _LEAF_OFFSETS[None]  # (leaves, 512, 3)
-        dense[where[..., 0], where[..., 1], where[..., 2]] = leaf_values
+    for (a, b, c), values in zip((leaf_origins - lo).tolist(), leaf_values.reshape(-1, 8, 8, 8)):
+        dense[a : a + 8, b : b + 8, c : c + 8] = values  # a leaf's values are x-major, z fastest, as NumPy's C order
     return dense, lo
