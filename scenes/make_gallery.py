@@ -392,6 +392,9 @@ def gallery_arguments(description, default_spp):
 def main():
     args = gallery_arguments(__doc__, 256)
     paths = write_gallery(args.names)
+    import make_volumes  # the scenes of third-party volumes (scenes/third_party), in their own script
+
+    paths += make_volumes.write_volume_scenes(args.names)
     for p in paths:
         print(p)
     if args.previews:

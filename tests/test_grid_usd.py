@@ -348,3 +348,16 @@ def test_the_gallery_grid_scenes_are_small_and_load_without_warnings(tmp_path):
         scene, warned = load(Usd.Stage.Open(p))
         assert warned == []
         assert sum(isinstance(m, GridMedium) for m in scene.media) == 1
+
+
+def test_the_gallery_third_party_volume_scenes_load_without_warnings(tmp_path):
+    import make_volumes
+
+    os.symlink(os.path.join(ROOT, "scenes", "third_party"), tmp_path / "third_party")
+    paths = make_volumes.write_volume_scenes(folder=str(tmp_path))
+    assert sorted(os.path.basename(p) for p in paths) == ["houdini_smoke.usda", "wdas_cloud.usda"]
+    for p in paths:
+        scene, warned = load(Usd.Stage.Open(p))
+        assert warned == []
+        grid = the_grid(scene)
+        assert grid.density.values.max() > 0 and grid.sigma_s.min() > 0

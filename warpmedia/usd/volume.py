@@ -62,8 +62,9 @@ DEFAULT_MEDIUM = "extinction = the density field per scene unit, albedo 0.18, is
 class _Inputs:
     """A shader's inputs as values, following primvar readers to the Volume's constant primvars or its fields."""
 
-    def __init__(self, reader, prim, shader, fields):
+    def __init__(self, reader, prim, shader, fields, density_inputs):
         self.reader, self.prim, self.shader, self.fields = reader, prim, shader, fields
+        self.density_inputs = density_inputs  # the inputs a field may drive: it becomes the density
         self.field_of = {}  # input name -> field name, for inputs read from a field
 
     def get(self, name, default):
@@ -87,9 +88,11 @@ class _Inputs:
             return np.array(default if value is None else value, dtype=np.float64)
         varname = next((str(v) for v in (_own(source, n, self.reader.time) for n in READER_NAME_INPUTS) if v), "")
         fallback = _own(source, "fallback", self.reader.time) if source.GetInput("fallback") else _own(source, "default", self.reader.time)
-        if varname in self.fields:
+        if varname in self.fields and name in self.density_inputs:
             self.field_of[name] = varname
             return np.array(np.ones_like(np.asarray(default, dtype=np.float64)))
+        if varname in self.fields:
+            self.reader.warn(self.shader.GetPrim(), f"inputs:{name} reads field '{varname}' per voxel, which the medium cannot vary: the reader's fallback is used", "shaders")
         primvar = self.reader.UsdGeom.PrimvarsAPI(self.prim).FindPrimvarWithInheritance(varname) if varname else None
         if primvar and primvar.HasValue():
             return np.broadcast_to(np.array(primvar.Get(self.reader.time), dtype=np.float64).reshape(-1), np.shape(default)).copy()
@@ -131,13 +134,13 @@ def _arnold_standard_volume(inputs, per_metre):
     return medium
 
 
-# info:id -> reader(_Inputs, metres per unit -> per scene unit) -> VolumeMedium
+# info:id -> (reader(_Inputs, metres per unit) -> VolumeMedium, the inputs a field may drive as the density)
 VOLUME_SHADERS = {
-    "ND_anisotropic_vdf": _anisotropic_vdf,
-    "ND_absorption_vdf": _absorption_vdf,
-    "PxrVolume": _pxr_volume,
-    "arnold:standard_volume": _arnold_standard_volume,
-    "standard_volume": _arnold_standard_volume,
+    "ND_anisotropic_vdf": (_anisotropic_vdf, ("absorption", "scattering")),
+    "ND_absorption_vdf": (_absorption_vdf, ("absorption",)),
+    "PxrVolume": (_pxr_volume, ("densityFloat", "densityColor")),
+    "arnold:standard_volume": (_arnold_standard_volume, ("density",)),
+    "standard_volume": (_arnold_standard_volume, ("density",)),
 }
 # MaterialX nodes that hold a VDF: follow this input to it
 VDF_WRAPPERS = {"ND_volume": "vdf", "ND_volumematerial": "volumeshader"}
@@ -177,10 +180,10 @@ def volume_medium(reader, prim, fields):
     for shader in _volume_shaders(reader, material) if material is not None else []:
         shader, shader_id = _unwrap(reader, shader)
         ids.append(shader_id or "an unnamed shader")
-        build = VOLUME_SHADERS.get(shader_id)
-        if build is None:
+        if shader_id not in VOLUME_SHADERS:
             continue
-        inputs = _Inputs(reader, prim, shader, fields)
+        build, density_inputs = VOLUME_SHADERS[shader_id]
+        inputs = _Inputs(reader, prim, shader, fields, density_inputs)
         medium = build(inputs, reader.meters_per_unit)
         if shader_id.startswith("ND_"):
             medium.density_field = next(iter(inputs.field_of.values()), DENSITY)
