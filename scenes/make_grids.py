@@ -35,7 +35,7 @@ def grid_scene(name, description):
 
 
 def grid_volume(stage, path, material, fields, transform=None):
-    """A UsdVol.Volume at ``path`` with one OpenVDBAsset per field: {field: (filePath, fieldName)}."""
+    """A UsdVol.Volume at ``path`` with one OpenVDBAsset per field: {field: (filePath, fieldName)}; ``material`` (or None) bound."""
     vol = UsdVol.Volume.Define(stage, path)
     for field, (file_path, field_name) in fields.items():
         asset = UsdVol.OpenVDBAsset.Define(stage, f"{path}/{field}")
@@ -44,7 +44,8 @@ def grid_volume(stage, path, material, fields, transform=None):
         vol.CreateFieldRelationship(field, asset.GetPath())
     if transform is not None:
         mg.set_transform(vol.GetPrim(), transform)
-    mg.bind(vol, material)
+    if material is not None:
+        mg.bind(vol, material)
     return vol
 
 

@@ -42,6 +42,17 @@ def field_volume(stage, path, file_path, grid, transform, material):
     return vol
 
 
+def distant(stage, path, angle, intensity, color, direction, normalize=False):
+    light = UsdLux.DistantLight.Define(stage, path)
+    light.CreateAngleAttr(angle)
+    light.CreateIntensityAttr(intensity)
+    if normalize:
+        light.CreateNormalizeAttr(True)
+    light.CreateColorAttr(Gf.Vec3f(*color))
+    mg.set_transform(light.GetPrim(), mg.aim_matrix((0.0, 0.0, 0.0), direction))
+    return light
+
+
 def world_box(file_path, grid, transform):
     """(lo, hi) world corners of a grid's box once ``transform`` places it."""
     g = read_grid(os.path.join(HERE, file_path), grid)
@@ -80,18 +91,8 @@ def wdas_cloud(path):
     volume.CreateInput("vdf", Sdf.ValueTypeNames.Token).ConnectToSource(vdf.CreateOutput("out", Sdf.ValueTypeNames.Token))
     mat.CreateVolumeOutput("mtlx").ConnectToSource(volume.ConnectableAPI(), "out")
     field_volume(stage, "/World/Cloud", CLOUD, "density", transform, mat)
-    sun = UsdLux.DistantLight.Define(stage, "/World/Sun")
-    sun.CreateAngleAttr(2.0)
-    sun.CreateIntensityAttr(12.0)
-    sun.CreateNormalizeAttr(True)
-    sun.CreateColorAttr(Gf.Vec3f(1.0, 0.92, 0.8))
-    mg.set_transform(sun.GetPrim(), mg.aim_matrix((0.0, 0.0, 0.0), (0.8, -0.5, -0.35)))
-    sky = UsdLux.DistantLight.Define(stage, "/World/Sky")
-    sky.CreateAngleAttr(60.0)
-    sky.CreateIntensityAttr(0.6)
-    sky.CreateNormalizeAttr(True)
-    sky.CreateColorAttr(Gf.Vec3f(0.55, 0.7, 1.0))
-    mg.set_transform(sky.GetPrim(), mg.aim_matrix((0.0, 0.0, 0.0), (0.0, -1.0, 0.1)))
+    distant(stage, "/World/Sun", 2.0, 12.0, (1.0, 0.92, 0.8), (0.8, -0.5, -0.35), normalize=True)
+    distant(stage, "/World/Sky", 60.0, 0.6, (0.55, 0.7, 1.0), (0.0, -1.0, 0.1), normalize=True)
     return stage
 
 
@@ -117,11 +118,7 @@ def houdini_smoke(path):
     lamp.CreateIntensityAttr(250.0)
     lamp.CreateColorAttr(Gf.Vec3f(1.0, 0.7, 0.4))
     mg.set_transform(lamp.GetPrim(), Gf.Matrix4d(1.0).SetTranslate(Gf.Vec3d(centre[0], lo[1] + 0.8, centre[2])))
-    sky = UsdLux.DistantLight.Define(stage, "/World/Sky")
-    sky.CreateAngleAttr(10.0)
-    sky.CreateIntensityAttr(4.0)
-    sky.CreateColorAttr(Gf.Vec3f(0.6, 0.7, 1.0))
-    mg.set_transform(sky.GetPrim(), mg.aim_matrix((0.0, 0.0, 0.0), (0.3, -1.0, -0.2)))
+    distant(stage, "/World/Sky", 10.0, 4.0, (0.6, 0.7, 1.0), (0.3, -1.0, -0.2))
     return stage
 
 

@@ -34,23 +34,9 @@ def stage_with_grid(tmp_path, file_name="d.nvdb", field_name="density", values=N
     if material == "default":
         material = mg.medium_material(stage, "/Mat", (0.5, 1.0, 1.5), (2.0, 3.0, 4.0), 0.25)
     fields = {"density": (file_name if os.path.isabs(file_name) else "./" + file_name, field_name), **(extra_fields or {})}
-    vol = grid_volume(stage, "/Smoke", material, fields, transform=Gf.Matrix4d(1.0).SetScale(2.0).SetTranslateOnly(Gf.Vec3d(0.0, 3.0, 0.0)))
+    vol = mgrid.grid_volume(stage, "/Smoke", material, fields, transform=Gf.Matrix4d(1.0).SetScale(2.0).SetTranslateOnly(Gf.Vec3d(0.0, 3.0, 0.0)))
     stage.GetRootLayer().Save()
     return stage, vol
-
-
-def grid_volume(stage, path, material, fields, transform=None):
-    vol = UsdVol.Volume.Define(stage, path)
-    for field, (file_path, field_name) in fields.items():
-        asset = UsdVol.OpenVDBAsset.Define(stage, f"{path}/{field}")
-        asset.CreateFilePathAttr(Sdf.AssetPath(file_path))
-        asset.CreateFieldNameAttr(field_name)
-        vol.CreateFieldRelationship(field, asset.GetPath())
-    if transform is not None:
-        mg.set_transform(vol.GetPrim(), transform)
-    if material is not None:
-        mg.bind(vol, material)
-    return vol
 
 
 def load(stage):
@@ -127,7 +113,7 @@ def test_a_volume_shader_we_do_not_read_falls_back_to_the_default_medium_naming_
     stage = bare_stage(tmp_path)
     material, _ = shader_material(stage, "/Mat", "karma:pyro", {"density": (Sdf.ValueTypeNames.Float, 5.0)}, context="karma")
     write_nvdb(tmp_path / "d.nvdb", DenseGrid.from_voxel_size(lumpy(), 0.5))
-    grid_volume(stage, "/Smoke", material, {"density": ("./d.nvdb", "density")})
+    mgrid.grid_volume(stage, "/Smoke", material, {"density": ("./d.nvdb", "density")})
     stage.GetRootLayer().Save()
     scene, warned = load(stage)
     np.testing.assert_allclose(the_grid(scene).sigma_s, [0.18] * 3)
@@ -149,9 +135,9 @@ def test_materialx_volume_nodes(tmp_path):
     volume.CreateInput("vdf", Sdf.ValueTypeNames.Token).ConnectToSource(vdf_out)
     mat.CreateVolumeOutput("mtlx").ConnectToSource(volume.ConnectableAPI(), "out")
     write_nvdb(tmp_path / "d.nvdb", DenseGrid.from_voxel_size(lumpy(), 0.5))
-    grid_volume(stage, "/Smoke", mat, {"density": ("./d.nvdb", "density")})
+    mgrid.grid_volume(stage, "/Smoke", mat, {"density": ("./d.nvdb", "density")})
     absorbing, _ = shader_material(stage, "/InkMaterial", "ND_absorption_vdf", {"absorption": (Sdf.ValueTypeNames.Vector3f, Gf.Vec3f(2.0, 2.0, 2.0))})
-    grid_volume(stage, "/Ink", absorbing, {"density": ("./d.nvdb", "density")}, transform=Gf.Matrix4d(1.0).SetTranslate(Gf.Vec3d(10.0, 0.0, 0.0)))
+    mgrid.grid_volume(stage, "/Ink", absorbing, {"density": ("./d.nvdb", "density")}, transform=Gf.Matrix4d(1.0).SetTranslate(Gf.Vec3d(10.0, 0.0, 0.0)))
     stage.GetRootLayer().Save()
     scene, warned = load(stage)
     assert warned == []
@@ -176,7 +162,7 @@ def test_renderman_pxrvolume_with_its_density_primvar(tmp_path):
     )
     values = lumpy()
     write_nvdb(tmp_path / "s.nvdb", DenseGrid.from_voxel_size(values, 0.5, name="smoke"))
-    grid_volume(stage, "/Smoke", material, {"smoke": ("./s.nvdb", "smoke")})
+    mgrid.grid_volume(stage, "/Smoke", material, {"smoke": ("./s.nvdb", "smoke")})
     stage.GetRootLayer().Save()
     scene, warned = load(stage)
     assert warned == []
@@ -198,7 +184,7 @@ def test_arnold_standard_volume_with_its_density_channel(tmp_path):
         context="arnold",
     )
     write_nvdb(tmp_path / "d.nvdb", DenseGrid.from_voxel_size(lumpy(), 0.5, name="dens"))
-    grid_volume(stage, "/Smoke", material, {"dens": ("./d.nvdb", "dens")})
+    mgrid.grid_volume(stage, "/Smoke", material, {"dens": ("./d.nvdb", "dens")})
     stage.GetRootLayer().Save()
     scene, warned = load(stage)
     grid = the_grid(scene)
@@ -222,7 +208,7 @@ def test_primvar_readers_take_the_volumes_constant_primvars_and_its_fields(tmp_p
     smoke.CreateInput("geomprop", Sdf.ValueTypeNames.String).Set("smoke")
     shader.GetInput("absorption").ConnectToSource(smoke.CreateOutput("out", Sdf.ValueTypeNames.Float3))
     write_nvdb(tmp_path / "d.nvdb", DenseGrid.from_voxel_size(lumpy(), 0.5, name="smoke"))
-    vol = grid_volume(stage, "/Smoke", material, {"smoke": ("./d.nvdb", "smoke")})
+    vol = mgrid.grid_volume(stage, "/Smoke", material, {"smoke": ("./d.nvdb", "smoke")})
     UsdGeom.PrimvarsAPI(vol).CreatePrimvar("albedo", Sdf.ValueTypeNames.Float3Array, UsdGeom.Tokens.constant).Set([Gf.Vec3f(0.5, 0.6, 0.7)])
     stage.GetRootLayer().Save()
     scene, warned = load(stage)
@@ -333,7 +319,7 @@ def test_a_volume_with_fields_but_no_density_is_an_error(tmp_path):
     write_nvdb(tmp_path / "ok.nvdb", DenseGrid.from_voxel_size(lumpy(), 1.0, name="density"))
     stage = Usd.Stage.CreateInMemory()
     material = mg.medium_material(stage, "/Mat", (0.5, 0.5, 0.5), (1.0, 1.0, 1.0), 0.0)
-    grid_volume(stage, "/Smoke", material, {"heat": (str(tmp_path / "ok.nvdb"), "density")})
+    mgrid.grid_volume(stage, "/Smoke", material, {"heat": (str(tmp_path / "ok.nvdb"), "density")})
     UsdGeom.Camera.Define(stage, "/Cam")
     with pytest.raises(SceneError, match=r"/Smoke: a Volume with fields needs a 'density' field for its density \(it has: heat\)"):
         load_usd(stage)

@@ -125,7 +125,7 @@ def read_headers(path, data=None):
     """The GridHeaders of every grid in a .vdb file, in file order (metadata included)."""
     path = os.fspath(path)
     if data is None:
-        data = _read_bytes(path)
+        data = read_bytes(path)
     try:
         return _headers(path, data)
     except GridError:
@@ -143,7 +143,7 @@ def read_vdb(path, header=None, name=None, index=0, data=None):
     """
     path = os.fspath(path)
     if data is None:
-        data = _read_bytes(path)
+        data = read_bytes(path)
     headers = read_headers(path, data)
     if header is None:
         header = select(path, headers, name, index)
@@ -192,7 +192,10 @@ def select(path, headers, name, index):
     raise GridError(f"{path}: no grid at index {index}: the file has {len(chosen)} {what} ({listing})")
 
 
-def _read_bytes(path):
+def read_bytes(path):
+    """A grid file's bytes, or a GridError naming it."""
+    if not os.path.isfile(path):
+        raise GridError(f"{path}: grid file not found")
     try:
         with open(path, "rb") as f:
             return f.read()

@@ -171,16 +171,6 @@ def _load_nanovdb(path, grid):
     return volume
 
 
-def _read_file(path):
-    if not os.path.isfile(path):
-        raise GridError(f"{path}: grid file not found")
-    try:
-        with open(path, "rb") as f:
-            return f.read()
-    except OSError as err:
-        raise GridError(f"{path}: {err.strerror or err}") from None
-
-
 def _extension(path):
     ext = os.path.splitext(path)[1].lower()
     if ext not in (".vdb", ".nvdb"):
@@ -192,7 +182,7 @@ def grid_names(path):
     """[(name, class)] of every grid in a .vdb or .nvdb file, in file order."""
     path = os.fspath(path)
     ext = _extension(path)
-    data = _read_file(path)
+    data = openvdb.read_bytes(path)
     if ext == ".vdb":
         return [(h.name, h.grid_class) for h in openvdb.read_headers(path, data)]
     return [(g.name, g.grid_class) for g in nanovdb_grids(path, data)]
@@ -211,7 +201,7 @@ def load_volume(path, field, index=0):
     path = os.fspath(path)
     if _extension(path) != ".nvdb":
         raise GridError(f"{path}: only .nvdb files load as a wp.Volume")
-    grids = nanovdb_grids(path, _read_file(path))
+    grids = nanovdb_grids(path, openvdb.read_bytes(path))
     return _load_nanovdb(path, openvdb.select(path, grids, field, index))
 
 
@@ -242,7 +232,7 @@ def read_grid(path, field, index=0):
     path = os.fspath(path)
     if _extension(path) == ".vdb":
         return _read_vdb(path, field, index)
-    grids = nanovdb_grids(path, _read_file(path))
+    grids = nanovdb_grids(path, openvdb.read_bytes(path))
     grid = openvdb.select(path, grids, field, index)
     _refuse_level_set(path, grid.name, grid.grid_class)
     volume = _load_nanovdb(path, grid)
@@ -271,7 +261,7 @@ def read_grid(path, field, index=0):
 
 
 def _read_vdb(path, field, index):
-    data = _read_file(path)
+    data = openvdb.read_bytes(path)
     headers = openvdb.read_headers(path, data)
     header = openvdb.select(path, headers, field, index)
     _refuse_level_set(path, header.name, header.grid_class)
