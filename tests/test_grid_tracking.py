@@ -1,4 +1,4 @@
-"""Grid media on the device: majorant bounds, ratio tracking and delta tracking against quadrature.
+"""Grid media on the device: majorant bounds, the transmittance estimate and delta tracking against quadrature.
 
 The references are independent of the code under test: densities come from
 SciPy's trilinear ``map_coordinates`` on the same values, integrated along the
@@ -14,7 +14,7 @@ from scipy.ndimage import map_coordinates
 from warpmedia.io.vdb import DenseGrid
 from warpmedia.device.grids import grid_device, majorant_grid, minorant_grid
 from warpmedia.device.structs import GridDevice
-from warpmedia.kernels.grid import grid_density, grid_flight, grid_transmittance, segment_control_depth
+from warpmedia.kernels.grid import DEBIAS_MAX_ORDER, DEBIAS_RATIO, debias_order, grid_density, grid_flight, grid_transmittance, segment_control_depth
 from warpmedia.scene import GridMedium
 
 wp.config.quiet = True
@@ -48,6 +48,14 @@ def flight_kernel(
     scattered, t, w = grid_flight(g, majorants, o, d, t0, t1, rng)
     hit_t[i] = wp.where(scattered, t, -1.0)
     weight[i] = w
+
+
+@wp.kernel(enable_backward=False)
+def order_kernel(us: wp.array(dtype=float), order: wp.array(dtype=int), p: wp.array(dtype=float)):
+    i = wp.tid()
+    j, pj = debias_order(us[i])
+    order[i] = j
+    p[i] = pj
 
 
 @wp.kernel(enable_backward=False)
@@ -132,7 +140,7 @@ def test_majorant_and_minorant_bound_every_point_and_give_the_control_depth(devi
 
 
 @pytest.mark.parametrize("device", DEVICES)
-def test_ratio_tracking_is_unbiased(device):
+def test_the_transmittance_estimate_is_unbiased(device):
     m = medium(smooth_grid())
     g, maj, vol = grid_device(m, device)
     n = 1_000_000
@@ -173,6 +181,39 @@ def test_delta_tracking_is_unbiased(device):
             expected = np.trapezoid(integrand[inside], t[inside])
             est = np.where((t_hit >= a) & (t_hit < b), w[:, c], 0.0)
             assert abs(est.mean() - expected) <= 4 * est.std() / np.sqrt(n) + 1e-5, (c, a, est.mean(), expected)
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_the_transmittance_is_exact_where_the_density_is_constant_or_zero(device):
+    """Blocks with max = min need no lookup: a constant grid gives exp(-sigma_t rho L) at every sample; an empty one, 1."""
+    n = 12
+    for value in (0.0, 1.7):
+        v = np.full((n, n, n), value, np.float32)
+        m = medium(DenseGrid.from_voxel_size(v, 0.1, origin=(0.0, 0.0, 0.0)))
+        g, maj, vol = grid_device(m, device)
+        o, d = np.array([-0.5, 0.52, 0.41]), unit(np.array([1.0, 0.1, 0.05]))
+        out = wp.zeros(1000, dtype=wp.vec3, device=device)
+        wp.launch(transmittance_kernel, 1000, inputs=[g, maj, wp.vec3(*o), wp.vec3(*d), 0.0, 3.0, 3, out], device=device)
+        expected = np.exp(-m.sigma_t * reference_depth(m, o, d, 0.0, 3.0))
+        np.testing.assert_allclose(out.numpy(), np.broadcast_to(expected, (1000, 3)), rtol=2e-5)
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_debiasing_order_is_geometric_and_stays_in_range_at_the_ends_of_u(device):
+    """P(j) = (1 - r) r^j below the cut, the tail's mass at it; u = 0 and 1 - 2^-24 give orders in range."""
+    u = np.concatenate([np.random.default_rng(8).random(400_000), [0.0, 1.0 - 2.0**-24]]).astype(np.float32)
+    order = wp.zeros(len(u), dtype=int, device=device)
+    p = wp.zeros(len(u), dtype=float, device=device)
+    wp.launch(order_kernel, len(u), inputs=[wp.array(u, dtype=float, device=device), order, p], device=device)
+    j, pj = order.numpy(), p.numpy()
+    assert j[-2] == 0 and 0 <= j[-1] <= DEBIAS_MAX_ORDER
+    r = float(DEBIAS_RATIO)
+    for k in range(4):
+        expected = (1 - r) * r**k
+        share = np.mean(j[:-2] == k)
+        assert abs(share - expected) <= 4 * np.sqrt(expected * (1 - expected) / (len(j) - 2)), (k, share, expected)
+        np.testing.assert_allclose(pj[j == k], expected, rtol=1e-5)
+    assert np.all(j <= DEBIAS_MAX_ORDER)
 
 
 def test_majorant_grid_is_a_block_max():

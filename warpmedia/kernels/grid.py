@@ -6,9 +6,13 @@ In the grid's box coordinates q (index space, shifted so that the box is
 - ``majorant_begin`` / ``majorant_next``: the ray's majorant segments, a 3-D DDA
   through the majorant grid (pbrt-v4's ``DDAMajorantIterator``); the ray
   parameter is the world ray's, since the map to box coordinates is affine;
-- ``grid_transmittance``: residual ratio tracking against those segments (the
-  block's minimum density as control, Novak et al. 2014), an unbiased estimate
-  of the RGB transmittance;
+- ``grid_transmittance``: the RGB transmittance by a telescoping series of
+  ray-marched estimates (Misso et al. 2022, as Cycles 5 estimates it): the
+  DDA's blocks are merged into segments of residual optical depth at least 1,
+  and each segment's transmittance is exp(-depth) marched at k points, k its
+  residual depth, plus one randomly chosen debiasing term of a geometric order.
+  Unbiased, and of far less variance per density lookup than ratio tracking
+  (benchmarks/results/heterogeneous.md);
 - ``grid_flight``: delta tracking with one scalar majorant for the three
   channels (max over RGB of sigma_t times the block's density), and the
   null-collision weights that keep it unbiased for chromatic media;
@@ -17,7 +21,8 @@ In the grid's box coordinates q (index space, shifted so that the box is
   their techniques sample against (any choice that depends on the ray alone
   keeps their pdf exact).
 
-The grids and their (max, min) blocks are built on upload (``device/grids.py``).
+The grids and their (max, min, mean) blocks are built on upload (``device/grids.py``);
+``docs/volumes.md`` derives the estimators.
 """
 
 import warp as wp
@@ -29,8 +34,19 @@ from .rng import uniform
 
 wp.set_module_options({"enable_backward": False})
 
-# ratio tracking stops (Russian roulette) once every channel's estimate is below this
+# a transmittance estimate goes on by Russian roulette (survival = its largest channel) once every
+# channel is below this
 RATIO_TRACKING_ROULETTE = wp.constant(0.1)
+# floats per majorant block in SceneData.majorants: (max, min, mean) density
+BLOCK_STRIDE = wp.constant(3)
+# the telescoping transmittance's debiasing order j (2^j k points) has P(j) = (1 - r) r^j, the rest of
+# the mass at DEBIAS_MAX_ORDER: r < 1/2 keeps the expected cost finite (1.5 k points at r = 1/4), and
+# the terms shrink as 4^-j, faster than P(j), so the variance is finite too. Cut at order 16 (P = 2e-10),
+# the estimate's mean is that of the 2^16 k-point march, within ~1e-11 of T (docs/volumes.md)
+DEBIAS_RATIO = wp.constant(0.25)
+DEBIAS_MAX_ORDER = wp.constant(16)
+# the base march's points per segment: its residual optical depth, at most this
+MARCH_MAX_POINTS = wp.constant(1024)
 
 
 @wp.struct
@@ -103,21 +119,22 @@ def majorant_begin(g: wp.ref[GridDevice], o: wp.vec3, d: wp.vec3, t0: float, t1:
 
 
 @wp.func
-def majorant_next(g: wp.ref[GridDevice], majorants: wp.array(dtype=wp.float32), w: wp.ref[MajorantWalk]):
-    """(alive, t0, t1, max and min density on [t0, t1], the walk advanced)."""
+def majorant_block(g: wp.ref[GridDevice], majorants: wp.array(dtype=wp.float32), w: wp.ref[MajorantWalk]):
+    """(alive, t0, t1, max, min and mean density of the block on [t0, t1], the walk advanced)."""
     nxt = w
     if w.alive == 0 or not (w.t < w.t_end):
         nxt.alive = 0
-        return False, 0.0, 0.0, 0.0, 0.0, nxt
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, nxt
     axis = 0
     if w.next_t[1] < w.next_t[axis]:
         axis = 1
     if w.next_t[2] < w.next_t[axis]:
         axis = 2
     t1 = wp.min(w.next_t[axis], w.t_end)
-    index = g.majorant_offset + (w.cell[0] * g.res[1] + w.cell[1]) * g.res[2] + w.cell[2]
-    dmax = majorants[2 * index]
-    dmin = majorants[2 * index + 1]
+    index = BLOCK_STRIDE * (g.majorant_offset + (w.cell[0] * g.res[1] + w.cell[1]) * g.res[2] + w.cell[2])
+    dmax = majorants[index]
+    dmin = majorants[index + 1]
+    dmean = majorants[index + 2]
     nxt.t = t1
     c = w.cell[axis] + w.step[axis]
     nxt.next_t[axis] = w.next_t[axis] + w.delta_t[axis]
@@ -125,7 +142,38 @@ def majorant_next(g: wp.ref[GridDevice], majorants: wp.array(dtype=wp.float32), 
     if c < 0 or c >= g.res[axis]:
         nxt.alive = 0  # out of the grid: this is the last segment
         nxt.t_end = t1
-    return True, w.t, t1, dmax, dmin, nxt
+    return True, w.t, t1, dmax, dmin, dmean, nxt
+
+
+@wp.func
+def majorant_next(g: wp.ref[GridDevice], majorants: wp.array(dtype=wp.float32), w: wp.ref[MajorantWalk]):
+    """(alive, t0, t1, max and min density on [t0, t1], the walk advanced)."""
+    alive, t0, t1, dmax, dmin, dmean, nxt = majorant_block(g, majorants, w)
+    return alive, t0, t1, dmax, dmin, nxt
+
+
+@wp.func
+def merged_segment(g: wp.ref[GridDevice], majorants: wp.array(dtype=wp.float32), w: wp.ref[MajorantWalk], sigma_max: float):
+    """(alive, t0, t1, max, min, the walk advanced): consecutive blocks merged until the residual optical
+    depth sigma_max (max - min) (t1 - t0) reaches 1 or the walk ends (as Cycles merges its octree's leaves).
+
+    Fewer, longer segments: each costs at least one density lookup, which a thin one does not repay.
+    """
+    alive, s0, s1, dmax, dmin, nxt = majorant_next(g, majorants, w)
+    if not alive:
+        return False, s0, s1, dmax, dmin, nxt
+    going = sigma_max * (dmax - dmin) * (s1 - s0) < 1.0
+    while going:
+        more, b0, b1, bmax, bmin, after = majorant_next(g, majorants, nxt)
+        if more:
+            nxt = after
+            s1 = b1
+            dmax = wp.max(dmax, bmax)
+            dmin = wp.min(dmin, bmin)
+            going = sigma_max * (dmax - dmin) * (s1 - s0) < 1.0
+        else:
+            going = wp.bool(False)
+    return True, s0, s1, dmax, dmin, nxt
 
 
 @wp.func
@@ -142,34 +190,81 @@ def segment_control_depth(g: wp.ref[GridDevice], majorants: wp.array(dtype=wp.fl
 
 
 @wp.func
+def debias_order(u: float):
+    """(j, P(j)): the telescoping series' debiasing order, geometric with ratio DEBIAS_RATIO, cut at DEBIAS_MAX_ORDER."""
+    j = int(wp.floor(wp.log(1.0 - u) / wp.log(DEBIAS_RATIO)))  # P(J >= j) = r^j
+    if j >= DEBIAS_MAX_ORDER:
+        return DEBIAS_MAX_ORDER, wp.pow(DEBIAS_RATIO, float(DEBIAS_MAX_ORDER))
+    return j, (1.0 - DEBIAS_RATIO) * wp.pow(DEBIAS_RATIO, float(j))
+
+
+@wp.func
+def optical_transmittance(sigma_t: wp.vec3, density_length: float) -> wp.vec3:
+    """exp(-sigma_t * density_length), per channel."""
+    return wp.vec3(wp.exp(-sigma_t[0] * density_length), wp.exp(-sigma_t[1] * density_length), wp.exp(-sigma_t[2] * density_length))
+
+
+@wp.func
+def marched_transmittance(g: wp.ref[GridDevice], o: wp.vec3, d: wp.vec3, s0: float, s1: float, k: int, rng: wp.ref[wp.uint32]) -> wp.vec3:
+    """An unbiased estimate of exp(-sigma_t * integral of the density over [s0, s1]): a telescoping series.
+
+    T_m is exp(-depth) marched at m points a step apart from one random offset. With an order j of
+    probability P(j) and n = 2^j, the n k points give n interleaved k-point marches, their mean T_k, two
+    interleaved (n k / 2)-point marches, their mean T_half, and the full march T_full; the estimate is
+    T_k + (T_full - T_half) / P(j) (T_k alone for j = 0), whose mean telescopes to the limit of T_m.
+    """
+    order, p_order = debias_order(uniform(rng))
+    offset = uniform(rng)
+    n = int(1)
+    for i in range(order):
+        n = n * 2
+    h = (s1 - s0) / float(n * k)
+    if order == 0:
+        total = float(0.0)
+        for i in range(k):
+            total = total + grid_density(g, o + d * (s0 + (offset + float(i)) * h))
+        return optical_transmittance(g.sigma_t, total * h)
+    base = wp.vec3(0.0, 0.0, 0.0)
+    even = float(0.0)  # n is even: march m's points have m's parity
+    odd = float(0.0)
+    for m in range(n):
+        part = float(0.0)
+        for i in range(k):
+            part = part + grid_density(g, o + d * (s0 + (offset + float(i * n + m)) * h))
+        base = base + optical_transmittance(g.sigma_t, part * h * float(n))
+        if m % 2 == 0:
+            even = even + part
+        else:
+            odd = odd + part
+    full = optical_transmittance(g.sigma_t, (even + odd) * h)
+    half = 0.5 * (optical_transmittance(g.sigma_t, even * 2.0 * h) + optical_transmittance(g.sigma_t, odd * 2.0 * h))
+    return base / float(n) + (full - half) / p_order
+
+
+@wp.func
 def grid_transmittance(
     g: wp.ref[GridDevice], majorants: wp.array(dtype=wp.float32), o: wp.vec3, d: wp.vec3, t0: float, t1: float, rng: wp.ref[wp.uint32]
 ) -> wp.vec3:
-    """Residual ratio tracking: an unbiased estimate of the RGB transmittance over [t0, t1].
+    """An unbiased estimate of the RGB transmittance over [t0, t1]: a telescoping march per merged segment.
 
-    In each majorant segment the block's minimum density is a control medium, whose
-    transmittance is exact; tentative collisions come from the residual's scalar
-    majorant sigma_bar = (dmax - dmin) max(sigma_t), and each multiplies channel c by
-    1 - sigma_t[c] (density(x) - dmin) / sigma_bar, in [0, 1]. Once all channels are
-    below RATIO_TRACKING_ROULETTE, Russian roulette (survival = max channel) goes on.
+    Segments of constant density (max = min) are exact; each other segment marches k = its residual
+    optical depth points (``marched_transmittance``). Once every channel's magnitude is below
+    RATIO_TRACKING_ROULETTE, Russian roulette (survival = the largest) decides whether to go on.
     """
     tr = wp.vec3(1.0, 1.0, 1.0)
     st_max = max3(g.sigma_t)
     w = majorant_begin(g, o, d, t0, t1)
     alive = w.alive != 0 and st_max > 0.0
     while alive:
-        alive, s0, s1, dmax, dmin, w = majorant_next(g, majorants, w)
-        if alive:
-            control = g.sigma_t * (dmin * (s1 - s0))
-            tr = wp.cw_mul(tr, wp.vec3(wp.exp(-control[0]), wp.exp(-control[1]), wp.exp(-control[2])))
-            sbar = (dmax - dmin) * st_max
-            if sbar > 0.0:
-                t = s0 - wp.log(1.0 - uniform(rng)) / sbar
-                while t < s1:
-                    residual = grid_density(g, o + d * t) - dmin
-                    tr = wp.cw_mul(tr, wp.vec3(1.0, 1.0, 1.0) - g.sigma_t * (residual / sbar))
-                    t = t - wp.log(1.0 - uniform(rng)) / sbar
-            m = max3(tr)
+        alive, s0, s1, dmax, dmin, w = merged_segment(g, majorants, w, st_max)
+        if alive and dmax > 0.0:
+            residual = st_max * (dmax - dmin) * (s1 - s0)
+            if residual > 0.0:
+                k = int(wp.min(wp.ceil(residual), float(MARCH_MAX_POINTS)))
+                tr = wp.cw_mul(tr, marched_transmittance(g, o, d, s0, s1, k, rng))
+            else:
+                tr = wp.cw_mul(tr, optical_transmittance(g.sigma_t, dmin * (s1 - s0)))
+            m = wp.max(wp.max(wp.abs(tr[0]), wp.abs(tr[1])), wp.abs(tr[2]))
             if m < RATIO_TRACKING_ROULETTE:
                 if m <= 0.0 or uniform(rng) >= m:
                     return wp.vec3(0.0, 0.0, 0.0)
