@@ -171,7 +171,86 @@ def test_two_slab_grid_matches_a_per_pixel_quadrature(technique):
     # 48 seeds: delta tracking's per-pixel estimates are heavy-tailed, and with 16 seeds the standard error
     # misjudged their spread (free flight with Sobol' points: 4.6 sigma at seeds 0-15, 2.4 at 48 seeds)
     mean, se = seeds_mean_and_error(slab_scene(), range(48), 32, technique=technique)
-    assert_within(mean, ref, se, sigmas=4.0, rel=0.02, absolute=1e-6, what=technique)
+    assert_within(mean, ref, se, sigmas=4.0, rel=0.01, absolute=1e-6, what=technique)
+
+
+# ---------------------------------------------------------------------------
+# 2b. a random lumpy grid, against a brute-force per-pixel quadrature
+# ---------------------------------------------------------------------------
+
+LUMPY_LO, LUMPY_HI, LUMPY_N = np.array([-0.7, -0.5, -3.0]), np.array([0.7, 1.0, -1.8]), (8, 9, 7)
+LUMPY_LAMP = np.array([0.25, 0.8, -2.3])  # inside the grid, out of the camera's view (no pixel holds its singularity)
+
+
+def lumpy_values():
+    return (0.2 + 2.5 * np.random.default_rng(21).random(LUMPY_N) ** 2).astype(np.float32)
+
+
+def lumpy_density(p):
+    """The trilinear density from SciPy (0 outside the box): independent of the renderer's NanoVDB lookup."""
+    from scipy.ndimage import map_coordinates
+
+    q = (p - LUMPY_LO) / (LUMPY_HI - LUMPY_LO) * (np.array(LUMPY_N) - 1)
+    flat = q.reshape(-1, 3).T
+    inside = np.all((flat >= -1e-9) & (flat <= (np.array(LUMPY_N) - 1)[:, None] + 1e-9), axis=0)
+    rho = map_coordinates(lumpy_values().astype(np.float64), flat, order=1, mode="nearest")
+    return np.where(inside, rho, 0.0).reshape(p.shape[:-1])
+
+
+def lumpy_depth(o, d, t_end, n):
+    """The optical depth over [0, t_end] of o + t d by the midpoint rule on n points (clipped to the box)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ta, tb = (LUMPY_LO - o) / d, (LUMPY_HI - o) / d
+    t_in = np.clip(np.nanmax(np.minimum(ta, tb), axis=-1), 0.0, t_end)
+    t_out = np.clip(np.nanmin(np.maximum(ta, tb), axis=-1), t_in, t_end)
+    s = t_in[..., None] + (t_out - t_in)[..., None] * (np.arange(n) + 0.5) / n
+    return lumpy_density(o[..., None, :] + s[..., None] * d[..., None, :]).sum(axis=-1) * (t_out - t_in) / n
+
+
+def lumpy_reference(n_pixel=6, n_t=160, n_light=96):
+    dirs, pw = pixel_rays(EYE, TARGET, FOV, W, H, n=n_pixel)
+    d = dirs.reshape(-1, 3)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ta, tb = (LUMPY_LO - EYE) / d, (LUMPY_HI - EYE) / d
+    t_in = np.maximum(np.nanmax(np.minimum(ta, tb), axis=-1), 0.0)
+    t_out = np.maximum(np.nanmin(np.maximum(ta, tb), axis=-1), t_in)
+    t = t_in[:, None] + (t_out - t_in)[:, None] * (np.arange(n_t) + 0.5) / n_t  # (R, n_t)
+    dt = (t_out - t_in) / n_t
+    p = EYE + t[..., None] * d[:, None, :]
+    rho = lumpy_density(p)
+    depth_cam = np.cumsum(rho * dt[:, None], axis=1) - 0.5 * rho * dt[:, None]  # the midpoint sums up to each point
+    to_lamp = LUMPY_LAMP - p
+    r = np.linalg.norm(to_lamp, axis=-1)
+    u = to_lamp / r[..., None]
+    depth_lamp = lumpy_depth(p, u, r, n_light)
+    cos_s = np.einsum("rqk,rk->rq", u, d)
+    image = np.zeros((len(d), 3))
+    for c in range(3):
+        st = SLAB_SIGMA_A[c] + SLAB_SIGMA_S[c]
+        f = SLAB_SIGMA_S[c] * rho * hg(cos_s, SLAB_G) * np.exp(-st * (depth_cam + depth_lamp)) * LAMP_I[c] / r**2
+        image[:, c] = np.sum(f, axis=1) * dt
+    return np.einsum("hwsc,s->hwc", image.reshape(H, W, -1, 3), pw)
+
+
+def lumpy_scene():
+    grid = box_grid(LUMPY_LO, LUMPY_HI, LUMPY_N, lumpy_values(), sigma_a=SLAB_SIGMA_A, sigma_s=SLAB_SIGMA_S, g=SLAB_G, name="lumpy")
+    cam = wm.Camera.look_at(EYE, TARGET, fov_x_deg=FOV, resolution=(W, H))
+    return wm.Scene(camera=cam, meshes=[grid.boundary(0)], lights=[wm.PointLight(LUMPY_LAMP, LAMP_I)], media=[grid])
+
+
+@pytest.mark.slow
+def test_lumpy_reference_is_converged():
+    coarse, fine = lumpy_reference(), lumpy_reference(n_pixel=8, n_t=320, n_light=192)
+    np.testing.assert_allclose(coarse, fine, rtol=3e-3)
+    assert coarse.min() > 0
+
+
+@pytest.mark.parametrize("technique", [pytest.param("equiangular", marks=pytest.mark.slow), pytest.param("transmittance", marks=pytest.mark.slow), pytest.param("mis:point_normal", marks=pytest.mark.slow), "fitted_product_adaptive"])
+def test_lumpy_grid_matches_a_per_pixel_quadrature(technique):
+    """A random lumpy grid around a lamp: every technique within 4 SE + 1% of the brute-force quadrature."""
+    ref = lumpy_reference()
+    mean, se = seeds_mean_and_error(lumpy_scene(), range(32), 32, technique=technique)
+    assert_within(mean, ref, se, sigmas=4.0, rel=0.01, absolute=1e-6, what=technique)
 
 
 # ---------------------------------------------------------------------------

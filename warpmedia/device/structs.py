@@ -103,9 +103,10 @@ class GridDevice:
     box_max: wp.vec3  # n - 1 per axis: the box is [0, box_max]
     res: wp.vec3i  # majorant grid resolution
     block: wp.float32  # cells per majorant block
-    majorant_offset: wp.int32  # this grid's first block in the shared array of (max, min) pairs
+    majorant_offset: wp.int32  # this grid's first block in the shared array of (max, min, mean) triples
     sigma_t: wp.vec3  # coefficients at density 1
     sigma_s: wp.vec3
+    cache_cells: wp.vec3i  # the light-side cache's cells per axis over the box (SceneData.light_cache)
 
 
 @wp.struct
@@ -174,7 +175,11 @@ class SceneData:
     dome_table: wp.array(dtype=wp.float32)
     media: wp.array(dtype=MediumData)
     grids: wp.array(dtype=GridDevice)  # grid media (kernels/grid.py)
-    majorants: wp.array(dtype=wp.float32)  # every grid's majorant blocks, GridDevice.majorant_offset on
+    majorants: wp.array(dtype=wp.float32)  # every grid's (max, min, mean) blocks, GridDevice.majorant_offset on
+    # the light-side caches: the control transmittance toward a light at a lattice of nodes over a grid's
+    # box; cache_slot[grid * light_count + light] is the first node's index, -1 where there is none
+    light_cache: wp.array(dtype=wp.float32)
+    cache_slot: wp.array(dtype=wp.int32)
     global_medium: wp.int32  # -1: vacuum outside bounded media
     camera_medium: wp.int32
     lights: wp.array(dtype=Light)

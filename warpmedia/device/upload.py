@@ -16,7 +16,7 @@ from ..constants import LUMINANCE, luminance
 from ..scene.model import Mesh, Scene
 from . import structs
 from .dome import dome_data
-from .grids import upload_grids
+from .grids import light_caches, upload_grids
 from .lights import new_light, upload_light, upload_mesh_lights
 from .structs import to_vec3
 from .textures import TextureAtlas, surface_shading
@@ -224,6 +224,9 @@ class DeviceScene:
         cdf = np.cumsum(power) / np.sum(power)
         cdf[-1] = 1.0
         self.arrays["lights"] = wp.array(lights, dtype=structs.Light, device=device)
+        cache, slots = light_caches(scene.media or [], grid_index, lights, power, lambda m: sampler_sigma_t(m.sigma_t, sigma_t_mode))
+        self.arrays["light_cache"] = wp.array(cache, dtype=wp.float32, device=device)
+        self.arrays["cache_slot"] = wp.array(slots, dtype=wp.int32, device=device)
         self.arrays["light_cdf"] = wp.array(cdf.astype(np.float32), dtype=wp.float32, device=device)
 
         self.arrays["textures"] = wp.array(atlas.records or [structs.TextureRecord()], dtype=structs.TextureRecord, device=device)

@@ -10,9 +10,9 @@ light where the ray ends on a surface (``shade_camera_hit``); and for
 max_depth > 1 the path continued from a free-flight vertex drawn along the
 camera ray (``continue_path``).
 
-The technique enters as two Warp functions, ``segment_distance`` and
-``tracks_distance``, that ``render_kernel.py`` builds per technique and passes
-in (``wp.Function`` parameters, resolved when the kernel compiles). The path's
+The technique enters as three Warp functions, ``segment_distance``,
+``tracks_distance`` and ``samples_distant_product``, that ``render_kernel.py``
+builds per technique and passes in (``wp.Function`` parameters, resolved when the kernel compiles). The path's
 later vertices come from ``free_flight`` (spectral MIS over RGB) with
 next-event estimation (``direct_at_medium``, ``direct_at_surface``) at each, HG
 and Lambert sampling, and Russian roulette. The first vertex gets no
@@ -28,7 +28,8 @@ from ..device.structs import COUNTER_CROSSINGS, LIGHT_DOME, Light, SceneData
 from .camera import camera_ray
 from .dome import dome_radiance
 from .geometry import facing_normal, offset_along
-from .grid import grid_density, grid_flight, segment_control_depth
+from .grid import grid_density, grid_flight
+from .grid_sampling import sample_grid_distance
 from .lights import (
     SPOT_CLIP_MAX_ANGLE,
     LightSample,
@@ -451,13 +452,16 @@ def single_scatter(
     rng: wp.ref[wp.uint32],
     segment_distance: wp.Function,
     tracks_distance: wp.Function,
+    samples_distant_product: wp.Function,
 ) -> wp.vec3:
     """One estimate of the light scattered once toward the camera on [seg.t0, seg.t1] of the camera ray o + t d.
 
     A light picked by power (u[0]) and a point on it (u[1], u[2]); the part of the segment that point
     lights (``lit_interval``); a distance there from the technique, ``segment_distance(scene, ray, params,
-    ls, seg, u[3], sobol)``, weighed by ``in_scattered``. Where the technique is free flight alone
-    (``tracks_distance(params)``) or the light is distant, a grid medium is crossed by delta tracking.
+    ls, seg, u[3], sobol)``, weighed by ``in_scattered``; in a grid, block by block (``sample_grid_distance``).
+    Where the technique is free flight alone (``tracks_distance(params)``), or the light is distant and the
+    technique samples free flight for it (not ``samples_distant_product(params)``), a grid is crossed by
+    delta tracking.
     """
     zero = wp.vec3(0.0, 0.0, 0.0)
     if scene.light_count == 0 or mean3(scene.media[seg.medium].sigma_s) <= 0.0 or not (seg.t1 > seg.t0):
@@ -473,23 +477,21 @@ def single_scatter(
     ray = ws.RaySegment(origin=o, direction=d, tmin=lit[0], tmax=lit[1])
     params = medium_params(scene, seg.medium)
     gi = grid_of(scene, seg.medium)
-    if gi >= 0 and (ls.distant != 0 or tracks_distance(params)):
+    if gi >= 0 and (tracks_distance(params) or (ls.distant != 0 and not samples_distant_product(params))):
         # free-flight sampling in a grid is delta tracking: its density is sigma_t(x) T(x), its weight
-        # T sigma_s / pdf; the camera's transmittance up to the lit interval by ratio tracking
+        # T sigma_s / pdf; the camera's transmittance up to the lit interval by the telescoping estimate
         pick = light_pick_probability(scene, index)
         scattered, t, w = grid_flight(scene.grids[gi], scene.majorants, o, d, lit[0], lit[1], rng)
         if not scattered:
             return zero
         before = transmittance_over(scene, seg.medium, o, d, seg.t0, lit[0], lit[0] - seg.t0, rng)
         return in_scattered_tracked(scene, o, d, seg, ls, pick, t, wp.cw_mul(before, w), rng)
-    if gi >= 0:
-        # a grid: the technique samples a control medium, the mean of the blocks' bounds over the lit interval
-        depth = segment_control_depth(scene.grids[gi], scene.majorants, o, d, lit[0], lit[1])
-        if not (depth > 0.0):
-            return zero  # no density anywhere on it
-        params.sigma_t = params.sigma_t * depth / (lit[1] - lit[0])
     ds = ws.DistanceSample()
-    ds = segment_distance(scene, ray, params, ls, seg, u[3], sobol)
+    if gi >= 0:
+        # a grid: a block by its share of the product, then the technique in its control medium (grid_sampling.py)
+        ds = sample_grid_distance(scene, gi, index, o, d, lit[0], lit[1], ls, params, seg, u[3], sobol, segment_distance)
+    else:
+        ds = segment_distance(scene, ray, params, ls, seg, u[3], sobol)
     if not (ds.pdf > 0.0):
         return zero
     return in_scattered(scene, o, d, seg, ls, light_pick_probability(scene, index), ds, rng)
@@ -506,6 +508,7 @@ def camera_sample(
     rng: wp.ref[wp.uint32],
     segment_distance: wp.Function,
     tracks_distance: wp.Function,
+    samples_distant_product: wp.Function,
 ) -> wp.vec3:
     """The radiance of one camera ray through film position (px, py): the estimator.
 
@@ -544,7 +547,7 @@ def camera_sample(
         seg, light_index = clip_to_seen_light(scene, seg, d)
         if seg.medium >= 0:
             u = segment_numbers_of(qs, crossing, first_numbers, sobol, rng)
-            ss = single_scatter(scene, o, d, seg, u, sobol, rng, segment_distance, tracks_distance)
+            ss = single_scatter(scene, o, d, seg, u, sobol, rng, segment_distance, tracks_distance, samples_distant_product)
             radiance = radiance + wp.cw_mul(beta, ss)
             length = seg.t1 - seg.t0
             gi = grid_of(scene, seg.medium)

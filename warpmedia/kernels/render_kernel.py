@@ -1,11 +1,13 @@
 """The render kernel, one per distance-sampling technique: the technique's distance choice, and the kernel.
 
-``distance_choice(iso, aniso, mis)`` builds the two Warp functions through which a
+``distance_choice(iso, aniso, mis)`` builds the three Warp functions through which a
 technique enters the estimator (``integrator.camera_sample``): ``segment_distance``,
 a distance on a camera segment, from technique ``iso`` in isotropic media (g = 0)
 and ``aniso`` in the others, or with ``mis`` from ``transmittance`` or the
-technique with probability 1/2, weighed by the balance heuristic; and
-``tracks_distance``, whether a medium's technique is free flight alone. Only
+technique with probability 1/2, weighed by the balance heuristic;
+``tracks_distance``, whether a medium's technique is free flight alone; and
+``samples_distant_product``, whether it samples a product with a distant light's
+transmittance (the registry's ``distant_product``). Only
 this choice depends on the technique. On camera segments lit by a distant light,
 where no point-based technique applies, the distance comes from free flight, or
 with ``distant_product`` techniques from free flight times the light's
@@ -58,7 +60,7 @@ def task_count(n_pixels, pixels_per_task):
 
 
 def distance_choice(iso_technique, aniso_technique, mis=False):
-    """(segment_distance, tracks_distance): the Warp functions of a technique pair on camera segments."""
+    """(segment_distance, tracks_distance, samples_distant_product): the Warp functions of a technique pair on camera segments."""
     iso_sample, iso_pdf = ws.technique_functions(iso_technique)
     aniso_sample, aniso_pdf = ws.technique_functions(aniso_technique)
     use_mis = bool(mis)
@@ -143,6 +145,13 @@ def distance_choice(iso_technique, aniso_technique, mis=False):
         return camera_segment_sample(ray, ws.LightPoint(position=ls.position, normal=ls.normal), params, u, sobol)
 
     @wp.func
+    def samples_distant_product(medium: ws.MediumParams) -> wp.bool:
+        """Whether this medium's technique samples a product with the light's transmittance for a distant light."""
+        if medium.g == 0.0:
+            return wp.static(iso_distant)
+        return wp.static(aniso_distant)
+
+    @wp.func
     def tracks_distance(medium: ws.MediumParams) -> wp.bool:
         """Whether this medium's technique is free-flight sampling alone (delta tracking in a grid)."""
         if wp.static(use_mis):
@@ -151,7 +160,7 @@ def distance_choice(iso_technique, aniso_technique, mis=False):
             return wp.static(iso_free_flight)
         return wp.static(aniso_free_flight)
 
-    return segment_distance, tracks_distance
+    return segment_distance, tracks_distance, samples_distant_product
 
 
 def render_kernel(iso_technique, aniso_technique, mis=False):
@@ -159,7 +168,7 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
     key = (iso_technique, aniso_technique, bool(mis))
     if key in _CACHE:
         return _CACHE[key]
-    segment_distance, tracks_distance = distance_choice(iso_technique, aniso_technique, mis)
+    segment_distance, tracks_distance, samples_distant_product = distance_choice(iso_technique, aniso_technique, mis)
 
     @wp.kernel(enable_backward=False, module="unique")
     def render(
@@ -198,7 +207,7 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
                 else:
                     jx = uniform(rng)
                     jy = uniform(rng)
-                value = camera_sample(scene, px + jx, py + jy, max_depth, qs, sobol, rng, segment_distance, tracks_distance)
+                value = camera_sample(scene, px + jx, py + jy, max_depth, qs, sobol, rng, segment_distance, tracks_distance, samples_distant_product)
                 # a non-finite sample would poison the pixel for good: it is dropped, and counted
                 if all_finite(value):
                     lum = luminance(value)
