@@ -108,8 +108,22 @@ def _usd_error_detail(message):
     detail = re.sub(r"pxrInternal_v[0-9_]+__pxrReserved__::(\w+::)*", "", detail)
     syntax = re.match(r"(.*?):(\d+):(\d+): (.*)", detail, re.S)
     if syntax:
-        return f"syntax error at line {syntax.group(2)}, column {syntax.group(3)}: {' '.join(syntax.group(4).split())}"
+        return f"syntax error at line {syntax.group(2)}, column {syntax.group(3)}: {_parse_error_text(' '.join(syntax.group(4).split()))}"
     return " ".join(detail.split()) or "unreadable layer"
+
+
+def _parse_error_text(text):
+    """pxr's parse error without its grammar's C++ template names ('parse error matching pegtl::until<...> at ...')."""
+    import re
+
+    if "pegtl" not in text and "pxrInternal" not in text:
+        return text
+    m = re.search(r" at '(.*?)' in <(.*?)>\s*$", text)
+    at, prim = (m.group(1), m.group(2)) if m else (None, None)
+    where = f" in {prim}" if prim else ""
+    if at == "":
+        return f"unexpected end of file{where} (is the file truncated?)"
+    return f"unexpected text {at[:40]!r}{where}" if at else f"text USD cannot parse{where}"
 
 
 def load_usd(path_or_stage, camera=None, time=None):
@@ -427,8 +441,10 @@ class _StageReader(MeshReading, SurfaceShading):
         focal = float(self.get(cam.GetFocalLengthAttr(), 50.0))
         h_ap = float(self.get(cam.GetHorizontalApertureAttr(), 20.955))
         v_ap = float(self.get(cam.GetVerticalApertureAttr(), 15.2908))
-        if not (focal > 0 and h_ap > 0 and v_ap > 0):
-            raise SceneError(f"{self.where}: {prim.GetPath()}: focal length and apertures must be positive")
+        if not (0 < focal < math.inf and 0 < h_ap < math.inf and 0 < v_ap < math.inf):
+            raise SceneError(f"{self.where}: {prim.GetPath()}: focal length and apertures must be positive finite numbers")
+        if not np.all(np.isfinite(self.world(prim))):
+            raise SceneError(f"{self.where}: {prim.GetPath()}: the camera's transform is not finite (a NaN or infinite value in it or a parent's xformOps)")
         near, far = self.get(cam.GetClippingRangeAttr(), (1.0, 1.0e6))
         if not cam.GetClippingRangeAttr().HasAuthoredValue() and self.point_in_medium(self.world(prim)[3, :3]):
             # USD's fallback near plane (1 unit) would cut the first unit of the medium off every camera ray
@@ -759,10 +775,15 @@ class _StageReader(MeshReading, SurfaceShading):
         absorption, scattering = color("absorption"), color("scattering")
         g_input = shader.GetInput("anisotropy")
         g = float(g_input.Get(self.time)) if g_input and g_input.Get(self.time) is not None else 0.0
+        if not (np.all(np.isfinite(absorption)) and np.all(np.isfinite(scattering))):
+            raise self.error(shader.GetPrim(), f"medium coefficients must be finite numbers (absorption {authored(absorption)}, scattering {authored(scattering)})")
         if np.any(absorption < 0) or np.any(scattering < 0):
             raise self.error(shader.GetPrim(), f"negative medium coefficients (absorption {authored(absorption)}, scattering {authored(scattering)})")
         if not abs(g) < 1.0:
             raise self.error(shader.GetPrim(), f"anisotropy must satisfy |g| < 1, got {authored(g)}")
+        if not (math.isfinite(self.meters_per_unit) and self.meters_per_unit > 0):
+            # coefficients per metre cannot become coefficients per unit (0 would remove the medium, silently)
+            raise self.error(shader.GetPrim(), f"the stage's metersPerUnit is {self.meters_per_unit:g} (layer {self.stage.GetRootLayer().identifier}): it must be a positive finite number to convert the medium's coefficients per metre")
         # coefficients are per metre; positions are in scene units
         medium = Medium(absorption * self.meters_per_unit, scattering * self.meters_per_unit, g, name=path)
         self.media.append(medium)
