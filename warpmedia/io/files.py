@@ -3,15 +3,39 @@
 A failed or interrupted write therefore never leaves a truncated file, and
 never changes an existing one. ``PendingOutputs`` does the same for several
 files at once (a render's EXR and preview): all are reserved before the render
-and renamed into place only when all are written.
+and renamed into place only when all are written. A write that fails (a full
+disk, a quota, an I/O error) is an ``OutputError`` naming the file and why.
+
+A temporary is ``.NAME.XXXXXXXX.tmp`` beside its target, and the process that
+made it holds a lock on it (``flock``) until it is renamed or removed. A
+killed process (``kill -9``, a lost farm node) leaves its temporaries behind,
+unlocked: the next reservation in that folder removes those of ours (an
+``.exr`` or ``.png`` target) that no live process holds and that have not
+been touched for ``STALE_SECONDS``.
 """
 
+import errno
 import os
+import re
+import stat
 import struct
 import tempfile
+import time
 import zlib
 
 import numpy as np
+
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - not on Windows: temporaries are neither locked nor cleaned up
+    fcntl = None
+
+# the temporaries this module makes: mkstemp's ".NAME." + 8 characters + ".tmp", for our kinds of output
+TEMPORARY = re.compile(r"\..+\.(?:exr|png)\.[a-z0-9_]{8}\.tmp")
+# an unlocked temporary is left alone this long after its last change (the moment between its creation and its lock)
+STALE_SECONDS = 2.0
+# the errors a write can meet that the user can act on, as the OpenEXR bindings spell them inside their messages
+WRITE_ERRORS = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS, errno.EACCES, errno.EIO)
 
 
 class OutputError(OSError):
@@ -47,12 +71,13 @@ class PendingOutputs:
     def __init__(self, paths):
         self.targets = [os.fspath(p) for p in paths]
         self.temporaries = {}
+        self.locks = {}  # path -> the open, locked descriptor of its temporary
         self.written = set()
         try:
             if len(set(map(os.path.abspath, self.targets))) != len(self.targets):
                 raise OutputError(f"{self.targets[0]}: the same file is given for two outputs")
             for path in self.targets:
-                self.temporaries[path] = _reserve(path)
+                self.temporaries[path], self.locks[path] = _reserve(path)
         except BaseException:
             self.discard()
             raise
@@ -72,8 +97,8 @@ class PendingOutputs:
         tmp = self.temporaries[path]
         try:
             write(tmp)
-        except OSError as e:
-            raise OutputError(f"{path}: cannot write: {e.strerror or e}") from None
+        except (OSError, RuntimeError) as e:  # the OpenEXR bindings raise RuntimeError for I/O errors
+            raise OutputError(f"{path}: cannot write: {_write_error(e, tmp)}") from None
         self.written.add(path)
 
     def commit(self):
@@ -84,9 +109,11 @@ class PendingOutputs:
         try:
             for path in self.targets:
                 _set_mode(self.temporaries[path], path)
+                os.fsync(self.locks[path])  # a full disk that the write did not report (delayed allocation, NFS) shows here
             for path in self.targets:
                 os.replace(self.temporaries[path], path)
                 del self.temporaries[path]
+                os.close(self.locks.pop(path))
         except OSError as e:
             self.discard()
             raise OutputError(f"{path}: cannot write: {e.strerror or e}") from None
@@ -99,6 +126,12 @@ class PendingOutputs:
             except OSError:
                 pass
             self.temporaries.pop(path, None)
+        for path, fd in list(self.locks.items()):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+            self.locks.pop(path, None)
 
     def __enter__(self):
         return self
@@ -108,15 +141,77 @@ class PendingOutputs:
 
 
 def _reserve(path):
-    """Create the temporary file of ``path`` in its directory, or raise OutputError saying why not."""
+    """(temporary path, its locked descriptor) of ``path``, created in its directory; OutputError saying why not."""
     check_writable(path)
     directory = os.path.dirname(os.path.abspath(path))
+    remove_stale_temporaries(directory)
     try:
         fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=directory)
     except OSError as e:
         raise OutputError(f"{path}: cannot create a file in {directory}: {e.strerror or e}") from None
-    os.close(fd)
-    return tmp
+    _try_lock(fd)
+    return tmp, fd
+
+
+def _try_lock(fd):
+    """Lock ``fd`` for this process, without waiting; False if it is held elsewhere (or locks are not supported)."""
+    if fcntl is None:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        return False
+    return True
+
+
+_CLEANED = set()
+
+
+def remove_stale_temporaries(directory):
+    """Remove the temporaries of ours in ``directory`` left by processes that died (once per directory and process).
+
+    Returns how many were removed. A temporary is stale when no process holds its
+    lock and it has not changed for STALE_SECONDS; any other is left alone.
+    """
+    directory = os.path.abspath(directory)
+    if fcntl is None or directory in _CLEANED:
+        return 0
+    _CLEANED.add(directory)
+    try:
+        names = [n for n in os.listdir(directory) if TEMPORARY.fullmatch(n)]
+    except OSError:
+        return 0
+    removed = 0
+    for name in names:
+        path = os.path.join(directory, name)
+        try:
+            fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0))
+        except OSError:
+            continue
+        try:
+            st = os.fstat(fd)
+            fresh = time.time() - st.st_mtime < STALE_SECONDS
+            if fresh or not stat.S_ISREG(st.st_mode) or not _try_lock(fd):
+                continue
+            if os.stat(path, follow_symlinks=False).st_ino == st.st_ino:  # still the file that was locked
+                os.unlink(path)
+                removed += 1
+        except OSError:
+            pass
+        finally:
+            os.close(fd)
+    return removed
+
+
+def _write_error(error, tmp):
+    """Why a write failed, in a few words: the system's own (No space left on device), without the temporary's name."""
+    if isinstance(error, OSError) and error.strerror:
+        return error.strerror
+    text = str(error)
+    for code in WRITE_ERRORS:
+        if os.strerror(code) in text:
+            return os.strerror(code)
+    return " ".join(text.replace(tmp, "the file").split()) or type(error).__name__
 
 
 def _set_mode(tmp, path):
