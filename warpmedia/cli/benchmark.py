@@ -4,8 +4,10 @@ Each technique renders for the same wall-clock budget, the techniques taking
 turns in short slices of it; its image is compared with a reference, a long
 render with the technique of lowest variance per unit time
 (``fitted_product``, with a seed no comparison uses), cached on disk under a
-key made of the scene's content, the render settings and the code's own
-hash. The oracle ``tabulated_product`` has a slightly lower
+key made of the content of every layer and asset the stage reads
+(``usd.dependencies.stage_hash``), the render settings, the warpmedia and
+Warp versions and the estimator's version: a hash of warpmedia's own source,
+which any change to the estimator changes. The oracle ``tabulated_product`` has a slightly lower
 variance per sample but costs about ten times as much per sample in renders:
 in the same minute it reaches a tenth of the samples, and a reference as
 noisy as the images it judges compresses every difference between them.
@@ -27,7 +29,7 @@ def cache_dir():
 
 
 def code_version():
-    """A hash of warpmedia's own source: a reference from other code is not a reference."""
+    """A hash of warpmedia's own source, the estimator's version: a reference from other code is not a reference."""
     import warpmedia
 
     root = os.path.dirname(os.path.abspath(warpmedia.__file__))
@@ -42,10 +44,15 @@ def code_version():
 
 
 def scene_key(scene_path, resolution, max_depth, camera, seconds):
-    h = hashlib.sha256()
-    with open(scene_path, "rb") as f:
-        h.update(f.read())
-    h.update(repr((tuple(resolution) if resolution else None, max_depth, camera, float(seconds), REFERENCE_TECHNIQUE, code_version())).encode())
+    """The reference's cache key: the stage's layers and assets, the settings, and the versions of warpmedia, Warp and the estimator."""
+    import warp
+
+    import warpmedia
+    from warpmedia.usd.dependencies import stage_hash
+
+    h = hashlib.sha256(stage_hash(scene_path).encode())
+    settings = (tuple(resolution) if resolution else None, max_depth, camera, float(seconds), REFERENCE_TECHNIQUE)
+    h.update(repr((settings, warpmedia.__version__, warp.__version__, code_version())).encode())
     return h.hexdigest()[:24]
 
 
@@ -63,7 +70,7 @@ def reference_image(scene, scene_path, resolution, max_depth, camera, seconds, p
     r = Renderer(scene, technique=REFERENCE_TECHNIQUE, max_depth=max_depth, seed=seed, resolution=resolution)
     r.render(spp=None, time_budget=seconds, progress=progress)
     os.makedirs(os.path.dirname(path), exist_ok=True)
-    write_exr(path, r.image, {"warpmedia:spp": int(r.spp), "warpmedia:technique": REFERENCE_TECHNIQUE, "warpmedia:scene": os.path.abspath(scene_path)})
+    write_exr(path, r.image, {"warpmedia:spp": int(r.spp), "warpmedia:technique": REFERENCE_TECHNIQUE, "warpmedia:scene": os.path.basename(scene_path)})
     return r.image, r.spp, False
 
 
@@ -143,8 +150,9 @@ def run_benchmark(args):
 
     from warpmedia.cli.progress import ProgressBar
 
-    from .common import BadInput, init_warp, load_scene
     from warpmedia.renderer import resolve_technique
+
+    from .common import BadInput, init_warp, load_scene, open_scene
 
     techniques = [t.strip() for t in args.techniques.split(",") if t.strip()]
     if not techniques:
@@ -154,7 +162,7 @@ def run_benchmark(args):
             resolve_technique(t)
         except ValueError as e:
             raise BadInput(str(e)) from None
-    scene = load_scene(args.scene, args.camera)
+    scene = load_scene(open_scene(args.scene, args), args.camera)
     init_warp()
     ref_seconds = args.reference_time or 20.0 * args.time
     bar = ProgressBar(label="reference")

@@ -9,17 +9,28 @@ it, in one piece or in tiles, and however often it is retried.
 
 ``finished`` is the resume check: an output is done when its header says it
 holds the job's frame, finished (not interrupted) at the job's spp, technique,
-sampler, seed, depth, size and camera.
+sampler, seed, depth, size and camera, of a stage whose content and assets
+hash as the job's (``warpmedia.usd.dependencies.stage_hash``). A worker checks
+the stage it opens against that hash too: one that sees another version of the
+stage at the same path refuses the task.
 """
 
 import dataclasses
 import os
+import socket
 import time
 import warnings
 
 import numpy as np
 
 from warpmedia import __version__
+
+
+STAGE_HASH = "warpmedia:stage_hash"
+
+
+class StageChanged(Exception):
+    """A worker's copy of the stage differs from the one the command hashed."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -33,6 +44,8 @@ class Job:
     resolution: tuple = None
     threads: int = 1
     sampler: str = "sobol"
+    label: str = None  # the stage as the header names it (its file name unless asked for the absolute path)
+    stage_hash: str = None  # usd.dependencies.stage_hash of the stage and its assets
 
 
 def frame_attributes(job, frame, render_seconds, compile_seconds, samples=None, interrupted=False):
@@ -47,8 +60,10 @@ def frame_attributes(job, frame, render_seconds, compile_seconds, samples=None, 
         "warpmedia:render_seconds": float(render_seconds),
         "warpmedia:compile_seconds": float(compile_seconds),
         "warpmedia:interrupted": int(interrupted),
-        "warpmedia:scene": job.scene,
+        "warpmedia:scene": job.label or os.path.basename(job.scene),
     }
+    if job.stage_hash:
+        attributes[STAGE_HASH] = job.stage_hash
     if job.camera:
         attributes["warpmedia:camera"] = job.camera
     if frame is not None:
@@ -73,7 +88,7 @@ def finished(path, job, frame):
         "warpmedia:sampler": job.sampler,
         "warpmedia:seed": job.seed,
         "warpmedia:max_depth": job.max_depth,
-        "warpmedia:scene": job.scene,
+        STAGE_HASH: job.stage_hash,
         "warpmedia:camera": job.camera or None,
     }
     if any(header.get(k) != v for k, v in expected.items()) or header.get("warpmedia:partial"):
@@ -91,14 +106,17 @@ def renderer_for(job, frame):
     """The Renderer of ``job`` at ``frame``: the stage opened once per process, the scene loaded once per frame."""
     from warpmedia.renderer import Renderer
     from warpmedia.usd import load_usd, open_stage
+    from warpmedia.usd.dependencies import stage_hash
 
     key = (job, frame)
     if key not in _RENDERER:
-        if job.scene not in _STAGES:
-            _STAGES[job.scene] = open_stage(job.scene)
+        if (job.scene, job.stage_hash) not in _STAGES:
+            if job.stage_hash and stage_hash(job.scene) != job.stage_hash:
+                raise StageChanged(f"{job.scene}: this worker's copy of the stage or of its assets differs from the one the command read (on {socket.gethostname()})")
+            _STAGES[(job.scene, job.stage_hash)] = open_stage(job.scene)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the command printed the loader's warnings before sending the job
-            scene = load_usd(_STAGES[job.scene], camera=job.camera, time=frame)
+            scene = load_usd(_STAGES[(job.scene, job.stage_hash)], camera=job.camera, time=frame)
         _RENDERER.clear()
         _RENDERER[key] = Renderer(scene, technique=job.technique, max_depth=job.max_depth, seed=job.seed, threads=job.threads, resolution=job.resolution, sampler=job.sampler)
     renderer = _RENDERER[key]

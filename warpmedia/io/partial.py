@@ -6,9 +6,11 @@ needs rather than an average: ``sum.R.hi``/``sum.R.lo`` (and G, B) are the two
 merge reads back exactly the bits that were rendered; ``count`` is the samples
 per pixel; ``RGB`` is the average so far (0 where no samples), for viewers.
 The file covers the whole image; pixels outside the part's range have count 0.
-The header names what the part belongs to (stage, frame, size, technique, sampler,
-seed, depth, camera) and which pixels and samples it holds, each as FIRST:STOP
-(``warpmedia:pixels`` of the row-major image, ``warpmedia:samples`` indices).
+The header names what the part belongs to (the hash of the stage's content and
+assets, frame, size, technique, sampler, seed, depth, camera) and which pixels
+and samples it holds, each as FIRST:STOP (``warpmedia:pixels`` of the row-major
+image, ``warpmedia:samples`` indices). Parts are of one stage when their
+``warpmedia:stage_hash`` agree, wherever the stage was and whatever its name.
 """
 
 import numpy as np
@@ -17,8 +19,9 @@ from .files import OutputError
 
 PARTIAL_ATTRIBUTE = "warpmedia:partial"
 CHANNELS = "RGB"
+STAGE_HASH = "warpmedia:stage_hash"
 # header attributes two parts of one image must agree on
-IDENTITY = ("warpmedia:scene", "warpmedia:frame", "warpmedia:technique", "warpmedia:sampler", "warpmedia:seed", "warpmedia:max_depth", "warpmedia:camera", "warpmedia:sigma_t_mode")
+IDENTITY = (STAGE_HASH, "warpmedia:frame", "warpmedia:technique", "warpmedia:sampler", "warpmedia:seed", "warpmedia:max_depth", "warpmedia:camera", "warpmedia:sigma_t_mode")
 
 
 def _channels(sums, counts, width, height):
@@ -81,6 +84,8 @@ def merge_partials(paths):
         raise OutputError("merge: no parts given")
     first = read_partial(paths[0])
     sums, counts, width, height, header = first[0].copy(), first[1].copy(), first[2], first[3], first[4]
+    if not header.get(STAGE_HASH):
+        raise OutputError(f"{paths[0]}: its header has no stage hash (written by an older warpmedia): render it again")
     held = [(paths[0], parse_range(header["warpmedia:pixels"]), parse_range(header["warpmedia:samples"]))]
     for path in paths[1:]:
         s, c, w, h, hd = read_partial(path)
@@ -88,6 +93,8 @@ def merge_partials(paths):
             raise OutputError(f"{path}: size {w}x{h} differs from {paths[0]}'s {width}x{height}")
         for key in IDENTITY:
             if hd.get(key) != header.get(key):
+                if key == STAGE_HASH:
+                    raise OutputError(f"{path}: rendered from another version of the stage or its assets than {paths[0]} (stage hash {hd.get(key)} against {header.get(key)})")
                 raise OutputError(f"{path}: {key.split(':')[1]} {hd.get(key)!r} differs from {paths[0]}'s {header.get(key)!r}")
         pixels, samples = parse_range(hd["warpmedia:pixels"]), parse_range(hd["warpmedia:samples"])
         for other, p, q in held:
