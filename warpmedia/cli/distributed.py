@@ -1,15 +1,17 @@
 """``warpmedia render ... --scheduler ADDRESS``: frames, and tiles of frames, rendered on a Dask cluster.
 
-Dask's distributed scheduler does the scheduling: ``tcp://HOST:8786`` is a
+Dask's distributed scheduler does the scheduling: ``tcp://HOST:8786`` (or
+``tls://HOST:8786``, with Dask's TLS settings from its own configuration) is a
 running scheduler (its workers need warpmedia installed and the stage and the
 output folder at the same paths), ``local:K`` starts a LocalCluster of K worker
-processes with one thread each here. A frame is one task that renders it and
+processes with one thread each here, its scheduler, workers and dashboard
+listening on 127.0.0.1 only. A frame is one task that renders it and
 writes its EXR atomically on the worker (``jobs.render_frame_file``); with
 ``--tiles N`` a frame is N tasks of pixel ranges, merged and written here. A
 task whose worker dies is run again on another worker (Dask's worker-loss
 handling; exceptions are retried too), and gives the same image, since every
 render goes through fixed pass boundaries. Frames whose output is already
-finished are not sent (resume). Progress: frames done and samples/s summed over
+finished, from a stage of the same content, are not sent (resume). Progress: frames done and samples/s summed over
 the workers, with the link to Dask's dashboard.
 """
 
@@ -20,17 +22,22 @@ import sys
 import time
 import uuid
 
-from .common import DEFAULT_SPP, INTERRUPTS, BadInput, load_scene, open_scene, positive_int
-from .interrupt import EXIT_INTERRUPTED
+from .common import DEFAULT_SPP, INTERRUPTS, BadInput, check_memory, load_scene, open_scene, positive_int, stage_identity
 
 MISSING = "--scheduler needs Dask's 'distributed' package: pip install 'warpmedia[distributed]'"
 # times a task is run again after an exception (worker losses are Dask's allowed-failures, 3 by default)
 RETRIES = 2
 POLL_SECONDS = 0.1
+LOOPBACK = "127.0.0.1"
+CONNECT_SECONDS = 10
 
 
 def add_render_options(r):
-    r.add_argument("--scheduler", metavar="ADDRESS", help="render on a Dask cluster: tcp://HOST:8786 (a running scheduler) or local:K (K worker processes here); needs pip install 'warpmedia[distributed]'")
+    r.add_argument(
+        "--scheduler", metavar="ADDRESS",
+        help="render on a Dask cluster: tcp://HOST:8786 or tls://HOST:8786 (a running scheduler; TLS certificates from Dask's "
+        "configuration, see docs/distributed.md) or local:K (K worker processes here, on 127.0.0.1); needs pip install 'warpmedia[distributed]'",
+    )
     r.add_argument("--tiles", type=positive_int, default=1, metavar="N", help="with --scheduler: split each frame into N pixel tiles, each a task (default 1: a task per frame)")
 
 
@@ -49,14 +56,17 @@ def open_client(address, distributed):
         workers = int(m.group(1))
         if workers < 1:
             raise BadInput(f"--scheduler {address}: a local cluster needs at least one worker")
-        cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0", silence_logs=logging.CRITICAL)
+        # every listener on the loopback interface: a local cluster is no service for the network
+        cluster = distributed.LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True, host=LOOPBACK, dashboard_address=f"{LOOPBACK}:0", silence_logs=logging.CRITICAL
+        )
         return distributed.Client(cluster), cluster
     if address.startswith("local"):
         raise BadInput(f"--scheduler {address}: write local:K with K worker processes, or tcp://HOST:PORT")
     try:
-        return distributed.Client(address, timeout=10), None
-    except (OSError, TimeoutError, ValueError) as e:
-        raise BadInput(f"--scheduler {address}: cannot connect to a Dask scheduler: {e}") from None
+        return distributed.Client(address, timeout=CONNECT_SECONDS), None
+    except (OSError, TimeoutError, ValueError, TypeError) as e:
+        raise BadInput(f"--scheduler {address}: cannot connect to a Dask scheduler: {' '.join(str(e).split())}") from None
 
 
 class JobProgress:
@@ -103,12 +113,13 @@ def cmd_render_distributed(args, plan):
         resolve_technique(args.technique)
     except ValueError as e:
         raise BadInput(str(e)) from None
-    job = job_of(args, args.spp or DEFAULT_SPP)
-    job = type(job)(**{**job.__dict__, "threads": int(args.threads or 1)})
     # the stage is checked here, once, so that a bad one is a one-line error and its warnings print once
-    stage = INTERRUPTS.run(lambda: open_scene(args.scene))
+    stage = INTERRUPTS.run(lambda: open_scene(args.scene, args))
+    job = job_of(args, args.spp or DEFAULT_SPP, INTERRUPTS.run(lambda: stage_identity(args)))
+    job = type(job)(**{**job.__dict__, "threads": int(args.threads or 1)})
     scene = INTERRUPTS.run(lambda: load_scene(stage, args.camera, time=plan[0][0]))
     width, height = job.resolution or scene.camera.resolution
+    check_memory(args.scene, width, height, preview=bool(args.preview))
     # absolute paths: a worker's working directory is its own
     plan = [(f, os.path.abspath(exr), os.path.abspath(png) if png else None) for f, exr, png in plan]
     todo = [(f, exr, png) for f, exr, png in plan if not finished(exr, job, f)]
@@ -130,7 +141,7 @@ def run_job(args, job, todo, size, client, distributed):
     from warpmedia.io import OutputError
     from warpmedia.renderer.ranges import image_of, tiles
 
-    from .jobs import assemble, frame_attributes, render_frame_file, render_tile, write_image
+    from .jobs import StageChanged, assemble, frame_attributes, render_frame_file, render_tile, write_image
 
     width, height = size
     workers = len(client.scheduler_info(n_workers=-1)["workers"]) if _takes_n_workers(client) else len(client.scheduler_info()["workers"])
@@ -156,7 +167,7 @@ def run_job(args, job, todo, size, client, distributed):
                 client.cancel(list(pending))
                 progress.close()
                 sys.stderr.write(f"warpmedia: interrupted: {progress.frames} of {len(todo)} frames done, the rest cancelled (frames under way may still be written, whole; run the command again to resume)\n")
-                return EXIT_INTERRUPTED
+                return INTERRUPTS.status
             done = [f for f in pending if f.done()]
             if not done:
                 time.sleep(POLL_SECONDS)
@@ -166,7 +177,7 @@ def run_job(args, job, todo, size, client, distributed):
                 frame, exr, png = futures[f]
                 try:
                     result = f.result()
-                except OutputError as e:
+                except (OutputError, StageChanged) as e:
                     raise BadInput(str(e)) from None
                 if args.tiles == 1:
                     progress.task_done(result["samples"], True, workers)

@@ -1,19 +1,29 @@
-"""Ctrl-C for the command line: exit 130 at any moment, keeping what was rendered.
+"""Ctrl-C and SIGTERM for the command line: exit at any moment, keeping what was rendered.
 
-Before a frame has a finished pass there is nothing of it to keep: SIGINT
-removes the temporaries of the outputs not yet written and exits 130 at once,
+SIGINT (Ctrl-C) and SIGTERM (``kill``, a farm's job manager) do the same,
+and the exit status says which came: 130 for SIGINT, 143 for SIGTERM (128 +
+the signal's number, as a shell reports a process the signal ended).
+
+Before a frame has a finished pass there is nothing of it to keep: the signal
+removes the temporaries of the outputs not yet written and exits at once,
 silently (``os._exit``, so that no library between here and the signal, pxr
-included, can catch or print a KeyboardInterrupt). Once a pass is done,
-SIGINT sets ``stop`` and the render ends after the current pass; the image so
-far is written, and the command exits 130. While outputs are renamed into
-place, SIGINT waits for that to finish.
+included, can catch or print a KeyboardInterrupt). Once a pass is done, the
+first signal sets ``stop`` and the render ends after the current pass; the
+image so far is written, and the command exits. A second signal exits at
+once, with the frames already written kept and the current one's temporaries
+removed. Only while outputs are renamed into place (a few renames) does a
+signal wait for that to finish.
 
-For the tests, which send a real SIGINT at known moments:
-``WARPMEDIA_TEST_PAUSE_AT=MOMENT[:N]`` (start, import, load, compile, pass; the
-N-th time, default the first) makes the command print ``warpmedia: test pause
-at MOMENT`` on stderr and wait there, and
-``WARPMEDIA_TEST_MARKERS=1`` prints ``warpmedia: test at MOMENT`` at each one
-without waiting.
+``finish`` ends an interrupted command: it flushes the streams and leaves
+with ``os._exit``, after every file is written and closed, so that nothing in
+interpreter finalisation (worker threads, native libraries' destructors)
+delays the exit.
+
+``pause_at(moment)`` marks the moments the tests send signals at (start,
+import, load, compile, pass). It calls ``hook(moment)``, which does nothing in
+the shipped command; the tests run the command through their own entry point
+(``tests/cli_hooks.py``), which sets a hook that can announce a moment and
+wait there.
 """
 
 import os
@@ -22,40 +32,57 @@ import sys
 import threading
 
 EXIT_INTERRUPTED = 130
-PAUSE_SECONDS = 60.0
+EXIT_TERMINATED = 143
+EXIT_STATUS = {signal.SIGINT: EXIT_INTERRUPTED, signal.SIGTERM: EXIT_TERMINATED}
 
 
 class Interrupts:
-    """The command's SIGINT handling (``install`` once, in the main thread)."""
+    """The command's SIGINT and SIGTERM handling (``install`` once, in the main thread)."""
 
     def __init__(self):
         self.stop = threading.Event()
         self.keep = False  # a pass of the current frame is done: stop after the pass instead of exiting
         self.deferred = False  # outputs are being renamed into place: do not exit in the middle
         self.pending = []  # PendingOutputs whose temporaries an immediate exit removes
-        self.reached = {}  # moment -> times reached (for the test pauses)
+        self.signum = None  # the first signal received
+        self.hook = None  # the tests' hook at each pause_at moment (None in the shipped command)
 
     def install(self):
-        signal.signal(signal.SIGINT, self._on_sigint)
+        for signum in EXIT_STATUS:
+            signal.signal(signum, self._on_signal)
 
-    def _on_sigint(self, signum, frame):
+    @property
+    def status(self):
+        """The exit status of an interrupted command: 130 after SIGINT, 143 after SIGTERM."""
+        return EXIT_STATUS.get(self.signum, EXIT_INTERRUPTED)
+
+    def _on_signal(self, signum, frame):
+        second = self.stop.is_set()
+        if self.signum is None:
+            self.signum = signum
         self.stop.set()
-        if self.keep or self.deferred:
+        if self.deferred or (self.keep and not second):
             return
         self.exit_now()
 
     def exit_now(self):
+        """Remove the temporaries not yet renamed into place and exit with the signal's status."""
         for outputs in self.pending:
             outputs.discard()
+        self.finish(self.status)
+
+    def finish(self, status):
+        """Flush the streams and exit now, skipping interpreter finalisation (every output is closed by then)."""
         try:
             sys.stdout.flush()
             sys.stderr.flush()
         finally:
-            os._exit(EXIT_INTERRUPTED)
+            os._exit(status)
 
-    def run(self, work):
-        """``work()`` in a worker thread, the main thread waiting: a Ctrl-C during a long native call
-        (a kernel compile holds the main thread until it returns) then acts at once. Returns its result."""
+    def run(self, work, poll=None):
+        """``work()`` in a worker thread, the main thread waiting: a signal during a long native call
+        (a kernel compile, a render pass) then acts at once. ``poll(thread)`` is called as it waits.
+        Returns its result."""
         outcome = {}
 
         def target():
@@ -68,19 +95,13 @@ class Interrupts:
         worker.start()
         while worker.is_alive():
             worker.join(0.05)
+            if poll is not None:
+                poll(worker)
         if "error" in outcome:
             raise outcome["error"]
         return outcome["value"]
 
     def pause_at(self, moment):
-        """For the tests: say where the command is, and wait here when ``WARPMEDIA_TEST_PAUSE_AT`` names this moment."""
-        if os.environ.get("WARPMEDIA_TEST_MARKERS"):
-            sys.stderr.write(f"warpmedia: test at {moment}\n")
-            sys.stderr.flush()
-        self.reached[moment] = self.reached.get(moment, 0) + 1
-        wanted, _, nth = os.environ.get("WARPMEDIA_TEST_PAUSE_AT", "").partition(":")
-        if wanted != moment or self.reached[moment] != int(nth or 1):
-            return
-        sys.stderr.write(f"warpmedia: test pause at {moment}\n")
-        sys.stderr.flush()
-        self.stop.wait(PAUSE_SECONDS)
+        """A moment the tests may stop at: the hook's, if one is set."""
+        if self.hook is not None:
+            self.hook(moment)

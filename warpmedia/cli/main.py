@@ -1,12 +1,14 @@
 """The ``warpmedia`` command: render USD stages, list techniques, compare images.
 
 Bad input (a missing or corrupt file, a stage without a camera, invalid media,
-an unknown technique, an unwritable output) gets one line on stderr and exit
-status 2. Every output is reserved (its temporary file created) before the
-render and renamed into place only when all are written. Ctrl-C exits 130 at
-any moment: before a frame's first pass with nothing written, after it with
-the image so far (``interrupt.py``). Warp and USD are imported only by the
-commands that need them, so ``--help`` is instant.
+an unknown technique, an unwritable output, an image too large for memory)
+gets one line on stderr and exit status 2. A frame's outputs are reserved (their
+temporary files created) when its turn comes, the first frame's before
+anything renders, and renamed into place only when all are written. Ctrl-C
+(exit 130) and SIGTERM (exit 143) stop the command at any moment: before a
+frame's first pass with nothing written, after it with the image so far; a
+second one exits at once (``interrupt.py``). Warp and USD are imported only by
+the commands that need them, so ``--help`` is instant.
 """
 
 import argparse
@@ -24,7 +26,10 @@ from .common import (
     INTERRUPTS,
     SAMPLERS,
     BadInput,
+    add_stage_options,
+    check_memory,
     compile_kernel,
+    discard_pending,
     fail,
     init_warp,
     load_scene,
@@ -34,10 +39,10 @@ from .common import (
     positive_int,
     print_warnings,
     reserve,
+    stage_identity,
     version,
 )
 from .distributed import add_render_options as add_distributed_options
-from .interrupt import EXIT_INTERRUPTED
 from .partial import add_merge_parser
 from .partial import add_render_options as add_partial_options
 
@@ -96,10 +101,11 @@ def build_parser():
     r = sub.add_parser(
         "render",
         help="render a USD stage to an OpenEXR image",
-        description="Render a USD stage to a linear float32 OpenEXR image. Shows a progress bar and ends "
-        "with a one-line summary, the kernel compile time apart from the render time. Every output is "
-        "reserved before rendering and written only when all can be. Ctrl-C stops after the current "
-        "pass and writes the image so far (before the first pass: nothing), exit status 130.",
+        description="Render a USD stage to a linear float32 OpenEXR image. Shows a progress bar (plain lines "
+        "when stderr is not a terminal) and ends with a one-line summary, the kernel compile time apart from "
+        "the render time. A frame's outputs are reserved before it renders and written only when all can be. "
+        "Ctrl-C or SIGTERM stops after the current pass and writes the image so far (before the first pass: "
+        "nothing); a second one exits at once. Exit status 130 after Ctrl-C, 143 after SIGTERM.",
     )
     r.add_argument("scene", metavar="SCENE", help="the USD stage (.usd, .usda, .usdc, .usdz)")
     r.add_argument("-o", "--output", metavar="OUT.exr", required=True, help="the EXR file to write (atomically); with --frames, a pattern such as out/fog.####.exr")
@@ -126,6 +132,7 @@ def build_parser():
     r.add_argument("--preview", metavar="OUT.png", help="also write a tone-mapped sRGB preview (with --frames, a pattern as for -o)")
     r.add_argument("--half", action="store_true", help="write half floats instead of float32")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_stage_options(r)
     add_partial_options(r)
     add_distributed_options(r)
 
@@ -157,6 +164,7 @@ def build_parser():
     b.add_argument("--resolution", type=parse_resolution, metavar="WxH")
     b.add_argument("--camera", metavar="PRIM_PATH")
     b.add_argument("--max-depth", type=positive_int, default=1, metavar="K")
+    add_stage_options(b, header=False)
     return p
 
 
@@ -180,7 +188,8 @@ def has_frame_field(path):
 def cmd_render(args):
     plan = output_plan(args)
     check_range_options(args)
-    pending = [reserve([p for p in (exr, png) if p]) for _, exr, png in plan]
+    # the first frame's outputs now: what cannot be written is found before anything renders
+    first = reserve([p for p in plan[0][1:] if p])
     try:
         if args.scheduler:
             from .distributed import cmd_render_distributed
@@ -189,11 +198,10 @@ def cmd_render(args):
         if args.samples:
             from .partial import cmd_render_partial
 
-            return cmd_render_partial(args, plan, pending)
-        return render_frames(args, plan, pending)
+            return cmd_render_partial(args, plan, first)
+        return render_frames(args, plan, first)
     finally:
-        for outputs in pending:
-            outputs.discard()
+        discard_pending()
 
 
 def check_range_options(args):
@@ -205,42 +213,49 @@ def check_range_options(args):
         raise BadInput("--samples renders one partial frame here: not with --scheduler")
 
 
-def render_frames(args, plan, pending):
+def render_frames(args, plan, first):
+    """Render every frame of the plan in turn, each one's outputs reserved when its turn comes."""
     INTERRUPTS.pause_at("import")
     from warpmedia.renderer import resolve_technique
+
+    from .partial import job_of
 
     try:
         resolve_technique(args.technique)
     except ValueError as e:
         raise BadInput(str(e)) from None
     INTERRUPTS.pause_at("load")
-    stage = INTERRUPTS.run(lambda: open_scene(args.scene))
+    stage = INTERRUPTS.run(lambda: open_scene(args.scene, args))
+    identity = INTERRUPTS.run(lambda: stage_identity(args))
     init_warp()
-    for (frame, exr, png), outputs in zip(plan, pending):
+    for i, (frame, exr, png) in enumerate(plan):
+        outputs = first if i == 0 else reserve([p for p in (exr, png) if p])
         INTERRUPTS.keep = False
         scene = INTERRUPTS.run(lambda: load_scene(stage, args.camera, time=frame))
-        renderer = render_frame(args, scene, label=None if args.frames is None else f"frame {frame}")
-        write_frame(args, renderer, frame, outputs, exr, png)
+        renderer, compiled = render_frame(args, scene, label=None if args.frames is None else f"frame {frame}")
+        write_frame(args, renderer, compiled, job_of(args, renderer.spp, identity), frame, outputs, exr, png)
         if renderer.interrupted:
-            return EXIT_INTERRUPTED
+            return INTERRUPTS.status
     return 0
 
 
 def render_frame(args, scene, label=None):
-    """A Renderer that has rendered ``scene`` as the arguments say (or until Ctrl-C after its first pass)."""
+    """(Renderer that has rendered ``scene`` as the arguments say, or until a signal after its first pass; whether its kernel compiled)."""
     from warpmedia.cli.progress import ProgressBar
     from warpmedia.renderer import Renderer
 
+    width, height = args.resolution or scene.camera.resolution
+    check_memory(args.scene, width, height, preview=bool(args.preview))
     try:
         renderer = INTERRUPTS.run(lambda: Renderer(scene, technique=args.technique, max_depth=args.max_depth, seed=args.seed, threads=args.threads, resolution=args.resolution, sampler=args.sampler))
     except ValueError as e:
         raise BadInput(f"{args.scene}: {e}") from None
     INTERRUPTS.pause_at("compile")
-    compile_kernel(renderer)
+    compiled = compile_kernel(renderer)
     bar = None if args.quiet else ProgressBar(label=label or "")
 
     def progress(*state):
-        INTERRUPTS.keep = True  # a pass is done: Ctrl-C now stops after the current pass
+        INTERRUPTS.keep = True  # a pass is done: a signal now stops after the current pass
         if bar is not None:
             bar(*state)
         INTERRUPTS.pause_at("pass")
@@ -249,41 +264,31 @@ def render_frame(args, scene, label=None):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            renderer.render(spp=spp, time_budget=args.time, progress=progress, stop=INTERRUPTS.stop)
+            # in a worker thread: the main thread answers a second signal at once, whatever the pass is doing
+            INTERRUPTS.run(lambda: renderer.render(spp=spp, time_budget=args.time, progress=progress, stop=INTERRUPTS.stop))
         finally:
             if bar is not None:
                 bar.close()
     print_warnings(caught)
     if renderer.spp == 0 and renderer.interrupted:
         INTERRUPTS.exit_now()  # interrupted before its first pass ended: nothing to keep
-    return renderer
+    return renderer, compiled
 
 
-def write_frame(args, renderer, frame, outputs, exr, png):
+def write_frame(args, renderer, compiled, job, frame, outputs, exr, png):
     from warpmedia.io import OutputError, tonemap_srgb
+
+    from .jobs import frame_attributes
 
     if renderer.nonfinite_samples:
         sys.stderr.write(f"warpmedia: warning: {renderer.nonfinite_samples} samples were not finite and were dropped\n")
-    attributes = {
-        "warpmedia:version": version(),
-        "warpmedia:technique": args.technique,
-        "warpmedia:sampler": args.sampler,
-        "warpmedia:spp": int(renderer.spp),
-        "warpmedia:seed": int(args.seed),
-        "warpmedia:max_depth": int(args.max_depth),
-        "warpmedia:render_seconds": float(renderer.timings["render"]),
-        "warpmedia:compile_seconds": float(renderer.timings["compile"]),
-        "warpmedia:interrupted": int(renderer.interrupted),
-        "warpmedia:scene": os.path.abspath(args.scene),
-    }
-    if frame is not None:
-        attributes["warpmedia:frame"] = float(frame)
+    attributes = frame_attributes(job, frame, renderer.timings["render"], renderer.timings["compile"], interrupted=renderer.interrupted)
     image = renderer.image
-    INTERRUPTS.deferred = True
     try:
         outputs.write_exr(exr, image, attributes, half=args.half)
         if png:
             outputs.write_png(png, tonemap_srgb(image))
+        INTERRUPTS.deferred = True
         outputs.commit()
     except OutputError as e:
         raise BadInput(str(e)) from None
@@ -291,13 +296,12 @@ def write_frame(args, renderer, frame, outputs, exr, png):
         INTERRUPTS.deferred = False
     INTERRUPTS.pending.remove(outputs)
     state = "interrupted after" if renderer.interrupted else "rendered"
-    compiled = renderer.timings["compile"]
     sys.stderr.write(
         f"{exr}: {state} {renderer.spp} spp in {renderer.timings['render']:.1f} s ({renderer.samples_per_second / 1e6:.2f} M samples/s, "
-        f"{args.technique}, {renderer.width}x{renderer.height}); kernels {'compiled' if compiled > COMPILE_NOTICE_SECONDS else 'loaded'} in {compiled:.1f} s\n"
+        f"{args.technique}, {renderer.width}x{renderer.height}); kernels {'compiled' if compiled else 'loaded'} in {renderer.timings['compile']:.1f} s\n"
     )
     if INTERRUPTS.stop.is_set() and not renderer.interrupted:
-        # Ctrl-C came while the last pass ended or the files were written: they are kept, and the command stops here
+        # a signal came while the last pass ended or the files were written: they are kept, and the command stops here
         renderer.interrupted = True
 
 
@@ -372,7 +376,7 @@ def main(argv=None):
         parser.print_help(sys.stderr)
         return EXIT_BAD_INPUT
     try:
-        return COMMANDS[args.command](args)
+        status = COMMANDS[args.command](args)
     except BadInput as e:
         return fail(str(e))
     except KeyboardInterrupt:
@@ -381,6 +385,9 @@ def main(argv=None):
         if os.environ.get("WARPMEDIA_DEBUG"):
             raise
         return fail(f"internal error: {type(e).__name__}: {e} (set WARPMEDIA_DEBUG=1 for a traceback)", status=1)
+    if INTERRUPTS.stop.is_set():
+        INTERRUPTS.finish(status)  # everything is written and closed: nothing in finalisation may delay the exit
+    return status
 
 
 if __name__ == "__main__":

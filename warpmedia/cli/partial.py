@@ -13,8 +13,7 @@ import re
 import sys
 import warnings
 
-from .common import INTERRUPTS, BadInput, compile_kernel, init_warp, load_scene, open_scene, print_warnings, reserve
-from .interrupt import EXIT_INTERRUPTED
+from .common import INTERRUPTS, BadInput, check_memory, compile_kernel, init_warp, load_scene, open_scene, print_warnings, reserve, stage_identity
 
 RANGE = re.compile(r"\s*(\d+):(\d+)\s*")
 
@@ -38,8 +37,8 @@ def add_merge_parser(sub):
         "merge",
         help="merge partial renders into one image",
         description="Add the sums and sample counts of partial renders (warpmedia render --samples) and write the image "
-        "they make. The parts must be of the same stage, frame, size, technique, sampler, seed, depth and camera, hold no sample "
-        "twice, and together cover every pixel.",
+        "they make. The parts must be of the same stage (the same content of its layers and assets, by their hash), frame, "
+        "size, technique, sampler, seed, depth and camera, hold no sample twice, and together cover every pixel.",
     )
     m.add_argument("parts", metavar="PART.exr", nargs="+")
     m.add_argument("-o", "--output", metavar="OUT.exr", required=True)
@@ -47,10 +46,16 @@ def add_merge_parser(sub):
     m.add_argument("--half", action="store_true", help="write half floats instead of float32")
 
 
-def job_of(args, spp):
+def job_of(args, spp, identity):
+    """The Job of the command line's settings at ``spp``; ``identity``: (header label, stage hash) from ``stage_identity``."""
     from .jobs import Job
 
-    return Job(scene=os.path.abspath(args.scene), spp=int(spp), technique=args.technique, seed=int(args.seed), max_depth=int(args.max_depth), camera=args.camera, resolution=tuple(args.resolution) if args.resolution else None, threads=int(args.threads or os.cpu_count() or 1), sampler=args.sampler)
+    label, digest = identity
+    return Job(
+        scene=os.path.abspath(args.scene), spp=int(spp), technique=args.technique, seed=int(args.seed), max_depth=int(args.max_depth), camera=args.camera,
+        resolution=tuple(args.resolution) if args.resolution else None, threads=int(args.threads or os.cpu_count() or 1), sampler=args.sampler,
+        label=label, stage_hash=digest,
+    )
 
 
 def make_renderer(args, job, scene):
@@ -65,7 +70,7 @@ def make_renderer(args, job, scene):
     return renderer
 
 
-def cmd_render_partial(args, plan, pending):
+def cmd_render_partial(args, plan, outputs):
     """Render one frame's sample range (and pixel range) to a partial EXR."""
     import numpy as np
 
@@ -78,10 +83,11 @@ def cmd_render_partial(args, plan, pending):
         raise BadInput("--samples renders a sample range: --time does not apply")
     frame, exr, _ = plan[0]
     first, stop = args.samples
-    job = job_of(args, stop - first)
-    stage = INTERRUPTS.run(lambda: open_scene(args.scene))
+    stage = INTERRUPTS.run(lambda: open_scene(args.scene, args))
+    job = job_of(args, stop - first, INTERRUPTS.run(lambda: stage_identity(args)))
     init_warp()
     scene = INTERRUPTS.run(lambda: load_scene(stage, args.camera, time=frame))
+    check_memory(args.scene, *(job.resolution or scene.camera.resolution))
     renderer = make_renderer(args, job, scene)
     n = renderer.width * renderer.height
     pixels = args.pixels or (0, n)
@@ -90,11 +96,11 @@ def cmd_render_partial(args, plan, pending):
     from warpmedia.renderer.ranges import render_range
 
     def progress(done, count):
-        INTERRUPTS.keep = True  # a pass is done: Ctrl-C now ends the range after the current pass, and what is done is written
+        INTERRUPTS.keep = True  # a pass is done: a signal now ends the range after the current pass, and what is done is written
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        sums, counts = render_range(renderer, slice(*pixels), (first, stop - first), stop=INTERRUPTS.stop.is_set, progress=progress)
+        sums, counts = INTERRUPTS.run(lambda: render_range(renderer, slice(*pixels), (first, stop - first), stop=INTERRUPTS.stop.is_set, progress=progress))
     print_warnings(caught)
     done = int(counts[0])
     if done == 0 and renderer.interrupted:
@@ -108,10 +114,9 @@ def cmd_render_partial(args, plan, pending):
     attributes = frame_attributes(job, frame, renderer.timings["render"], renderer.timings["compile"], samples=(first, first + done), interrupted=renderer.interrupted)
     attributes["warpmedia:pixels"] = f"{pixels[0]}:{pixels[1]}"
     attributes["warpmedia:samples"] = f"{first}:{first + done}"
-    outputs = pending[0]
-    INTERRUPTS.deferred = True
     try:
         outputs.write_with(exr, lambda tmp: write_partial_file(tmp, full_sums, full_counts, renderer.width, renderer.height, attributes))
+        INTERRUPTS.deferred = True
         outputs.commit()
     except OutputError as e:
         raise BadInput(str(e)) from None
@@ -120,7 +125,7 @@ def cmd_render_partial(args, plan, pending):
     INTERRUPTS.pending.remove(outputs)
     state = "interrupted after" if renderer.interrupted else "rendered"
     sys.stderr.write(f"{exr}: partial, {state} samples {first}:{first + done} of pixels {pixels[0]}:{pixels[1]} in {renderer.timings['render']:.1f} s\n")
-    return EXIT_INTERRUPTED if renderer.interrupted or INTERRUPTS.stop.is_set() else 0
+    return INTERRUPTS.status if renderer.interrupted or INTERRUPTS.stop.is_set() else 0
 
 
 def cmd_merge(args):
