@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..io.images import image_library_quiet
 from ..scene.model import Texture
 
 SURFACE_INPUTS = {"diffuseColor": (0.18, 0.18, 0.18), "emissiveColor": (0.0, 0.0, 0.0), "opacity": 1.0}
@@ -189,8 +190,14 @@ def srgb_to_linear(c):
 def image_mean(path, color_space):
     """The mean RGBA of an image file, decoded to linear values as UsdUVTexture's sourceColorSpace says.
 
-    None when OpenImageIO is missing or cannot read the file.
+    None when OpenImageIO is missing or cannot read the file (the loader warns in one line; the image
+    libraries' own lines about a damaged file are kept off the terminal).
     """
+    with image_library_quiet():
+        return _image_mean(path, color_space)
+
+
+def _image_mean(path, color_space):
     try:
         import OpenImageIO as oiio
     except ImportError:
