@@ -1,17 +1,27 @@
-"""The command fails safe for a new user (issue 16): every output guarded, Ctrl-C at any moment, clean messages.
+"""The command fails safe for a new user (issues 16 and 27): every output guarded, signals at any moment, clean messages.
 
-Every test runs the real command in a subprocess. Ctrl-C is a real SIGINT,
-sent at moments the command announces on stderr (``WARPMEDIA_TEST_PAUSE_AT``
-waits there, ``WARPMEDIA_TEST_MARKERS`` only says so), and each test checks
-the exit status, stderr and the checksums of the files in the output folder.
+Every test runs the real command in a subprocess. Signals are real (SIGINT,
+SIGTERM, SIGKILL), sent at moments the command announces on stderr. The
+announcements come from the tests' own entry point, ``tests/cli_hooks.py``
+(``WARPMEDIA_TEST_PAUSE_AT`` waits at a moment, ``WARPMEDIA_TEST_HOLD_AT``
+stays there whatever comes, ``WARPMEDIA_TEST_MARKERS`` only says so); the
+shipped command ignores those variables. Each test checks the exit status,
+stderr and the checksums of the files in the output folder.
+
+Nothing here depends on the machine's speed: every wait is for an event (a
+line on stderr, the child's exit) with a generous ``WAIT_SECONDS``, there only
+so that a hung child fails its test instead of hanging the suite, and a
+child still running when its test ends is killed.
 """
 
+import glob
 import hashlib
 import os
 import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
@@ -21,43 +31,98 @@ from pxr import Sdf, Usd, UsdLux
 from warpmedia.io import read_exr, write_exr
 
 ROOT = os.path.join(os.path.dirname(__file__), "..")
+HOOKS = os.path.join(os.path.dirname(__file__), "cli_hooks.py")
 SCENE = os.path.join(ROOT, "scenes", "isotropic_fog.usda")
 SMALL = ("--resolution", "16x12", "--spp", "2")
 # long enough that a render which is not stopped would make its test time out
 ENDLESS = ("--resolution", "32x24", "--spp", "1000000")
-MARKER_TIMEOUT = 60
+# the longest any one wait may take: a loaded machine's compile, never a bound on speed
+WAIT_SECONDS = 900
 
 
 def command(*args):
+    """The command through the tests' entry point, whose hooks announce the moments signals are sent at."""
+    return [sys.executable, HOOKS, *map(str, args)]
+
+
+def shipped(*args):
+    """The command as users run it (``python -m warpmedia``): no test hooks."""
     return [sys.executable, "-m", "warpmedia", *map(str, args)]
 
 
-def run(*args, env=None, timeout=120):
-    return subprocess.run(command(*args), capture_output=True, text=True, timeout=timeout, env={**os.environ, **(env or {})})
+def run(*args, env=None, timeout=WAIT_SECONDS, argv=shipped):
+    return subprocess.run(argv(*args), capture_output=True, text=True, timeout=timeout, env={**os.environ, **(env or {})})
+
+
+class Child:
+    """The command running in a subprocess, its stderr read line by line by a thread, so that waits are for events."""
+
+    running = []
+
+    def __init__(self, args, env=None):
+        self.proc = subprocess.Popen(command(*args), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env={**os.environ, **(env or {})})
+        self.lines = []
+        self.closed = False
+        self.changed = threading.Condition()
+        self.reader = threading.Thread(target=self._read, daemon=True)
+        self.reader.start()
+        Child.running.append(self)
+
+    def _read(self):
+        for line in self.proc.stderr:
+            with self.changed:
+                self.lines.append(line)
+                self.changed.notify_all()
+        with self.changed:
+            self.closed = True
+            self.changed.notify_all()
+
+    @property
+    def err(self):
+        with self.changed:
+            return "".join(self.lines)
+
+    def wait_for(self, text, timeout=WAIT_SECONDS):
+        """Wait until a line of stderr contains ``text``; returns stderr so far."""
+        deadline = time.monotonic() + timeout
+        with self.changed:
+            while not any(text in line for line in self.lines):
+                if self.closed:
+                    raise AssertionError(f"{text!r} never came: the command ended with {self.proc.wait()}; stderr: {''.join(self.lines)!r}")
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    self.proc.kill()
+                    raise AssertionError(f"{text!r} never came in {timeout} s; stderr so far: {''.join(self.lines)!r}")
+                self.changed.wait(min(left, 1.0))
+            return "".join(self.lines)
+
+    def signal(self, signum=signal.SIGINT):
+        self.proc.send_signal(signum)
+
+    def finish(self, timeout=WAIT_SECONDS):
+        """(exit status, all of stderr) once the command has ended."""
+        status = self.proc.wait(timeout)
+        self.reader.join(timeout)
+        return status, self.err
 
 
 def start(*args, env=None):
-    return subprocess.Popen(command(*args), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env={**os.environ, **(env or {})})
+    return Child(args, env)
 
 
-def wait_for(proc, text):
-    """Read the child's stderr up to a line containing ``text``; returns what was read."""
-    seen, deadline = "", time.time() + MARKER_TIMEOUT
-    while time.time() < deadline:
-        line = proc.stderr.readline()
-        if not line:
-            break
-        seen += line
-        if text in line:
-            return seen
-    proc.kill()
-    raise AssertionError(f"{text!r} never came; stderr so far: {seen!r}")
+@pytest.fixture(autouse=True)
+def no_child_outlives_its_test():
+    yield
+    while Child.running:
+        child = Child.running.pop()
+        if child.proc.poll() is None:
+            child.proc.kill()
+            child.proc.wait()
 
 
-def interrupt(proc, seen_before=""):
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
-    return seen_before + err
+def interrupt(child, signum=signal.SIGINT):
+    child.signal(signum)
+    return child.finish()
 
 
 def checksums(folder):
@@ -102,7 +167,7 @@ def test_an_unwritable_preview_leaves_the_existing_exr_untouched(existing):
 
 
 def test_both_outputs_are_written_together(tmp_path):
-    r = run("render", SCENE, "-o", tmp_path / "a.exr", "--preview", tmp_path / "a.png", *SMALL, "--quiet")
+    r = run("render", SCENE, "-o", tmp_path / "a.exr", "--preview", tmp_path / "a.png", *SMALL, "--quiet", "--confine-assets")
     assert r.returncode == 0, r.stderr
     assert sorted(os.listdir(tmp_path)) == ["a.exr", "a.png"]  # and no temporaries left
 
@@ -115,25 +180,24 @@ def test_both_outputs_are_written_together(tmp_path):
 @pytest.mark.parametrize("moment", ["start", "import", "load", "compile"])
 def test_ctrl_c_before_the_first_pass_exits_130_silently_and_writes_nothing(existing, moment):
     before = checksums(existing)
-    proc = start("render", SCENE, "-o", existing / "out.exr", "--preview", existing / "out.png", *ENDLESS, env={"WARPMEDIA_TEST_PAUSE_AT": moment})
-    seen = wait_for(proc, f"test pause at {moment}")
-    err = interrupt(proc, seen)
-    assert proc.returncode == 130, err
+    child = start("render", SCENE, "-o", existing / "out.exr", "--preview", existing / "out.png", *ENDLESS, env={"WARPMEDIA_TEST_PAUSE_AT": moment})
+    child.wait_for(f"test pause at {moment}")
+    status, err = interrupt(child)
+    assert status == 130, err
     assert err.strip() == f"warpmedia: test pause at {moment}", err
     assert checksums(existing) == before
 
 
 def test_ctrl_c_during_a_real_compile_exits_at_once(existing):
-    # an empty Warp kernel cache: the render kernel takes seconds to compile, and Ctrl-C must not wait for it
+    # an empty Warp kernel cache: the render kernel takes tens of seconds of CPU to compile, and Ctrl-C must not wait for it
     before = checksums(existing)
-    env = {"WARP_CACHE_PATH": str(existing / ".." / "cold-cache")}
-    proc = start("render", SCENE, "-o", existing / "out.exr", *ENDLESS, "--technique", "uniform", env=env)
-    wait_for(proc, "compiling kernels (first run only)...")
-    time.sleep(1.0)
-    signalled = time.perf_counter()
-    err = interrupt(proc)
-    assert proc.returncode == 130, err
-    assert time.perf_counter() - signalled < 4.0, "it waited for the compile"
+    cache = existing / ".." / "cold-cache"
+    child = start("render", SCENE, "-o", existing / "out.exr", *ENDLESS, "--technique", "uniform", env={"WARP_CACHE_PATH": str(cache)})
+    child.wait_for("compiling kernels (first run only)...")  # after a second of the compile's CPU time
+    status, err = interrupt(child)
+    assert status == 130, err
+    # the compile never finished: Warp writes a module's object file when its compile ends
+    assert not glob.glob(str(cache / "*" / "wp_render_kernel*" / "*.o")), "it waited for the compile"
     assert "Traceback" not in err and checksums(existing) == before
 
 
@@ -161,20 +225,22 @@ def slow_stage(tmp_path_factory):
 def test_ctrl_c_while_usd_parses_exits_130_silently(existing, slow_stage, delay):
     # no pause: the signal lands inside USD's own parser (C++) or the loader, whichever runs then
     before = checksums(existing)
-    proc = start("render", slow_stage, "-o", existing / "out.exr", *ENDLESS, env={"WARPMEDIA_TEST_MARKERS": "1"})
-    wait_for(proc, "test at load")
+    child = start("render", slow_stage, "-o", existing / "out.exr", *ENDLESS, env={"WARPMEDIA_TEST_MARKERS": "1"})
+    child.wait_for("test at load")
     time.sleep(delay)
-    err = interrupt(proc)
-    assert proc.returncode == 130, err
+    status, err = interrupt(child)
+    assert status == 130, err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err and "test at pass" not in err, err
     assert checksums(existing) == before
 
 
-def test_ctrl_c_after_the_first_pass_writes_the_partial_image(existing):
-    proc = start("render", SCENE, "-o", existing / "out.exr", "--preview", existing / "out.png", *ENDLESS, env={"WARPMEDIA_TEST_PAUSE_AT": "pass"})
-    seen = wait_for(proc, "test pause at pass")
-    err = interrupt(proc, seen)
-    assert proc.returncode == 130, err
+@pytest.mark.parametrize("signum, status", [(signal.SIGINT, 130), (signal.SIGTERM, 143)], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_after_the_first_pass_writes_the_partial_image(existing, signum, status):
+    # SIGTERM (a farm's job manager, kill) keeps the passes done as Ctrl-C does; its exit status is 128 + 15
+    child = start("render", SCENE, "-o", existing / "out.exr", "--preview", existing / "out.png", *ENDLESS, env={"WARPMEDIA_TEST_PAUSE_AT": "pass"})
+    child.wait_for("test pause at pass")
+    code, err = interrupt(child, signum)
+    assert code == status, err
     assert "Traceback" not in err
     img, header = read_exr(existing / "out.exr")
     assert header["warpmedia:interrupted"] == 1 and header["warpmedia:spp"] == 1  # the first pass is 1 spp
@@ -188,6 +254,11 @@ def test_ctrl_c_after_the_first_pass_writes_the_partial_image(existing):
 # USD that cannot be read: one line, the file, what is wrong; line and column for syntax errors
 # ---------------------------------------------------------------------------
 
+def head(path, size):
+    with open(path, "rb") as f:
+        return f.read(size)
+
+
 SYNTAX_ERROR = '#usda 1.0\n(\n    doc = "x"\n)\n\ndef Xform "A" {\n    double3 xformOp:translate = (0, 0, \n}\n'
 
 
@@ -197,13 +268,14 @@ SYNTAX_ERROR = '#usda 1.0\n(\n    doc = "x"\n)\n\ndef Xform "A" {\n    double3 x
         ("notes.usd", b"hello world\nthis is text\n", ("text without the '#usda 1.0' header",)),
         ("noise.usd", bytes(np.random.default_rng(1).integers(0, 256, 2000, dtype=np.uint8)), ("binary data", "not a USD crate")),
         ("typo.usda", SYNTAX_ERROR.encode(), ("syntax error at line 8, column 1",)),
+        ("trunc.usda", head(SCENE, 700), ("syntax error at line 24, column 28: unexpected end of file in /World/Materials (is the file truncated?)",)),
     ],
 )
 def test_unreadable_usd_is_one_clean_line(tmp_path, name, content, needles):
     path = tmp_path / name
     path.write_bytes(content)
     line = one_error_line(run("render", path, "-o", tmp_path / "o.exr"), name, "cannot read USD layer", *needles)
-    assert "pxrInternal" not in line and "/opt/USD" not in line and ".cpp" not in line and "Error in" not in line
+    assert "pxrInternal" not in line and "pegtl" not in line and "/opt/USD" not in line and ".cpp" not in line and "Error in" not in line
 
 
 # ---------------------------------------------------------------------------
@@ -215,7 +287,7 @@ def test_the_first_render_says_it_compiles_and_keeps_compile_time_apart(tmp_path
     # an empty Warp kernel cache, as after an install
     env = {"WARP_CACHE_PATH": str(tmp_path / "warp-cache")}
     args = ("render", SCENE, "-o", tmp_path / "o.exr", "--resolution", "8x6", "--spp", "1", "--technique", "uniform", "--quiet")
-    cold = run(*args, env=env, timeout=300)
+    cold = run(*args, env=env)
     assert cold.returncode == 0, cold.stderr
     assert cold.stderr.splitlines()[0] == "compiling kernels (first run only)..."
     assert re.search(r"rendered 1 spp in \d+\.\d s .*; kernels compiled in \d+\.\d s$", cold.stderr.strip()), cold.stderr
@@ -227,7 +299,7 @@ def test_the_first_render_says_it_compiles_and_keeps_compile_time_apart(tmp_path
 
 @pytest.mark.parametrize("args", [("--help",), ("render", "--help"), ("benchmark", "--help")])
 def test_help_imports_neither_warp_nor_usd(args):
-    r = subprocess.run([sys.executable, "-X", "importtime", "-m", "warpmedia", *args], capture_output=True, text=True, timeout=60)
+    r = subprocess.run([sys.executable, "-X", "importtime", "-m", "warpmedia", *args], capture_output=True, text=True, timeout=WAIT_SECONDS)
     assert r.returncode == 0 and "usage: warpmedia" in r.stdout
     imported = {line.split("|")[-1].strip() for line in r.stderr.splitlines() if line.startswith("import time:")}
     assert not {m for m in imported if m.split(".")[0] in ("warp", "pxr", "OpenEXR", "numpy")}, sorted(imported)
@@ -247,10 +319,10 @@ assert image.shape == (6, 8, 3)
 
 
 def test_library_use_is_quiet_unless_asked():
-    quiet = subprocess.run([sys.executable, "-c", LIBRARY_RENDER], capture_output=True, text=True, timeout=120)
+    quiet = subprocess.run([sys.executable, "-c", LIBRARY_RENDER], capture_output=True, text=True, timeout=WAIT_SECONDS)
     assert quiet.returncode == 0, quiet.stderr
     assert quiet.stdout == "" and quiet.stderr == "", (quiet.stdout, quiet.stderr)
-    verbose = subprocess.run([sys.executable, "-c", LIBRARY_RENDER], capture_output=True, text=True, timeout=120, env={**os.environ, "WARPMEDIA_VERBOSE": "1"})
+    verbose = subprocess.run([sys.executable, "-c", LIBRARY_RENDER], capture_output=True, text=True, timeout=WAIT_SECONDS, env={**os.environ, "WARPMEDIA_VERBOSE": "1"})
     assert verbose.returncode == 0 and "Warp " in verbose.stdout and "Module " in verbose.stdout, verbose.stdout
 
 
@@ -278,7 +350,7 @@ def test_heatmap_is_a_colour_map_with_a_scale(tmp_path):
 def test_heatmap_without_matplotlib_names_the_package(tmp_path):
     write_exr(tmp_path / "ref.exr", np.ones((2, 2, 3), dtype=np.float32))
     blocked = "import sys; sys.modules['matplotlib'] = None; from warpmedia.cli.main import main; sys.exit(main(sys.argv[1:]))"
-    r = subprocess.run([sys.executable, "-c", blocked, "compare", str(tmp_path / "ref.exr"), str(tmp_path / "ref.exr"), "--heatmap", str(tmp_path / "h.png")], capture_output=True, text=True, timeout=60)
+    r = subprocess.run([sys.executable, "-c", blocked, "compare", str(tmp_path / "ref.exr"), str(tmp_path / "ref.exr"), "--heatmap", str(tmp_path / "h.png")], capture_output=True, text=True, timeout=WAIT_SECONDS)
     one_error_line(r, "matplotlib", "warpmedia[plot]")
     assert sorted(os.listdir(tmp_path)) == ["ref.exr"]
 
@@ -371,11 +443,118 @@ def test_a_frame_pattern_without_hashes_gets_four_before_the_extension(tmp_path,
 
 def test_frames_guard_every_output_and_ctrl_c_keeps_the_finished_frames(tmp_path, animated_lamp):
     one_error_line(run("render", animated_lamp, "-o", tmp_path / "a.#.##.exr", "--frames", "1:2"), "more than one run of '#'")
-    proc = start("render", animated_lamp, "-o", tmp_path / "seq.#.exr", "--frames", "1:3", *ENDLESS[:2], "--spp", "2",
-                 env={"WARPMEDIA_TEST_PAUSE_AT": "compile:2"})
+    child = start("render", animated_lamp, "-o", tmp_path / "seq.#.exr", "--frames", "1:3", *ENDLESS[:2], "--spp", "2",
+                  env={"WARPMEDIA_TEST_PAUSE_AT": "compile:2"})
     # frame 1 compiles, renders and is written; the pause at frame 2's compile is where Ctrl-C comes
-    seen = wait_for(proc, "seq.1.exr: rendered")
-    seen += wait_for(proc, "test pause at compile")
-    err = interrupt(proc, seen)
-    assert proc.returncode == 130, err
+    child.wait_for("seq.1.exr: rendered")
+    child.wait_for("test pause at compile")
+    status, err = interrupt(child)
+    assert status == 130, err
     assert sorted(os.listdir(tmp_path)) == ["animated.usda", "seq.1.exr"]
+
+
+# ---------------------------------------------------------------------------
+# issue 27: a second signal, the exit after one, killed runs, frames, the shipped command's hooks, big images, full disks
+# ---------------------------------------------------------------------------
+
+
+def test_a_second_ctrl_c_during_a_pass_exits_at_once(existing):
+    # the hold stands for a long pass (63 s at 1000x750 on the report's machine): the first Ctrl-C asks to stop after it
+    before = checksums(existing)
+    child = start("render", SCENE, "-o", existing / "out.exr", "--preview", existing / "out.png", *ENDLESS, env={"WARPMEDIA_TEST_HOLD_AT": "pass"})
+    child.wait_for("test hold at pass")
+    child.signal(signal.SIGINT)
+    child.wait_for("test saw the stop")  # the first is in: the command waits for the pass to end
+    signalled = time.monotonic()
+    child.signal(signal.SIGINT)
+    status, err = child.finish()
+    assert status == 130, err
+    assert time.monotonic() - signalled < 60, "it waited for the pass"  # the hold lasts 600 s
+    assert "Traceback" not in err and checksums(existing) == before  # the abandoned frame's temporaries are gone
+
+
+def test_an_interrupted_command_exits_as_soon_as_its_files_are_written(existing):
+    # an atexit handler that sleeps for 120 s stands for whatever interpreter finalisation was waiting on (13 to 30 s)
+    child = start("render", SCENE, "-o", existing / "out.exr", *ENDLESS, env={"WARPMEDIA_TEST_PAUSE_AT": "pass", "WARPMEDIA_TEST_SLOW_EXIT": "120"})
+    child.wait_for("test pause at pass")
+    child.signal(signal.SIGINT)
+    child.wait_for("out.exr: interrupted after")
+    summary = time.monotonic()
+    status, err = child.finish()
+    assert status == 130, err
+    assert time.monotonic() - summary < 30, "the exit waited for finalisation"
+    assert read_exr(existing / "out.exr")[1]["warpmedia:interrupted"] == 1
+
+
+def test_the_temporaries_of_a_killed_run_are_removed_by_the_next_run(existing):
+    child = start("render", SCENE, "-o", existing / "out.exr", "--preview", existing / "out.png", *ENDLESS, env={"WARPMEDIA_TEST_PAUSE_AT": "pass"})
+    child.wait_for("test pause at pass")
+    child.signal(signal.SIGKILL)  # kill -9: nothing of the command runs
+    child.finish()
+    left = [n for n in os.listdir(existing) if n.endswith(".tmp")]
+    assert len(left) == 2, os.listdir(existing)  # the EXR's and the preview's, reserved before the render
+    old = time.time() - 60
+    for name in left:
+        os.utime(existing / name, (old, old))
+    r = run("render", SCENE, "-o", existing / "next.exr", *SMALL, "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert sorted(os.listdir(existing)) == ["next.exr", "out.exr"]
+
+
+def test_frames_reserve_their_outputs_in_turn(tmp_path):
+    # 20000 frames used to create 40000 temporaries before the first rendered; now the folder holds frame 1's two
+    folder = tmp_path / "fr"
+    folder.mkdir()
+    child = start("render", SCENE, "--frames", "1:20000", "-o", folder / "f.####.exr", "--preview", folder / "f.####.png", "--spp", "1", "--resolution", "8x8",
+                  env={"WARPMEDIA_TEST_PAUSE_AT": "pass"})
+    child.wait_for("test pause at pass")
+    names = os.listdir(folder)
+    assert len(names) == 2 and all(n.startswith((".f.0001.exr.", ".f.0001.png.")) for n in names), names
+    status, err = interrupt(child)
+    assert status == 130, err
+    assert sorted(os.listdir(folder)) == ["f.0001.exr", "f.0001.png"]
+    # a folder that cannot hold files is still found before anything renders
+    one_error_line(run("render", SCENE, "--frames", "1:20000", "-o", "/proc/f.####.exr", "--spp", "1"), "/proc/f.0001.exr", "cannot create a file")
+
+
+def test_the_shipped_command_ignores_the_test_variables(tmp_path):
+    r = run("render", SCENE, "-o", tmp_path / "o.exr", *SMALL, "--quiet", env={"WARPMEDIA_TEST_PAUSE_AT": "start", "WARPMEDIA_TEST_MARKERS": "1", "WARPMEDIA_TEST_HOLD_AT": "pass"})
+    assert r.returncode == 0, r.stderr
+    assert "warpmedia: test" not in r.stderr and len(r.stderr.splitlines()) == 1, r.stderr  # the summary alone
+    assert os.path.exists(tmp_path / "o.exr")
+
+
+def test_an_image_too_large_is_refused_before_allocating(tmp_path):
+    one_error_line(run("render", SCENE, "-o", tmp_path / "o.exr", "--resolution", "100000x100000", "--spp", "1"), "100000x100000", "32-bit integers")
+    from warpmedia.cli.common import RENDER_BYTES_PER_PIXEL, available_memory, size_text
+
+    width = height = 46000  # 2.1e9 pixels, within 32-bit indices
+    needed = width * height * RENDER_BYTES_PER_PIXEL
+    if available_memory() is None or available_memory() > needed:
+        pytest.skip(f"this machine has more than {size_text(needed)} of memory available")
+    line = one_error_line(run("render", SCENE, "-o", tmp_path / "o.exr", "--resolution", f"{width}x{height}", "--spp", "1"), f"{width}x{height}", "needs about")
+    assert size_text(needed) in line
+    assert os.listdir(tmp_path) == []
+
+
+def test_a_full_disk_is_one_line_and_leaves_nothing(tmp_path):
+    mount = tmp_path / "full"
+    mount.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(mount)], capture_output=True).returncode != 0:
+        pytest.skip("cannot mount a tmpfs here (needs root); test_bad_input.py simulates the full disk")
+    try:
+        one_error_line(run("render", SCENE, "-o", mount / "x.exr", "--spp", "1", "--quiet"), "x.exr: cannot write: No space left on device")
+        assert os.listdir(mount) == []
+    finally:
+        subprocess.run(["umount", str(mount)], capture_output=True)
+
+
+def test_confined_assets_refuse_a_stage_that_reaches_outside(tmp_path):
+    spy = tmp_path / "spy.usda"
+    spy.write_text('#usda 1.0\ndef "Spy" (references = @/etc/passwd@) {}\n')
+    one_error_line(run("render", spy, "-o", tmp_path / "o.exr", "--confine-assets"), "spy.usda", "@/etc/passwd@", f"outside {tmp_path}")
+    fog = tmp_path / "fog.usda"
+    fog.write_text(f'#usda 1.0\n(\n    subLayers = [@{os.path.abspath(SCENE)}@]\n)\n')
+    one_error_line(run("render", fog, "-o", tmp_path / "o.exr", "--confine-assets"), "fog.usda", "isotropic_fog.usda", f"outside {tmp_path}")
+    one_error_line(run("render", fog, "-o", tmp_path / "o.exr", "--asset-root", os.path.join(ROOT, "scenes")), "fog.usda: the stage is outside")
+    assert sorted(os.listdir(tmp_path)) == ["fog.usda", "spy.usda"]

@@ -69,9 +69,12 @@ def stage_files(path, confined_to=None):
     queue = [(None, os.path.abspath(root_path), True)]  # (authoring layer or None, path, is a layer)
 
     def check(layer_name, authored, resolved):
-        if folder is not None and not _inside(resolved, folder):
-            where = f"{layer_name}: " if layer_name else ""
-            raise SceneError(f"{where}asset path @{authored}@ resolves to {os.path.realpath(_package_file(resolved))}, outside {folder} (assets are confined to the stage's folder)")
+        if folder is None or _inside(resolved, folder):
+            return
+        if layer_name is None:
+            raise SceneError(f"{root_path}: the stage is outside {folder}, the folder its assets are confined to")
+        real = os.path.realpath(_package_file(resolved))
+        raise SceneError(f"{layer_name}: asset path @{authored}@ resolves to {real}, outside {folder}, the folder its assets are confined to")
 
     while queue:
         layer_name, authored, is_layer = queue.pop(0)
