@@ -4,12 +4,12 @@ import os
 import signal
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
 from pxr import Gf, Usd, UsdGeom, UsdLux, UsdVol
 
+from command_runs import WAIT_SECONDS, kill_children, start  # noqa: F401 - kill_children: an autouse fixture
 from warpmedia.io import read_exr, write_exr
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "scenes"))
@@ -18,7 +18,7 @@ import make_gallery as mg  # noqa: E402
 GALLERY_SCENE = os.path.join(os.path.dirname(__file__), "..", "scenes", "isotropic_fog.usda")
 
 
-def run(*args, timeout=300):
+def run(*args, timeout=WAIT_SECONDS):
     return subprocess.run([sys.executable, "-m", "warpmedia.cli.main", *map(str, args)], capture_output=True, text=True, timeout=timeout)
 
 
@@ -41,6 +41,8 @@ def test_render_writes_exr_with_attributes_and_a_preview(tmp_path):
     assert header["warpmedia:technique"] == "fitted_product_adaptive" and header["warpmedia:spp"] == 2
     assert header["warpmedia:seed"] == 5 and header["warpmedia:max_depth"] == 1
     assert header["warpmedia:render_seconds"] > 0 and header["warpmedia:version"]
+    # the stage by its name (an absolute path only on request), and the hash of its content
+    assert header["warpmedia:scene"] == "isotropic_fog.usda" and len(header["warpmedia:stage_hash"]) == 32
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     summary = r.stderr.strip().splitlines()[-1]
     assert "2 spp" in summary and "samples/s" in summary
@@ -48,13 +50,15 @@ def test_render_writes_exr_with_attributes_and_a_preview(tmp_path):
 
 def test_render_half_time_budget_and_technique(tmp_path):
     out = tmp_path / "half.exr"
-    r = run("render", GALLERY_SCENE, "-o", out, "--time", 0.5, "--resolution", "16x12", "--half", "--technique", "mis:point_normal", "--max-depth", 2, "--quiet")
+    r = run("render", GALLERY_SCENE, "-o", out, "--time", 0.5, "--resolution", "16x12", "--half", "--technique", "mis:point_normal", "--max-depth", 2, "--quiet", "--absolute-paths")
     assert r.returncode == 0, r.stderr
     import OpenEXR
 
     with OpenEXR.File(str(out)) as f:
         assert f.channels()["RGB"].pixels.dtype == np.float16
         assert f.header()["warpmedia:technique"] == "mis:point_normal"
+        assert f.header()["warpmedia:scene"] == os.path.abspath(GALLERY_SCENE)
+        assert f.header()["warpmedia:spp"] >= 1  # however loaded the machine, a time budget renders a pass
 
 
 def test_techniques_lists_every_name():
@@ -195,19 +199,11 @@ def test_warnings_go_to_stderr_and_do_not_stop_the_render(tmp_path):
 
 def test_ctrl_c_writes_the_partial_image_and_exits_nonzero(tmp_path):
     out = tmp_path / "partial.exr"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "warpmedia.cli.main", "render", GALLERY_SCENE, "-o", str(out), "--spp", "100000", "--max-depth", "3", "--resolution", "64x48"],
-        stderr=subprocess.PIPE, text=True,
-    )
-    # wait for the first passes: the progress bar reports spp
-    deadline = time.time() + 120
-    seen = ""
-    while time.time() < deadline and " spp " not in seen:
-        seen += proc.stderr.read(1)
-    time.sleep(1.0)
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130, err
+    child = start("render", GALLERY_SCENE, "-o", out, "--spp", "100000", "--max-depth", "3", "--resolution", "64x48")
+    child.wait_for(" spp ")  # the progress bar reports the first pass
+    child.signal(signal.SIGINT)
+    status, err = child.finish()
+    assert status == 130, err
     img, header = read_exr(out)
     assert header["warpmedia:interrupted"] == 1
     assert 0 < header["warpmedia:spp"] < 100000

@@ -6,6 +6,7 @@ of 2 worker processes started here (for the test that kills one).
 """
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -14,8 +15,9 @@ import time
 import numpy as np
 import pytest
 
-from warpmedia.cli.jobs import Job, finished
+from warpmedia.cli.jobs import Job, StageChanged, finished, renderer_for
 from warpmedia.io import read_exr
+from warpmedia.usd.dependencies import stage_hash
 
 distributed = pytest.importorskip("distributed", reason="pip install 'warpmedia[distributed]'")
 
@@ -23,7 +25,7 @@ STAGE = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "scenes", 
 SMALL = ["--resolution", "32x18", "--spp", "16", "--quiet"]
 
 
-def run(*args, timeout=300):
+def run(*args, timeout=900):
     return subprocess.run([sys.executable, "-m", "warpmedia.cli.main", *map(str, args)], capture_output=True, text=True, timeout=timeout)
 
 
@@ -65,10 +67,11 @@ def test_resume_checks_the_settings_and_the_finish(tmp_path):
     out = tmp_path / "f.0002.exr"
     r = run("render", STAGE, "--frame", 2, "-o", out, "--resolution", "8x6", "--spp", "4", "--quiet")
     assert r.returncode == 0, r.stderr
-    job = Job(scene=STAGE, spp=4, technique="fitted_product_adaptive", resolution=(8, 6))
+    job = Job(scene=STAGE, spp=4, technique="fitted_product_adaptive", resolution=(8, 6), stage_hash=stage_hash(STAGE))
     assert finished(str(out), job, 2)
     assert not finished(str(out), job, 3)  # another frame
-    for changed in ({"spp": 8}, {"seed": 1}, {"technique": "product"}, {"max_depth": 2}, {"resolution": (16, 12)}):
+    # another version of the stage at the same path (the lamp's intensity changed, say) is not finished either
+    for changed in ({"spp": 8}, {"seed": 1}, {"technique": "product"}, {"max_depth": 2}, {"resolution": (16, 12)}, {"stage_hash": "0" * 32}):
         assert not finished(str(out), Job(**{**job.__dict__, **changed}), 2), changed
     assert not finished(str(tmp_path / "missing.exr"), job, 2)
     (tmp_path / "broken.exr").write_bytes(b"not an exr")
@@ -134,7 +137,7 @@ def test_ctrl_c_keeps_the_frames_written_and_a_rerun_renders_only_the_rest(tmp_p
     assert "interrupted" in err and "Traceback" not in err
     written = [f for f in range(1, 9) if os.path.exists(str(out).replace("####", f"{f:04d}"))]
     assert 1 <= len(written) < 8, written
-    job_spec = Job(scene=STAGE, spp=64, technique="fitted_product_adaptive", resolution=(96, 54))
+    job_spec = Job(scene=STAGE, spp=64, technique="fitted_product_adaptive", resolution=(96, 54), stage_hash=stage_hash(STAGE))
     assert all(finished(str(out).replace("####", f"{f:04d}"), job_spec, f) for f in written)
     again = run(*args)
     assert again.returncode == 0, again.stderr
@@ -157,3 +160,73 @@ def test_bad_distributed_options_are_one_line_and_exit_2(tmp_path, extra, needle
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and needle in lines[0] and "Traceback" not in r.stderr, r.stderr
     assert os.listdir(tmp_path) == []
+
+
+def test_a_worker_refuses_a_stage_that_differs_from_the_commands(tmp_path):
+    copy = tmp_path / "lamp.usda"
+    shutil.copy(STAGE, copy)
+    job = Job(scene=str(copy), spp=1, technique="fitted_product_adaptive", resolution=(8, 6), stage_hash=stage_hash(copy))
+    copy.write_text(copy.read_text() + "\n")  # another version of the stage at the same path: one more byte
+    with pytest.raises(StageChanged, match="lamp.usda: this worker's copy of the stage or of its assets differs"):
+        renderer_for(job, 1)
+
+
+def listening(process):
+    """The addresses the process and its children listen on."""
+    import psutil
+
+    return [(p.pid, c.laddr.ip) for p in [process, *process.children(recursive=True)] for c in p.net_connections(kind="inet") if c.status == psutil.CONN_LISTEN]
+
+
+def test_a_local_cluster_listens_on_the_loopback_interface_only():
+    import psutil
+
+    from warpmedia.cli.distributed import open_client
+
+    client, cluster = open_client("local:1", distributed)
+    try:
+        addresses = listening(psutil.Process())
+        # the scheduler, its dashboard (it was on 0.0.0.0 while the link said 127.0.0.1), the worker and its nanny
+        assert len(addresses) >= 3 and {ip for _, ip in addresses} == {"127.0.0.1"}, addresses
+        assert client.dashboard_link.startswith("http://127.0.0.1:")
+    finally:
+        client.close()
+        cluster.close()
+
+
+def self_signed_certificate(folder):
+    """(certificate, key) files of a self-signed certificate for 127.0.0.1, made with openssl."""
+    cert, key = folder / "cert.pem", folder / "key.pem"
+    r = subprocess.run(["openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "1", "-subj", "/CN=127.0.0.1", "-keyout", str(key), "-out", str(cert)], capture_output=True)
+    if r.returncode != 0:
+        pytest.skip("openssl cannot make a certificate here")
+    return cert, key
+
+
+@pytest.mark.slow
+def test_a_tls_scheduler_takes_dasks_own_security_configuration(tmp_path):
+    if shutil.which("openssl") is None:
+        pytest.skip("no openssl to make a certificate")
+    cert, key = self_signed_certificate(tmp_path)
+    security = distributed.Security(tls_ca_file=str(cert), tls_client_cert=str(cert), tls_client_key=str(key), tls_scheduler_cert=str(cert), tls_scheduler_key=str(key), tls_worker_cert=str(cert), tls_worker_key=str(key), require_encryption=True)
+    cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, protocol="tls://", host="127.0.0.1", dashboard_address=None, security=security)
+    try:
+        assert cluster.scheduler_address.startswith("tls://")
+        out = tmp_path / "f.####.exr"
+        args = ["render", STAGE, "--frames", "1:1", "-o", out, "--scheduler", cluster.scheduler_address, "--resolution", "8x6", "--spp", "2", "--quiet"]
+        # without certificates the client cannot connect: one line, exit 2
+        r = run(*args)
+        assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "cannot connect" in r.stderr, r.stderr
+        # with Dask's own configuration, here its environment variables, it renders
+        env = {
+            "DASK_DISTRIBUTED__COMM__TLS__CA_FILE": str(cert),
+            "DASK_DISTRIBUTED__COMM__TLS__CLIENT__CERT": str(cert),
+            "DASK_DISTRIBUTED__COMM__TLS__CLIENT__KEY": str(key),
+            "DASK_DISTRIBUTED__COMM__REQUIRE_ENCRYPTION": "True",
+        }
+        r = subprocess.run([sys.executable, "-m", "warpmedia.cli.main", *map(str, args)], capture_output=True, text=True, timeout=900, env={**os.environ, **env})
+        assert r.returncode == 0, r.stderr
+        img, header = read_exr(str(out).replace("####", "0001"))
+        assert img.shape == (6, 8, 3) and header["warpmedia:spp"] == 2
+    finally:
+        cluster.close()

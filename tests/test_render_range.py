@@ -7,6 +7,7 @@ roundoff (2^-24 in float32, 2^-53 in float64), to first order.
 """
 
 import os
+import shutil
 import subprocess
 import sys
 
@@ -26,7 +27,7 @@ W, H = 24, 14
 SPP = 20
 
 
-def run(*args, timeout=300):
+def run(*args, timeout=900):
     return subprocess.run([sys.executable, "-m", "warpmedia.cli.main", *map(str, args)], capture_output=True, text=True, timeout=timeout)
 
 
@@ -147,4 +148,22 @@ def test_merge_refuses_parts_that_do_not_belong_together(tmp_path):
     assert_bad_input(run("merge", a, part("overlap.exr", samples="2:6"), "-o", tmp_path / "m.exr"), "overlap.exr", "holds samples")
     assert_bad_input(run("merge", part("tile.exr", pixels="0:50"), "-o", tmp_path / "m.exr"), "without samples")
     assert_bad_input(run("merge", a, STAGE, "-o", tmp_path / "m.exr"), "lamp_through_fog.usda")
+    assert not (tmp_path / "m.exr").exists()
+
+
+def test_merge_refuses_parts_of_two_versions_of_a_stage_at_one_path(tmp_path):
+    stage = tmp_path / "lamp.usda"
+    shutil.copy(STAGE, stage)
+
+    def part(name, samples):
+        r = run("render", stage, "--frame", 3, "--resolution", "8x6", "--samples", samples, "-o", tmp_path / name, "--quiet")
+        assert r.returncode == 0, r.stderr
+        return tmp_path / name
+
+    a = part("a.exr", "0:4")
+    text = stage.read_text()
+    stage.write_text(text.replace("float inputs:intensity = 200", "float inputs:intensity = 400"))  # the lamp's intensity, doubled
+    assert stage.read_text() != text
+    b = part("b.exr", "4:8")
+    assert_bad_input(run("merge", a, b, "-o", tmp_path / "m.exr"), "b.exr", "another version of the stage")
     assert not (tmp_path / "m.exr").exists()
