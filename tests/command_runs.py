@@ -8,6 +8,7 @@ child. Pytest answers Ctrl-C at once during those waits, and
 still running when its test ends.
 """
 
+import atexit
 import os
 import signal
 import subprocess
@@ -95,6 +96,12 @@ def start(*args, env=None):
 @pytest.fixture(autouse=True)
 def kill_children():
     yield
+    kill_running()
+
+
+@atexit.register
+def kill_running():
+    """Kill the children still running (after their test, or when pytest ends on Ctrl-C)."""
     while Child.running:
         child = Child.running.pop()
         if child.proc.poll() is None:

@@ -52,6 +52,12 @@ def pytest_configure(config):
     halves = [SHARED_TECHNIQUES[0::2], SHARED_TECHNIQUES[1::2]]
     script = os.path.join(os.path.dirname(__file__), "precompile.py")
     workers = [subprocess.Popen([sys.executable, script, *names]) for names in halves if names]
-    for worker in workers:
-        if worker.wait() != 0:
-            raise pytest.UsageError("tests/precompile.py failed: the render kernels do not compile")
+    try:
+        for worker in workers:
+            if worker.wait() != 0:
+                raise pytest.UsageError("tests/precompile.py failed: the render kernels do not compile")
+    except BaseException:
+        # Ctrl-C: a compile holds its process until it ends, so the compiling children are killed, not left running
+        for worker in workers:
+            worker.kill()
+        raise
