@@ -20,7 +20,7 @@ PACKAGE = pathlib.Path(warpmedia.__file__).parent
 ALLOWED = {
     "constants": set(),
     "runtime": set(),
-    "sampling": {"constants"},
+    "sampling": {"constants", "runtime"},
     "scene": {"constants"},
     "io": {"constants", "scene"},
     "usd": {"constants", "runtime", "io", "scene"},

@@ -90,7 +90,7 @@ def add_stage_options(parser, header=True):
         help="refuse a stage whose layers or assets (textures, grids) resolve outside its own folder (for stages from "
         "untrusted sources; symbolic links are followed); --asset-root names another folder",
     )
-    parser.add_argument("--asset-root", metavar="DIR", help="with it, assets are confined to DIR (implies --confine-assets)")
+    parser.add_argument("--asset-root", metavar="DIR", help="confine assets to DIR instead of the stage's folder (implies --confine-assets)")
     if header:
         parser.add_argument("--absolute-paths", action="store_true", help="record the stage's absolute path in the EXR header (default: its file name)")
 

@@ -7,12 +7,14 @@
 
 Every argument is an array of N rows, (N, 3) for points and vectors and (N,)
 for scalars, or a single row (a scalar, or a 3-vector) shared by all rows.
-The work runs as one Warp kernel launch on ``device``.
+The work runs as one Warp kernel launch on ``device``, with Warp set up quietly
+as for the renderer (no banner or module-load lines unless ``WARPMEDIA_VERBOSE=1``).
 """
 
 import numpy as np
 import warp as wp
 
+from ..runtime import init_warp
 from .registry import TECHNIQUES, pdf_distance_by_id, sample_distance_by_id, technique_id
 from .types import LightPoint, MediumParams, RaySegment
 
@@ -102,6 +104,7 @@ def _rows(name, value, width):
 
 
 def _prepare(technique, values, last_name):
+    init_warp()
     tech = technique_id(technique)
     arrays = {}
     for name, value in values.items():
