@@ -266,6 +266,8 @@ def test_stale_temporaries_are_removed_and_live_ones_kept(tmp_path, monkeypatch)
     os.utime(stale, (old, old))
     fresh = tmp_path / ".shot.png.wxyz5678.tmp"  # just made by a process that has not locked it yet
     fresh.write_bytes(b"")
+    soon = time.time() + 3600  # "just" however long the other process below takes to start on a loaded machine
+    os.utime(fresh, (soon, soon))
     foreign = tmp_path / ".notes.txt.abcd1234.tmp"  # not one of ours
     foreign.write_bytes(b"")
     os.utime(foreign, (old, old))
