@@ -14,6 +14,7 @@ unlocked: the next reservation in that folder removes those of ours (an
 been touched for ``STALE_SECONDS``.
 """
 
+import contextlib
 import errno
 import os
 import re
@@ -120,18 +121,14 @@ class PendingOutputs:
 
     def discard(self):
         """Remove the temporaries that are left (safe to call at any time, from a signal handler too)."""
-        for path, tmp in list(self.temporaries.items()):
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
-            self.temporaries.pop(path, None)
-        for path, fd in list(self.locks.items()):
-            try:
-                os.close(fd)
-            except OSError:
-                pass
-            self.locks.pop(path, None)
+        for path in list(self.temporaries) + list(self.locks):
+            tmp, fd = self.temporaries.pop(path, None), self.locks.pop(path, None)
+            with contextlib.suppress(OSError):
+                if tmp is not None:
+                    os.unlink(tmp)
+            with contextlib.suppress(OSError):
+                if fd is not None:
+                    os.close(fd)
 
     def __enter__(self):
         return self
