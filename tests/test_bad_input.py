@@ -166,6 +166,15 @@ def test_the_walk_follows_sublayers_references_udims_and_reports_missing_paths(t
     assert stage_hash(tmp_path / "root.usda") != before
 
 
+def test_a_package_is_one_file_its_assets_inside_it(plume_copy, tmp_path):
+    from pxr import UsdUtils
+
+    package = tmp_path / "plume.usdz"
+    assert UsdUtils.CreateNewUsdzPackage(str(plume_copy), str(package))
+    files = stage_files(package, confined_to=tmp_path)
+    assert files.layers == [os.path.realpath(package)] and files.assets == [] and files.missing == []  # the grid resolves inside it
+
+
 def test_the_reference_cache_key_changes_with_an_asset_and_the_versions(plume_copy, tmp_path, monkeypatch):
     import warpmedia
     from warpmedia.cli.benchmark import scene_key

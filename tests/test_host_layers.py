@@ -122,6 +122,7 @@ def test_passes_double_while_short_and_stop_at_the_target():
 def test_the_bar_never_reaches_the_terminal_edge(monkeypatch, columns):
     monkeypatch.setenv("COLUMNS", str(columns))
     stream = io.StringIO()
+    stream.isatty = lambda: True  # a terminal: the bar is redrawn in place (a log gets plain lines)
     bar = ProgressBar(stream, label="frame 12")
     for done in (1, 33, 64):
         bar.last = 0.0

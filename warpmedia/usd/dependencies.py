@@ -111,10 +111,9 @@ def stage_files(path, confined_to=None):
 
 def _expand_udim(resolver, layer, asset):
     """The resolved paths of ``asset`` authored in ``layer`` (every tile of a UDIM set); None for one that resolves to nothing."""
-    from pxr import Ar
+    from pxr import Sdf
 
-    anchor = Ar.ResolvedPath(layer.resolvedPath) if layer.resolvedPath else None
-    identifier = resolver.CreateIdentifier(asset, anchor) if anchor is not None else asset
+    identifier = Sdf.ComputeAssetPathRelativeToLayer(layer, asset)  # into the package, for a layer in a .usdz
     if UDIM not in identifier:
         resolved = str(resolver.Resolve(identifier))
         return [resolved or None]
