@@ -18,7 +18,6 @@ import sys
 import warnings
 
 from .common import (
-    COMPILE_NOTICE_SECONDS,
     DEFAULT_SAMPLER,
     DEFAULT_SPP,
     DEFAULT_TECHNIQUE,
