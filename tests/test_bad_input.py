@@ -306,6 +306,8 @@ def test_the_memory_check_refuses_before_allocating(monkeypatch):
         common.check_memory("s.usda", 8000, 8000, preview=True)  # 5.7 GiB without the preview
     with pytest.raises(common.BadInput, match="32-bit integers"):
         common.check_memory("s.usda", 100000, 100000)
+    with pytest.raises(common.BadInput, match=r"8 renders of 4000x3000 need about 8\.6 GiB"):
+        common.check_memory("s.usda", 4000, 3000, renders=8)  # a benchmark's reference and seven techniques
 
 
 # ---------------------------------------------------------------------------

@@ -152,7 +152,7 @@ def run_benchmark(args):
 
     from warpmedia.renderer import resolve_technique
 
-    from .common import BadInput, init_warp, load_scene, open_scene
+    from .common import BadInput, check_memory, init_warp, load_scene, open_scene
 
     techniques = [t.strip() for t in args.techniques.split(",") if t.strip()]
     if not techniques:
@@ -163,6 +163,8 @@ def run_benchmark(args):
         except ValueError as e:
             raise BadInput(str(e)) from None
     scene = load_scene(open_scene(args.scene, args), args.camera)
+    # the reference and every technique's renderer are held at once
+    check_memory(args.scene, *(args.resolution or scene.camera.resolution), renders=len(techniques) + 1)
     init_warp()
     ref_seconds = args.reference_time or 20.0 * args.time
     bar = ProgressBar(label="reference")

@@ -187,15 +187,16 @@ def size_text(n):
     return f"{n / 2**10:.1f} KiB"
 
 
-def check_memory(where, width, height, preview=False):
-    """BadInput, before anything is allocated, if a ``width`` x ``height`` render cannot fit in memory."""
+def check_memory(where, width, height, preview=False, renders=1):
+    """BadInput, before anything is allocated, if ``renders`` renders of ``width`` x ``height`` at once cannot fit in memory."""
     pixels = int(width) * int(height)
     if pixels > MAX_PIXELS:
         raise BadInput(f"{where}: {width}x{height} is {pixels} pixels; the renderer indexes pixels with 32-bit integers (at most {MAX_PIXELS})")
-    needed = pixels * (RENDER_BYTES_PER_PIXEL + (PREVIEW_BYTES_PER_PIXEL if preview else 0))
+    needed = pixels * (RENDER_BYTES_PER_PIXEL * renders + (PREVIEW_BYTES_PER_PIXEL if preview else 0))
     available = available_memory()
     if available is not None and needed > available:
-        raise BadInput(f"{where}: a {width}x{height} render needs about {size_text(needed)} of memory; {size_text(available)} is available")
+        what = f"a {width}x{height} render needs" if renders == 1 else f"{renders} renders of {width}x{height} need"
+        raise BadInput(f"{where}: {what} about {size_text(needed)} of memory; {size_text(available)} is available")
 
 
 def thread_cpu_seconds(thread):
