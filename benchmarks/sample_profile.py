@@ -20,7 +20,7 @@ import warp as wp
 import warpmedia as wm
 import warpmedia.sampling as ws
 from warpmedia.device.structs import SceneData
-from warpmedia.kernels.camera import camera_ray
+from warpmedia.kernels.camera import CameraSample, camera_ray
 from warpmedia.kernels.integrator import clip_to_seen_light, lit_interval, shade_camera_hit
 from warpmedia.kernels.lights import direction_to_light, light_geometry, light_pick_probability, pick_light, reads_maps, sample_light, sample_mapped_light
 from warpmedia.kernels.rng import sample_stream, uniform, uniform3
@@ -53,7 +53,9 @@ def probe_kernel(technique, steps):
             jy = uniform(rng)
             total = total + wp.vec3(jx, jy, 0.0)
             if wp.static(steps >= 2):
-                o, d, t_near, t_far = camera_ray(scene, px + jx, py + jy)
+                cs = CameraSample()
+                cs.film = wp.vec2(px + jx, py + jy)
+                o, d, t_near, t_far = camera_ray(scene, cs)
                 total = total + d * t_near
                 if wp.static(steps >= 3):
                     walk = walk_begin(o + d * t_near, d, t_near, t_far, scene.camera_medium, 0)

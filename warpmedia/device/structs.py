@@ -136,6 +136,15 @@ class MediumData:
 
 
 @wp.struct
+class CameraKey:
+    """The camera's local-to-world transform at one time of the shutter interval, decomposed for interpolation."""
+
+    origin: wp.vec3
+    rotation: wp.quat
+    scale: wp.vec3  # the lengths of the world images of the camera's +X, +Y and +Z axes
+
+
+@wp.struct
 class CameraData:
     origin: wp.vec3
     right: wp.vec3  # world images of the camera's +X, +Y and +Z axes (not normalised)
@@ -148,6 +157,13 @@ class CameraData:
     v_offset: wp.float32
     near: wp.float32
     far: wp.float32
+    # the thin lens: its radius and the distance of the plane in focus, in the camera's local units (0: a pinhole)
+    lens_radius: wp.float32
+    focus_distance: wp.float32
+    # a moving camera: key_count > 1 transforms at evenly spaced times from shutter open to close (else origin, right,
+    # up and back above hold for the whole shutter)
+    key_count: wp.int32
+    keys: wp.array(dtype=CameraKey)
 
 
 @wp.struct

@@ -52,6 +52,42 @@ def fit_apertures(h_ap, v_ap, aspect, policy):
     raise ValueError(f"unknown aspect ratio conform policy {policy!r}")
 
 
+def rotation_quaternion(r):
+    """The unit quaternion (x, y, z, w) of a 3x3 rotation matrix acting on column vectors."""
+    w = np.sqrt(max(0.0, 1.0 + r[0, 0] + r[1, 1] + r[2, 2])) / 2.0
+    x = np.copysign(np.sqrt(max(0.0, 1.0 + r[0, 0] - r[1, 1] - r[2, 2])) / 2.0, r[2, 1] - r[1, 2])
+    y = np.copysign(np.sqrt(max(0.0, 1.0 - r[0, 0] + r[1, 1] - r[2, 2])) / 2.0, r[0, 2] - r[2, 0])
+    z = np.copysign(np.sqrt(max(0.0, 1.0 - r[0, 0] - r[1, 1] + r[2, 2])) / 2.0, r[1, 0] - r[0, 1])
+    q = np.array([x, y, z, w])
+    return q / np.linalg.norm(q)
+
+
+def camera_keys(motion):
+    """CameraKeys of (K, 4, 4) row-vector local-to-world matrices: origin, rotation (nearest, by SVD) and axis lengths.
+
+    Successive quaternions are kept in one hemisphere, so that slerp turns the short way.
+    """
+    keys, previous = [], None
+    for m in np.asarray(motion, dtype=np.float64):
+        axes = m[:3, :3]  # rows: the world images of the local axes
+        scale = np.linalg.norm(axes, axis=1)
+        u, _, vt = np.linalg.svd((axes / scale[:, None]).T)
+        rotation = u @ vt
+        if np.linalg.det(rotation) < 0:  # a mirrored camera: the mirror goes into the scale
+            rotation[:, 2] = -rotation[:, 2]
+            scale[2] = -scale[2]
+        q = rotation_quaternion(rotation)
+        if previous is not None and np.dot(q, previous) < 0:
+            q = -q
+        previous = q
+        key = structs.CameraKey()
+        key.origin = to_vec3(m[3, :3])
+        key.rotation = wp.quat(*[float(v) for v in q])
+        key.scale = to_vec3(scale)
+        keys.append(key)
+    return keys
+
+
 @wp.kernel(enable_backward=False)
 def _group_roots_kernel(mesh: wp.uint64, roots: wp.array(dtype=wp.int32)):
     roots[0] = wp.mesh_get_group_root(mesh, 0)
@@ -260,6 +296,11 @@ class DeviceScene:
         c.h_offset, c.v_offset = float(cam.horizontal_aperture_offset), float(cam.vertical_aperture_offset)
         c.near = float(cam.near)
         c.far = float(cam.far)
+        c.lens_radius = float(cam.lens_radius)
+        c.focus_distance = float(cam.focus_distance)
+        keys = [structs.CameraKey()] if cam.motion is None else camera_keys(cam.motion)
+        c.key_count = 0 if cam.motion is None else len(keys)
+        self.camera_keys = c.keys = wp.array(keys, dtype=structs.CameraKey, device=self.device)  # kept alive with the struct
         return c
 
     def _lights(self, scene, shading):

@@ -25,7 +25,7 @@ import warpmedia.sampling as ws
 
 from ..constants import FLOAT_INF, INV_PI
 from ..device.structs import COUNTER_CROSSINGS, LIGHT_DOME, Light, SceneData
-from .camera import camera_ray
+from .camera import CameraSample, camera_ray
 from .dome import dome_radiance
 from .geometry import facing_normal, offset_along
 from .grid import grid_density, grid_flight, segment_control_depth
@@ -494,8 +494,7 @@ def single_scatter(
 @wp.func(inline=True)
 def camera_sample(
     scene: wp.ref[SceneData],
-    px: float,
-    py: float,
+    cs: CameraSample,
     max_depth: int,
     qs: PixelSample,
     sobol: int,
@@ -503,7 +502,7 @@ def camera_sample(
     segment_distance: wp.Function,
     tracks_distance: wp.Function,
 ) -> wp.vec3:
-    """The radiance of one camera ray through film position (px, py): the estimator.
+    """The radiance of camera sample ``cs`` (film position, lens point, time): the estimator.
 
     Along the camera ray's medium walk, each medium segment adds its single-scattering estimate
     (``single_scatter``) and multiplies the throughput by its transmittance; the walk ends at an emitter
@@ -518,7 +517,7 @@ def camera_sample(
     if sobol != 0:
         first_numbers = segment_numbers(qs, 0)
         hit_numbers = surface_numbers(qs)
-    o, d, t_near, t_far = camera_ray(scene, px, py)
+    o, d, t_near, t_far = camera_ray(scene, cs)
     radiance = wp.vec3(0.0, 0.0, 0.0)
     beta = wp.vec3(1.0, 1.0, 1.0)
     # the first free-flight vertex along the camera ray, for paths of two vertices and more; at max_depth 1

@@ -5,9 +5,10 @@ take their numbers from here instead of the pixel's PCG stream: the pixel
 jitter (2D); on each camera segment the light choice with the distance (one 2D
 set, so that each light's distances are stratified too) and the point on the
 light (2D); where the camera ray ends on a surface, next-event estimation's
-light choice (1D) and light point (2D). Everything else (the path past its
-first vertex, delta and ratio tracking, Russian roulette) keeps the PCG stream
-of ``sample_stream``.
+light choice (1D) and light point (2D); for a thin lens the point on the lens
+(2D), and for a moving camera the time in the shutter interval (1D).
+Everything else (the path past its first vertex, delta and ratio tracking,
+Russian roulette) keeps the PCG stream of ``sample_stream``.
 
 Each decision draws from its own copy of the first two Sobol' dimensions (van
 der Corput and its (0,2)-sequence partner), with its own nested uniform (Owen)
@@ -47,6 +48,10 @@ DECISION_SURFACE_POINT = wp.constant(2)  # 2D: the point on that light
 # 2D (light choice, distance): one set, so that each light's distances are stratified; then 2D light point
 DECISION_SEGMENT = wp.constant(3)
 DECISIONS_PER_SEGMENT = wp.constant(2)
+# the camera's own decisions, numbered down from -1 so that the segments' can grow without bound; a camera draws
+# them only where they matter (kernels/camera.py), so a still pinhole's points are what they always were
+DECISION_LENS = wp.constant(-1)  # 2D: the point on the lens
+DECISION_TIME = wp.constant(-2)  # 1D: the time in the shutter interval
 
 # 24 bits of a point make a float32 in [0, 1) exactly, the largest being ONE_MINUS_EPSILON
 UNIT_24 = wp.constant(1.0 / 16777216.0)

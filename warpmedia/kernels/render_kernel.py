@@ -23,12 +23,13 @@ import warpmedia.sampling as ws
 
 from ..device.structs import COUNTER_NONFINITE, SceneData
 from .distant import DEFENSIVE_SHARE, no_light_point, sample_distant_product
+from .camera import camera_numbers
 from .integrator import camera_sample
 from .lights import LightSample
 from .medium import MediumSegment
-from .qmc import DECISION_CAMERA, SAMPLER_CODES, PixelSample, continuous_mixture_u, pixel_sample, resolve_sampler, sobol_2d
+from .qmc import SAMPLER_CODES, PixelSample, continuous_mixture_u, pixel_sample, resolve_sampler
 from .rgb import all_finite
-from .rng import sample_stream, uniform
+from .rng import sample_stream
 
 _CACHE = {}
 # the render kernel's parameters that a pass sets anew on a recorded launch (Launch.set_param_by_name)
@@ -171,17 +172,10 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
             for s in range(sample_count):
                 rng = sample_stream(seed, pixel, sample_start + s)
                 qs = PixelSample()
-                jx = float(0.0)
-                jy = float(0.0)
                 if sobol != 0:
                     qs = pixel_sample(seed, pixel, sample_start + s)
-                    jitter = sobol_2d(qs, DECISION_CAMERA)
-                    jx = jitter[0]
-                    jy = jitter[1]
-                else:
-                    jx = uniform(rng)
-                    jy = uniform(rng)
-                value = camera_sample(scene, px + jx, py + jy, max_depth, qs, sobol, rng, segment_distance, tracks_distance)
+                cs = camera_numbers(scene, px, py, qs, sobol, rng)
+                value = camera_sample(scene, cs, max_depth, qs, sobol, rng, segment_distance, tracks_distance)
                 # a non-finite sample would poison the pixel for good: it is dropped, and counted
                 if all_finite(value):
                     total = total + value

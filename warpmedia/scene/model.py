@@ -42,7 +42,7 @@ def _unit(v, name):
 
 @dataclass
 class Camera:
-    """A pinhole camera in the USD convention: it looks down its local -Z, with +Y up.
+    """A camera in the USD convention: it looks down its local -Z, with +Y up.
 
     ``to_world`` is the 4x4 local-to-world matrix in USD's row-vector layout
     (translation in the last row). Apertures and focal length share one unit,
@@ -50,6 +50,12 @@ class Camera:
     ``conform`` fits the apertures to the image's aspect ratio as
     UsdRender.Settings' aspectRatioConformPolicy does: ``expandAperture``,
     ``cropAperture``, ``adjustApertureWidth`` or ``adjustApertureHeight``.
+
+    Depth of field: a thin lens of radius ``lens_radius`` focused on the plane at
+    ``focus_distance`` along the view axis, both in the camera's local units
+    (scene units unless ``to_world`` scales); 0 is a pinhole. Motion blur:
+    ``motion``, (K, 4, 4) local-to-world matrices at K >= 2 evenly spaced times
+    from shutter open to shutter close (None: ``to_world`` for the whole shutter).
     """
 
     to_world: np.ndarray = field(default_factory=lambda: np.eye(4))
@@ -63,6 +69,19 @@ class Camera:
     far: float = np.inf
     conform: str = "expandAperture"
     name: str = "camera"
+    lens_radius: float = 0.0
+    focus_distance: float = 1.0
+    motion: np.ndarray = None
+
+    def __post_init__(self):
+        if not (np.isfinite(self.lens_radius) and self.lens_radius >= 0.0):
+            raise ValueError(f"{self.name}: lens_radius must be finite and >= 0, got {self.lens_radius}")
+        if self.lens_radius > 0.0 and not (np.isfinite(self.focus_distance) and self.focus_distance > 0.0):
+            raise ValueError(f"{self.name}: a lens needs a positive focus_distance, got {self.focus_distance}")
+        if self.motion is not None:
+            self.motion = np.asarray(self.motion, dtype=np.float64)
+            if self.motion.ndim != 3 or self.motion.shape[1:] != (4, 4) or len(self.motion) < 2 or not np.all(np.isfinite(self.motion)):
+                raise ValueError(f"{self.name}: motion must be finite (K, 4, 4) matrices with K >= 2, got shape {self.motion.shape}")
 
     @staticmethod
     def look_at(eye, target, up=(0.0, 1.0, 0.0), fov_x_deg=40.0, resolution=(320, 240)):
