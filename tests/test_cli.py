@@ -117,12 +117,17 @@ def test_corrupt_layer(tmp_path):
     assert_bad_input(run("render", bad, "-o", tmp_path / "o.exr"), "bad.usda", "cannot read USD layer")
 
 
-def test_no_camera(tmp_path):
+def test_no_camera_is_framed_with_a_note(tmp_path):
+    """A stage without a camera renders from the auto camera (as --camera auto), and says so once on stderr."""
     path = str(tmp_path / "nocam.usda")
     stage = Usd.Stage.CreateNew(path)
     UsdGeom.Cube.Define(stage, "/Box")
     stage.GetRootLayer().Save()
-    assert_bad_input(run("render", path, "-o", tmp_path / "o.exr"), "nocam.usda", "no camera")
+    result = run("render", path, "-o", tmp_path / "o.exr", "--spp", "1", "--resolution", "8x6", "--quiet")
+    assert result.returncode == 0, result.stderr
+    notes = [line for line in result.stderr.splitlines() if "no camera" in line]
+    assert len(notes) == 1 and notes[0].startswith("warpmedia: warning:") and "--camera auto" in notes[0]
+    assert (tmp_path / "o.exr").is_file()
 
 
 def test_orthographic_camera(tmp_path):

@@ -250,8 +250,8 @@ def test_camera_from_render_settings_with_resolution_and_policy():
 
 def test_camera_errors():
     stage = Usd.Stage.CreateInMemory()
-    with pytest.raises(SceneError, match="no camera"):
-        load(stage)
+    scene, warns = load(stage)  # no camera: the auto camera, with a note (tests/test_camera_lens.py frames it)
+    assert scene.camera.name == "auto" and any("no camera" in w for w in warns)
     cam = UsdGeom.Camera.Define(stage, "/Ortho")
     cam.CreateProjectionAttr("orthographic")
     with pytest.raises(SceneError, match="/Ortho.*orthographic"):

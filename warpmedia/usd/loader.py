@@ -34,6 +34,19 @@ from .shading import SurfaceShading, authored, have_image_library, material_path
 MEDIUM_SHADER_ID = "ND_anisotropic_vdf"
 DEFAULT_WIDTH = 640
 CONFORM_POLICIES = ("expandAperture", "cropAperture", "adjustApertureWidth", "adjustApertureHeight")
+# load_usd(camera=AUTO_CAMERA) frames the stage's bounds as usdview's free camera does (a vertical field of view of
+# 60 degrees, looking down -Z in Y-up stages, +Y in Z-up ones), with every corner inside the view shrunk by 1.1
+AUTO_CAMERA = "auto"
+AUTO_FOV_DEG = 60.0
+AUTO_FRAME_FIT = 1.1
+# USD's fallback apertures (tenths of a scene unit): the auto camera's shape
+FALLBACK_APERTURES = (20.955, 15.2908)
+# UsdGeom.Camera's focalLength and apertures are in tenths of a scene unit; focusDistance in scene units
+APERTURE_UNIT = 0.1
+# a moving camera's transform is read from USD at this many times (at least) evenly spaced over the shutter, and
+# interpolated between them in the kernel; four per time sample USD interpolates between, at most MAX_CAMERA_KEYS
+MIN_CAMERA_KEYS = 33
+MAX_CAMERA_KEYS = 257
 
 
 class SceneError(ValueError):
@@ -403,6 +416,8 @@ class _StageReader(MeshReading, SurfaceShading):
         UsdGeom = self.UsdGeom
         settings = self.render_settings()
         prim = None
+        if self.camera_path == AUTO_CAMERA:
+            return self.auto_camera(settings)
         if self.camera_path is not None:
             prim = self.stage.GetPrimAtPath(self.camera_path)
             if not prim or not prim.IsA(UsdGeom.Camera):
@@ -415,8 +430,68 @@ class _StageReader(MeshReading, SurfaceShading):
         elif self.cameras:
             prim = self.cameras[0]
         else:
-            raise SceneError(f"{self.where}: no camera in the stage")
+            self.warn(None, f"the stage has no camera: it is framed as usdview frames it (--camera {AUTO_CAMERA}, docs/usd-conventions.md)")
+            return self.auto_camera(settings)
         return self.read_camera(prim, settings)
+
+    def auto_camera(self, settings):
+        """A camera framing the stage's bounds from usdview's default direction: +Z (Y-up stages) or -Y (Z-up).
+
+        usdview's free camera: a vertical field of view of 60 degrees, looking at the bounds' centre. It stands
+        where every corner of the bounds lies inside the field of view shrunk by usdview's frame fit of 1.1
+        (usdview's own distance, 1.1 x the largest side / 2 / atan(30 deg), can cut off a box's near face).
+        The apertures take the image's aspect ratio, so that the vertical field of view stays 60 degrees.
+        """
+        UsdGeom = self.UsdGeom
+        cache = UsdGeom.BBoxCache(self.time, [UsdGeom.Tokens.default_, UsdGeom.Tokens.render], useExtentsHint=True)
+        box = cache.ComputeWorldBound(self.stage.GetPseudoRoot())
+        if not box.GetRange().IsEmpty():
+            corners = np.array([box.GetMatrix().Transform(box.GetRange().GetCorner(i)) for i in range(8)], dtype=np.float64)
+        else:
+            # nothing boundable (a medium under a dome, say): what the loader read, else a unit box at the origin
+            points = [m.vertices for m in self.meshes if len(m.vertices)]
+            points += [np.reshape(getattr(light, name), (1, 3)) for light in self.lights for name in ("center", "position") if hasattr(light, name)]
+            corners = np.concatenate(points) if points else np.array([[-0.5, -0.5, -0.5], [0.5, 0.5, 0.5]])
+        lo, hi = corners.min(axis=0), corners.max(axis=0)
+        center = (lo + hi) / 2.0
+        m = np.eye(4)
+        if self.up_axis == "Z":
+            m[0, :3], m[1, :3], m[2, :3] = (1.0, 0.0, 0.0), (0.0, 0.0, 1.0), (0.0, -1.0, 0.0)
+        v_ap = FALLBACK_APERTURES[1]
+        resolution, conform = self.film(settings, *FALLBACK_APERTURES)
+        h_ap = v_ap * resolution[0] / resolution[1]
+        tan_v = math.tan(math.radians(AUTO_FOV_DEG / 2.0))
+        tan_h = tan_v * h_ap / v_ap
+        # each corner, at offsets (a, b) across the view and c toward the camera from the centre, is inside the
+        # shrunk field of view from distance D >= c + fit |a| / tan_h and D >= c + fit |b| / tan_v
+        offsets = corners - center
+        a, b, c = offsets @ m[0, :3], offsets @ m[1, :3], offsets @ m[2, :3]
+        distance = float(np.max(c + AUTO_FRAME_FIT * np.maximum(np.abs(a) / tan_h, np.abs(b) / tan_v)))
+        if not distance > 0:
+            distance = 1.0  # a single point
+        m[3, :3] = center + m[2, :3] * distance
+        focal = v_ap / 2.0 / tan_v
+        return Camera(to_world=m, focal_length=focal, horizontal_aperture=h_ap, vertical_aperture=v_ap, resolution=resolution, near=0.0, far=np.inf, conform=conform, name=AUTO_CAMERA)
+
+    def film(self, settings, h_ap, v_ap):
+        """(resolution, aspectRatioConformPolicy) from the render settings, or the default width at the apertures' shape."""
+        conform = "expandAperture"
+        if settings is not None and settings.GetResolutionAttr().HasAuthoredValue():
+            w, h = self.get(settings.GetResolutionAttr())
+            resolution = (int(w), int(h))
+        else:
+            resolution = (DEFAULT_WIDTH, max(1, int(round(DEFAULT_WIDTH * v_ap / h_ap))))
+        if settings is not None:
+            policy = str(self.get(settings.GetAspectRatioConformPolicyAttr(), "expandAperture"))
+            if policy in CONFORM_POLICIES:
+                conform = policy
+            else:
+                self.warn(settings.GetPrim(), f"aspectRatioConformPolicy {policy} is not supported: expandAperture used")
+            if float(self.get(settings.GetPixelAspectRatioAttr(), 1.0)) != 1.0:
+                self.warn(settings.GetPrim(), "non-square pixels are not supported: pixelAspectRatio 1 used")
+        if resolution[0] <= 0 or resolution[1] <= 0:
+            raise SceneError(f"{self.where}: {settings.GetPath()}: resolution must be positive, got {resolution}")
+        return resolution, conform
 
     def read_camera(self, prim, settings):
         UsdGeom = self.UsdGeom
@@ -434,24 +509,8 @@ class _StageReader(MeshReading, SurfaceShading):
             # USD's fallback near plane (1 unit) would cut the first unit of the medium off every camera ray
             self.warn(prim, f"the camera sits in a medium and has no authored clippingRange: near plane 0 used, not USD's fallback {authored(near)}, so the medium starts at the lens")
             near = 0.0
-        if cam.GetFStopAttr().HasAuthoredValue() and float(self.get(cam.GetFStopAttr(), 0.0)) > 0:
-            self.warn(prim, "depth of field (fStop) is not supported: rendered as a pinhole")
-        conform = "expandAperture"
-        if settings is not None and settings.GetResolutionAttr().HasAuthoredValue():
-            w, h = self.get(settings.GetResolutionAttr())
-            resolution = (int(w), int(h))
-        else:
-            resolution = (DEFAULT_WIDTH, max(1, int(round(DEFAULT_WIDTH * v_ap / h_ap))))
-        if settings is not None:
-            policy = str(self.get(settings.GetAspectRatioConformPolicyAttr(), "expandAperture"))
-            if policy in CONFORM_POLICIES:
-                conform = policy
-            else:
-                self.warn(settings.GetPrim(), f"aspectRatioConformPolicy {policy} is not supported: expandAperture used")
-            if float(self.get(settings.GetPixelAspectRatioAttr(), 1.0)) != 1.0:
-                self.warn(settings.GetPrim(), "non-square pixels are not supported: pixelAspectRatio 1 used")
-        if resolution[0] <= 0 or resolution[1] <= 0:
-            raise SceneError(f"{self.where}: {settings.GetPath()}: resolution must be positive, got {resolution}")
+        lens_radius, focus_distance = self.read_lens(prim, cam, settings, focal)
+        resolution, conform = self.film(settings, h_ap, v_ap)
         return Camera(
             to_world=self.world(prim),
             focal_length=focal,
@@ -464,7 +523,77 @@ class _StageReader(MeshReading, SurfaceShading):
             far=float(far),
             conform=conform,
             name=str(prim.GetPath()),
+            lens_radius=lens_radius,
+            focus_distance=focus_distance,
+            motion=self.camera_motion(prim, cam, settings),
         )
+
+    def read_lens(self, prim, cam, settings, focal):
+        """(lens radius, focus distance) in scene units: a thin lens of focal length focalLength / 10 at fStop; (0, 1) a pinhole."""
+        f_stop = float(self.get(cam.GetFStopAttr(), 0.0))
+        if not f_stop > 0 or (settings is not None and self.get(settings.GetDisableDepthOfFieldAttr(), False)):
+            return 0.0, 1.0  # fStop 0 is USD's "no depth of field"
+        focus = float(self.get(cam.GetFocusDistanceAttr(), 0.0))
+        if not (math.isfinite(f_stop) and math.isfinite(focus) and focus > 0):
+            self.warn(prim, f"fStop {authored(f_stop)} with focusDistance {authored(focus)} (it must be positive and finite): rendered as a pinhole")
+            return 0.0, 1.0
+        return APERTURE_UNIT * focal / (2.0 * f_stop), focus
+
+    def camera_motion(self, prim, cam, settings):
+        """(K, 4, 4) camera transforms evenly spaced over the shutter interval, or None when the camera does not move in it.
+
+        The shutter (shutter:open, shutter:close) is relative to the frame's time code; a still stage, a closed
+        shutter, or render settings' disableMotionBlur or instantaneousShutter mean no motion blur at all.
+        """
+        if self.time_value is None:
+            return None
+        if settings is not None and (self.get(settings.GetDisableMotionBlurAttr(), False) or self.get(settings.GetInstantaneousShutterAttr(), False)):
+            return None
+        shutter_open, shutter_close = float(self.get(cam.GetShutterOpenAttr(), 0.0)), float(self.get(cam.GetShutterCloseAttr(), 0.0))
+        if not shutter_close > shutter_open:
+            return None
+        t0, t1 = self.time_value + shutter_open, self.time_value + shutter_close
+        self.warn_unblurred_motion(prim, t0, t1)
+        from pxr import Gf
+
+        interval = Gf.Interval(t0, t1)
+        samples = set()
+        ancestor = prim
+        while ancestor and not ancestor.IsPseudoRoot():
+            if ancestor.IsA(self.UsdGeom.Xformable):
+                samples.update(self.UsdGeom.Xformable(ancestor).GetTimeSamplesInInterval(interval))
+            ancestor = ancestor.GetParent()
+        count = int(min(MAX_CAMERA_KEYS, max(MIN_CAMERA_KEYS, 4 * (len(samples) + 1) + 1)))
+        times = np.linspace(t0, t1, count)
+        keys = np.stack([np.array(self.UsdGeom.XformCache(self.Usd.TimeCode(float(t))).GetLocalToWorldTransform(prim), dtype=np.float64).reshape(4, 4) for t in times])
+        if np.all(keys == keys[0]):
+            return None
+        return keys
+
+    def warn_unblurred_motion(self, camera, t0, t1):
+        """Warn, with a count, about the prims that move or deform during the shutter: only the camera's motion is blurred."""
+        UsdGeom, UsdLux, UsdSkel = self.UsdGeom, self.UsdLux, self.UsdSkel
+        at_open, at_close = UsdGeom.XformCache(self.Usd.TimeCode(t0)), UsdGeom.XformCache(self.Usd.TimeCode(t1))
+        moving, deforming = [], []
+        for prim in self.stage.Traverse():
+            if prim.IsA(UsdSkel.Animation):
+                if any(attr.GetNumTimeSamples() > 1 and attr.Get(t0) != attr.Get(t1) for attr in prim.GetAttributes()):
+                    deforming.append(prim)
+                continue
+            if prim == camera or not (prim.IsA(UsdGeom.Gprim) or prim.IsA(UsdGeom.PointInstancer) or prim.HasAPI(UsdLux.LightAPI)):
+                continue
+            if at_open.GetLocalToWorldTransform(prim) != at_close.GetLocalToWorldTransform(prim):
+                moving.append(prim)
+            elif prim.IsA(UsdGeom.PointBased) or prim.IsA(UsdGeom.PointInstancer):
+                names = ("points",) if prim.IsA(UsdGeom.PointBased) else ("positions", "orientations", "scales", "protoIndices")
+                attrs = [prim.GetAttribute(n) for n in names]
+                if any(a and a.ValueMightBeTimeVarying() and a.Get(t0) != a.Get(t1) for a in attrs):
+                    deforming.append(prim)
+        when = f"time code {self.time_value:g}"
+        if moving:
+            self.warn(moving[0], f"moves during the shutter interval: only the camera's motion is blurred, this is rendered as it is at {when}", "prims", len(moving))
+        if deforming:
+            self.warn(deforming[0], f"deforms during the shutter interval: only the camera's motion is blurred, this is rendered as it is at {when}", "prims", len(deforming))
 
     # -- lights ----------------------------------------------------------
 
