@@ -28,6 +28,7 @@ from ..kernels.medium import MAX_CROSSINGS
 from ..kernels.qmc import DEFAULT_SAMPLER, resolve_sampler
 from ..kernels.render_kernel import render_inputs, render_kernel
 from ..runtime import init_warp
+from .aovs import FirstHitOutputs, resolve_aovs
 from .schedule import PassRunner, PassSizer
 from .techniques import DEFAULT_TECHNIQUE, resolve_technique
 
@@ -73,14 +74,18 @@ class Renderer:
     Either way they depend only on (seed, pixel, sample index).
     ``verbose`` leaves Warp's banner and module-load lines on (None: the
     ``WARPMEDIA_VERBOSE`` environment variable; quiet by default).
+    ``aovs`` names first-hit outputs to render beside the beauty, over the same
+    camera samples (``"albedo"``, ``"normal"``, ``"depth"``, ``"alpha"``; a list or a
+    comma-separated string): ``aov_images`` holds them (``renderer/aovs.py``).
     """
 
-    def __init__(self, scene, technique=DEFAULT_TECHNIQUE, max_depth=1, seed=0, threads=None, resolution=None, device="cpu", sigma_t_mode="mean", verbose=None, sampler=DEFAULT_SAMPLER):
+    def __init__(self, scene, technique=DEFAULT_TECHNIQUE, max_depth=1, seed=0, threads=None, resolution=None, device="cpu", sigma_t_mode="mean", verbose=None, sampler=DEFAULT_SAMPLER, aovs=()):
         if int(max_depth) < 1:
             raise ValueError(f"max_depth must be >= 1, got {max_depth}")
         self.technique = technique
         self.iso, self.aniso, self.mis = resolve_technique(technique)
         self.sampler = resolve_sampler(sampler)
+        self.aov_names = resolve_aovs(aovs)
         self.max_depth = int(max_depth)
         self.seed = int(seed)
         self.threads = int(threads) if threads else (os.cpu_count() or 1)
@@ -93,7 +98,7 @@ class Renderer:
         t0 = time.perf_counter()
         self.scene = DeviceScene(scene, resolution=resolution, device=device, sigma_t_mode=sigma_t_mode)
         self.width, self.height = self.scene.width, self.scene.height
-        self.timings = {"upload": time.perf_counter() - t0, "compile": 0.0, "render": 0.0}
+        self.timings = {"upload": time.perf_counter() - t0, "compile": 0.0, "render": 0.0, "aovs": 0.0}
         self.accum = np.zeros((self.height * self.width, 3), dtype=np.float64)
         self.spp = 0
         self.interrupted = False
@@ -103,12 +108,18 @@ class Renderer:
         self._kernel = None
         # the pass runner (its worker threads and recorded launches) is kept from one render call to the next
         self._runner = None
+        self._aovs = FirstHitOutputs(self.aov_names, self.width, self.height, self.threads, device) if self.aov_names else None
 
     @property
     def image(self):
         """The image so far: float32 (H, W, 3), linear radiance (zeros before the first pass)."""
         img = self.accum / max(self.spp, 1)
         return img.reshape(self.height, self.width, 3).astype(np.float32)
+
+    @property
+    def aov_images(self):
+        """{name: float32 image} of the AOVs asked for (albedo and normal (H, W, 3), depth and alpha (H, W)); {} without."""
+        return {} if self._aovs is None else self._aovs.images(self.spp)
 
     @property
     def samples_per_second(self):
@@ -156,15 +167,29 @@ class Renderer:
                 count = sizer.next_count(self.spp)
                 if count <= 0:
                     break
+                # a pass's AOVs first, kept aside: a pass counts only when its beauty and its AOVs are both done
+                aov_sums, aov_seconds = None, 0.0
+                if self._aovs is not None:
+                    t_aovs = time.perf_counter()
+                    try:
+                        aov_sums = self._aovs.pass_sums(self.scene, self.seed, self.spp, count, self.sampler)
+                    except KeyboardInterrupt:
+                        self.interrupted = True
+                        break
+                    aov_seconds = time.perf_counter() - t_aovs
                 t_pass = time.perf_counter()
                 try:
                     runner.accumulate(kernel, self.scene, self.seed, self.spp, count, self.max_depth, self.accum, self.sampler)
                 except KeyboardInterrupt:
                     self.interrupted = True
                     break
-                self.spp += count
                 seconds = time.perf_counter() - t_pass
                 self.timings["render"] += seconds
+                if aov_sums is not None:
+                    self._aovs.add(aov_sums)
+                    self.timings["aovs"] += aov_seconds
+                    seconds += aov_seconds
+                self.spp += count
                 if progress is not None:
                     progress(self.spp - first_spp, None if spp is None else int(spp), sizer.elapsed(), self.samples_per_second, time_budget)
                 if sizer.done_pass(count, seconds):
@@ -186,6 +211,8 @@ class Renderer:
         if self._runner is not None:
             self._runner.close()
             self._runner = None
+        if self._aovs is not None:
+            self._aovs.close()
 
     def render_range(self, pixels=slice(None), samples=(0, 64), stop=None):
         """(sums float64 (n, 3), counts int64 (n,)) of pixels ``pixels`` (a slice of the row-major image) over samples ``start .. start + count - 1``.
