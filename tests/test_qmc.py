@@ -17,6 +17,8 @@
   over the image at 4.
 """
 
+import inspect
+
 import numpy as np
 import pytest
 import warp as wp
@@ -335,7 +337,8 @@ def test_defaults_agree():
     from warpmedia.kernels.qmc import DEFAULT_SAMPLER
 
     assert main.SAMPLERS == SAMPLERS
-    assert main.DEFAULT_SAMPLER == DEFAULT_SAMPLER == Job(scene="s", spp=1, technique="t").sampler == wm.Renderer.__init__.__defaults__[-1]
+    renderer_default = inspect.signature(wm.Renderer.__init__).parameters["sampler"].default
+    assert main.DEFAULT_SAMPLER == DEFAULT_SAMPLER == Job(scene="s", spp=1, technique="t").sampler == renderer_default
 
 
 def test_the_command_line_renders_with_the_sampler_asked_for_and_records_it(tmp_path):

@@ -14,7 +14,7 @@ _EXPORTS = {
         "Camera", "DenseGrid", "DiskLight", "DistantLight", "DomeLight", "GridMedium", "Medium", "Mesh", "PointLight", "RectLight",
         "Scene", "SphereLight", "Spot", "Texture", "rect_light",
     )},
-    **{name: "warpmedia.renderer" for name in ("RenderWarning", "Renderer", "render")},
+    **{name: "warpmedia.renderer" for name in ("RenderWarning", "Renderer", "denoise", "render")},
     **{name: "warpmedia.usd" for name in ("SceneError", "SceneWarning", "load_usd")},
 }
 _SUBMODULES = ("cli", "device", "io", "kernels", "renderer", "sampling", "scene", "usd")

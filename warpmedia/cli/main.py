@@ -67,6 +67,19 @@ def parse_frame(text):
         raise argparse.ArgumentTypeError(f"a frame is a USD time code (a number), got {text!r}") from None
 
 
+# warpmedia.kernels.aovs.AOV_NAMES, spelled out so that --help needs no Warp import (a test keeps them equal)
+AOV_NAMES = ("albedo", "normal", "depth", "alpha")
+
+
+def parse_aovs(text):
+    """albedo,normal,... -> the AOV names, in AOV_NAMES order."""
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    unknown = [n for n in names if n not in AOV_NAMES]
+    if unknown or not names:
+        raise argparse.ArgumentTypeError(f"unknown AOV {unknown[0]!r}; valid AOVs: {', '.join(AOV_NAMES)}" if unknown else "give at least one AOV")
+    return tuple(n for n in AOV_NAMES if n in names)
+
+
 FRAME_FIELD = re.compile(r"#+")
 DEFAULT_FRAME_FIELD = "####"
 
@@ -113,7 +126,17 @@ def build_parser():
         help=f"where a sample's numbers come from: Owen-scrambled Sobol' points for the pixel jitter, the light choice and point and the distance, or independent random numbers (default {DEFAULT_SAMPLER})",
     )
     r.add_argument("--resolution", type=parse_resolution, metavar="WxH", help="image size, overriding the stage's render settings")
-    r.add_argument("--camera", metavar="PRIM_PATH", help="the camera prim to render from")
+    r.add_argument("--camera", metavar="PRIM_PATH", help="the camera prim to render from, or 'auto': frame the stage's bounds as usdview does (the default when the stage has no camera)")
+    r.add_argument(
+        "--aov", type=parse_aovs, default=(), metavar="LIST",
+        help=f"first-hit outputs to write as layers of the EXR, a comma-separated list of {', '.join(AOV_NAMES)} "
+        "(channels A, 'Denoising Albedo.RGB', Normal.XYZ, Depth.Z, as Cycles names them; docs/usd-conventions.md)",
+    )
+    r.add_argument(
+        "--denoise", action="store_true",
+        help="denoise the image with Intel Open Image Denoise guided by the albedo and normal AOVs "
+        "(pip install 'warpmedia[denoise]'); the noisy image is kept as the EXR's 'Noisy Image' layer",
+    )
     r.add_argument("--threads", type=positive_int, metavar="K", help="worker threads (default: every core)")
     r.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0)")
     frames = r.add_mutually_exclusive_group()
@@ -203,15 +226,20 @@ def check_range_options(args):
         raise BadInput("--tiles needs --scheduler (tiles are tasks on a Dask cluster)")
     if args.scheduler and args.samples:
         raise BadInput("--samples renders one partial frame here: not with --scheduler")
+    if (args.aov or args.denoise) and (args.scheduler or args.samples):
+        raise BadInput(f"{'--aov' if args.aov else '--denoise'} renders the whole frame here: not with --samples or --scheduler")
 
 
 def render_frames(args, plan, pending):
     INTERRUPTS.pause_at("import")
-    from warpmedia.renderer import resolve_technique
+    from warpmedia.renderer import DenoiserMissing, resolve_technique
+    from warpmedia.renderer.denoiser import require_denoiser
 
     try:
         resolve_technique(args.technique)
-    except ValueError as e:
+        if args.denoise:
+            require_denoiser()  # before any work: the extra may be missing
+    except (ValueError, DenoiserMissing) as e:
         raise BadInput(str(e)) from None
     INTERRUPTS.pause_at("load")
     stage = INTERRUPTS.run(lambda: open_scene(args.scene))
@@ -232,7 +260,10 @@ def render_frame(args, scene, label=None):
     from warpmedia.renderer import Renderer
 
     try:
-        renderer = INTERRUPTS.run(lambda: Renderer(scene, technique=args.technique, max_depth=args.max_depth, seed=args.seed, threads=args.threads, resolution=args.resolution, sampler=args.sampler))
+        aovs = tuple(dict.fromkeys(args.aov + (("albedo", "normal") if args.denoise else ())))  # the denoiser's guides
+        renderer = INTERRUPTS.run(
+            lambda: Renderer(scene, technique=args.technique, max_depth=args.max_depth, seed=args.seed, threads=args.threads, resolution=args.resolution, sampler=args.sampler, aovs=aovs)
+        )
     except ValueError as e:
         raise BadInput(f"{args.scene}: {e}") from None
     INTERRUPTS.pause_at("compile")
@@ -279,9 +310,19 @@ def write_frame(args, renderer, frame, outputs, exr, png):
     if frame is not None:
         attributes["warpmedia:frame"] = float(frame)
     image = renderer.image
+    aov_images = renderer.aov_images
+    layers = {name: aov_images[name] for name in args.aov}
+    if args.aov:
+        attributes["warpmedia:aovs"] = ",".join(args.aov)
+    if args.denoise:
+        from warpmedia.renderer import denoise
+
+        layers["noisy"] = image
+        image = denoise(image, aov_images["albedo"], aov_images["normal"])
+        attributes["warpmedia:denoised"] = "Intel Open Image Denoise (RT, hdr), albedo and normal guides; the noisy image is the 'Noisy Image' layer"
     INTERRUPTS.deferred = True
     try:
-        outputs.write_exr(exr, image, attributes, half=args.half)
+        outputs.write_exr(exr, image, attributes, half=args.half, layers=layers)
         if png:
             outputs.write_png(png, tonemap_srgb(image))
         outputs.commit()

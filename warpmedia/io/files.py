@@ -14,6 +14,20 @@ import zlib
 import numpy as np
 
 
+# the layers of a render's EXR beside its beauty (R, G, B), named as Blender's Cycles names its passes in a
+# multilayer EXR, without the view layer's prefix (docs/usd-conventions.md, "Outputs", has the Karma names):
+# name -> channels. With half floats, the colour channels (RGB, RGBA) are half and the data channels (normal,
+# depth) stay float32, as Blender writes them.
+EXR_LAYERS = {
+    "alpha": ("A",),
+    "albedo": ("Denoising Albedo.R", "Denoising Albedo.G", "Denoising Albedo.B"),
+    "normal": ("Normal.X", "Normal.Y", "Normal.Z"),
+    "depth": ("Depth.Z",),
+    "noisy": ("Noisy Image.R", "Noisy Image.G", "Noisy Image.B"),  # the beauty before denoising
+}
+HALF_LAYERS = ("alpha", "albedo", "noisy")
+
+
 class OutputError(OSError):
     """An output path that cannot be written. The message names the path."""
 
@@ -57,8 +71,8 @@ class PendingOutputs:
             self.discard()
             raise
 
-    def write_exr(self, path, image, attributes=None, half=False):
-        self._write(path, lambda tmp: _write_exr_file(tmp, image, attributes, half))
+    def write_exr(self, path, image, attributes=None, half=False, layers=None):
+        self._write(path, lambda tmp: _write_exr_file(tmp, image, attributes, half, layers))
 
     def write_png(self, path, rgb8):
         self._write(path, lambda tmp: _write_png_file(tmp, rgb8))
@@ -129,50 +143,77 @@ def _set_mode(tmp, path):
         os.chmod(tmp, 0o666 & ~umask)
 
 
-def write_exr(path, image, attributes=None, half=False):
-    """Write an (H, W, 3) image as an RGB OpenEXR file (float32, or half with ``half``).
+def write_exr(path, image, attributes=None, half=False, layers=None):
+    """Write an (H, W, 3) image as an OpenEXR file (float32, or half with ``half``), with AOV ``layers`` beside it.
 
-    ``attributes`` is a dict of extra header attributes (str, int or float values).
+    ``attributes`` is a dict of extra header attributes (str, int or float values). ``layers`` maps names of
+    ``EXR_LAYERS`` to (H, W) or (H, W, k) images, written under that table's channel names.
     """
     shape = np.shape(image)
     if len(shape) != 3 or shape[2] != 3:
         raise ValueError(f"an EXR image must be (H, W, 3), got {shape}")
     with PendingOutputs([path]) as outputs:
-        outputs.write_exr(path, image, attributes, half)
+        outputs.write_exr(path, image, attributes, half, layers)
         outputs.commit()
 
 
-def _write_exr_file(tmp, image, attributes, half):
+def exr_channels(image, layers=None, half=False):
+    """The OpenEXR channel dict of a beauty image and its layers (see ``EXR_LAYERS``)."""
+    colour = np.float16 if half else np.float32
+    channels = {"RGB": np.ascontiguousarray(np.asarray(image, dtype=colour))}
+    for name, layer in (layers or {}).items():
+        if name not in EXR_LAYERS:
+            raise ValueError(f"unknown EXR layer {name!r}; known: {', '.join(EXR_LAYERS)}")
+        names = EXR_LAYERS[name]
+        a = np.asarray(layer, dtype=colour if name in HALF_LAYERS else np.float32)
+        a = a.reshape(a.shape[0], a.shape[1], -1)
+        if a.shape[:2] != np.shape(image)[:2] or a.shape[2] != len(names):
+            raise ValueError(f"layer {name} must be {np.shape(image)[0]}x{np.shape(image)[1]} with {len(names)} channels, got {a.shape}")
+        for k, channel in enumerate(names):
+            channels[channel] = np.ascontiguousarray(a[..., k])
+    return channels
+
+
+def _write_exr_file(tmp, image, attributes, half, layers=None):
     import OpenEXR
 
-    img = np.ascontiguousarray(np.asarray(image, dtype=np.float16 if half else np.float32))
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
     for key, value in (attributes or {}).items():
         header[key] = value if isinstance(value, (int, float, str)) else str(value)
-    with OpenEXR.File(header, {"RGB": img}) as f:
+    with OpenEXR.File(header, exr_channels(image, layers, half)) as f:
         f.write(tmp)
 
 
-def read_exr(path):
-    """(image float32 (H, W, 3), header dict) of an RGB OpenEXR file."""
+def _read_channels(path):
     import OpenEXR
 
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise OutputError(f"{path}: no such file")
     try:
-        with OpenEXR.File(path) as f:
-            header = dict(f.header())
-            channels = f.channels()
-            if "RGB" in channels:
-                img = np.asarray(channels["RGB"].pixels, dtype=np.float32)
-            else:
-                img = np.stack([np.asarray(channels[c].pixels, dtype=np.float32) for c in ("R", "G", "B")], axis=-1)
-    except KeyError:
-        raise OutputError(f"{path}: not an RGB image") from None
+        with OpenEXR.File(path, separate_channels=True) as f:
+            return dict(f.header()), {name: np.asarray(c.pixels, dtype=np.float32) for name, c in f.channels().items()}
     except Exception as e:  # the OpenEXR bindings raise plain exceptions for unreadable files
         raise OutputError(f"{path}: cannot read OpenEXR file: {e}") from None
-    return img, header
+
+
+def read_exr(path):
+    """(image float32 (H, W, 3), header dict) of an OpenEXR file's R, G and B channels (its beauty)."""
+    header, channels = _read_channels(path)
+    if not all(c in channels for c in "RGB"):
+        raise OutputError(f"{os.fspath(path)}: not an RGB image")
+    return np.stack([channels[c] for c in "RGB"], axis=-1), header
+
+
+def read_exr_layers(path):
+    """{layer name: float32 image} of the ``EXR_LAYERS`` an OpenEXR file has ((H, W) for one channel, else (H, W, k))."""
+    _, channels = _read_channels(path)
+    layers = {}
+    for name, names in EXR_LAYERS.items():
+        if all(c in channels for c in names):
+            stacked = np.stack([channels[c] for c in names], axis=-1)
+            layers[name] = stacked[..., 0] if len(names) == 1 else stacked
+    return layers
 
 
 def tonemap_srgb(image, exposure=0.0):
