@@ -26,13 +26,12 @@ own stream, after the camera's numbers.
 import warp as wp
 
 from ..device.structs import SceneData
-from .camera import camera_frame, camera_numbers, camera_ray
+from .camera import camera_frame, camera_numbers, camera_ray, sample_state
 from .geometry import facing_normal
 from .integrator import clip_to_seen_light
 from .medium import MAX_CROSSINGS, SEGMENT_ESCAPE, SEGMENT_SURFACE, transmittance_over, walk_begin, walk_next_segment
-from .qmc import PixelSample, pixel_sample
+from .qmc import PixelSample
 from .rgb import mean3
-from .rng import sample_stream
 from .surface import shading_normal, surface_albedo
 
 wp.set_module_options({"enable_backward": False})
@@ -118,10 +117,7 @@ def aov_kernel(
         n = wp.vec3(0.0, 0.0, 0.0)
         dha = wp.vec3(0.0, 0.0, 0.0)
         for s in range(sample_count):
-            rng = sample_stream(seed, pixel, sample_start + s)
-            qs = PixelSample()
-            if sobol != 0:
-                qs = pixel_sample(seed, pixel, sample_start + s)
+            rng, qs = sample_state(seed, pixel, sample_start + s, sobol)
             hit = first_hit(scene, px, py, qs, sobol, rng)
             a = a + hit.albedo
             n = n + hit.normal

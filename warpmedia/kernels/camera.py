@@ -20,8 +20,8 @@ import warpmedia.sampling as ws
 
 from ..constants import FLOAT_INF
 from ..device.structs import CameraData, SceneData
-from .qmc import DECISION_CAMERA, DECISION_LENS, DECISION_TIME, PixelSample, sobol_1d, sobol_2d
-from .rng import uniform
+from .qmc import DECISION_CAMERA, DECISION_LENS, DECISION_TIME, PixelSample, pixel_sample, sobol_1d, sobol_2d
+from .rng import sample_stream, uniform
 
 wp.set_module_options({"enable_backward": False})
 
@@ -44,6 +44,16 @@ class CameraFrame:
 @wp.func
 def camera_moves(cam: wp.ref[CameraData]) -> wp.bool:
     return cam.key_count > 1
+
+
+@wp.func
+def sample_state(seed: int, pixel: int, index: int, sobol: int):
+    """(PCG stream, Sobol' coordinates) of camera sample ``index`` of a pixel; the coordinates only with ``sobol``."""
+    rng = sample_stream(seed, pixel, index)
+    qs = PixelSample()
+    if sobol != 0:
+        qs = pixel_sample(seed, pixel, index)
+    return rng, qs
 
 
 @wp.func

@@ -23,13 +23,12 @@ import warpmedia.sampling as ws
 
 from ..device.structs import COUNTER_NONFINITE, SceneData
 from .distant import DEFENSIVE_SHARE, no_light_point, sample_distant_product
-from .camera import camera_numbers
+from .camera import camera_numbers, sample_state
 from .integrator import camera_sample
 from .lights import LightSample
 from .medium import MediumSegment
-from .qmc import SAMPLER_CODES, PixelSample, continuous_mixture_u, pixel_sample, resolve_sampler
+from .qmc import SAMPLER_CODES, continuous_mixture_u, resolve_sampler
 from .rgb import all_finite
-from .rng import sample_stream
 
 _CACHE = {}
 # the render kernel's parameters that a pass sets anew on a recorded launch (Launch.set_param_by_name)
@@ -170,10 +169,7 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
             py = float(pixel // scene.width)
             total = wp.vec3(0.0, 0.0, 0.0)
             for s in range(sample_count):
-                rng = sample_stream(seed, pixel, sample_start + s)
-                qs = PixelSample()
-                if sobol != 0:
-                    qs = pixel_sample(seed, pixel, sample_start + s)
+                rng, qs = sample_state(seed, pixel, sample_start + s, sobol)
                 cs = camera_numbers(scene, px, py, qs, sobol, rng)
                 value = camera_sample(scene, cs, max_depth, qs, sobol, rng, segment_distance, tracks_distance)
                 # a non-finite sample would poison the pixel for good: it is dropped, and counted
