@@ -133,3 +133,11 @@ def test_write_exr_checks_its_layers(tmp_path):
         write_exr(tmp_path / "x.exr", image, layers={"depth": image})
     write_exr(tmp_path / "x.exr", image, layers={"depth": np.full((4, 5), DEPTH)})
     assert read_exr_layers(tmp_path / "x.exr")["depth"].shape == (4, 5)
+
+
+def test_aovs_of_a_partial_render_are_refused_in_one_line(box_stage, tmp_path):
+    """A partial render writes sums and counts of the beauty only: --aov and --denoise say so before any work."""
+    for option in (("--aov", "albedo"), ("--denoise",)):
+        result = run("render", box_stage, "-o", tmp_path / "part.exr", "--samples", "0:4", *option)
+        lines = result.stderr.strip().splitlines()
+        assert result.returncode == 2 and len(lines) == 1 and option[0] in lines[0] and "--samples" in lines[0], result.stderr
