@@ -213,7 +213,7 @@ def test_render_settings_turn_depth_of_field_and_motion_blur_off(tmp_path):
     path.write_text(CAMERA_STAGE.format(lens=lens, settings=settings))
     scene, warns = load_with_warnings(path, time=1)
     assert scene.camera.lens_radius == 0.0 and scene.camera.motion is None
-    assert not any("shutter" in w for w in warns)
+    assert not any("shutter" in w for w in warns)  # motion blur is off: nothing to warn about
 
 
 def test_motion_that_is_not_blurred_is_named_with_a_count(tmp_path):
@@ -222,7 +222,7 @@ def test_motion_that_is_not_blurred_is_named_with_a_count(tmp_path):
     path.write_text(CAMERA_STAGE.format(lens="float shutter:close = 0.5", settings=""))
     scene, warns = load_with_warnings(path, time=1)
     assert scene.camera.motion is None  # the camera itself does not move
-    assert any("/Box" in w and "moves during the shutter interval" in w and "time code 1" in w for w in warns), warns
+    assert any("/Box" in w and "moving during the shutter interval, not blurred" in w and "time code 1" in w for w in warns), warns
 
 
 @pytest.mark.parametrize("up_axis", ["Y", "Z"])
@@ -264,3 +264,24 @@ def SphereLight "Lamp"
     assert 2 * math.degrees(math.atan(cam.vertical_aperture / 2 / cam.focal_length)) == pytest.approx(60.0)
     _, named = load_with_warnings(path, camera="auto")
     assert not any("no camera" in w for w in named)
+
+
+def test_deforming_points_and_instancers_are_counted_unblurred():
+    from pxr import Usd, UsdGeom, Vt
+
+    stage = Usd.Stage.CreateInMemory()
+    cam = UsdGeom.Camera.Define(stage, "/Cam")
+    cam.AddTranslateOp().Set((0, 0, 5))
+    cam.GetShutterCloseAttr().Set(0.5)
+    mesh = UsdGeom.Mesh.Define(stage, "/Flag")
+    mesh.GetFaceVertexCountsAttr().Set([3])
+    mesh.GetFaceVertexIndicesAttr().Set([0, 1, 2])
+    mesh.GetPointsAttr().Set(Vt.Vec3fArray([(0, 0, 0), (1, 0, 0), (0, 1, 0)]), 1)
+    mesh.GetPointsAttr().Set(Vt.Vec3fArray([(0, 0, 0), (2, 0, 0), (0, 1, 0)]), 2)
+    instancer = UsdGeom.PointInstancer.Define(stage, "/Swarm")
+    instancer.GetPrototypesRel().SetTargets([UsdGeom.Sphere.Define(stage, "/Swarm/Ball").GetPath()])
+    instancer.GetProtoIndicesAttr().Set([0])
+    instancer.GetPositionsAttr().Set(Vt.Vec3fArray([(0, 0, 0)]), 1)
+    instancer.GetPositionsAttr().Set(Vt.Vec3fArray([(1, 0, 0)]), 2)
+    _, warns = load_with_warnings(stage, time=1)
+    assert any(w.startswith(f"{stage.GetRootLayer().identifier}: 2 prims: deforming during the shutter interval") and "/Flag" in w for w in warns), warns

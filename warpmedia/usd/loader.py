@@ -589,11 +589,10 @@ class _StageReader(MeshReading, SurfaceShading):
                 attrs = [prim.GetAttribute(n) for n in names]
                 if any(a and a.ValueMightBeTimeVarying() and a.Get(t0) != a.Get(t1) for a in attrs):
                     deforming.append(prim)
-        when = f"time code {self.time_value:g}"
-        if moving:
-            self.warn(moving[0], f"moves during the shutter interval: only the camera's motion is blurred, this is rendered as it is at {when}", "prims", len(moving))
-        if deforming:
-            self.warn(deforming[0], f"deforms during the shutter interval: only the camera's motion is blurred, this is rendered as it is at {when}", "prims", len(deforming))
+        for prims, kind in ((moving, "moving"), (deforming, "deforming")):
+            if prims:
+                message = f"{kind} during the shutter interval, not blurred (only the camera's motion is): rendered as at time code {self.time_value:g}"
+                self.warn(prims[0], message, "prims", len(prims))
 
     # -- lights ----------------------------------------------------------
 
