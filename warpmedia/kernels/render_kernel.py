@@ -28,12 +28,12 @@ import warpmedia.sampling as ws
 
 from ..device.structs import COUNTER_NONFINITE, COUNTER_OUTLIERS, SceneData
 from .distant import DEFENSIVE_SHARE, no_light_point, sample_distant_product
+from .camera import camera_numbers, sample_state
 from .integrator import camera_sample
 from .lights import LightSample
 from .medium import MediumSegment
-from .qmc import DECISION_CAMERA, SAMPLER_CODES, PixelSample, continuous_mixture_u, pixel_sample, resolve_sampler, sobol_2d
+from .qmc import SAMPLER_CODES, continuous_mixture_u, resolve_sampler
 from .rgb import all_finite, luminance
-from .rng import sample_stream, uniform
 
 _CACHE = {}
 # a camera sample is counted as an outlier when its luminance exceeds this many times its pixel's mean
@@ -195,19 +195,9 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
             py = float(pixel // scene.width)
             total = wp.vec3(0.0, 0.0, 0.0)
             for s in range(sample_count):
-                rng = sample_stream(seed, pixel, sample_start + s)
-                qs = PixelSample()
-                jx = float(0.0)
-                jy = float(0.0)
-                if sobol != 0:
-                    qs = pixel_sample(seed, pixel, sample_start + s)
-                    jitter = sobol_2d(qs, DECISION_CAMERA)
-                    jx = jitter[0]
-                    jy = jitter[1]
-                else:
-                    jx = uniform(rng)
-                    jy = uniform(rng)
-                value = camera_sample(scene, px + jx, py + jy, max_depth, qs, sobol, rng, segment_distance, tracks_distance, samples_distant_product)
+                rng, qs = sample_state(seed, pixel, sample_start + s, sobol)
+                cs = camera_numbers(scene, px, py, qs, sobol, rng)
+                value = camera_sample(scene, cs, max_depth, qs, sobol, rng, segment_distance, tracks_distance, samples_distant_product)
                 # a non-finite sample would poison the pixel for good: it is dropped, and counted
                 if all_finite(value):
                     lum = luminance(value)
