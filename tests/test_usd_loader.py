@@ -331,7 +331,7 @@ def test_bad_media_are_errors_naming_the_shader(absorption, scattering, g, messa
         load(stage)
 
 
-def test_a_volume_shader_of_another_id_is_an_error():
+def test_a_volume_shader_of_another_id_is_warned_and_the_material_is_no_medium():
     stage = stage_with_camera()
     mat = UsdShade.Material.Define(stage, "/Odd")
     shader = UsdShade.Shader.Define(stage, "/Odd/Shader")
@@ -339,8 +339,9 @@ def test_a_volume_shader_of_another_id_is_an_error():
     mat.CreateVolumeOutput().ConnectToSource(shader.ConnectableAPI(), "volume")
     vol = UsdVol.Volume.Define(stage, "/Fog")
     mg.bind(vol, mat)
-    with pytest.raises(SceneError, match="/Odd.*PxrVolume"):
-        load(stage)
+    scene, messages = load(stage)
+    assert scene.global_medium is None and not scene.media
+    assert sum("/Odd" in m and "PxrVolume" in m and "surface only" in m for m in messages) == 1, messages
 
 
 def test_z_up_stages_keep_world_positions():

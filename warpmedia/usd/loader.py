@@ -29,7 +29,7 @@ import numpy as np
 from ..scene.model import Camera, DiskLight, DistantLight, DomeLight, Medium, Mesh, PointLight, RectLight, Scene, SphereLight, Spot
 from .geometry import transform_normals, transform_points, winding_number
 from .meshes import MeshReading
-from .shading import SurfaceShading, authored, have_image_library, material_path
+from .shading import SurfaceShading, asset_file, authored, have_image_library, material_path
 
 MEDIUM_SHADER_ID = "ND_anisotropic_vdf"
 DEFAULT_WIDTH = 640
@@ -213,8 +213,23 @@ class _StageReader(MeshReading, SurfaceShading):
     def get(self, attr, default=None):
         if not attr or not attr.IsValid():
             return default
-        value = attr.Get(self.time)
+        legacy = self.legacy_light_attr(attr)
+        value = (legacy or attr).Get(self.time)
         return default if value is None else value
+
+    def legacy_light_attr(self, attr):
+        """A light's attribute as USD before 21.02 wrote it (``intensity``, not ``inputs:intensity``), where only that is authored."""
+        name = attr.GetName()
+        if not name.startswith("inputs:") or attr.HasAuthoredValue():
+            return None
+        prim = attr.GetPrim()
+        if not prim.HasAPI(self.UsdLux.LightAPI):
+            return None
+        old = prim.GetAttribute(name[len("inputs:"):])
+        if not old or not old.HasAuthoredValue():
+            return None
+        self.warn(prim, "light attributes without the inputs: prefix (as USD before 21.02 wrote them) are read as their inputs: ones", "attributes")
+        return old
 
     def choose_time(self, time):
         """(Usd.TimeCode, float or None): ``time``; else startTimeCode if the stage is animated; else the default."""
@@ -489,6 +504,18 @@ class _StageReader(MeshReading, SurfaceShading):
             raise self.error(prim, f"light emission must be finite and non-negative, got {value.tolist()}")
         return value
 
+    def shapes_light(self, prim):
+        """Whether a ShapingAPI changes anything: a cone under 180 degrees, a focus, or an IES profile."""
+        if not prim.HasAPI(self.UsdLux.ShapingAPI):
+            return False
+        shaping = self.UsdLux.ShapingAPI(prim)
+        ies = shaping.GetShapingIesFileAttr()
+        return (
+            float(self.get(shaping.GetShapingConeAngleAttr(), 90.0)) < 180.0
+            or float(self.get(shaping.GetShapingFocusAttr(), 0.0)) > 0
+            or bool(ies and ies.HasAuthoredValue() and self.get(ies))
+        )
+
     def spot(self, prim, axis):
         UsdLux = self.UsdLux
         if not prim.HasAPI(UsdLux.ShapingAPI):
@@ -571,14 +598,14 @@ class _StageReader(MeshReading, SurfaceShading):
                 self.warn(prim, "a distant light wider than a hemisphere is clamped to 180 degrees")
                 angle = 180.0
             self.lights.append(DistantLight(forward, radiance, angle, name))
-            if prim.HasAPI(UsdLux.ShapingAPI):
-                self.warn(prim, "ShapingAPI on a distant light is not supported: ignored")
+            if self.shapes_light(prim):
+                self.warn(prim, "a ShapingAPI cone, focus or IES profile on a distant light is not supported: ignored")
 
     def read_dome(self, prim):
         """A DomeLight: uniform, or a lat-long map (other formats and unreadable maps warn and light uniformly)."""
         light = self.UsdLux.DomeLight(prim)
         texture = self.get(light.GetTextureFileAttr())
-        path = (texture.resolvedPath or texture.path) if texture is not None and texture.path else None
+        path = asset_file(texture) or None
         radiance = self.emitted(prim, self.UsdLux.LightAPI(prim), 1.0)
         fmt = str(self.get(light.GetTextureFormatAttr(), "automatic"))
         if path and fmt not in ("automatic", "latlong"):
@@ -602,7 +629,13 @@ class _StageReader(MeshReading, SurfaceShading):
         return any(m.interior_medium is not None and winding_number(m.vertices[m.triangles], point) > 0.5 for m in self.meshes)
 
     def check_lights(self):
-        """A stage that nothing lights renders black: say so."""
+        """A stage that nothing lights renders black: say so; and a global fog hides the lights at infinity."""
+        infinite = [light for light in self.lights if isinstance(light, DistantLight)] + self.dome_lights
+        if infinite and self.global_medium is not None and np.all(self.media[self.global_medium].sigma_t > 0):
+            self.warn(
+                self.media[self.global_medium].name,
+                f"a medium that fills the whole scene attenuates light from infinitely far away to zero: {len(infinite)} distant and dome light(s) light nothing (bound the fog to a mesh to let them in)",
+            )
         if self.lights or self.dome_lights or any(m.is_emissive for m in self.meshes):
             return
         self.warn(None, "the stage has no lights (no UsdLux light, no emissive surface): the image will be black")
@@ -735,19 +768,10 @@ class _StageReader(MeshReading, SurfaceShading):
         path = material_path(material)
         if path in self.medium_index:
             return self.medium_index[path]
-        outputs = [o for o in material.GetVolumeOutputs() if o.HasConnectedSource()]
-        if not outputs:
+        shader = self.medium_shader(material)
+        if shader is None:
+            self.medium_index[path] = None
             return None
-        shaders = []
-        for out in outputs:
-            src = out.GetConnectedSources()[0][0].source if out.GetConnectedSources()[0] else None
-            if src is not None:
-                shaders.append(self.UsdShade.Shader(src.GetPrim()))
-        ours = [s for s in shaders if s.GetIdAttr() and s.GetIdAttr().Get() == MEDIUM_SHADER_ID]
-        if not ours:
-            ids = ", ".join(str(s.GetIdAttr().Get()) for s in shaders) or "nothing"
-            raise self.error(material.GetPrim(), f"volume shader {ids} is not supported; a medium needs {MEDIUM_SHADER_ID}")
-        shader = ours[0]
 
         def color(name):
             inp = shader.GetInput(name)
@@ -768,6 +792,27 @@ class _StageReader(MeshReading, SurfaceShading):
         self.media.append(medium)
         self.medium_index[path] = len(self.media) - 1
         return self.medium_index[path]
+
+    def medium_shader(self, material):
+        """The material's ND_anisotropic_vdf volume shader, or None.
+
+        Any other volume output is not a medium: Omniverse's MDL materials connect
+        ``outputs:mdl:volume`` to the same shader as their surface (the MDL material's
+        own volume part, read with its surface); another volume shader is warned about.
+        """
+        shaders = []
+        for out in material.GetVolumeOutputs():
+            sources = out.GetConnectedSources()[0] if out.HasConnectedSource() else []
+            shaders += [self.UsdShade.Shader(source.source.GetPrim()) for source in sources]
+        ours = [s for s in shaders if s.GetIdAttr() and s.GetIdAttr().Get() == MEDIUM_SHADER_ID]
+        if ours:
+            return ours[0]
+        surfaces = {str(material.ComputeSurfaceSource(context)[0].GetPath()) for context in ("", "mdl", "mtlx")}
+        others = [s for s in shaders if str(s.GetPath()) not in surfaces and not s.GetSourceAsset("mdl")]
+        if others:
+            ids = ", ".join(sorted({str(s.GetIdAttr().Get() or s.GetPath()) for s in others}))
+            self.warn(material.GetPrim(), f"volume shader {ids} is not supported (a medium needs {MEDIUM_SHADER_ID}): the material is a surface only", "materials")
+        return None
 
     def read_volume(self, prim):
         vol = self.UsdVol.Volume(prim)

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..scene.model import Texture
+from . import assets
 
 SURFACE_INPUTS = {"diffuseColor": (0.18, 0.18, 0.18), "emissiveColor": (0.0, 0.0, 0.0), "opacity": 1.0}
 
@@ -112,9 +113,7 @@ def resolve_input(shader, name, default, time, texture_means):
 def texture_source(source, output, own, time, texture_means):
     """A TextureSource for a UsdUVTexture's ``output``, with its stand-in mean."""
     asset = _input_value(source, "file", time, None)
-    path = ""
-    if asset is not None:
-        path = asset.resolvedPath or asset.path
+    path = asset_file(asset)
     fallback_input = source.GetInput("fallback")
     fallback_authored = bool(fallback_input) and any(a.HasAuthoredValue() for a in _producers(fallback_input) if not _is_output(a))
     texture = Texture(
@@ -140,6 +139,13 @@ def texture_source(source, output, own, time, texture_means):
     else:
         texture.mean = np.array(own, dtype=np.float64).reshape(-1)
     return TextureSource(texture, str(source.GetPath()), False, fallback_authored)
+
+
+def asset_file(asset):
+    """A readable local file for an authored asset path (through Ar: inside a .usdz too), else the path as authored ('' for none)."""
+    if asset is None or not getattr(asset, "path", ""):
+        return ""
+    return assets.local_file(assets.resolve(asset)) or asset.path
 
 
 def pick_channels(rgba, output):
