@@ -12,7 +12,7 @@ __version__ = "0.1.0"
 _EXPORTS = {
     **{name: "warpmedia.scene" for name in (
         "Camera", "DenseGrid", "DiskLight", "DistantLight", "DomeLight", "GridMedium", "Medium", "Mesh", "PointLight", "RectLight",
-        "Scene", "SphereLight", "Spot", "Texture", "rect_light",
+        "Scene", "SphereLight", "Spot", "SurfaceModel", "Texture", "rect_light",
     )},
     **{name: "warpmedia.renderer" for name in ("RenderWarning", "Renderer", "render")},
     **{name: "warpmedia.usd" for name in ("SceneError", "SceneWarning", "load_usd")},

@@ -26,6 +26,10 @@ SOURCE_CONSTANT = wp.constant(0)  # the material's constant (SurfaceShading.albe
 SOURCE_COLORS = wp.constant(1)  # the mesh's per-corner displayColor
 SOURCE_TEXTURE = wp.constant(2)  # a texture record
 
+# SurfaceShading.workflow
+WORKFLOW_METALLIC = wp.constant(0)
+WORKFLOW_SPECULAR = wp.constant(1)
+
 # TextureRecord.wrap_s and wrap_t
 WRAP_REPEAT = wp.constant(0)
 WRAP_CLAMP = wp.constant(1)
@@ -74,6 +78,24 @@ class SurfaceShading:
     opacity_threshold: wp.float32  # > 0: a cut-out where opacity < threshold
     shading_normals: wp.int32  # 1: SceneData.corners holds this mesh's per-corner shading normals
     has_uvs: wp.int32
+    # the surface model beyond Lambert (kernels/bsdf.py); specular 0 keeps the Lambert surface alone
+    specular: wp.int32
+    workflow: wp.int32  # WORKFLOW_METALLIC or WORKFLOW_SPECULAR (UsdPreviewSurface's useSpecularWorkflow)
+    metallic: wp.float32
+    metallic_texture: wp.int32  # -1: the constant; else a texture record (its scalar output)
+    roughness: wp.float32
+    roughness_texture: wp.int32
+    specular_color: wp.vec3  # the specular workflow's F0 (F90 is white), or a tint of the metallic workflow's dielectric F0
+    specular_texture: wp.int32
+    ior: wp.float32
+    coat: wp.float32
+    coat_roughness: wp.float32
+    coat_ior: wp.float32
+    transmission: wp.float32  # the share of the base that refracts: 1 - opacity (UsdPreviewSurface), OmniGlass 1
+    transmission_texture: wp.int32  # an opacity texture: transmission = 1 - its value
+    tint: wp.vec3
+    thin: wp.int32  # transmitted straight through, as a thin sheet (doubleSided, or thin_walled)
+    normal_texture: wp.int32  # a tangent-space normal map (after its scale and bias), -1: none
 
 
 @wp.struct
@@ -159,6 +181,8 @@ class SceneData:
     opaque_root: wp.int32
     boundary_root: wp.int32
     tri_material: wp.array(dtype=wp.int32)
+    tri_light: wp.array(dtype=wp.int32)  # each triangle's entry in lights when it emits, else -1 (MIS for surfaces seen by paths)
+    ggx_albedo: wp.array(dtype=wp.float32)  # the surface model's albedo tables (device/microfacet.py)
     mat_shading: wp.array(dtype=SurfaceShading)  # one per material: constants, maps, medium
     # per-corner attributes, each a run of three entries per triangle, where some mesh has them (uvs as (s, t, 0))
     corners: wp.array(dtype=wp.vec3)

@@ -18,6 +18,8 @@ from .structs import (
     WRAP_CLAMP,
     WRAP_MIRROR,
     WRAP_REPEAT,
+    WORKFLOW_METALLIC,
+    WORKFLOW_SPECULAR,
     SurfaceShading,
     TextureRecord,
     to_vec3,
@@ -115,6 +117,33 @@ def surface_shading(mesh, atlas):
             sh.opacity_threshold = float(mesh.opacity_threshold)
     sh.shading_normals = int(mesh.normals is not None)
     sh.has_uvs = int(mesh.uvs is not None)
+    surface_model(sh, mesh, atlas)
     return sh
+
+
+def surface_model(sh, mesh, atlas):
+    """The record's surface model (kernels/bsdf.py) from ``mesh.surface``; Lambert alone (specular 0) without one."""
+    sh.metallic_texture = sh.roughness_texture = sh.specular_texture = sh.transmission_texture = sh.normal_texture = -1
+    sh.tint = wp.vec3(1.0, 1.0, 1.0)
+    sh.specular_color = wp.vec3(1.0, 1.0, 1.0)
+    m = mesh.surface
+    sh.specular = int(m is not None and m.specular and mesh.interior_medium is None)
+    if not sh.specular:
+        return
+    sh.workflow = WORKFLOW_SPECULAR if m.workflow == "specular" else WORKFLOW_METALLIC
+    sh.metallic, sh.roughness = float(m.metallic), float(m.roughness)
+    sh.specular_color, sh.tint = to_vec3(m.specular_color), to_vec3(m.tint)
+    sh.ior, sh.coat, sh.coat_roughness, sh.coat_ior = float(m.ior), float(m.coat), float(m.coat_roughness), float(m.coat_ior)
+    sh.transmission, sh.thin = float(m.transmission), int(m.thin)
+    textures = mesh.textures or {}
+    for name, field, scalar in (("metallic", "metallic_texture", True), ("roughness", "roughness_texture", True), ("specularColor", "specular_texture", False), ("normal", "normal_texture", False)):
+        if name in textures:
+            k = atlas.add_texture(textures[name], scalar=scalar)
+            if k is not None:
+                setattr(sh, field, k)
+    if "opacity" in textures and mesh.opacity_threshold <= 0:
+        k = atlas.add_texture(textures["opacity"], scalar=True)
+        if k is not None:
+            sh.transmission_texture = k
 
 

@@ -18,6 +18,7 @@ from . import structs
 from .dome import dome_data
 from .grids import upload_grids
 from .lights import new_light, upload_light, upload_mesh_lights
+from .microfacet import albedo_table
 from .structs import to_vec3
 from .textures import TextureAtlas, surface_shading
 
@@ -202,6 +203,16 @@ class DeviceScene:
         self.arrays["media"] = wp.array(media, dtype=structs.MediumData, device=device)
 
         lights, power = self._lights(scene, shading)
+        # each emitting triangle's light record, for the MIS weight of a path that meets it
+        tri_light = np.full(max(len(tri_material), 1), -1, dtype=np.int32)
+        k = len(scene.lights)
+        for mesh in scene.meshes:
+            if mesh.is_emissive and id(mesh) in self.first_triangle:
+                lit = np.nonzero(mesh.triangle_areas() > 0)[0]
+                tri_light[self.first_triangle[id(mesh)] + lit] = k + np.arange(len(lit))
+                k += len(lit)
+        self.arrays["tri_light"] = wp.array(tri_light, dtype=wp.int32, device=device)
+        self.arrays["ggx_albedo"] = wp.array(albedo_table(), dtype=wp.float32, device=device)
         self.dome, dome_table = dome_data(scene, atlas, len(lights))
         self.arrays["dome_table"] = wp.array(dome_table, dtype=wp.float32, device=device)
         if scene.dome_lights:

@@ -23,13 +23,15 @@ import warp as wp
 
 import warpmedia.sampling as ws
 
-from ..constants import FLOAT_INF, INV_PI
-from ..device.structs import COUNTER_CROSSINGS, LIGHT_DOME, Light, SceneData
+from ..constants import FLOAT_INF, INV_PI, PI, TWO_PI
+from ..device.structs import COUNTER_CROSSINGS, LIGHT_DISK, LIGHT_DISTANT, LIGHT_DOME, LIGHT_POINT, LIGHT_RECT, LIGHT_SPHERE, Light, SceneData
 from .camera import camera_ray
-from .dome import dome_radiance
+from .dome import dome_pdf, dome_radiance
 from .geometry import facing_normal, offset_along
 from .grid import grid_density, grid_flight, segment_control_depth
 from .lights import (
+    SPHERE_CONE_MIN_DISTANCE2,
+    SPHERE_COSINE_FLOOR,
     SPOT_CLIP_MAX_ANGLE,
     LightSample,
     cone_factor,
@@ -62,10 +64,11 @@ from .medium import (
     walk_next_segment,
 )
 from .qmc import PixelSample, segment_numbers, surface_numbers
+from .bsdf import LOBE_NONE, Bsdf, BsdfSample, eval_bsdf, pdf_bsdf, sample_bsdf
 from .rgb import max3, mean3
 from .rng import skip_draws, uniform, uniform3
 from .scattering import medium_params, phase_value
-from .surface import cosine_direction, lambert_cosine, shading_normal, surface_albedo, surface_emission
+from .surface import bsdf_at, cosine_direction, is_layered, lambert_cosine, mapped_normal, shading_normal, surface_albedo, surface_emission
 
 wp.set_module_options({"enable_backward": False})
 
@@ -92,6 +95,10 @@ class PathVertex:
     shading: wp.vec3  # surfaces: shading normal, on the side of normal (normal itself without one)
     albedo: wp.vec3
     weight: wp.vec3  # transmittance x (sigma_s at a scattering point) / sampling density
+    face: wp.int32  # surfaces: the triangle and wp.mesh_query_ray's barycentrics on it
+    bu: wp.float32
+    bv: wp.float32
+    front: wp.int32  # surfaces: 1 when the path arrived from the front side
 
 
 @wp.func(inline=True)
@@ -117,8 +124,13 @@ def surface_vertex(scene: wp.ref[SceneData], seg: wp.ref[MediumSegment], directi
     v.medium = seg.medium
     v.normal = facing_normal(seg.hit)
     v.shading = shading_normal(scene, seg.hit.face, seg.hit.u, seg.hit.v, v.normal)
+    v.shading = mapped_normal(scene, seg.hit.face, seg.hit.u, seg.hit.v, v.shading, v.normal)
     v.albedo = surface_albedo(scene, seg.hit.face, seg.hit.u, seg.hit.v)
     v.weight = tr / mean3(tr)
+    v.face = seg.hit.face
+    v.bu = seg.hit.u
+    v.bv = seg.hit.v
+    v.front = seg.hit.front
     return v
 
 
@@ -268,6 +280,143 @@ def direct_at_surface(
     return wp.cw_mul(wp.cw_mul(tr, ls.radiance), albedo) * weight
 
 
+@wp.func
+def light_density(scene: wp.ref[SceneData], index: int, x: wp.vec3, d: wp.vec3, t: float) -> float:
+    """The solid-angle density with which next-event estimation at x draws direction d to light ``index``, met at distance t.
+
+    0 for the delta lights (points, distant lights of angle 0), which only next-event estimation reaches.
+    """
+    light = scene.lights[index]
+    pick = light_pick_probability(scene, index)
+    if light.kind == LIGHT_DOME:
+        return pick * dome_pdf(scene.dome, scene.dome_table, d)
+    if light.kind == LIGHT_POINT:
+        return 0.0
+    if light.kind == LIGHT_DISTANT:
+        if light.cos_half_angle >= 1.0:
+            return 0.0
+        return pick / (TWO_PI * (1.0 - light.cos_half_angle))
+    if light.kind == LIGHT_SPHERE:
+        to_center = light.position - x
+        dist2 = wp.dot(to_center, to_center)
+        r2 = light.radius * light.radius
+        if dist2 > r2 * SPHERE_CONE_MIN_DISTANCE2:
+            sin2_max = r2 / dist2
+            one_minus_cos_max = sin2_max / (1.0 + wp.sqrt(wp.max(0.0, 1.0 - sin2_max)))
+            return pick / (TWO_PI * one_minus_cos_max)
+        p = x + d * t
+        cos_light = wp.abs(wp.dot(wp.normalize(p - light.position), d))
+        return pick * t * t / (4.0 * PI * r2 * wp.max(cos_light, SPHERE_COSINE_FLOOR))
+    area = float(0.0)
+    normal = light.normal
+    if light.kind == LIGHT_RECT:
+        area = 4.0 * wp.length(wp.cross(light.axis_u, light.axis_v))
+    elif light.kind == LIGHT_DISK:
+        area = PI * light.radius * light.radius
+    else:
+        area = 0.5 * wp.length(wp.cross(light.axis_u, light.axis_v))
+    cos_light = wp.abs(wp.dot(normal, d))
+    if not (cos_light > 0.0 and area > 0.0):
+        return 0.0
+    return pick * t * t / (area * cos_light)
+
+
+@wp.func
+def sample_density(scene: wp.ref[SceneData], u_pick: float, ls: wp.ref[LightSample], x: wp.vec3, d: wp.vec3, dist: float) -> float:
+    """light_density of a next-event sample drawn with the choice number u_pick (the light it picked)."""
+    if scene.light_count == 0:
+        return 0.0
+    return light_density(scene, pick_light(scene, u_pick), x, d, dist)
+
+
+@wp.func
+def direct_at_layered(
+    scene: wp.ref[SceneData], x: wp.vec3, n: wp.vec3, ns: wp.vec3, wo: wp.vec3, b: wp.ref[Bsdf], medium: wp.int32, mis: wp.bool, u: wp.vec3, rng: wp.ref[wp.uint32]
+) -> wp.vec3:
+    """Next-event estimate of reflected light at a surface of the layered model (``kernels/bsdf.py``).
+
+    With ``mis`` every light's sample is weighed by the power heuristic against the BSDF's own
+    sampling, which ``emitter_seen`` estimates beside it; delta lights keep weight 1.
+    """
+    zero = wp.vec3(0.0, 0.0, 0.0)
+    ls, d, dist, geometry, pick, dome = light_seen_from(scene, x, u)
+    if geometry <= 0.0:
+        return zero
+    f = eval_bsdf(scene.ggx_albedo, b, n, ns, wo, d)
+    if not (max3(f) > 0.0):
+        return zero
+    start = offset_along(scene, x, n)
+    shadow_d = d
+    shadow_dist = dist
+    if dist < FLOAT_INF:
+        to_light = ls.position - start
+        shadow_dist = wp.length(to_light)
+        shadow_d = to_light / shadow_dist
+    tr = shadow_transmittance(scene, start, medium, shadow_d, shadow_dist, rng)
+    weight = geometry / pick
+    if mis:
+        p_light = sample_density(scene, u[0], ls, x, d, dist)
+        if p_light > 0.0:
+            weight = weight * power_heuristic(p_light, pdf_bsdf(scene.ggx_albedo, b, n, ns, wo, d))
+    return wp.cw_mul(wp.cw_mul(tr, ls.radiance), f) * weight
+
+
+@wp.func
+def emitter_seen(scene: wp.ref[SceneData], x: wp.vec3, n: wp.vec3, s: wp.ref[BsdfSample], medium: wp.int32, rng: wp.ref[wp.uint32]) -> wp.vec3:
+    """The BSDF-sampling half of MIS at a surface point x: the light the sampled direction meets first, times
+    its transmittance and f cos / pdf, weighed by the power heuristic against next-event estimation.
+
+    The ray goes through media and medium boundaries to the first opaque surface (an emitter's front
+    counts), an area light on the way, or the dome and distant lights beyond everything.
+    """
+    zero = wp.vec3(0.0, 0.0, 0.0)
+    d = s.direction
+    side = wp.where(wp.dot(d, n) >= 0.0, n, -n)
+    o = offset_along(scene, x, side)
+    tr = wp.vec3(1.0, 1.0, 1.0)
+    walk = walk_begin(o, d, 0.0, FLOAT_INF, medium, 0)
+    for crossing in range(MAX_CROSSINGS):
+        seg, walk = walk_next_segment(scene, walk)
+        seen = first_visible_light(scene, seg.start, d, seg.t1 - seg.start_t)
+        index = int(seen[1])
+        if index >= 0:
+            t = seg.start_t + seen[0]
+            tr = wp.cw_mul(tr, transmittance_over(scene, seg.medium, o, d, seg.t0, t, t - seg.t0, rng))
+            light = scene.lights[index]
+            le = light.radiance * cone_factor(light.spot_axis, light.cone_angle, light.cone_start, -d)
+            return wp.cw_mul(wp.cw_mul(tr, le), s.weight) * mis_weight(scene, s, index, x, d, t)
+        if seg.kind == SEGMENT_ESCAPE:
+            tr = wp.cw_mul(tr, transmittance_over(scene, seg.medium, o, d, seg.t0, FLOAT_INF, FLOAT_INF, rng))
+            if not (max3(tr) > 0.0):
+                return zero
+            total = zero
+            if scene.dome.present != 0:
+                dome_le = dome_radiance(scene.dome, scene.textures, scene.texels, d)
+                total = total + dome_le * mis_weight(scene, s, scene.dome.light_index, x, d, FLOAT_INF)
+            for i in range(scene.light_count):
+                light = scene.lights[i]
+                if light.kind == LIGHT_DISTANT and light.cos_half_angle < 1.0:
+                    if wp.dot(-light.normal, d) >= light.cos_half_angle:
+                        total = total + light.radiance * mis_weight(scene, s, i, x, d, FLOAT_INF)
+            return wp.cw_mul(wp.cw_mul(tr, total), s.weight)
+        tr = wp.cw_mul(tr, transmittance_over(scene, seg.medium, o, d, seg.t0, seg.t1, seg.gap + seg.reach, rng))
+        if seg.kind == SEGMENT_SURFACE:
+            index = scene.tri_light[seg.hit.face]
+            if seg.hit.front == 0 or index < 0:
+                return zero
+            le = surface_emission(scene, seg.hit.face, seg.hit.u, seg.hit.v)
+            return wp.cw_mul(wp.cw_mul(tr, le), s.weight) * mis_weight(scene, s, index, x, d, seg.t1)
+    return zero
+
+
+@wp.func
+def mis_weight(scene: wp.ref[SceneData], s: wp.ref[BsdfSample], index: int, x: wp.vec3, d: wp.vec3, t: float) -> float:
+    """The power heuristic's weight of a BSDF sample that met light ``index`` (1 for a delta lobe, which lights cannot sample)."""
+    if s.delta != 0:
+        return 1.0
+    return power_heuristic(s.pdf, light_density(scene, index, x, d, t))
+
+
 # ---------------------------------------------------------------------------
 # the camera ray
 # ---------------------------------------------------------------------------
@@ -342,15 +491,32 @@ def in_scattered_tracked(
 
 
 @wp.func
-def shade_camera_hit(scene: wp.ref[SceneData], seg: wp.ref[MediumSegment], beta: wp.vec3, radiance: wp.vec3, u: wp.vec3, rng: wp.ref[wp.uint32]) -> wp.vec3:
-    """The radiance with the camera ray's opaque hit added: its emission (front side) and its direct light (numbers ``u``)."""
+def shade_camera_hit(
+    scene: wp.ref[SceneData], seg: wp.ref[MediumSegment], d: wp.vec3, beta: wp.vec3, radiance: wp.vec3, u: wp.vec3, rng: wp.ref[wp.uint32]
+) -> wp.vec3:
+    """The radiance with the camera ray's (direction d) opaque hit added: its emission (front side) and its direct light (numbers ``u``).
+
+    Lambert surfaces take next-event estimation alone, as before the layered model; layered ones
+    MIS between a light sample and a BSDF sample (three more numbers from the stream).
+    """
     total = radiance
     h = seg.hit
     if h.front != 0:
         total = total + wp.cw_mul(beta, surface_emission(scene, h.face, h.u, h.v))
     albedo = surface_albedo(scene, h.face, h.u, h.v)
     n = facing_normal(h)
-    direct = direct_at_surface(scene, seg.end_point, n, shading_normal(scene, h.face, h.u, h.v, n), albedo, seg.medium, False, u, rng)
+    ns = shading_normal(scene, h.face, h.u, h.v, n)
+    if not is_layered(scene, h.face):
+        direct = direct_at_surface(scene, seg.end_point, n, ns, albedo, seg.medium, False, u, rng)
+        return total + wp.cw_mul(beta, direct)
+    # the layered model: light sampling and BSDF sampling, weighed by the power heuristic
+    ns = mapped_normal(scene, h.face, h.u, h.v, ns, n)
+    b = bsdf_at(scene, h.face, h.u, h.v, albedo, h.front)
+    wo = -d
+    direct = direct_at_layered(scene, seg.end_point, n, ns, wo, b, seg.medium, True, u, rng)
+    s = sample_bsdf(scene.ggx_albedo, b, n, ns, wo, uniform3(rng))
+    if s.lobe != LOBE_NONE:
+        direct = direct + emitter_seen(scene, seg.end_point, n, s, seg.medium, rng)
     return total + wp.cw_mul(beta, direct)
 
 
@@ -378,9 +544,10 @@ def continue_path(scene: wp.ref[SceneData], first: wp.ref[PathVertex], throughpu
         u1 = uniform(rng)
         u2 = uniform(rng)
         d = wp.vec3()
+        layered = v.kind == VERTEX_SURFACE and is_layered(scene, v.face)
         if v.kind == VERTEX_MEDIUM:
             d = ws.hg_sample(v.direction, scene.media[v.medium].g, u1, u2)
-        else:
+        elif not layered:
             d = cosine_direction(v.shading, u1, u2)
             beta = wp.cw_mul(beta, v.albedo)
             cos_s = wp.dot(v.shading, d)
@@ -388,10 +555,23 @@ def continue_path(scene: wp.ref[SceneData], first: wp.ref[PathVertex], throughpu
                 # below the geometric surface nothing is reflected; above it, the terminator's shadowing
                 beta = beta * wp.where(cos_s > 0.0, lambert_cosine(v.normal, v.shading, d) / cos_s, 0.0)
             origin = offset_along(scene, v.position, v.normal)
+        else:
+            b = bsdf_at(scene, v.face, v.bu, v.bv, v.albedo, v.front)
+            s = sample_bsdf(scene.ggx_albedo, b, v.normal, v.shading, -v.direction, wp.vec3(uniform(rng), u1, u2))
+            if s.lobe == LOBE_NONE:
+                break
+            if depth > 2:
+                # the BSDF's half of MIS for the lights next-event estimation sampled at v (the first vertex's
+                # direct light is the camera hit's own estimate)
+                total = total + wp.cw_mul(beta, emitter_seen(scene, v.position, v.normal, s, v.medium, rng))
+            d = s.direction
+            beta = wp.cw_mul(beta, s.weight)
+            origin = offset_along(scene, v.position, wp.where(wp.dot(d, v.normal) >= 0.0, v.normal, -v.normal))
         nxt = free_flight(scene, origin, d, v.medium, rng)
         if nxt.kind == VERTEX_ESCAPED:
-            # the dome seen by a path ray; the first vertex's direct light was estimated by next-event alone
-            if depth > 2 and scene.dome.present != 0:
+            # the dome seen by a path ray; the first vertex's direct light was estimated by next-event alone,
+            # and a layered surface's BSDF sample met it in emitter_seen
+            if depth > 2 and scene.dome.present != 0 and not layered:
                 seen = wp.cw_mul(wp.cw_mul(beta, nxt.weight), dome_radiance(scene.dome, scene.textures, scene.texels, d))
                 total = total + seen * power_heuristic(scatter_density(scene, v, d), dome_light_pdf(scene, d))
             break
@@ -401,9 +581,14 @@ def continue_path(scene: wp.ref[SceneData], first: wp.ref[PathVertex], throughpu
         if nxt.kind == VERTEX_MEDIUM:
             direct = direct_at_medium(scene, nxt.position, nxt.medium, -d, mis, rng)
             total = total + wp.cw_mul(beta, direct)
-        else:
+        elif not is_layered(scene, nxt.face):
             u = uniform3(rng)
             direct = direct_at_surface(scene, nxt.position, nxt.normal, nxt.shading, nxt.albedo, nxt.medium, mis, u, rng)
+            total = total + wp.cw_mul(beta, direct)
+        else:
+            u = uniform3(rng)
+            b = bsdf_at(scene, nxt.face, nxt.bu, nxt.bv, nxt.albedo, nxt.front)
+            direct = direct_at_layered(scene, nxt.position, nxt.normal, nxt.shading, -d, b, nxt.medium, mis, u, rng)
             total = total + wp.cw_mul(beta, direct)
         if depth >= 3:
             survive = wp.clamp(max3(beta), ROULETTE_MIN_SURVIVAL, ROULETTE_MAX_SURVIVAL)
@@ -582,7 +767,7 @@ def camera_sample(
             u_hit = hit_numbers
             if sobol == 0:
                 u_hit = uniform3(rng)
-            radiance = shade_camera_hit(scene, seg, beta, radiance, u_hit, rng)
+            radiance = shade_camera_hit(scene, seg, d, beta, radiance, u_hit, rng)
             if track:
                 first = surface_vertex(scene, seg, d, flight_tr)
                 first.weight = wp.cw_mul(first.weight, grid_w)

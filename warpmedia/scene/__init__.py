@@ -18,11 +18,12 @@ from .model import (
     Scene,
     SphereLight,
     Spot,
+    SurfaceModel,
     Texture,
     rect_light,
 )
 
 __all__ = [
     "Camera", "DenseGrid", "DiskLight", "DistantLight", "DomeLight", "GridError", "GridMedium", "LIGHT_TYPES", "Medium", "Mesh",
-    "PointLight", "RectLight", "Scene", "SphereLight", "Spot", "Texture", "rect_light",
+    "PointLight", "RectLight", "Scene", "SphereLight", "Spot", "SurfaceModel", "Texture", "rect_light",
 ]

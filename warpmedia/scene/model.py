@@ -1,6 +1,6 @@
 """The host-side scene: plain NumPy data that the renderer uploads once.
 
-A :class:`Scene` holds a camera, triangle meshes with Lambert materials (some of
+A :class:`Scene` holds a camera, triangle meshes with Lambert or layered materials (some of
 them emissive, some of them the boundaries of media), analytic lights and
 homogeneous media. Everything is in world space and in scene units. Meshes also
 carry shading normals, uvs, colours, textures and cut-out opacity, and a scene
@@ -101,6 +101,40 @@ class Medium:
 
 
 @dataclass
+class SurfaceModel:
+    """A surface beyond Lambert: the parameters of the surface model (``kernels/bsdf.py``), named as UsdPreviewSurface names them.
+
+    ``specular`` False keeps the Lambert surface alone (``Mesh.albedo`` / pi), as every
+    mesh had before. Otherwise: a GGX specular layer of ``roughness`` over the
+    Lambert base, whose Fresnel follows ``workflow``: "metallic" (F0 from ``ior``,
+    a metal's from the albedo, mixed by ``metallic``; ``specular_color`` weighs the
+    dielectric reflection) or "specular" (F0 = ``specular_color``, F90 white);
+    a clear coat (``coat``, ``coat_roughness``, ``coat_ior``); a share
+    ``transmission`` of the base that refracts at ``ior``, tinted ``tint``
+    (``thin``: straight through, as a thin sheet).
+    """
+
+    specular: bool = False
+    workflow: str = "metallic"
+    metallic: float = 0.0
+    roughness: float = 0.5
+    specular_color: np.ndarray = field(default_factory=lambda: np.ones(3))
+    ior: float = 1.5
+    coat: float = 0.0
+    coat_roughness: float = 0.01
+    coat_ior: float = 1.5
+    transmission: float = 0.0
+    tint: np.ndarray = field(default_factory=lambda: np.ones(3))
+    thin: bool = False
+
+    def __post_init__(self):
+        if self.workflow not in ("metallic", "specular"):
+            raise ValueError(f"unknown workflow {self.workflow!r} (metallic or specular)")
+        self.specular_color = np.broadcast_to(np.asarray(self.specular_color, dtype=np.float64), (3,)).copy()
+        self.tint = np.broadcast_to(np.asarray(self.tint, dtype=np.float64), (3,)).copy()
+
+
+@dataclass
 class Mesh:
     """A triangle mesh: vertices (V, 3), triangles (T, 3) counter-clockwise from the front.
 
@@ -124,6 +158,10 @@ class Mesh:
       "opacity") -> :class:`Texture`;
     - ``opacity`` and ``opacity_threshold`` (UsdPreviewSurface): a cut-out where
       opacity < threshold (the "opacity" texture, else the constant);
+    - ``surface``: the :class:`SurfaceModel` beyond Lambert (None: Lambert alone); its
+      textures are ``textures`` "metallic", "roughness", "specularColor", "normal"
+      (a tangent-space normal map, after its scale and bias) and "opacity" (with
+      ``opacity_threshold`` 0: the transmission is 1 - its value);
     - ``subdivision``: the mesh's subdivisionScheme ("none" when it is flat);
     - ``instances``: how many instances of one prototype this mesh holds.
     """
@@ -145,6 +183,7 @@ class Mesh:
     textures: dict = field(default_factory=dict)
     opacity: float = 1.0
     opacity_threshold: float = 0.0
+    surface: SurfaceModel = None
     subdivision: str = "none"
     instances: int = 1
 
