@@ -5,10 +5,11 @@ From the top down, as MaterialX's UsdPreviewSurface graph layers it:
 - a clear coat: GGX reflection, Schlick Fresnel (F0 from the coat's ior, F90 = 1),
   weight ``coat``; what lies beneath is seen through it, times
   T(mu) = 1 - coat E_coat(mu) on the way in and on the way out;
-- the specular layer: GGX reflection with Schlick's Fresnel from ``f0`` to
-  ``f90`` (a metal's and the dielectric layer's, mixed by metallic: one lobe, as
-  they share D and G), and its Kulla-Conty multiple-scattering lobe, so that a
-  white metal reflects everything at every roughness;
+- the specular layer: GGX reflection with Schlick's Fresnel, a conductor's
+  (``metal_f0`` to ``metal_f90``) and the dielectric layer's (``layer_f0`` to
+  ``layer_f90``) mixed by ``metal`` (one lobe, as they share D and G), and each
+  one's Kulla-Conty multiple-scattering lobe, so that a white metal reflects
+  everything at every roughness;
 - the base, weighed by ``base_weight`` (1 - metallic): Lambert diffuse
   (``base``) and, a share ``transmission`` of it, a smooth dielectric refraction
   at ``eta`` (or straight through, ``thin``), tinted ``tint``. The diffuse is
@@ -64,9 +65,10 @@ class Bsdf:
     """The surface model's parameters at one point (``kernels/surface.py: bsdf_at`` fills them)."""
 
     base: wp.vec3  # diffuse colour
-    f0: wp.vec3  # the specular lobe's Fresnel at normal incidence, and at grazing angles
-    f90: wp.vec3
-    layer_f0: wp.vec3  # the dielectric layer over the base (what the diffuse coupling sees)
+    metal: wp.float32  # the conductor's share of the specular layer (metallic; 0 in the specular workflow)
+    metal_f0: wp.vec3  # the conductor's Schlick Fresnel at normal incidence and at grazing angles
+    metal_f90: wp.vec3
+    layer_f0: wp.vec3  # the dielectric layer over the base, a share 1 - metal (what the diffuse coupling sees)
     layer_f90: wp.vec3
     base_weight: wp.float32  # 1 - metallic (1 in the specular workflow)
     alpha: wp.float32
@@ -151,6 +153,23 @@ def multiple_factor(table: wp.array(dtype=wp.float32), f0: wp.vec3, f90: wp.vec3
 
 
 @wp.func
+def specular_f0(b: wp.ref[Bsdf]) -> wp.vec3:
+    """The specular layer's F0: the conductor's and the dielectric layer's, mixed (one lobe, since Schlick is linear in F0)."""
+    return b.metal_f0 * b.metal + b.layer_f0 * (1.0 - b.metal)
+
+
+@wp.func
+def specular_f90(b: wp.ref[Bsdf]) -> wp.vec3:
+    return b.metal_f90 * b.metal + b.layer_f90 * (1.0 - b.metal)
+
+
+@wp.func
+def specular_multiple(table: wp.array(dtype=wp.float32), b: wp.ref[Bsdf], roughness: float) -> wp.vec3:
+    """The multiple-scattering Fresnel of the mix: each lobe's own (it is not linear in F0), mixed."""
+    return multiple_factor(table, b.metal_f0, b.metal_f90, roughness) * b.metal + multiple_factor(table, b.layer_f0, b.layer_f90, roughness) * (1.0 - b.metal)
+
+
+@wp.func
 def coat_albedo(table: wp.array(dtype=wp.float32), b: wp.ref[Bsdf], mu: float) -> float:
     r = roughness_of(b.coat_alpha)
     return b.coat * (b.coat_f0 * table_lookup(table, TABLE_E1, mu, r) + (1.0 - b.coat_f0) * table_lookup(table, TABLE_E5, mu, r))
@@ -222,8 +241,9 @@ def lobe_weights(table: wp.array(dtype=wp.float32), b: wp.ref[Bsdf], mu_o: float
     r = roughness_of(b.alpha)
     through = 1.0 - coat_albedo(table, b, mu_o)
     e1 = table_lookup(table, TABLE_E1, mu_o, r)
-    spec = through * mean3(b.f0 * e1 + (b.f90 - b.f0) * table_lookup(table, TABLE_E5, mu_o, r))
-    multiple = through * mean3(multiple_factor(table, b.f0, b.f90, r)) * (1.0 - e1)
+    f0 = specular_f0(b)
+    spec = through * mean3(f0 * e1 + (specular_f90(b) - f0) * table_lookup(table, TABLE_E5, mu_o, r))
+    multiple = through * mean3(specular_multiple(table, b, r)) * (1.0 - e1)
     under = through * b.base_weight * (1.0 - mean3(layer_albedo(table, b.layer_f0, b.layer_f90, mu_o, r)))
     diffuse = under * (1.0 - b.transmission) * mean3(b.base)
     transmit = under * b.transmission * mean3(b.tint)
@@ -245,11 +265,11 @@ def eval_local(table: wp.array(dtype=wp.float32), b: wp.ref[Bsdf], wo_l: wp.vec3
     r = roughness_of(b.alpha)
     h = wp.normalize(wo_l + wi_l)
     cos_d = wp.dot(wo_l, h)
-    spec = schlick(b.f0, b.f90, cos_d) * ggx_reflection(wo_l, wi_l, b.alpha)
+    spec = schlick(specular_f0(b), specular_f90(b), cos_d) * ggx_reflection(wo_l, wi_l, b.alpha)
     e1_o = table_lookup(table, TABLE_E1, wo_l[2], r)
     e1_i = table_lookup(table, TABLE_E1, wi_l[2], r)
     a1 = mean_lookup(table, TABLE_A1, r)
-    multiple = multiple_factor(table, b.f0, b.f90, r) * ((1.0 - e1_o) * (1.0 - e1_i) / (PI * wp.max(1.0 - a1, 1.0e-6)) * wi_l[2])
+    multiple = specular_multiple(table, b, r) * ((1.0 - e1_o) * (1.0 - e1_i) / (PI * wp.max(1.0 - a1, 1.0e-6)) * wi_l[2])
     one = wp.vec3(1.0, 1.0, 1.0)
     layer_o = one - layer_albedo(table, b.layer_f0, b.layer_f90, wo_l[2], r)
     layer_i = one - layer_albedo(table, b.layer_f0, b.layer_f90, wi_l[2], r)

@@ -190,8 +190,6 @@ def bsdf_at(scene: wp.ref[SceneData], face: int, u: float, v: float, albedo: wp.
     if sh.specular_texture >= 0:
         color = texture_color(scene.texels, scene.textures[sh.specular_texture], surface_uv(scene, face, u, v))
     if sh.workflow == WORKFLOW_SPECULAR:
-        b.f0 = color
-        b.f90 = one
         b.layer_f0 = color
         b.layer_f90 = one
         b.base_weight = 1.0
@@ -201,7 +199,8 @@ def bsdf_at(scene: wp.ref[SceneData], face: int, u: float, v: float, albedo: wp.
     tinted = one * (1.0 - metallic) + albedo * metallic
     b.layer_f0 = wp.cw_mul(tinted * (r * r), color)
     b.layer_f90 = wp.cw_mul(tinted, color)
-    b.f0 = albedo * metallic + b.layer_f0 * (1.0 - metallic)
-    b.f90 = one * metallic + b.layer_f90 * (1.0 - metallic)
+    b.metal = metallic
+    b.metal_f0 = albedo
+    b.metal_f90 = one
     b.base_weight = 1.0 - metallic
     return b
