@@ -191,7 +191,8 @@ class _StageReader(MeshReading, SurfaceShading):
         self.geometries = {}  # prim path (in its prototype, for instance proxies) -> _Geometry or None
         self.draws = {}  # (geometry, materials, inherited colour) -> _Draw
         self.sources = {}  # material path -> {input: source}
-        self.texture_means = {}  # image file -> mean RGBA or None
+        self.texture_means = {}  # (image file, colour space) -> mean RGBA or None
+        self.translucent = []  # meshes whose surfaces refract (shading.py), for check_translucent
         self.detached_prototypes = set()  # prototypes outside their instancer, drawn only through it
         self.skinned = {}  # mesh path -> world-space points posed by UsdSkel
         self.refined = {}  # (geometry, level) -> refined geometry
@@ -255,6 +256,7 @@ class _StageReader(MeshReading, SurfaceShading):
         self.check_media()
         camera = self.choose_camera()
         self.check_lights()
+        self.check_translucent()
         scene = Scene(
             camera=camera, meshes=self.meshes, lights=self.lights, media=self.media, global_medium=self.global_medium, dome_lights=self.dome_lights, time=self.time_value
         )

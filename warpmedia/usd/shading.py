@@ -30,6 +30,23 @@ from ..scene.model import Texture
 from . import assets
 
 SURFACE_INPUTS = {"diffuseColor": (0.18, 0.18, 0.18), "emissiveColor": (0.0, 0.0, 0.0), "opacity": 1.0}
+# the rest of UsdPreviewSurface's inputs (its spec's defaults), read into the mesh's SurfaceModel
+MODEL_INPUTS = {
+    "useSpecularWorkflow": 0,
+    "specularColor": (0.0, 0.0, 0.0),
+    "metallic": 0.0,
+    "roughness": 0.5,
+    "clearcoat": 0.0,
+    "clearcoatRoughness": 0.01,
+    "ior": 1.5,
+    "normal": (0.0, 0.0, 1.0),
+    "occlusion": 1.0,
+    "displacement": 0.0,
+}
+# inputs the kernels look up per hit in a texture; the others' textures stand in by their mean
+PER_HIT_TEXTURES = ("diffuseColor", "emissiveColor", "opacity", "metallic", "roughness", "specularColor", "normal")
+# inputs that are not colours: an "auto" colour space of their textures is raw (a normal or roughness map is data)
+DATA_INPUTS = ("metallic", "roughness", "clearcoat", "clearcoatRoughness", "normal", "ior", "occlusion", "displacement")
 
 
 @dataclass
@@ -50,6 +67,14 @@ class TextureSource:
     shader: str
     readable: bool  # the image library read the file; otherwise texture.mean is the stand-in fallback
     fallback_authored: bool
+    own_authored: bool = False  # the input has a value of its own (the stand-in when the fallback is not authored)
+
+    @property
+    def stand_in(self):
+        """What stands in for an unreadable texture, in words."""
+        if self.fallback_authored or not self.own_authored:
+            return "its fallback" if self.fallback_authored else "the texture's default fallback (0, 0, 0, 1)"
+        return "the input's own value"
 
 
 def _array(v):
@@ -106,12 +131,13 @@ def resolve_input(shader, name, default, time, texture_means):
             fallback = np.array(default, dtype=np.float64).reshape(-1)
         return PrimvarSource(str(varname), fallback, str(source.GetPath())), None
     if shader_id == "UsdUVTexture":
-        return texture_source(source, output, own, time, texture_means), None
-    return Value(np.array(default if own is None else own, dtype=np.float64).reshape(-1)), f"{shader_id or 'an unknown shader'} sources are not supported"
+        return texture_source(source, output, own, time, texture_means, raw=name in DATA_INPUTS), None
+    stand_in = "its own value is used" if own is not None else f"the default {authored(default)} is used"
+    return Value(np.array(default if own is None else own, dtype=np.float64).reshape(-1)), f"{shader_id or 'an unknown shader'} sources are not supported: {stand_in}"
 
 
-def texture_source(source, output, own, time, texture_means):
-    """A TextureSource for a UsdUVTexture's ``output``, with its stand-in mean."""
+def texture_source(source, output, own, time, texture_means, raw=False):
+    """A TextureSource for a UsdUVTexture's ``output``, with its stand-in mean (``raw``: an "auto" colour space reads raw)."""
     asset = _input_value(source, "file", time, None)
     path = asset_file(asset)
     fallback_input = source.GetInput("fallback")
@@ -127,18 +153,21 @@ def texture_source(source, output, own, time, texture_means):
         source_color_space=str(_input_value(source, "sourceColorSpace", time, _input_value(source, "isSRGB", time, "auto"))),
         name=str(source.GetPath()),
     )
+    if raw and texture.source_color_space == "auto":
+        texture.source_color_space = "raw"
     texture.st_primvar, texture.st_transform = st_source(source, time)
-    texels = texture_means.get(path) if path else None
-    if path and path not in texture_means:
-        texels = texture_means[path] = image_mean(path, texture.source_color_space)
+    key = (path, texture.source_color_space)
+    texels = texture_means.get(key) if path else None
+    if path and key not in texture_means:
+        texels = texture_means[key] = image_mean(path, texture.source_color_space)
     if texels is not None:
         texture.mean = pick_channels(texels * texture.scale + texture.bias, output)
-        return TextureSource(texture, str(source.GetPath()), True, fallback_authored)
+        return TextureSource(texture, str(source.GetPath()), True, fallback_authored, own is not None)
     if fallback_authored or own is None:
         texture.mean = pick_channels(texture.fallback, output)
     else:
         texture.mean = np.array(own, dtype=np.float64).reshape(-1)
-    return TextureSource(texture, str(source.GetPath()), False, fallback_authored)
+    return TextureSource(texture, str(source.GetPath()), False, fallback_authored, own is not None)
 
 
 def asset_file(asset):
@@ -266,6 +295,11 @@ class SurfaceShading:
     """The loader's stage reader's materials: bindings, surface sources per material, and a Scene mesh's shading."""
 
 
+    def check_translucent(self):
+        """Refracting surfaces in a medium: the path keeps the medium it was in (a glass in fog has fog inside)."""
+        if self.translucent and (self.media or self.global_medium is not None):
+            self.warn(self.translucent[0], "a refracting surface in a scene with media: a path through it stays in the medium it came from (no medium of its own inside)", "meshes", len(self.translucent))
+
     def bound_material(self, prim):
         if not prim:
             return None
@@ -292,21 +326,31 @@ class SurfaceShading:
                 self.warn(shader.GetPrim(), f"surface shader {shader_id} is not supported: 0.5 grey used")
                 sources = {"diffuseColor": Value(np.full(3, 0.5))}
             else:
-                for name, default in SURFACE_INPUTS.items():
-                    source, problem = resolve_input(shader, name, default, self.time, self.texture_means)
-                    if problem:
-                        self.warn(shader.GetPrim(), f"inputs:{name}: {problem}: its own value is used")
-                    sources[name] = source
-                threshold = shader.GetInput("opacityThreshold")
-                sources["opacityThreshold"] = float(threshold.Get(self.time) or 0.0) if threshold else 0.0
-                for name, neutral in (("metallic", 0.0), ("clearcoat", 0.0)):
-                    inp = shader.GetInput(name)
-                    if inp and (inp.HasConnectedSource() or (inp.GetAttr().HasAuthoredValue() and float(inp.Get(self.time)) != neutral)):
-                        self.warn(shader.GetPrim(), f"inputs:{name} is not supported (Lambert surfaces only): ignored")
+                sources = self.preview_surface_sources(shader)
         else:
             self.warn(material.GetPrim(), "a material without a surface shader: 0.5 grey used", "materials")
             sources = {"diffuseColor": Value(np.full(3, 0.5))}
         self.sources[path] = sources
+        return sources
+
+    def preview_surface_sources(self, shader):
+        """{input: source} of a UsdPreviewSurface: every input of its spec; what is not rendered is warned once."""
+        sources = {}
+        for name, default in {**SURFACE_INPUTS, **MODEL_INPUTS}.items():
+            source, problem = resolve_input(shader, name, default, self.time, self.texture_means)
+            if problem:
+                self.warn(shader.GetPrim(), f"inputs:{name}: {problem}")
+            sources[name] = source
+        threshold = shader.GetInput("opacityThreshold")
+        sources["opacityThreshold"] = float(threshold.Get(self.time) or 0.0) if threshold else 0.0
+        for name, neutral, what in (("occlusion", 1.0, "inputs:occlusion is ignored: a path tracer finds occlusion itself"), ("displacement", 0.0, "inputs:displacement is not rendered: the surface is not displaced")):
+            source = sources.pop(name)
+            if not isinstance(source, Value) or np.any(source.value != neutral):
+                self.warn(shader.GetPrim(), what, "materials")
+        mode = shader.GetInput("opacityMode")
+        if mode and str(mode.Get(self.time)) == "presence":
+            self.warn(shader.GetPrim(), "opacityMode presence is rendered as transparency (refraction at ior where opacity < 1)", "materials")
+        sources["model"] = "UsdPreviewSurface"
         return sources
 
     def evaluate(self, prim, name, source, draw, triangles, mesh, notes):
@@ -324,11 +368,11 @@ class SurfaceShading:
             if not source.texture.file:
                 self.warn(source.shader, "a UsdUVTexture without a file: its fallback is used")
             else:
-                stand_in = "its fallback" if source.fallback_authored else "the input's own value"
+                stand_in = source.stand_in
                 if not os.path.isfile(source.texture.file):
                     self.warn(source.shader, f"texture file {source.texture.file} not found: {stand_in} is used", "textures")
                 elif not have_image_library():
-                    self.warn(source.shader, "textures cannot be read without OpenImageIO (pip install warpmedia[textures]): the fallback, or the input's own value, is used", "textures")
+                    self.warn(source.shader, "textures cannot be read without OpenImageIO (pip install warpmedia[textures]): their fallbacks (or their inputs' own values) are used", "textures")
                 else:
                     self.warn(source.shader, f"texture file {source.texture.file} cannot be read: {stand_in} is used", "textures")
             return source.texture.mean
@@ -374,7 +418,53 @@ class SurfaceShading:
         where = prim if material is None else material.GetPrim()
         if mesh.opacity_threshold > 0 and varying_opacity and "opacity" not in mesh.textures:
             self.warn(where, "opacity cut-outs from a primvar (displayOpacity) are not supported: its mean opacity is used", "meshes", mesh.instances)
-        elif mesh.opacity_threshold > 0:
-            pass  # cut-outs by a texture or by a constant opacity are rendered
-        elif mesh.opacity < 1 or (varying_opacity and mesh.opacity_threshold <= 0):
-            self.warn(where, "partial opacity is not supported: rendered opaque", "meshes", mesh.instances)
+        if "model" in sources:
+            model_notes = set()
+            mesh.surface = self.surface_model(prim, where, sources, draw, triangles, mesh, model_notes)
+            for note in sorted(model_notes - notes):
+                self.warn(prim, note, "meshes", mesh.instances)
+        elif mesh.opacity_threshold <= 0 and (mesh.opacity < 1 or varying_opacity):
+            self.warn(where, "partial opacity without a surface model (displayColor alone) is not rendered: opaque", "meshes", mesh.instances)
+
+    def surface_model(self, prim, where, sources, draw, triangles, mesh, notes):
+        """The SurfaceModel of a mesh from its material's sources (UsdPreviewSurface's names; MDL and MaterialX mapped to them)."""
+        from ..scene.model import SurfaceModel
+
+        def value(name, default):
+            source = sources.get(name, Value(np.array(default, dtype=np.float64).reshape(-1)))
+            v = self.evaluate(prim, name, source, draw, triangles, mesh, notes)
+            if name in mesh.textures and name not in PER_HIT_TEXTURES:
+                del mesh.textures[name]
+                self.warn(where, f"a texture on inputs:{name} is not looked up per hit: its mean is used", "materials", mesh.instances)
+            return np.asarray(v, dtype=np.float64).reshape(-1)
+
+        specular_workflow = int(value("useSpecularWorkflow", 0)[0]) != 0
+        model = SurfaceModel(
+            specular=True,
+            workflow="specular" if specular_workflow else "metallic",
+            metallic=float(value("metallic", 0.0)[0]),
+            roughness=float(np.clip(value("roughness", 0.5)[0], 0.0, 1.0)),
+            specular_color=np.broadcast_to(value("specularColor", (0.0, 0.0, 0.0)) if specular_workflow else value("specularWeight", (1.0, 1.0, 1.0)), (3,)),
+            ior=float(value("ior", 1.5)[0]),
+            coat=float(np.clip(value("clearcoat", 0.0)[0], 0.0, 1.0)),
+            coat_roughness=float(np.clip(value("clearcoatRoughness", 0.01)[0], 0.0, 1.0)),
+            coat_ior=float(value("coatIor", value("ior", 1.5))[0]),
+            tint=np.broadcast_to(value("transmissionColor", (1.0, 1.0, 1.0)), (3,)),
+        )
+        if not model.specular_color.any() and not specular_workflow:
+            model.specular_color = np.ones(3)
+        if model.ior <= 0:
+            model.ior = 1.0 + 1e-4  # ior 0 is the spec's way to make F0 = F90; (1 - 1)/(1 + 1) = 0 is the nearest the model has
+        value("normal", (0.0, 0.0, 1.0))  # a normal map is looked up per hit (mesh.textures["normal"])
+        if "transmission" in sources:
+            model.transmission = float(np.clip(value("transmission", 0.0)[0], 0.0, 1.0))
+        elif mesh.opacity_threshold <= 0:
+            model.transmission = float(np.clip(1.0 - mesh.opacity, 0.0, 1.0))
+            if "opacity" in mesh.textures:
+                model.transmission = float(np.clip(1.0 - mesh.opacity, 0.0, 1.0))  # the texture's mean stands in for light selection
+        double_sided = self.UsdGeom.Gprim(prim).GetDoubleSidedAttr().Get() if prim.IsA(self.UsdGeom.Gprim) else False
+        thin = sources.get("thinWalled")
+        model.thin = bool(thin.value[0]) if isinstance(thin, Value) else bool(double_sided)
+        if model.transmission > 0 or "opacity" in mesh.textures and mesh.opacity_threshold <= 0:
+            self.translucent.append(str(prim.GetPath()))
+        return model
