@@ -174,3 +174,54 @@ def test_a_shaping_cone_of_180_degrees_on_a_distant_light_says_nothing():
     shaping.CreateShapingConeAngleAttr(30.0)
     _, warns = load(stage)
     assert sum("ShapingAPI cone" in w for w in warns) == 1, warns
+
+
+def test_usd_preview_surface_is_read_in_full_into_the_surface_model(tmp_path):
+    pytest.importorskip("OpenImageIO")
+    stage = lit_stage()
+    F = Sdf.ValueTypeNames.Float
+    gold, _ = preview_material(stage, "/Looks/Gold", (1.0, 0.8, 0.3), metallic=(F, 1.0), roughness=(F, 0.2), clearcoat=(F, 0.5), clearcoatRoughness=(F, 0.1), ior=(F, 1.4))
+    spec, _ = preview_material(
+        stage, "/Looks/Spec", (0.2, 0.2, 0.2), useSpecularWorkflow=(Sdf.ValueTypeNames.Int, 1), specularColor=(Sdf.ValueTypeNames.Color3f, Gf.Vec3f(0.9, 0.5, 0.1))
+    )
+    glass, glass_shader = preview_material(stage, "/Looks/Glass", (1, 1, 1), opacity=(F, 0.25), occlusion=(F, 0.5), displacement=(F, 0.1))
+    for name, mat in (("Gold", gold), ("Spec", spec), ("Glass", glass)):
+        bind(quad_mesh(stage, f"/World/{name}"), mat)
+    UsdGeom.Mesh(stage.GetPrimAtPath("/World/Glass")).CreateDoubleSidedAttr(True)
+    # a roughness map, read per hit (raw, though its colour space is auto)
+    write_png(tmp_path / "rough.png", np.full((2, 2, 3), 128))
+    _, gold_shader = gold, UsdShade.Shader(stage.GetPrimAtPath("/Looks/Gold/Surface"))
+    tex = UsdShade.Shader.Define(stage, "/Looks/Gold/Rough")
+    tex.CreateIdAttr("UsdUVTexture")
+    tex.CreateInput("file", Sdf.ValueTypeNames.Asset).Set(str(tmp_path / "rough.png"))
+    gold_shader.GetInput("roughness").ConnectToSource(tex.ConnectableAPI(), "r")
+    scene, warns = load(stage)
+    by_name = {m.name: m for m in scene.meshes}
+    g = by_name["/World/Gold"].surface
+    assert g.specular and g.workflow == "metallic" and g.metallic == 1.0 and g.coat == 0.5
+    np.testing.assert_allclose([g.coat_roughness, g.ior], [0.1, 1.4], rtol=1e-6)
+    rough = by_name["/World/Gold"].textures["roughness"]
+    assert rough.source_color_space == "raw" and rough.channels == "r"
+    np.testing.assert_allclose(g.roughness, 128 / 255, rtol=1e-6)  # the raw mean stands in for light selection
+    s = by_name["/World/Spec"].surface
+    assert s.workflow == "specular"
+    np.testing.assert_allclose(s.specular_color, [0.9, 0.5, 0.1], rtol=1e-6)
+    gl = by_name["/World/Glass"].surface
+    np.testing.assert_allclose(gl.transmission, 0.75)
+    assert gl.thin  # doubleSided: a thin sheet
+    assert sum("inputs:occlusion is ignored" in w for w in warns) == 1
+    assert sum("inputs:displacement is not rendered" in w for w in warns) == 1
+    assert not any("partial opacity" in w or "not supported" in w for w in warns), warns
+
+
+def test_an_unsupported_source_names_the_default_when_the_input_has_no_value_of_its_own():
+    stage = lit_stage()
+    mat, shader = preview_material(stage, "/Looks/Odd")
+    odd = UsdShade.Shader.Define(stage, "/Looks/Odd/Noise")
+    odd.CreateIdAttr("ND_noise2d_float")
+    shader.CreateInput("roughness", Sdf.ValueTypeNames.Float).ConnectToSource(odd.ConnectableAPI(), "out")
+    bind(quad_mesh(stage, "/World/Card"), mat)
+    scene, warns = load(stage)
+    hits = [w for w in warns if "inputs:roughness" in w]
+    assert len(hits) == 1 and "the default 0.5 is used" in hits[0] and "own value" not in hits[0], warns
+    assert scene.meshes[0].surface.roughness == 0.5

@@ -193,6 +193,7 @@ class _StageReader(MeshReading, SurfaceShading):
         self.sources = {}  # material path -> {input: source}
         self.texture_means = {}  # (image file, colour space) -> mean RGBA or None
         self.translucent = []  # meshes whose surfaces refract (shading.py), for check_translucent
+        self.mtlx_documents = {}  # .mtlx file -> (MaterialX document or None, why not)
         self.detached_prototypes = set()  # prototypes outside their instancer, drawn only through it
         self.skinned = {}  # mesh path -> world-space points posed by UsdSkel
         self.refined = {}  # (geometry, level) -> refined geometry

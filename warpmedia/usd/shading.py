@@ -307,9 +307,34 @@ class SurfaceShading:
         if material and material.GetPrim().IsValid():
             return material
         if relationship and relationship.GetTargets():
+            target = relationship.GetTargets()[0]
+            mtlx = self.mtlx_material(prim, target)
+            if mtlx is not None:
+                return mtlx if mtlx else None
             # e.g. a material in a layer that could not be opened
             self.warn(prim, "the bound material does not exist (is its layer unreadable?): shaded as if unbound", "prims")
         return None
+
+    def mtlx_material(self, prim, target):
+        """The MaterialX material a missing binding target names through a .mtlx reference (materials.py); False when
+        that document cannot be read (warned, naming the prim and the file); None when no .mtlx is referenced."""
+        from .materials import MtlxMaterial, read_mtlx_document, referenced_mtlx
+
+        candidates = referenced_mtlx(self.stage, target)
+        if not candidates:
+            return None
+        problems = []
+        for path, name in candidates:
+            if path not in self.mtlx_documents:
+                self.mtlx_documents[path] = read_mtlx_document(path)
+            document, why = self.mtlx_documents[path]
+            if document is None:
+                problems.append(why)
+            elif any(m.getName() == name for m in document.getMaterialNodes()):
+                return MtlxMaterial(target, document, name)
+        why = "; ".join(problems) if problems else f"no material {candidates[0][1]} in {', '.join(p for p, _ in candidates)}"
+        self.warn(prim, f"the bound material {target} is not in its MaterialX documents ({why}): shaded as if unbound", "prims")
+        return False
 
     def surface_sources(self, material):
         """{input: source} of a material's UsdPreviewSurface (cached per material); None for an unbound mesh."""
@@ -318,20 +343,42 @@ class SurfaceShading:
         path = material_path(material)
         if path in self.sources:
             return self.sources[path]
-        shader = material.ComputeSurfaceSource()[0]
-        sources = {}
-        if shader and shader.GetPrim().IsValid():
-            shader_id = shader.GetIdAttr().Get() if shader.GetIdAttr() else None
-            if shader_id != "UsdPreviewSurface":
-                self.warn(shader.GetPrim(), f"surface shader {shader_id} is not supported: 0.5 grey used")
-                sources = {"diffuseColor": Value(np.full(3, 0.5))}
-            else:
-                sources = self.preview_surface_sources(shader)
-        else:
-            self.warn(material.GetPrim(), "a material without a surface shader: 0.5 grey used", "materials")
-            sources = {"diffuseColor": Value(np.full(3, 0.5))}
+        sources = self.material_sources(material)
         self.sources[path] = sources
         return sources
+
+    def material_sources(self, material):
+        """A material's sources, from the first render context whose shader is read: MaterialX (mtlx), MDL (Omniverse),
+        then the universal one (UsdPreviewSurface, or MaterialX nodes authored there); 0.5 grey (warned) otherwise."""
+        from . import materials
+
+        if isinstance(material, materials.MtlxMaterial):
+            return materials.mtlx_document_sources(self, material) or {"diffuseColor": Value(np.full(3, 0.5))}
+        shaders = {context: material.ComputeSurfaceSource(context)[0] for context in ("mtlx", "mdl", "")}
+        unknown = []
+        for context, shader in shaders.items():
+            if not (shader and shader.GetPrim().IsValid()):
+                continue
+            shader_id = str(shader.GetIdAttr().Get() or "") if shader.GetIdAttr() else ""
+            if shader_id in materials.MTLX_SHADERS:
+                return materials.mtlx_usd_sources(self, shader, materials.MTLX_SHADERS[shader_id])
+            if shader_id == "UsdPreviewSurface":
+                return self.preview_surface_sources(shader)
+            name = materials.mdl_name(shader) if not shader_id else ""
+            if name:
+                sources = materials.omni_sources(self, shader, name)
+                if sources is not None:
+                    return sources
+                asset = shader.GetSourceAsset("mdl")
+                unknown.append((shader, f"MDL material {name} ({asset.path if asset else '?'})"))
+            else:
+                unknown.append((shader, f"surface shader {shader_id or 'without an id'}"))
+        if unknown:
+            shader, what = unknown[0]
+            self.warn(shader.GetPrim(), f"{what} is not supported: 0.5 grey used", "materials")
+        else:
+            self.warn(material.GetPrim(), "a material without a surface shader: 0.5 grey used", "materials")
+        return {"diffuseColor": Value(np.full(3, 0.5))}
 
     def preview_surface_sources(self, shader):
         """{input: source} of a UsdPreviewSurface: every input of its spec; what is not rendered is warned once."""
