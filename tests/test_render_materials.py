@@ -104,3 +104,33 @@ def test_a_lambert_mesh_renders_bit_identically_with_or_without_a_lambert_surfac
         scene = wm.Scene(camera=cam, meshes=[floor], lights=[wm.SphereLight([0, 1.5, 0], 0.2, [20, 20, 20])], dome_lights=[wm.DomeLight(radiance=np.full(3, 0.2))])
         images.append(wm.render(scene, spp=4, max_depth=3, seed=2))
     np.testing.assert_array_equal(images[0], images[1])
+
+
+@pytest.mark.parametrize("toward", [1.0, -1.0])
+def test_a_tangent_space_normal_map_tilts_the_shading_normal_along_the_uv_tangent(tmp_path, toward):
+    """A one-texel normal map of (sin t, 0, cos t): the plane shades as if tilted by t toward +s (its uv's +x).
+
+    The layered model with no specular layer is Lambert, and a delta light has no noise: pixel =
+    albedo / pi x E x (n . L) with n the texel's normal, 8-bit quantised, in the frame (dp/ds, dp/dt, front).
+    """
+    oiio = pytest.importorskip("OpenImageIO")
+    tilt = np.radians(30.0)
+    code = np.round((np.array([np.sin(tilt), 0.0, np.cos(tilt)]) + 1.0) / 2.0 * 255.0)
+    buf = oiio.ImageBuf(oiio.ImageSpec(1, 1, 3, oiio.UINT8))
+    buf.set_pixels(oiio.ROI(0, 1, 0, 1), code.astype(np.uint8).reshape(1, 1, 3))
+    assert buf.write(str(tmp_path / "n.png"))
+    s = 2.0
+    plane = wm.Mesh([[-s, 0, -s], [s, 0, -s], [s, 0, s], [-s, 0, s]], [[0, 2, 1], [0, 3, 2]], albedo=(0.5, 0.5, 0.5))
+    plane.uvs = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])  # s along +x, t along +z
+    plane.uv_indices = plane.triangles.copy()
+    plane.textures = {"normal": wm.Texture(file=str(tmp_path / "n.png"), source_color_space="raw", scale=np.array([2.0, 2.0, 2.0, 1.0]), bias=np.array([-1.0, -1.0, -1.0, 0.0]))}
+    plane.surface = wm.SurfaceModel(specular=True, specular_color=np.zeros(3))
+    light_dir = np.array([toward * np.sin(np.radians(40.0)), np.cos(np.radians(40.0)), 0.0])
+    cam = wm.Camera.look_at([0, 3.0, 0.001], [0, 0, 0], fov_x_deg=1.0, resolution=(2, 2))
+    scene = wm.Scene(camera=cam, meshes=[plane], lights=[wm.DistantLight(-light_dir, np.full(3, 2.0), angle_deg=0.0)])
+    image = wm.render(scene, spp=4, max_depth=1)
+    n = code / 255.0 * 2.0 - 1.0
+    n = n / np.linalg.norm(n)
+    world_n = np.array([n[0], n[2], n[1]])  # tangent +x, front +y, bitangent +z
+    expected = 0.5 / np.pi * 2.0 * max(world_n @ light_dir, 0.0)
+    np.testing.assert_allclose(image, expected, rtol=2e-4)

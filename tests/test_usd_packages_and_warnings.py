@@ -225,3 +225,16 @@ def test_an_unsupported_source_names_the_default_when_the_input_has_no_value_of_
     hits = [w for w in warns if "inputs:roughness" in w]
     assert len(hits) == 1 and "the default 0.5 is used" in hits[0] and "own value" not in hits[0], warns
     assert scene.meshes[0].surface.roughness == 0.5
+
+
+def test_inputs_a_usd_preview_surface_does_not_have_are_named_once_with_a_count():
+    stage = lit_stage()
+    F = Sdf.ValueTypeNames.Float
+    mat, _ = preview_material(stage, "/Looks/Odd", sheen=(F, 0.5), anisotropy=(F, 0.2))
+    for k in range(2):
+        bind(quad_mesh(stage, f"/World/Card{k}"), mat)
+    other, _ = preview_material(stage, "/Looks/Odd2", sheen=(F, 0.1))
+    bind(quad_mesh(stage, "/World/Card9"), other)
+    _, warns = load(stage)
+    hits = [w for w in warns if "not in its spec" in w]
+    assert len(hits) == 2 and any("anisotropy, sheen" in w for w in hits), warns

@@ -394,6 +394,10 @@ class SurfaceShading:
             source = sources.pop(name)
             if not isinstance(source, Value) or np.any(source.value != neutral):
                 self.warn(shader.GetPrim(), what, "materials")
+        known = {*SURFACE_INPUTS, *MODEL_INPUTS, "opacityThreshold", "opacityMode"}
+        others = sorted(i.GetBaseName() for i in shader.GetInputs() if i.GetBaseName() not in known and (i.GetAttr().HasAuthoredValue() or i.HasConnectedSource()))
+        if others:
+            self.warn(shader.GetPrim(), f"UsdPreviewSurface inputs not in its spec, not rendered: {', '.join(others)}", "materials")
         mode = shader.GetInput("opacityMode")
         if mode and str(mode.Get(self.time)) == "presence":
             self.warn(shader.GetPrim(), "opacityMode presence is rendered as transparency (refraction at ior where opacity < 1)", "materials")
@@ -486,20 +490,19 @@ class SurfaceShading:
             return np.asarray(v, dtype=np.float64).reshape(-1)
 
         specular_workflow = int(value("useSpecularWorkflow", 0)[0]) != 0
+        ior = float(value("ior", 1.5)[0])
         model = SurfaceModel(
             specular=True,
             workflow="specular" if specular_workflow else "metallic",
             metallic=float(value("metallic", 0.0)[0]),
             roughness=float(np.clip(value("roughness", 0.5)[0], 0.0, 1.0)),
             specular_color=np.broadcast_to(value("specularColor", (0.0, 0.0, 0.0)) if specular_workflow else value("specularWeight", (1.0, 1.0, 1.0)), (3,)),
-            ior=float(value("ior", 1.5)[0]),
+            ior=ior,
             coat=float(np.clip(value("clearcoat", 0.0)[0], 0.0, 1.0)),
             coat_roughness=float(np.clip(value("clearcoatRoughness", 0.01)[0], 0.0, 1.0)),
-            coat_ior=float(value("coatIor", value("ior", 1.5))[0]),
+            coat_ior=float(value("coatIor", ior)[0]),
             tint=np.broadcast_to(value("transmissionColor", (1.0, 1.0, 1.0)), (3,)),
         )
-        if not model.specular_color.any() and not specular_workflow:
-            model.specular_color = np.ones(3)
         if model.ior <= 0:
             model.ior = 1.0 + 1e-4  # ior 0 is the spec's way to make F0 = F90; (1 - 1)/(1 + 1) = 0 is the nearest the model has
         value("normal", (0.0, 0.0, 1.0))  # a normal map is looked up per hit (mesh.textures["normal"])
