@@ -250,6 +250,26 @@ def direct_at_medium(scene: wp.ref[SceneData], x: wp.vec3, medium: wp.int32, vie
     return wp.cw_mul(tr, ls.radiance) * weight
 
 
+@wp.func
+def surface_shadow(
+    scene: wp.ref[SceneData], x: wp.vec3, n: wp.vec3, ls: wp.ref[LightSample], d: wp.vec3, dist: float, medium: wp.int32, rng: wp.ref[wp.uint32]
+) -> wp.vec3:
+    """The transmittance of a light sample's shadow ray from surface point x (n: the side it leaves by).
+
+    A function of its own, not inlined: the Lambert and the layered estimates share one copy of the walk.
+    """
+    start = offset_along(scene, x, n)
+    # the shadow ray is aimed at the light point from the offset start: aimed along d over dist, as from x,
+    # it met the plane of a mesh light's own triangle before its stop-short margin at grazing angles
+    shadow_d = d
+    shadow_dist = dist
+    if dist < FLOAT_INF:
+        to_light = ls.position - start
+        shadow_dist = wp.length(to_light)
+        shadow_d = to_light / shadow_dist
+    return shadow_transmittance(scene, start, medium, shadow_d, shadow_dist, rng)
+
+
 @wp.func(inline=True)
 def direct_at_surface(
     scene: wp.ref[SceneData], x: wp.vec3, n: wp.vec3, ns: wp.vec3, albedo: wp.vec3, medium: wp.int32, mis: wp.bool, u: wp.vec3, rng: wp.ref[wp.uint32]
@@ -264,16 +284,7 @@ def direct_at_surface(
     cos_s = lambert_cosine(n, ns, d)
     if cos_s <= 0.0 or geometry <= 0.0:
         return zero
-    start = offset_along(scene, x, n)
-    # the shadow ray is aimed at the light point from the offset start: aimed along d over dist, as from x,
-    # it met the plane of a mesh light's own triangle before its stop-short margin at grazing angles
-    shadow_d = d
-    shadow_dist = dist
-    if dist < FLOAT_INF:
-        to_light = ls.position - start
-        shadow_dist = wp.length(to_light)
-        shadow_d = to_light / shadow_dist
-    tr = shadow_transmittance(scene, start, medium, shadow_d, shadow_dist, rng)
+    tr = surface_shadow(scene, x, n, ls, d, dist, medium, rng)
     weight = geometry * cos_s * INV_PI / pick
     if mis and dome:
         weight = weight * power_heuristic(ls.pdf * pick, wp.max(wp.dot(ns, d), 0.0) * INV_PI)
@@ -345,14 +356,7 @@ def direct_at_layered(
     f = eval_bsdf(scene.ggx_albedo, b, n, ns, wo, d)
     if not (max3(f) > 0.0):
         return zero
-    start = offset_along(scene, x, n)
-    shadow_d = d
-    shadow_dist = dist
-    if dist < FLOAT_INF:
-        to_light = ls.position - start
-        shadow_dist = wp.length(to_light)
-        shadow_d = to_light / shadow_dist
-    tr = shadow_transmittance(scene, start, medium, shadow_d, shadow_dist, rng)
+    tr = surface_shadow(scene, x, n, ls, d, dist, medium, rng)
     weight = geometry / pick
     if mis:
         p_light = sample_density(scene, u[0], ls, x, d, dist)

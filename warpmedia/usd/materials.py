@@ -373,16 +373,23 @@ def mtlx_usd_image(reader, node, name):
         return None
     space = str(node.GetInput("file").GetAttr().GetColorSpace() or "auto")
     source = asset_texture(reader, node, name, asset, space, "rgb" if "color" in str(node.GetIdAttr().Get()) or "vector3" in str(node.GetIdAttr().Get()) else "r")
-    t = source.texture
-    modes = {"periodic": "repeat", "clamp": "clamp", "mirror": "mirror", "constant": "black"}
+    image_options(source.texture, get)
+    return source
+
+
+# MaterialX's address modes as UsdUVTexture's wrap modes
+ADDRESS_MODES = {"periodic": "repeat", "clamp": "clamp", "mirror": "mirror", "constant": "black"}
+
+
+def image_options(texture, get):
+    """A MaterialX image node's uaddressmode, vaddressmode and uvtiling (its inputs read by ``get``) set on a Texture."""
     for attr, axis in (("uaddressmode", "wrap_s"), ("vaddressmode", "wrap_t")):
         mode = get(attr)
         if isinstance(mode, Text):
-            setattr(t, axis, modes.get(mode.text, "repeat"))
+            setattr(texture, axis, ADDRESS_MODES.get(mode.text, "repeat"))
     tiling = get("uvtiling")
     if tiling is not None and hasattr(tiling, "value"):
-        t.st_transform = np.diag([float(tiling.value[0]), float(tiling.value[1]), 1.0])
-    return source
+        texture.st_transform = np.diag([float(tiling.value[0]), float(tiling.value[1]), 1.0])
 
 
 def omni_sources(reader, shader, name):
@@ -585,16 +592,7 @@ class MtlxInputs:
             space = file_input.getColorSpace() or node.getActiveColorSpace() or "auto"
             space = "raw" if space == "raw" else ("sRGB" if "srgb" in space.lower() else "auto")
             texture = _file_texture(self.reader, local, space, "rgb" if node.getType() in ("color3", "color4", "vector3") else "r", f"{self.where}:{node.getName()}")
-            t = texture.texture
-            sub = MtlxInputs(self.reader, node, self.folder, self.where)
-            modes = {"periodic": "repeat", "clamp": "clamp", "mirror": "mirror", "constant": "black"}
-            for attr, axis in (("uaddressmode", "wrap_s"), ("vaddressmode", "wrap_t")):
-                mode = sub(attr)
-                if isinstance(mode, Text):
-                    setattr(t, axis, modes.get(mode.text, "repeat"))
-            tiling = sub("uvtiling")
-            if tiling is not None and hasattr(tiling, "value"):
-                t.st_transform = np.diag([float(tiling.value[0]), float(tiling.value[1]), 1.0])
+            image_options(texture.texture, MtlxInputs(self.reader, node, self.folder, self.where))
             return texture
         if category == "normalmap":
             inp = node.getInput("in")
