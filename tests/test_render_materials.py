@@ -123,7 +123,7 @@ def test_a_tangent_space_normal_map_tilts_the_shading_normal_along_the_uv_tangen
     plane = wm.Mesh([[-s, 0, -s], [s, 0, -s], [s, 0, s], [-s, 0, s]], [[0, 2, 1], [0, 3, 2]], albedo=(0.5, 0.5, 0.5))
     plane.uvs = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])  # s along +x, t along +z
     plane.uv_indices = plane.triangles.copy()
-    plane.textures = {"normal": wm.Texture(file=str(tmp_path / "n.png"), source_color_space="raw", scale=np.array([2.0, 2.0, 2.0, 1.0]), bias=np.array([-1.0, -1.0, -1.0, 0.0]))}
+    plane.textures = {"normal": wm.Texture(file=str(tmp_path / "n.png"), source_color_space="raw", wrap_s="repeat", wrap_t="repeat", scale=np.array([2.0, 2.0, 2.0, 1.0]), bias=np.array([-1.0, -1.0, -1.0, 0.0]))}
     plane.surface = wm.SurfaceModel(specular=True, specular_color=np.zeros(3))
     light_dir = np.array([toward * np.sin(np.radians(40.0)), np.cos(np.radians(40.0)), 0.0])
     cam = wm.Camera.look_at([0, 3.0, 0.001], [0, 0, 0], fov_x_deg=1.0, resolution=(2, 2))
