@@ -8,12 +8,18 @@ distant and dome lights; light attributes as USD before 21.02 wrote them are
 read; a ShapingAPI that changes nothing says nothing.
 """
 
+import os
+import sys
+
 import numpy as np
 import pytest
-from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdShade, UsdVol
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdShade
 from usd_stages import bind, lit_stage, load, preview_material, quad_mesh
 
 from warpmedia.usd import assets
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "scenes"))
+import make_gallery as mg  # noqa: E402
 
 TEXELS = np.array([[[255, 0, 0], [0, 128, 0]], [[0, 0, 64], [200, 200, 200]]])
 
@@ -127,13 +133,7 @@ def test_a_global_fog_says_once_that_it_hides_distant_and_dome_lights():
     stage = lit_stage()
     UsdLux.DomeLight.Define(stage, "/Env")
     quad_mesh(stage, "/World/Card")
-    mat = UsdShade.Material.Define(stage, "/Looks/Fog")
-    shader = UsdShade.Shader.Define(stage, "/Looks/Fog/Medium")
-    shader.CreateIdAttr("ND_anisotropic_vdf")
-    shader.CreateInput("absorption", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(0.01, 0.01, 0.01))
-    shader.CreateInput("scattering", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(0.1, 0.1, 0.1))
-    mat.CreateVolumeOutput().ConnectToSource(shader.ConnectableAPI(), "volume")
-    bind(UsdVol.Volume.Define(stage, "/Fog"), mat)
+    mg.global_fog(stage, (0.01, 0.01, 0.01), (0.1, 0.1, 0.1), 0.0)
     _, warns = load(stage)
     hits = [w for w in warns if "infinitely far" in w]
     assert len(hits) == 1 and "2 distant and dome light(s)" in hits[0], warns
