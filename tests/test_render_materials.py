@@ -134,3 +134,65 @@ def test_a_tangent_space_normal_map_tilts_the_shading_normal_along_the_uv_tangen
     world_n = np.array([n[0], n[2], n[1]])  # tangent +x, front +y, bitangent +z
     expected = 0.5 / np.pi * 2.0 * max(world_n @ light_dir, 0.0)
     np.testing.assert_allclose(image, expected, rtol=2e-4)
+
+
+def rough_metal_under_a_light(mu_o, light_points, light_normal, radiance, f0, roughness, n=400):
+    """The radiance a rough conductor at the origin (normal +y) reflects toward mu_o from a flat emitter,
+    by quadrature over the emitter's area: sum of f cos_i L cos_l / r^2 dA, f with its Kulla-Conty term."""
+    a, b, c = (np.asarray(p, dtype=np.float64) for p in light_points)  # a parallelogram a + s (b - a) + t (c - a)
+    s = (np.arange(n) + 0.5) / n
+    ss, tt = np.meshgrid(s, s, indexing="ij")
+    p = a + ss[..., None] * (b - a) + tt[..., None] * (c - a)
+    area = np.linalg.norm(np.cross(b - a, c - a)) / n**2
+    r2 = (p**2).sum(-1)
+    wi = p / np.sqrt(r2)[..., None]
+    wi_local = wi[..., [0, 2, 1]]  # +y is the local z
+    wo = np.array([np.sqrt(1 - mu_o**2), 0.0, mu_o])
+    alpha = roughness**2
+    h = wi_local + wo
+    h /= np.linalg.norm(h, axis=-1, keepdims=True)
+    a2 = alpha * alpha
+    d = a2 / (np.pi * (h[..., 2] ** 2 * (a2 - 1) + 1) ** 2)
+
+    def lam(z):
+        return 0.5 * (np.sqrt(1 + a2 * (1 - z * z) / (z * z)) - 1)
+
+    mu_i = wi_local[..., 2]
+    g2 = 1 / (1 + lam(mu_o) + lam(mu_i))
+    fresnel = f0 + (1 - f0) * ((1 - np.clip(h @ wo, 0, 1)) ** 5)[..., None]
+    single = (d * g2 / (4 * mu_o))[..., None] * fresnel
+    # Kulla-Conty: F_ms (1 - E1(mu_o)) (1 - E1(mu_i)) / (pi (1 - A1)) mu_i, E1 by quadrature on nodes, interpolated
+    nodes = np.linspace(0.02, 1.0, 25)
+    e1 = np.array([ggx_albedo_quadrature(m, alpha, 1.0, 1.0, n=200)[1] for m in nodes])
+    a1 = 2 * np.trapezoid(e1 * nodes, nodes) + 2 * e1[0] * nodes[0] ** 2 / 2
+    f_avg = f0 + (1 - f0) / 21
+    f_ms = f_avg**2 * a1 / (1 - f_avg * (1 - a1))
+    e_o = np.interp(mu_o, nodes, e1)
+    multiple = f_ms * ((1 - e_o) * (1 - np.interp(mu_i, nodes, e1)) / (np.pi * (1 - a1)) * mu_i)[..., None]
+    cos_l = np.clip(-(wi @ np.asarray(light_normal, dtype=np.float64)), 0, None)
+    return ((single + multiple) * (radiance * cos_l / r2 * area)[..., None]).sum(axis=(0, 1))
+
+
+@pytest.mark.parametrize("emitter", ["rect light", "mesh light"])
+def test_a_rough_conductor_lit_by_an_area_or_mesh_light_matches_quadrature(emitter):
+    """MIS between the light's sample and the BSDF's at a camera hit: the rect light (seen by first_visible_light)
+    and an emissive quad (tri_light) near the mirror direction of a roughness-0.3 metal."""
+    f0, roughness, mu_o = np.array([0.9, 0.6, 0.3]), 0.3, 0.6
+    theta = np.arccos(mu_o)
+    cx = -1.0 * np.tan(theta)  # the mirror direction meets the plane y = 1 here
+    corners = [[cx - 0.3, 1.0, -0.3], [cx + 0.3, 1.0, -0.3], [cx - 0.3, 1.0, 0.3]]
+    s = 2.0
+    plane = wm.Mesh([[-s, 0, -s], [s, 0, -s], [s, 0, s], [-s, 0, s]], [[0, 2, 1], [0, 3, 2]], albedo=f0)
+    plane.surface = wm.SurfaceModel(specular=True, metallic=1.0, roughness=roughness)
+    eye = np.array([np.sin(theta), np.cos(theta), 0.0]) * 2.0
+    cam = wm.Camera.look_at(eye, [0, 0, 0], up=(0, 0, 1), fov_x_deg=0.02, resolution=(2, 2))
+    lights, meshes = [], [plane]
+    if emitter == "rect light":
+        lights = [wm.rect_light([cx, 1.0, 0.0], 0.6, 0.6, [0, -1, 0], [5.0, 5.0, 5.0])]
+    else:
+        quad = [[cx - 0.3, 1.0, -0.3], [cx + 0.3, 1.0, -0.3], [cx + 0.3, 1.0, 0.3], [cx - 0.3, 1.0, 0.3]]
+        meshes.append(wm.Mesh(quad, [[0, 1, 2], [0, 2, 3]], albedo=(0, 0, 0), emission=(5.0, 5.0, 5.0)))  # front faces -y
+    scene = wm.Scene(camera=cam, meshes=meshes, lights=lights)
+    reference = rough_metal_under_a_light(mu_o, corners, [0, -1, 0], 5.0, f0, roughness)
+    mean, se = seeds_mean_and_error(scene, range(8), 64, max_depth=1)
+    assert_within(mean, np.broadcast_to(reference, mean.shape), se, sigmas=6.0, rel=0.01, what=emitter)
