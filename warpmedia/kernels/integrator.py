@@ -32,7 +32,6 @@ from .grid import grid_density, grid_flight
 from .grid_sampling import sample_grid_distance
 from .lights import (
     SPHERE_CONE_MIN_DISTANCE2,
-    SPHERE_COSINE_FLOOR,
     SPOT_CLIP_MAX_ANGLE,
     LightSample,
     cone_factor,
@@ -72,6 +71,11 @@ from .scattering import medium_params, phase_value
 from .surface import bsdf_at, cosine_direction, is_layered, lambert_cosine, mapped_normal, shading_normal, surface_albedo, surface_emission
 
 wp.set_module_options({"enable_backward": False})
+
+# a uniform point on a sphere seen from inside its cone distance has a solid-angle density t^2 / (A cos),
+# unbounded at grazing points: the MIS weight's density floors the cosine here (the other technique's
+# weight is then ~1, which is what the true density gives)
+SPHERE_COSINE_FLOOR = wp.constant(1.0e-6)
 
 # Russian roulette from the third vertex on: survival is the path's largest channel, kept in this range
 # (at least 5%, so that a dim path's weight grows at most 20x when it survives; at most 95%, so that
