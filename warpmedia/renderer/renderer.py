@@ -91,7 +91,9 @@ class Renderer:
             raise ValueError(f"unknown sigma_t mode {sigma_t_mode!r}; valid modes: {', '.join(SIGMA_T_MODES)}")
         init_warp(verbose)
         t0 = time.perf_counter()
-        self.scene = DeviceScene(scene, resolution=resolution, device=device, sigma_t_mode=sigma_t_mode)
+        self.host_scene = scene
+        self._upload_options = dict(resolution=resolution, device=device, sigma_t_mode=sigma_t_mode)
+        self.scene = DeviceScene(scene, **self._upload_options)
         self.width, self.height = self.scene.width, self.scene.height
         self.timings = {"upload": time.perf_counter() - t0, "compile": 0.0, "render": 0.0}
         self.accum = np.zeros((self.height * self.width, 3), dtype=np.float64)
@@ -103,6 +105,9 @@ class Renderer:
         self._kernel = None
         # the pass runner (its worker threads and recorded launches) is kept from one render call to the next
         self._runner = None
+        # the backward pass (gradient.py), made on the first gradient; loss_and_gradient's calls so far
+        self._backward = None
+        self._loss_calls = 0
 
     @property
     def image(self):
@@ -186,6 +191,56 @@ class Renderer:
         if self._runner is not None:
             self._runner.close()
             self._runner = None
+        if self._backward is not None:
+            self._backward.close()
+            self._backward = None
+
+    def reload(self):
+        """Upload ``host_scene`` again after its values changed; the image accumulated so far is dropped."""
+        self.close()
+        t0 = time.perf_counter()
+        self.scene = DeviceScene(self.host_scene, **self._upload_options)
+        self.timings["upload"] += time.perf_counter() - t0
+        self.accum[...] = 0.0
+        self.spp = 0
+
+    def gradient(self, d_image, params, spp=16, seed=None):
+        """dL/dparameter for dL/dI ``d_image`` ((H, W, 3)): a dict from each USD property path in ``params`` to
+        an array shaped like its value (3 for a color3f, () for a float, the grid's shape for a density field).
+
+        The backward pass replays ``spp`` samples per pixel drawn from ``seed`` (default ``self.seed + 1``,
+        independent of the renderer's own image); see ``renderer/gradient.py``.
+        """
+        from .gradient import image_gradient
+
+        return image_gradient(self, d_image, params, spp=spp, seed=seed)
+
+    def loss_and_gradient(self, target, params, spp=16, loss="l2", primal_spp=None, seed=None):
+        """Render, take ``loss`` ("l2" or "relative_l2") against ``target`` and return (loss, gradients by path).
+
+        The result also has ``.image``; see ``renderer/gradient.py`` for the seeds each call draws from.
+        """
+        from .gradient import loss_and_gradient
+
+        return loss_and_gradient(self, target, params, spp=spp, loss=loss, primal_spp=primal_spp, seed=seed)
+
+    def parameters(self, params):
+        """The current value of each parameter in ``params``, by path (the attribute's units and shape)."""
+        from .gradient import parameter_values
+
+        return parameter_values(self, params)
+
+    def parameter_names(self):
+        """Every parameter path the scene has (scene/parameters.py)."""
+        from .gradient import parameter_names
+
+        return parameter_names(self.host_scene)
+
+    def set_parameters(self, values):
+        """Write ``values`` (path -> value, as ``parameters`` gives them) into the scene and upload it again."""
+        from .gradient import set_parameters
+
+        set_parameters(self, values)
 
     def render_range(self, pixels=slice(None), samples=(0, 64), stop=None):
         """(sums float64 (n, 3), counts int64 (n,)) of pixels ``pixels`` (a slice of the row-major image) over samples ``start .. start + count - 1``.

@@ -1,7 +1,8 @@
 """The host-side scene: plain NumPy data that the USD loader builds and the renderer uploads once.
 
 ``model.py`` holds the camera, meshes, lights and homogeneous media; ``grid.py``
-the density grids and grid media. Nothing here imports Warp.
+the density grids and grid media; ``parameters.py`` which host value each USD
+attribute became, for gradients. Nothing here imports Warp.
 """
 
 from .grid import DenseGrid, GridError, GridMedium
@@ -21,8 +22,10 @@ from .model import (
     Texture,
     rect_light,
 )
+from .parameters import ParameterError, scene_parameters, trainable_density
 
 __all__ = [
     "Camera", "DenseGrid", "DiskLight", "DistantLight", "DomeLight", "GridError", "GridMedium", "LIGHT_TYPES", "Medium", "Mesh",
-    "PointLight", "RectLight", "Scene", "SphereLight", "Spot", "Texture", "rect_light",
+    "ParameterError", "PointLight", "RectLight", "Scene", "SphereLight", "Spot", "Texture", "rect_light", "scene_parameters",
+    "trainable_density",
 ]

@@ -27,7 +27,9 @@ class DenseGrid:
 
     ``values[a, b, c]`` is the value at index point ``index_origin + (a, b, c)``;
     outside the box the grid is zero. ``index_to_world`` maps a row vector
-    ``(i, j, k, 1)`` to world space.
+    ``(i, j, k, 1)`` to world space. A ``trainable`` grid is one whose voxels
+    the backward pass differentiates (``warpmedia.renderer.gradient``): made in
+    Python, never read from a file (``path`` is then empty).
     """
 
     values: np.ndarray
@@ -35,6 +37,7 @@ class DenseGrid:
     index_to_world: np.ndarray
     name: str = "density"
     path: str = ""
+    trainable: bool = False
 
     def __post_init__(self):
         self.values = np.ascontiguousarray(self.values, dtype=np.float32)
@@ -50,6 +53,8 @@ class DenseGrid:
         linear = self.index_to_world[:3, :3]
         if not np.all(np.isfinite(self.index_to_world)) or abs(np.linalg.det(linear)) < 1e-30:
             raise GridError(f"{where}: grid '{self.name}' has a singular or non-finite index-to-world transform")
+        if self.trainable and self.path:
+            raise GridError(f"{self.path}: grid '{self.name}' was read from a file and cannot be trainable")
 
     @staticmethod
     def from_voxel_size(values, voxel_size, origin=(0.0, 0.0, 0.0), name="density"):

@@ -314,6 +314,8 @@ class Scene:
     global_medium: int = None
     dome_lights: list = field(default_factory=list)
     time: float = None  # the USD time code the scene was read at (None: the default time)
+    # USD property path -> which host value it became (scene/parameters.py); the loader fills it
+    parameters: dict = field(default_factory=dict)
 
     def validate(self):
         for light in self.lights:
