@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..scene.model import Camera, DiskLight, DistantLight, DomeLight, Medium, Mesh, PointLight, RectLight, Scene, SphereLight, Spot
+from ..scene.parameters import DensityField, LightEmission, add_medium_target, light_inputs, medium_inputs
 from .geometry import transform_normals, transform_points, winding_number
 from .meshes import MeshReading
 from .shading import SurfaceShading, authored, have_image_library, material_path
@@ -196,6 +197,10 @@ class _StageReader(MeshReading, SurfaceShading):
         self.skinned = {}  # mesh path -> world-space points posed by UsdSkel
         self.refined = {}  # (geometry, level) -> refined geometry
         self.camera_prim = None
+        # for gradients: USD property path -> the host value it became (scene/parameters.py), and each
+        # light prim's emission as authored
+        self.parameters = {}
+        self.emissions = {}
 
     # -- helpers ----------------------------------------------------------
 
@@ -240,8 +245,18 @@ class _StageReader(MeshReading, SurfaceShading):
         self.check_media()
         camera = self.choose_camera()
         self.check_lights()
+        for index, light in enumerate(self.lights):
+            if light.name in self.emissions:
+                self.parameters.update(light_inputs(light.name, index, self.emissions[light.name]))
         scene = Scene(
-            camera=camera, meshes=self.meshes, lights=self.lights, media=self.media, global_medium=self.global_medium, dome_lights=self.dome_lights, time=self.time_value
+            camera=camera,
+            meshes=self.meshes,
+            lights=self.lights,
+            media=self.media,
+            global_medium=self.global_medium,
+            dome_lights=self.dome_lights,
+            time=self.time_value,
+            parameters=self.parameters,
         )
         scene.meters_per_unit = self.meters_per_unit
         scene.up_axis = self.up_axis
@@ -474,13 +489,18 @@ class _StageReader(MeshReading, SurfaceShading):
         exposure = float(self.get(light_api.GetExposureAttr(), 0.0))
         color = np.array(self.get(light_api.GetColorAttr(), (1.0, 1.0, 1.0)), dtype=np.float64)
         value = intensity * 2.0**exposure * color
+        factor = np.ones(3)  # what multiplies intensity x 2^exposure x color (for gradients)
         if self.get(light_api.GetEnableColorTemperatureAttr(), False):
             kelvin = float(self.get(light_api.GetColorTemperatureAttr(), 6500.0))
-            value = value * np.array(self.UsdLux.BlackbodyTemperatureAsRgb(kelvin), dtype=np.float64)
+            blackbody = np.array(self.UsdLux.BlackbodyTemperatureAsRgb(kelvin), dtype=np.float64)
+            value = value * blackbody
+            factor = factor * blackbody
         if self.get(light_api.GetNormalizeAttr(), False):
             if not size_factor > 0:
                 raise self.error(prim, "light of zero area")
             value = value / size_factor
+            factor = factor / size_factor
+        self.emissions[str(prim.GetPath())] = LightEmission(intensity, exposure, color, factor)
         for name in ("diffuse", "specular"):
             attr = prim.GetAttribute(f"inputs:{name}")
             if attr and attr.HasAuthoredValue() and float(attr.Get(self.time)) != 1.0:
@@ -554,6 +574,7 @@ class _StageReader(MeshReading, SurfaceShading):
             if point:
                 # the same power: a sphere of radiance L emits pi^2 4 r^2 L, a point of intensity I emits 4 pi I
                 self.lights.append(PointLight(origin, math.pi * radius**2 * radiance, name, spot))
+                self.emissions[name].factor *= math.pi * radius**2
             else:
                 self.lights.append(SphereLight(origin, radius, radiance, name, spot))
         else:
@@ -749,11 +770,14 @@ class _StageReader(MeshReading, SurfaceShading):
             raise self.error(material.GetPrim(), f"volume shader {ids} is not supported; a medium needs {MEDIUM_SHADER_ID}")
         shader = ours[0]
 
+        shapes = {}  # input name -> its value's shape: (3,) for a color3f, () for a float
+
         def color(name):
             inp = shader.GetInput(name)
             v = inp.Get(self.time) if inp else None
             if inp and inp.HasConnectedSource():
                 self.warn(shader.GetPrim(), f"inputs:{name} is connected (fields are not supported): its own value is used")
+            shapes[name] = (3,) if v is None else np.shape(np.array(v, dtype=np.float64))
             return np.broadcast_to(np.array(0.0 if v is None else v, dtype=np.float64), (3,)).copy()
 
         absorption, scattering = color("absorption"), color("scattering")
@@ -767,6 +791,7 @@ class _StageReader(MeshReading, SurfaceShading):
         medium = Medium(absorption * self.meters_per_unit, scattering * self.meters_per_unit, g, name=path)
         self.media.append(medium)
         self.medium_index[path] = len(self.media) - 1
+        self.parameters.update(medium_inputs(str(shader.GetPath()), len(self.media) - 1, self.meters_per_unit, shapes))
         return self.medium_index[path]
 
     def read_volume(self, prim):
@@ -782,7 +807,12 @@ class _StageReader(MeshReading, SurfaceShading):
         if vol.GetFieldPaths():
             from .volume import read_field_volume  # a grid medium (usd/volume.py)
 
-            return read_field_volume(self, prim, self.media[index])
+            read_field_volume(self, prim, self.media[index])
+            grid_index = len(self.media) - 1
+            add_medium_target(self.parameters, index, grid_index)
+            path = f"{prim.GetPath()}.field:density"
+            self.parameters[path] = DensityField(path, grid_index)
+            return
         if self.global_medium is not None and self.global_medium != index:
             self.warn(prim, "a second global medium: skipped (the first one fills the scene)")
             return
