@@ -12,9 +12,9 @@ __version__ = "0.1.0"
 _EXPORTS = {
     **{name: "warpmedia.scene" for name in (
         "Camera", "DenseGrid", "DiskLight", "DistantLight", "DomeLight", "GridMedium", "Medium", "Mesh", "PointLight", "RectLight",
-        "Scene", "SphereLight", "Spot", "Texture", "rect_light",
+        "ParameterError", "Scene", "SphereLight", "Spot", "Texture", "rect_light", "trainable_density",
     )},
-    **{name: "warpmedia.renderer" for name in ("RenderWarning", "Renderer", "render")},
+    **{name: "warpmedia.renderer" for name in ("Adam", "RenderWarning", "Renderer", "render")},
     **{name: "warpmedia.usd" for name in ("SceneError", "SceneWarning", "load_usd")},
 }
 _SUBMODULES = ("cli", "device", "io", "kernels", "renderer", "sampling", "scene", "usd")

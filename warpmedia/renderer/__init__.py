@@ -3,10 +3,17 @@
 ``Renderer`` uploads a host Scene (``warpmedia.device``), builds the render
 kernel of its technique (``warpmedia.kernels``) and runs it in passes
 (``schedule.py``) until an spp target or a time budget; ``ranges.py`` renders
-any range of pixels and sample indices, for tiles and distributed frames.
+any range of pixels and sample indices, for tiles and distributed frames;
+``gradient.py`` the backward pass (gradients of the image with respect to the
+scene's parameters) and ``optim.py`` a small Adam to fit them.
 """
 
+from .gradient import LOSSES, l2_loss, relative_l2_loss
+from .optim import Adam
 from .renderer import RenderWarning, Renderer, render
 from .techniques import DEFAULT_TECHNIQUE, PRODUCT, resolve_technique, technique_names
 
-__all__ = ["DEFAULT_TECHNIQUE", "PRODUCT", "RenderWarning", "Renderer", "render", "resolve_technique", "technique_names"]
+__all__ = [
+    "Adam", "DEFAULT_TECHNIQUE", "LOSSES", "PRODUCT", "RenderWarning", "Renderer", "l2_loss", "relative_l2_loss", "render", "resolve_technique",
+    "technique_names",
+]

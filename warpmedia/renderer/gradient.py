@@ -238,6 +238,11 @@ def parameter_values(renderer, params):
     return {b.path: b.value(renderer.host_scene) for b in resolve_parameters(renderer.host_scene, params)}
 
 
+def parameter_bounds(renderer, params):
+    """Each parameter's valid range (lo, hi), by path: for an optimiser's projection."""
+    return {b.path: b.bounds() for b in resolve_parameters(renderer.host_scene, params)}
+
+
 def set_parameters(renderer, values):
     """Write ``values`` (path -> value) into the renderer's scene, then upload the scene again.
 

@@ -230,6 +230,12 @@ class Renderer:
 
         return parameter_values(self, params)
 
+    def parameter_bounds(self, params):
+        """Each parameter's valid range (lo, hi), by path (for an optimiser's projection; see ``optim.Adam``)."""
+        from .gradient import parameter_bounds
+
+        return parameter_bounds(self, params)
+
     def parameter_names(self):
         """Every parameter path the scene has (scene/parameters.py)."""
         from .gradient import parameter_names
