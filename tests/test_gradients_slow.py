@@ -1,0 +1,69 @@
+"""The backward pass's long checks (the slow tier): other techniques, paths of three vertices, grids by delta tracking.
+
+Each technique's backward kernel is a compile of its own. Paths past the first
+vertex are checked in an infinite medium lit by a sphere lamp: there the forward
+renderer's image moves smoothly with the coefficients (no flight leaves the
+medium, the lamp's cone sampling has no 1/r^2 singularity), so finite differences
+with the same random numbers stay precise. Tolerances in standard errors.
+"""
+
+import numpy as np
+import pytest
+
+import warpmedia as wm
+from gradient_checks import check_directional, gradient_samples
+from test_gradients import GRID_VALUES, H, W, grid_scene, open_medium_scene, quadrature
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.mark.parametrize("technique", ["product", "transmittance", "mis:point_normal", "equiangular"])
+def test_every_technique_gives_the_quadrature_derivative(technique, device):
+    """Sampling is held, whatever the technique: each one's gradient is the same derivative."""
+    w = np.random.default_rng(17).random((H, W, 3))
+    h = 1e-4
+    wsum = lambda img: np.einsum("hw,hwc->c", img, w)  # noqa: E731
+    ref = {
+        "fog.inputs:scattering": wsum((quadrature(0.3 + h, 0.2, 0.5) - quadrature(0.3 - h, 0.2, 0.5)) / (2 * h)),
+        "fog.inputs:absorption": wsum((quadrature(0.3, 0.2 + h, 0.5) - quadrature(0.3, 0.2 - h, 0.5)) / (2 * h)),
+        "fog.inputs:anisotropy": wsum((quadrature(0.3, 0.2, 0.5 + h) - quadrature(0.3, 0.2, 0.5 - h)) / (2 * h)).sum(),
+    }
+    grads = gradient_samples(open_medium_scene, list(ref), w, range(16), 64, technique=technique, device=device)
+    for path, expected in ref.items():
+        g = np.array([np.atleast_1d(x[path]) for x in grads])
+        mean, se = g.mean(axis=0), g.std(axis=0, ddof=1) / np.sqrt(len(g))
+        assert np.all(np.abs(mean - np.atleast_1d(expected)) <= 5.0 * se + 1e-4 * np.abs(expected)), f"{technique} {path}: {mean} vs {expected} (se {se})"
+
+
+def infinite_fog():
+    cam = wm.Camera.look_at([0, 0, 0], [0, 0, -1], fov_x_deg=40, resolution=(8, 6))
+    return wm.Scene(
+        camera=cam, lights=[wm.SphereLight([1.2, 0.6, -2.5], 0.4, [4, 4, 4], name="lamp")], media=[wm.Medium([0.2, 0.25, 0.3], [0.6, 0.5, 0.4], 0.4, name="fog")], global_medium=0
+    )
+
+
+@pytest.mark.parametrize("max_depth", [2, 3])
+def test_paths_of_several_vertices_match_finite_differences(max_depth, device):
+    w = np.random.default_rng(1).random((6, 8, 3))
+    directions = {"fog.inputs:scattering": np.array([1.0, 0.5, 0.2]), "fog.inputs:absorption": np.array([0.3, 1.0, 0.6]), "fog.inputs:anisotropy": np.array(1.0)}
+    check_directional(infinite_fog, directions, w, range(16), 256, 4096, 0.03, max_depth=max_depth, device=device)
+
+
+def test_grid_by_delta_tracking_matches_finite_differences(device):
+    """Free-flight distances in a grid: delta tracking, with its collision floor in a trainable grid."""
+    rng = np.random.default_rng(5)
+    w = rng.random((8, 10, 3))
+    directions = {
+        "smoke.field:density": np.abs(rng.standard_normal(GRID_VALUES.shape)),
+        "smoke.inputs:scattering": np.array([1.0, 0.5, 0.2]),
+        "smoke.inputs:absorption": np.array([0.3, 1.0, 0.6]),
+        "smoke.inputs:anisotropy": np.array(1.0),
+    }
+    check_directional(grid_scene, directions, w, range(12), 64, 512, 0.02, technique="transmittance", device=device)
+
+
+def test_grid_paths_of_three_vertices_match_finite_differences(device):
+    rng = np.random.default_rng(7)
+    w = rng.random((8, 10, 3))
+    directions = {"smoke.inputs:scattering": np.array([1.0, 0.5, 0.2]), "smoke.inputs:absorption": np.array([0.3, 1.0, 0.6])}
+    check_directional(grid_scene, directions, w, range(12), 128, 1024, 0.05, max_depth=3, min_snr=3.0, device=device)
