@@ -1,7 +1,8 @@
 """The fog fit of examples/fit_fog.py in warpmedia and in Mitsuba 3's prbvolpath, on the same target: loss against wall time.
 
-Mitsuba (``pip install mitsuba``; its LLVM variant needs a system libLLVM,
-``apt-get install llvm``) is for this comparison only, never a dependency of
+Mitsuba (``pip install mitsuba``; its LLVM variant needs a system libLLVM of
+version 16 or later: Debian 12's ``apt-get install libllvm19``, then
+``DRJIT_LIBLLVM_PATH=/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1``) is for this comparison only, never a dependency of
 warpmedia. The script builds ``examples/fog.usda`` as a Mitsuba scene (the same
 camera, floor, disk lamp and fog; the fog a homogeneous medium inside a large
 cube that holds the scene), checks that the two renderers agree in the mean on
@@ -158,6 +159,10 @@ def main(argv=None):
     noise = relative_l2_loss(ours, target)[0]
     mismatch = relative_l2_loss(theirs, target)[0]
     print(f"agreement: Mitsuba's image vs the target rel. L2 {mismatch:.5f}; warpmedia's own noise {noise:.5f}; mean ratio {theirs.mean() / target.mean():.4f}")
+    if mismatch > 10.0 * noise + 0.01:
+        # a fit to a target the other renderer does not render is no comparison of fits
+        print("the two renderers disagree on this scene: no fit is compared (see docs/decisions.md, Gradients)")
+        return None, None, (mismatch, noise)
 
     # 2. the same fit in both
     start = [fit_fog.START[p] for p in fit_fog.PARAMS]
