@@ -47,17 +47,21 @@ def quadrature(sigma_s, sigma_a, g, le=LE):
     return le * (per_ray.reshape(H, W, -1) @ pw)
 
 
-def test_homogeneous_gradients_match_the_derivative_of_quadrature(device):
-    """dL/dsigma_s, dL/dsigma_a (per channel), dL/dg and dL/dLe against central differences of the quadrature."""
-    w = np.random.default_rng(7).random((H, W, 3))
-    h = 1e-4
+def quadrature_derivatives(w, h=1e-4):
+    """dL/d each fog parameter and dL/dLe for L = sum(w I), by central differences of the quadrature itself."""
     wsum = lambda img: np.einsum("hw,hwc->c", img, w)  # noqa: E731  (the loss per channel of a grey image)
-    ref = {
+    return {
         "fog.inputs:scattering": wsum((quadrature(SIGMA_S + h, SIGMA_A, G) - quadrature(SIGMA_S - h, SIGMA_A, G)) / (2 * h)),
         "fog.inputs:absorption": wsum((quadrature(SIGMA_S, SIGMA_A + h, G) - quadrature(SIGMA_S, SIGMA_A - h, G)) / (2 * h)),
         "fog.inputs:anisotropy": wsum((quadrature(SIGMA_S, SIGMA_A, G + h) - quadrature(SIGMA_S, SIGMA_A, G - h)) / (2 * h)).sum(),
         "lamp.inputs:color": wsum(quadrature(SIGMA_S, SIGMA_A, G) / LE),
     }
+
+
+def test_homogeneous_gradients_match_the_derivative_of_quadrature(device):
+    """dL/dsigma_s, dL/dsigma_a (per channel), dL/dg and dL/dLe against central differences of the quadrature."""
+    w = np.random.default_rng(7).random((H, W, 3))
+    ref = quadrature_derivatives(w)
     grads = gradient_samples(open_medium_scene, list(ref), w, range(8), 64, device=device)
     for path, expected in ref.items():
         g = np.array([np.atleast_1d(x[path]) for x in grads])
@@ -206,12 +210,16 @@ def test_what_does_not_matter_gets_exactly_zero(device):
 
 
 def test_the_gradient_is_the_same_for_every_thread_count(device):
-    w = np.random.default_rng(9).random((8, 10, 3))
+    """Bit for bit: 24x24 pixels are three blocks (renderer/gradient.py), which two threads run at once."""
+    from warpmedia.renderer.gradient import gradient_blocks
+
+    assert len(gradient_blocks(24 * 24, GRID_VALUES.size)) == 3
+    w = np.random.default_rng(9).random((24, 24, 3))
     paths = ["smoke.field:density", "smoke.inputs:scattering", "lamp.inputs:intensity"]
     out = []
     for threads in (1, 2):
-        r = wm.Renderer(grid_scene(), threads=threads, device=device)
-        out.append(r.gradient(w, paths, spp=8, seed=3))
+        r = wm.Renderer(grid_scene(), threads=threads, resolution=(24, 24), device=device)
+        out.append(r.gradient(w, paths, spp=4, seed=3))
         r.close()
     for p in paths:
         np.testing.assert_array_equal(out[0][p], out[1][p])

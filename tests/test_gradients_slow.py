@@ -12,7 +12,7 @@ import pytest
 
 import warpmedia as wm
 from gradient_checks import check_directional, gradient_samples
-from test_gradients import GRID_VALUES, H, W, grid_scene, open_medium_scene, quadrature
+from test_gradients import GRID_VALUES, H, W, grid_scene, open_medium_scene, quadrature_derivatives
 
 pytestmark = pytest.mark.slow
 
@@ -21,13 +21,7 @@ pytestmark = pytest.mark.slow
 def test_every_technique_gives_the_quadrature_derivative(technique, device):
     """Sampling is held, whatever the technique: each one's gradient is the same derivative."""
     w = np.random.default_rng(17).random((H, W, 3))
-    h = 1e-4
-    wsum = lambda img: np.einsum("hw,hwc->c", img, w)  # noqa: E731
-    ref = {
-        "fog.inputs:scattering": wsum((quadrature(0.3 + h, 0.2, 0.5) - quadrature(0.3 - h, 0.2, 0.5)) / (2 * h)),
-        "fog.inputs:absorption": wsum((quadrature(0.3, 0.2 + h, 0.5) - quadrature(0.3, 0.2 - h, 0.5)) / (2 * h)),
-        "fog.inputs:anisotropy": wsum((quadrature(0.3, 0.2, 0.5 + h) - quadrature(0.3, 0.2, 0.5 - h)) / (2 * h)).sum(),
-    }
+    ref = quadrature_derivatives(w)
     grads = gradient_samples(open_medium_scene, list(ref), w, range(16), 64, technique=technique, device=device)
     for path, expected in ref.items():
         g = np.array([np.atleast_1d(x[path]) for x in grads])
