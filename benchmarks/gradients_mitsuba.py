@@ -11,7 +11,7 @@ renders), then fits sigma_s, sigma_a and g to warpmedia's target image in both,
 with the same loss (relative L2), the same Adam, learning rates and spp schedule,
 and 2 threads each. Mitsuba samples distances by free flight; its gradients with
 respect to (sigma_t, albedo) are turned into ones with respect to (sigma_s,
-sigma_a) by the chain rule. Appends its tables to benchmarks/results/gradients.md.
+sigma_a) by the chain rule. Writes benchmarks/results/gradients_mitsuba.md (not in --quick mode).
 
     python -m benchmarks.gradients_mitsuba [--quick] [--iterations N]
 """
@@ -32,7 +32,7 @@ sys.path.insert(0, os.path.join(ROOT, "examples"))
 import fit_fog  # noqa: E402
 from common import spp_schedule  # noqa: E402
 
-RESULTS = os.path.join(ROOT, "benchmarks", "results", "gradients.md")
+RESULTS = os.path.join(ROOT, "benchmarks", "results", "gradients_mitsuba.md")
 THREADS = 2
 
 
@@ -52,6 +52,7 @@ def mitsuba_scene(mi, width, height, sigma_s, sigma_a, g):
                 "type": "perspective",
                 "fov": fov_x,
                 "fov_axis": "x",
+                "near_clip": 1e-4,
                 "to_world": T().look_at(origin=[0, 1.5, 5], target=[0, 1.5 - 0.0995037, 5 - 0.9950372], up=[0, 0.9950372, -0.0995037]),
                 "medium": {"type": "ref", "id": "fog"},
                 "film": {"type": "hdrfilm", "width": width, "height": height, "rfilter": {"type": "box"}, "pixel_format": "rgb"},
@@ -69,7 +70,9 @@ def mitsuba_scene(mi, width, height, sigma_s, sigma_a, g):
                 "emitter": {"type": "area", "radiance": {"type": "rgb", "value": [300.0, 300.0, 300.0]}},
                 "exterior": {"type": "ref", "id": "fog"},
             },
-            "box": {"type": "cube", "to_world": T().scale(30), "bsdf": {"type": "null"}, "interior": {"type": "ref", "id": "fog"}},
+            # prbvolpath starts camera rays in vacuum whatever the sensor's medium (volpath does not): the fog's box
+            # ends 1 mm in front of the camera, which sees it from its near clip of 0.1 mm on
+            "box": {"type": "cube", "to_world": T().translate([0, 0, -12.5005]).scale([30, 30, 17.5]), "bsdf": {"type": "null"}, "interior": {"type": "ref", "id": "fog"}},
         }
     )
 
@@ -153,15 +156,17 @@ def main(argv=None):
     values = [float(truth[p]) for p in fit_fog.PARAMS]
     fog = MitsubaFog(width, height, values)
 
-    # 1. the two renderers agree in the mean
+    # 1. the two renderers agree in the mean: Mitsuba's image against the target is no further off than
+    # the two renderers' own noise says (each measured by two renders of different seeds)
     ours = fresh_image(renderer, target_spp, fit_fog.TARGET_SEED + 5)
-    theirs = fog.image(target_spp, 11)
-    noise = relative_l2_loss(ours, target)[0]
+    theirs, theirs_again = fog.image(target_spp, 11), fog.image(target_spp, 12)
+    noise = relative_l2_loss(ours, target)[0] / 2 + relative_l2_loss(theirs, theirs_again)[0] / 2
     mismatch = relative_l2_loss(theirs, target)[0]
-    print(f"agreement: Mitsuba's image vs the target rel. L2 {mismatch:.5f}; warpmedia's own noise {noise:.5f}; mean ratio {theirs.mean() / target.mean():.4f}")
-    if mismatch > 10.0 * noise + 0.01:
+    ratio = theirs.mean() / target.mean()
+    print(f"agreement: Mitsuba's image vs the target rel. L2 {mismatch:.5f}, the two renderers' noise {noise:.5f}; means' ratio {ratio:.4f}")
+    if mismatch > 2.0 * noise + 1e-3 or abs(ratio - 1.0) > 0.02:
         # a fit to a target the other renderer does not render is no comparison of fits
-        print("the two renderers disagree on this scene: no fit is compared (see docs/decisions.md, Gradients)")
+        print("the two renderers disagree on this scene: no fit is compared")
         return None, None, (mismatch, noise)
 
     # 2. the same fit in both
@@ -180,6 +185,22 @@ def main(argv=None):
     final_theirs = theirs_history[-1][1]
     reach = next((h[0] for h in ours_history if h[1] <= final_theirs), None)
     print(f"Mitsuba's final loss {final_theirs:.6f} after {theirs_history[-1][0]:.1f} s; warpmedia reaches it after {reach} s")
+    out = args.out or (None if args.quick else RESULTS)
+    if out:
+        load = os.getloadavg()[0]
+        lines = ["# The fog fit: warpmedia against Mitsuba 3's prbvolpath", "", f"Written by `python -m benchmarks.gradients_mitsuba`, {width}x{height}, {iterations} iterations, {THREADS} threads each, 1-minute load {load:.1f} at the end.", ""]
+        lines += [f"Agreement on the target scene: Mitsuba's image against warpmedia's target, relative L2 {mismatch:.5f} (the two renderers' noise {noise:.5f}), means' ratio {ratio:.4f}.", ""]
+        lines += [f"Mitsuba's final loss {final_theirs:.6f} after {theirs_history[-1][0]:.1f} s; warpmedia reaches it after {'never' if reach is None else f'{reach:.1f} s'} ({'-' if reach is None else f'{reach / theirs_history[-1][0]:.2f}x'} Mitsuba's time).", ""]
+        lines += ["| iteration | warpmedia s | warpmedia loss | Mitsuba s | Mitsuba loss |", "|---|---|---|---|---|"]
+        step = max(1, iterations // 15)
+        for k in list(range(0, iterations, step)) + [iterations - 1]:
+            lines.append(f"| {k} | {ours_history[k][0]:.1f} | {ours_history[k][1]:.6f} | {theirs_history[k][0]:.1f} | {theirs_history[k][1]:.6f} |")
+        lines += ["", "| parameter | target | warpmedia | Mitsuba |", "|---|---|---|---|"]
+        for i, p in enumerate(fit_fog.PARAMS):
+            lines.append(f"| `{p}` | {values[i]:.5f} | {float(renderer.parameters([p])[p]):.5f} | {float(theirs_history[-1][2][i]):.5f} |")
+        with open(out, "w") as f:
+            f.write("\n".join(lines) + "\n")
+        print(f"wrote {out}")
     return ours_history, theirs_history, (mismatch, noise)
 
 

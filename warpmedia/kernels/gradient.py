@@ -99,7 +99,7 @@ from .qmc import DECISION_CAMERA, PixelSample, pixel_sample, segment_numbers, so
 from .render_kernel import distance_choice
 from .rgb import all_finite, max3, mean3
 from .rng import sample_stream, skip_draws, uniform, uniform3
-from .scattering import medium_params, phase_value
+from .scattering import medium_params
 from .surface import cosine_direction, lambert_cosine, shading_normal, surface_albedo, surface_emission
 
 wp.set_module_options({"enable_backward": False})
