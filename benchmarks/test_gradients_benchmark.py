@@ -20,3 +20,14 @@ def test_gradient_benchmarks(full, results_dir):
         # the issue's figures: a gradient pass at most 3x a forward pass, the fog fit within 2%
         assert all(b / f <= 3.0 for f, b, _ in results["cost"].values())
         assert all(abs(float(final[p]) - float(truth[p])) <= 0.02 * abs(float(truth[p])) for p in truth)
+
+
+def test_the_smoke_example_runs(results_dir):
+    """examples/fit_smoke.py in its quick mode (the full fit's output is benchmarks/results/gradients_smoke_fit.txt)."""
+    import sys
+
+    sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "examples"))
+    import fit_smoke
+
+    history, floor, final = fit_smoke.main(["--quick", "--out", os.path.join(results_dir, "fit_smoke.png")])
+    assert len(history) == 3 and history[-1][1] < history[0][1] and floor > 0 and final > 0
