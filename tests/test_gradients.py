@@ -148,9 +148,9 @@ def grid_scene(values=GRID_VALUES):
     return scene
 
 
-def test_grid_gradients_match_finite_differences(device):
-    """The voxels (a positive direction through all of them) and the coefficients at density 1."""
-    rng = np.random.default_rng(5)
+def grid_check(seed=5):
+    """(dL/dI, directions): a positive direction through all the voxels, and the coefficients at density 1."""
+    rng = np.random.default_rng(seed)
     w = rng.random((8, 10, 3))
     directions = {
         "smoke.field:density": np.abs(rng.standard_normal(GRID_VALUES.shape)),
@@ -158,6 +158,11 @@ def test_grid_gradients_match_finite_differences(device):
         "smoke.inputs:absorption": np.array([0.3, 1.0, 0.6]),
         "smoke.inputs:anisotropy": np.array(1.0),
     }
+    return w, directions
+
+
+def test_grid_gradients_match_finite_differences(device):
+    w, directions = grid_check()
     check_directional(grid_scene, directions, w, range(8), 64, 256, 0.02, device=device)
 
 

@@ -12,7 +12,7 @@ import pytest
 
 import warpmedia as wm
 from gradient_checks import check_directional, gradient_samples
-from test_gradients import GRID_VALUES, H, W, grid_scene, open_medium_scene, quadrature_derivatives
+from test_gradients import H, W, grid_check, grid_scene, open_medium_scene, quadrature_derivatives
 
 pytestmark = pytest.mark.slow
 
@@ -45,14 +45,7 @@ def test_paths_of_several_vertices_match_finite_differences(max_depth, device):
 
 def test_grid_by_delta_tracking_matches_finite_differences(device):
     """Free-flight distances in a grid: delta tracking, with its collision floor in a trainable grid."""
-    rng = np.random.default_rng(5)
-    w = rng.random((8, 10, 3))
-    directions = {
-        "smoke.field:density": np.abs(rng.standard_normal(GRID_VALUES.shape)),
-        "smoke.inputs:scattering": np.array([1.0, 0.5, 0.2]),
-        "smoke.inputs:absorption": np.array([0.3, 1.0, 0.6]),
-        "smoke.inputs:anisotropy": np.array(1.0),
-    }
+    w, directions = grid_check()
     check_directional(grid_scene, directions, w, range(12), 64, 512, 0.02, technique="transmittance", device=device)
 
 
