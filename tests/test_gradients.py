@@ -350,3 +350,14 @@ def test_loss_gradients(loss_fn):
     numeric = (loss_fn(image + h * d, target)[0] - loss_fn(image - h * d, target)[0]) / (2 * h)
     assert abs(np.sum(grad * d) - numeric) <= 1e-6 * abs(numeric)
     assert loss_fn(target, target)[0] == 0.0
+
+
+def test_empty_voxels_at_depth_are_warned_about_once(device):
+    """Past the first vertex no path lands where the density is 0 (docs/gradients.md): said once, with a count."""
+    values = GRID_VALUES.copy()
+    values[:2] = 0.0
+    r = wm.Renderer(grid_scene(values), max_depth=2, device=device)
+    with pytest.warns(wm.RenderWarning, match=f"^{2 * 5 * 7} trainable voxel\\(s\\) of density 0: at max_depth > 1") as record:
+        r.gradient(np.ones((8, 10, 3)), ["smoke.field:density"], spp=1)
+        r.gradient(np.ones((8, 10, 3)), ["smoke.field:density"], spp=1)
+    assert len([w for w in record if issubclass(w.category, wm.RenderWarning)]) == 1

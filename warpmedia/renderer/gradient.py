@@ -20,6 +20,7 @@ backward pass draws from another seed than the image (``seed + 1`` by default).
 import itertools
 import threading
 import time
+import warnings
 from concurrent.futures import ThreadPoolExecutor, wait
 
 import numpy as np
@@ -30,7 +31,8 @@ from ..device.structs import COUNTERS
 from ..kernels.gradient import gradient_inputs, gradient_kernel
 from ..kernels.qmc import SAMPLER_CODES
 from ..kernels.render_kernel import task_count
-from ..scene.parameters import ParameterError, resolve_parameters, scene_parameters
+from ..scene.parameters import DensityField, ParameterError, resolve_parameters, scene_parameters
+from .renderer import RenderWarning
 
 # the backward pass's pixel blocks: about this many pixels each, at most MAX_BLOCKS, and their
 # accumulators at most BLOCK_MEMORY bytes of trainable voxels in all
@@ -177,11 +179,27 @@ def image_gradient(renderer, d_image, params, spp=16, seed=None, sample_start=0)
     if int(spp) < 1:
         raise ValueError(f"spp must be >= 1, got {spp}")
     weights = check_d_image(d_image, renderer.width, renderer.height)
+    warn_empty_voxels(renderer, bindings)
     seed = renderer.seed + 1 if seed is None else int(seed)
     if renderer._backward is None:
         renderer._backward = BackwardPass(renderer)
     grads = renderer._backward.run(weights, spp, seed, sample_start)
     return {b.path: b.gradient(grads) for b in bindings}
+
+
+def warn_empty_voxels(renderer, bindings):
+    """Past the first vertex, paths never land where the density is 0: say so, once per renderer, with a count."""
+    if renderer.max_depth <= 1 or getattr(renderer, "_warned_empty_voxels", False):
+        return
+    empty = sum(int(np.count_nonzero(b.grid(renderer.host_scene).values == 0)) for b in bindings if isinstance(b, DensityField))
+    if empty:
+        renderer._warned_empty_voxels = True
+        warnings.warn(
+            f"{empty} trainable voxel(s) of density 0: at max_depth > 1 they get their gradient from single scattering and transmittance only, "
+            "not from multiple scattering (docs/gradients.md)",
+            RenderWarning,
+            stacklevel=3,
+        )
 
 
 def fresh_image(renderer, spp, seed):
