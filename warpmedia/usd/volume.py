@@ -31,6 +31,7 @@ import numpy as np
 
 from ..io.vdb import DenseGrid, GridError, read_grid
 from ..scene.grid import GridMedium
+from ..scene.parameters import DensityField, medium_inputs
 
 DENSITY = "density"
 TEMPERATURE_FIELDS = ("temperature", "temp")
@@ -51,6 +52,7 @@ class VolumeMedium:
     density_field: str = DENSITY
     emission_color: np.ndarray = field(default_factory=lambda: np.ones(3))
     convention: str = ""
+    shader: object = None  # the UsdShade.Shader it was read from (None for the default medium)
 
 
 # Hydra Storm's fallback volume material (fallbackVolume.glslfx): extinction = density, scattering = 0.18 x density,
@@ -187,6 +189,7 @@ def volume_medium(reader, prim, fields):
         medium = build(inputs, reader.meters_per_unit)
         if shader_id.startswith("ND_"):
             medium.density_field = next(iter(inputs.field_of.values()), DENSITY)
+        medium.shader = shader
         _check(reader, shader.GetPrim(), medium)
         return medium
     why = "no bound material" if material is None else (f"volume shader {', '.join(ids)} is not read" if ids else "its material has no volume shader")
@@ -237,6 +240,20 @@ def _read_field(reader, prim, field_name, field_path):
     return DenseGrid(grid.values, grid.index_origin, grid.index_to_world @ world, name=grid.name, path=grid.path)
 
 
+def register_parameters(reader, prim, medium, index):
+    """The gradient bindings of a grid medium read from USD: its density field and an ND_anisotropic_vdf's inputs."""
+    path = f"{prim.GetPath()}.field:density"
+    reader.parameters[path] = DensityField(path, index)
+    shader = medium.shader
+    if shader is not None and shader.GetIdAttr().Get() == "ND_anisotropic_vdf":
+        shapes = {}
+        for name in ("absorption", "scattering"):
+            inp = shader.GetInput(name)
+            value = inp.Get(reader.time) if inp else None
+            shapes[name] = (3,) if value is None else np.shape(np.array(value, dtype=np.float64))
+        reader.parameters.update(medium_inputs(str(shader.GetPath()), index, reader.meters_per_unit, shapes))
+
+
 def read_field_volume(reader, prim):
     """Add the grid medium of Volume ``prim`` to the reader's media and meshes (loader.py calls this)."""
     vol = reader.UsdVol.Volume(prim)
@@ -262,4 +279,5 @@ def read_field_volume(reader, prim):
     )
     reader.media.append(grid_medium)
     index = len(reader.media) - 1
+    register_parameters(reader, prim, medium, index)
     reader.meshes.append(grid_medium.boundary(index))
