@@ -45,7 +45,7 @@ def flight_kernel(
 ):
     i = wp.tid()
     rng = wp.rand_init(seed, i)
-    scattered, t, w = grid_flight(g, majorants, o, d, t0, t1, rng)
+    scattered, t, w, emitted = grid_flight(g, majorants, o, d, t0, t1, rng)
     hit_t[i] = wp.where(scattered, t, -1.0)
     weight[i] = w
 

@@ -3,14 +3,17 @@
 The majorant grid is the maximum density over blocks of ``MAJORANT_BLOCK``^3
 cells, as pbrt-v4's ``MajorantGrid``; the minorant grid the minimum; the mean
 grid the block's mean density, the piecewise-constant control medium that
-distance sampling in grids samples against. Every grid's blocks go into one
-shared array of (max, min, mean) triples that ``kernels/grid.py`` walks with a DDA.
+distance sampling in grids samples against; and the block's largest emitted
+luminance. Every grid's blocks go into one shared array of BLOCK_FLOATS floats
+per block that ``kernels/grid.py`` walks with a DDA. An emitting grid's
+radiance per unit length (``scene.grid.emission_radiance``) is a vec3 ``wp.Volume``
+on the density's voxels.
 """
 
 import numpy as np
 import warp as wp
 
-from ..scene.grid import GridMedium
+from ..scene.grid import GridMedium, emission_radiance
 from .structs import LIGHT_DISTANT, LIGHT_DOME, LIGHT_TRIANGLE, GridDevice
 
 # the light-side cache: at most this many cells per axis over a grid's box, and the lights of most power
@@ -18,6 +21,8 @@ from .structs import LIGHT_DISTANT, LIGHT_DOME, LIGHT_TRIANGLE, GridDevice
 CACHE_MAX_CELLS = 32
 CACHE_MAX_LIGHTS = 16
 
+# floats per block in the shared block array: (max, min, mean) density and the largest emitted luminance
+BLOCK_FLOATS = 4
 # cells per majorant block along each axis (pbrt-v4 uses a 16^3 majorant grid over the whole medium;
 # fixed-size blocks keep the bound tight for large grids too)
 MAJORANT_BLOCK = 8
@@ -69,12 +74,16 @@ def _block_bound(values, block, pick):
     return full.reshape(blocks.shape).min(axis=(1, 3, 5))
 
 
-def grid_volume(medium, device="cpu"):
-    """The density as a sparse ``wp.Volume`` in box coordinates: only 8^3 tiles holding a non-zero voxel.
+def grid_volume(medium, device="cpu", values=None):
+    """The density (or ``values``, (nx, ny, nz) or (nx, ny, nz, 3) on its voxels) as a sparse ``wp.Volume`` in
+    box coordinates: only 8^3 tiles holding a non-zero voxel.
 
     Unallocated voxels read as the background, 0, which is what they hold.
     """
-    values = medium.density.values
+    if values is None:
+        values = medium.density.values
+    if values.ndim == 4:
+        return _vector_volume(values, device)
     padded = np.zeros(tuple(-(-np.array(values.shape) // 8) * 8), dtype=np.float32)
     padded[: values.shape[0], : values.shape[1], : values.shape[2]] = values
     r = np.array(padded.shape) // 8
@@ -88,13 +97,44 @@ def grid_volume(medium, device="cpu"):
     return volume
 
 
+def _vector_volume(values, device):
+    """An RGB grid on the density's voxels as a sparse vec3 ``wp.Volume`` (tiles holding a non-zero voxel)."""
+    shape = np.array(values.shape[:3])
+    padded = np.zeros(tuple(-(-shape // 8) * 8) + (3,), dtype=np.float32)
+    padded[: shape[0], : shape[1], : shape[2]] = values
+    r = np.array(padded.shape[:3]) // 8
+    occupied = padded.reshape(r[0], 8, r[1], 8, r[2], 8, 3).max(axis=(1, 3, 5, 6)) > 0
+    tiles = np.argwhere(occupied).astype(np.int32) * 8
+    if len(tiles) == 0:
+        tiles = np.zeros((1, 3), np.int32)
+    volume = wp.Volume.allocate_by_tiles(wp.array(tiles, dtype=wp.int32, device=device), voxel_size=1.0, bg_value=wp.vec3(0.0, 0.0, 0.0), device=device)
+    dense = wp.array(np.ascontiguousarray(values, dtype=np.float32), dtype=wp.vec3, device=device)
+    wp.launch(_fill_vector_tiles, dim=len(tiles) * 512, inputs=[volume.id, wp.array(tiles, dtype=wp.vec3i, device=device), dense], device=device)
+    return volume
+
+
+def emission_bound(emitted, block=MAJORANT_BLOCK):
+    """The largest emitted luminance over each block's cells (their corners), like the majorant."""
+    lum = (emitted.astype(np.float64) @ np.array([0.2126, 0.7152, 0.0722])).astype(np.float32)
+    return _block_bound(lum, block, np.maximum)
+
+
 def grid_device(medium, device="cpu", block=MAJORANT_BLOCK):
-    """(GridDevice, majorant array, wp.Volume) of a GridMedium: keep the volume alive as long as the struct is used."""
+    """(GridDevice, block array, [wp.Volume...]) of a GridMedium: keep the volumes alive as long as the struct is used."""
     volume = grid_volume(medium, device)
+    volumes = [volume]
     maj = majorant_grid(medium, block)
-    bounds = np.stack([maj, minorant_grid(medium, block), mean_grid(medium, block)], axis=-1)  # (max, min, mean) per block
+    emitted = emission_radiance(medium)
+    emission_max = np.zeros_like(maj) if emitted is None else emission_bound(emitted, block)
+    bounds = np.stack([maj, minorant_grid(medium, block), mean_grid(medium, block), emission_max], axis=-1)  # BLOCK_FLOATS per block
     g = GridDevice()
     g.volume = volume.id
+    g.emissive = 0
+    if emitted is not None:
+        emission = grid_volume(medium, device, emitted)
+        volumes.append(emission)
+        g.emission = emission.id
+        g.emissive = 1
     # column-vector world -> box: q = A p + b
     world_to_box = np.linalg.inv(medium.box_to_world)
     g.world_to_box = wp.mat33(*world_to_box[:3, :3].T.reshape(-1).tolist())
@@ -107,7 +147,7 @@ def grid_device(medium, device="cpu", block=MAJORANT_BLOCK):
     g.sigma_t = wp.vec3(*medium.sigma_t.tolist())
     g.sigma_s = wp.vec3(*medium.sigma_s.tolist())
     majorants = wp.array(bounds.reshape(-1), dtype=wp.float32, device=device)
-    return g, majorants, volume
+    return g, majorants, volumes
 
 
 def cache_cells(block_shape):
@@ -214,11 +254,11 @@ def upload_grids(media, device="cpu", global_medium=None):
             raise ValueError(f"{m.name}: a grid medium cannot be the global medium: bound it by its box (GridMedium.boundary)")
         g, maj, volume = grid_device(m, device)
         g.majorant_offset = offset
-        offset += maj.shape[0] // 3
+        offset += maj.shape[0] // BLOCK_FLOATS
         index.append(len(structs))
         structs.append(g)
         majorants.append(maj.numpy())
-        volumes.append(volume)
+        volumes += volume
     if not structs:
         structs, majorants = [GridDevice()], [np.zeros(1, np.float32)]
     grids = wp.array(structs, dtype=GridDevice, device=device)
@@ -237,3 +277,15 @@ def _fill_tiles(volume: wp.uint64, tiles: wp.array(dtype=wp.vec3i), values: wp.a
         wp.volume_store_f(volume, i, j, k, values[i, j, k])
 
 
+
+
+@wp.kernel(enable_backward=False)
+def _fill_vector_tiles(volume: wp.uint64, tiles: wp.array(dtype=wp.vec3i), values: wp.array3d(dtype=wp.vec3)):
+    n = wp.tid()
+    corner = tiles[n // 512]
+    local = n % 512
+    i = corner[0] + local // 64
+    j = corner[1] + (local // 8) % 8
+    k = corner[2] + local % 8
+    if i < values.shape[0] and j < values.shape[1] and k < values.shape[2]:
+        wp.volume_store_v(volume, i, j, k, values[i, j, k])

@@ -129,6 +129,8 @@ class GridDevice:
     sigma_t: wp.vec3  # coefficients at density 1
     sigma_s: wp.vec3
     cache_cells: wp.vec3i  # the light-side cache's cells per axis over the box (SceneData.light_cache)
+    emissive: wp.int32  # 1: ``emission`` holds the radiance per unit length (a vec3 volume on the density's voxels)
+    emission: wp.uint64
 
 
 @wp.struct

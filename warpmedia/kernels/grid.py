@@ -16,6 +16,9 @@ In the grid's box coordinates q (index space, shifted so that the box is
 - ``grid_flight``: delta tracking with one scalar majorant for the three
   channels (max over RGB of sigma_t times the block's density), and the
   null-collision weights that keep it unbiased for chromatic media;
+- ``grid_emission``: the emission seen along a segment of an emitting grid,
+  an unbiased track-length estimate with ratio-tracking weights (camera rays);
+  ``grid_flight`` adds up the emission its tentative collisions see (path rays);
 - ``segment_control_depth``: the optical depth of the density midway between
   each block's bounds, from which camera segments take the control extinction
   their techniques sample against (any choice that depends on the ray alone
@@ -28,6 +31,7 @@ The grids and their (max, min, mean) blocks are built on upload (``device/grids.
 import warp as wp
 
 from ..constants import FLOAT_INF
+from ..device.grids import BLOCK_FLOATS
 from ..device.structs import GridDevice
 from .rgb import max3
 from .rng import uniform
@@ -37,8 +41,10 @@ wp.set_module_options({"enable_backward": False})
 # a transmittance estimate goes on by Russian roulette (survival = its largest channel) once every
 # channel is below this
 RATIO_TRACKING_ROULETTE = wp.constant(0.1)
-# floats per majorant block in SceneData.majorants: (max, min, mean) density
-BLOCK_STRIDE = wp.constant(3)
+# floats per majorant block in SceneData.majorants: (max, min, mean) density, the largest emitted luminance
+BLOCK_STRIDE = wp.constant(BLOCK_FLOATS)
+# an emitting block is crossed with at least this many points (on average) by the emission estimate
+EMISSION_POINTS_PER_BLOCK = wp.constant(4.0)
 # the telescoping transmittance's debiasing order j (2^j k points) has P(j) = (1 - r) r^j, the rest of
 # the mass at DEBIAS_MAX_ORDER: r < 1/2 keeps the expected cost finite (1.5 k points at r = 1/4), and
 # the terms shrink as 4^-j, faster than P(j), so the variance is finite too. Cut at order 16 (P = 2e-10),
@@ -143,6 +149,13 @@ def majorant_block(g: wp.ref[GridDevice], majorants: wp.array(dtype=wp.float32),
         nxt.alive = 0  # out of the grid: this is the last segment
         nxt.t_end = t1
     return True, w.t, t1, dmax, dmin, dmean, nxt
+
+
+@wp.func
+def block_emission(g: wp.ref[GridDevice], majorants: wp.array(dtype=wp.float32), w: wp.ref[MajorantWalk]) -> float:
+    """The largest emitted luminance in the block the walk is at (before ``majorant_block`` moves it on)."""
+    index = BLOCK_STRIDE * (g.majorant_offset + (w.cell[0] * g.res[1] + w.cell[1]) * g.res[2] + w.cell[2])
+    return majorants[index + 3]
 
 
 @wp.func
@@ -273,32 +286,90 @@ def grid_transmittance(
 
 
 @wp.func
+def grid_emitted(g: wp.ref[GridDevice], x: wp.vec3) -> wp.vec3:
+    """The emitted radiance per unit length at world point x (trilinear on the density's voxels; 0 outside)."""
+    return wp.volume_sample_v(g.emission, to_box(g, x), wp.Volume.LINEAR)
+
+
+@wp.func
+def grid_emission(
+    g: wp.ref[GridDevice], majorants: wp.array(dtype=wp.float32), o: wp.vec3, d: wp.vec3, t0: float, t1: float, rng: wp.ref[wp.uint32]
+) -> wp.vec3:
+    """An unbiased estimate of the emission seen over [t0, t1]: the integral of T(t0, t) Le(t) dt, per channel.
+
+    Points of a Poisson process of rate r in each block (at least the majorant, and EMISSION_POINTS_PER_BLOCK
+    over an emitting block); each adds W Le(x) / r, W the ratio-tracking transmittance of the points before
+    it, and then multiplies W by 1 - sigma_t density(x) / r. E[W] at t is T(t0, t), so the sum's mean is the
+    integral. Russian roulette once W is below RATIO_TRACKING_ROULETTE, as the transmittance's.
+    """
+    total = wp.vec3(0.0, 0.0, 0.0)
+    if g.emissive == 0:
+        return total
+    weight = wp.vec3(1.0, 1.0, 1.0)
+    st_max = max3(g.sigma_t)
+    w = majorant_begin(g, o, d, t0, t1)
+    alive = w.alive != 0
+    while alive:
+        emax = float(0.0)
+        if w.alive != 0:
+            emax = block_emission(g, majorants, w)
+        alive, s0, s1, dmax, dmin, w = majorant_next(g, majorants, w)
+        if alive and (emax > 0.0 or dmax > 0.0):
+            rate = st_max * dmax
+            if emax > 0.0:
+                rate = wp.max(rate, EMISSION_POINTS_PER_BLOCK / (s1 - s0))
+            t = s0 - wp.log(1.0 - uniform(rng)) / rate
+            while t < s1:
+                x = o + d * t
+                if emax > 0.0:
+                    total = total + wp.cw_mul(weight, grid_emitted(g, x)) / rate
+                weight = wp.cw_mul(weight, wp.vec3(1.0, 1.0, 1.0) - g.sigma_t * (grid_density(g, x) / rate))
+                t = t - wp.log(1.0 - uniform(rng)) / rate
+            m = max3(weight)
+            if m < RATIO_TRACKING_ROULETTE:
+                if m <= 0.0 or uniform(rng) >= m:
+                    return total
+                weight = weight / m
+    return total
+
+
+@wp.func
 def grid_flight(g: wp.ref[GridDevice], majorants: wp.array(dtype=wp.float32), o: wp.vec3, d: wp.vec3, t0: float, t1: float, rng: wp.ref[wp.uint32]):
-    """Delta tracking over [t0, t1]: (scattered, t, weight).
+    """Delta tracking over [t0, t1]: (scattered, t, weight, emitted).
 
     At a tentative collision x (rate sigma_bar), it scatters with probability
     P = mean(sigma_t(x)) / sigma_bar, weight sigma_s(x) / mean(sigma_t(x)), else it
     goes on with weight (sigma_bar - sigma_t(x)) / (sigma_bar - mean(sigma_t(x))):
     the null-collision estimator's weights, which are 1 and the albedo for grey media.
     With no collision before t1, the weight is the product of the null weights.
+    In an emitting grid every tentative collision adds weight Le(x) / sigma_bar to ``emitted``
+    (whose mean is then the emission seen up to where the flight ends), and an emitting block's
+    rate is at least EMISSION_POINTS_PER_BLOCK over its length, so that no emission goes unseen.
     """
     weight = wp.vec3(1.0, 1.0, 1.0)
+    emitted = wp.vec3(0.0, 0.0, 0.0)
     st_max = max3(g.sigma_t)
     st_mean = (g.sigma_t[0] + g.sigma_t[1] + g.sigma_t[2]) / 3.0
     w = majorant_begin(g, o, d, t0, t1)
-    alive = w.alive != 0 and st_max > 0.0
+    alive = w.alive != 0 and (st_max > 0.0 or g.emissive != 0)
     while alive:
+        emax = float(0.0)
+        if g.emissive != 0 and w.alive != 0:
+            emax = block_emission(g, majorants, w)
         alive, s0, s1, dmax, dmin, w = majorant_next(g, majorants, w)
         sbar = dmax * st_max
+        if emax > 0.0:
+            sbar = wp.max(sbar, EMISSION_POINTS_PER_BLOCK / (s1 - s0))
         if alive and sbar > 0.0:
             t = s0 - wp.log(1.0 - uniform(rng)) / sbar
             while t < s1:
-                dens = grid_density(g, o + d * t)
+                x = o + d * t
+                if emax > 0.0:
+                    emitted = emitted + wp.cw_mul(weight, grid_emitted(g, x)) / sbar
+                dens = grid_density(g, x)
                 p_real = dens * st_mean / sbar
                 if uniform(rng) < p_real:
-                    return True, t, wp.cw_mul(weight, g.sigma_s) / st_mean
+                    return True, t, wp.cw_mul(weight, g.sigma_s) / st_mean, emitted
                 weight = wp.cw_mul(weight, wp.vec3(sbar, sbar, sbar) - g.sigma_t * dens) / (sbar - dens * st_mean)
                 t = t - wp.log(1.0 - uniform(rng)) / sbar
-    return False, t1, weight
-
-
+    return False, t1, weight, emitted

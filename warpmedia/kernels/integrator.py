@@ -28,7 +28,7 @@ from ..device.structs import COUNTER_CROSSINGS, LIGHT_DISK, LIGHT_DISTANT, LIGHT
 from .camera import CameraSample, camera_ray
 from .dome import dome_pdf, dome_radiance
 from .geometry import facing_normal, offset_along
-from .grid import grid_density, grid_flight
+from .grid import grid_density, grid_emission, grid_flight
 from .grid_sampling import sample_grid_distance
 from .lights import (
     SPHERE_CONE_MIN_DISTANCE2,
@@ -104,6 +104,7 @@ class PathVertex:
     bu: wp.float32
     bv: wp.float32
     front: wp.int32  # surfaces: 1 when the path arrived from the front side
+    emitted: wp.vec3  # the emission the flight saw on its way here (emitting grids), to multiply by the path's throughput
 
 
 @wp.func(inline=True)
@@ -167,7 +168,8 @@ def free_flight(scene: wp.ref[SceneData], o: wp.vec3, d: wp.vec3, medium: wp.int
     """Trace a path ray to its next vertex, the distance drawn with spectral MIS over RGB (``FreeFlight``).
 
     Grid segments are crossed by delta tracking (kernels/grid.py), independent of the
-    flight, which carries its optical depth on through them; their weights multiply.
+    flight, which carries its optical depth on through them; their weights multiply. The
+    emission of emitting grids on the way is the vertex's ``emitted``.
     """
     flight = begin_free_flight(rng)
     escaped = PathVertex()
@@ -175,32 +177,40 @@ def free_flight(scene: wp.ref[SceneData], o: wp.vec3, d: wp.vec3, medium: wp.int
     escaped.direction = d
     tr = wp.vec3(1.0, 1.0, 1.0)  # the homogeneous segments' transmittance
     grid_w = wp.vec3(1.0, 1.0, 1.0)  # delta tracking's weights through the grid segments
+    emitted = wp.vec3(0.0, 0.0, 0.0)  # what the emitting grids crossed so far emit toward the path's start
     walk = walk_begin(o, d, 0.0, FLOAT_INF, medium, 0)
     for crossing in range(MAX_CROSSINGS):
         seg, walk = walk_next_segment(scene, walk)
         length = seg.gap + seg.reach
         gi = grid_of(scene, seg.medium)
         if gi >= 0:
-            scattered, t, w = grid_flight(scene.grids[gi], scene.majorants, o, d, seg.t0, seg.t1, rng)
+            scattered, t, w, e = grid_flight(scene.grids[gi], scene.majorants, o, d, seg.t0, seg.t1, rng)
+            # the homogeneous segments before: passed with probability mean(tr), as the vertices' weights say
+            emitted = emitted + wp.cw_mul(wp.cw_mul(tr / mean3(tr), grid_w), e)
             grid_w = wp.cw_mul(grid_w, w)
             if scattered:
-                return grid_scattering_vertex(scene, o + d * t, d, seg.medium, wp.cw_mul(tr / mean3(tr), grid_w))
+                v = grid_scattering_vertex(scene, o + d * t, d, seg.medium, wp.cw_mul(tr / mean3(tr), grid_w))
+                v.emitted = emitted
+                return v
         elif seg.medium >= 0:
             scattered, t, flight = flight_through(scene, flight, seg.medium, length)
             if scattered:
                 tr_t = wp.cw_mul(tr, segment_transmittance(scene, seg.medium, t))
                 v = scattering_vertex(scene, seg.start + d * (t - seg.gap), d, seg.medium, tr_t)
                 v.weight = wp.cw_mul(v.weight, grid_w)
+                v.emitted = emitted
                 return v
         if gi < 0:
             tr = wp.cw_mul(tr, segment_transmittance(scene, seg.medium, length))
         if seg.kind == SEGMENT_ESCAPE:
             v = escaped_vertex(d, tr)
             v.weight = wp.cw_mul(v.weight, grid_w)
+            v.emitted = emitted
             return v
         if seg.kind == SEGMENT_SURFACE:
             v = surface_vertex(scene, seg, d, tr)
             v.weight = wp.cw_mul(v.weight, grid_w)
+            v.emitted = emitted
             return v
     wp.atomic_add(scene.counters, COUNTER_CROSSINGS, 1)  # given up: counted, and the renderer warns
     return escaped
@@ -581,6 +591,7 @@ def continue_path(scene: wp.ref[SceneData], first: wp.ref[PathVertex], throughpu
             beta = wp.cw_mul(beta, s.weight)
             origin = offset_along(scene, v.position, wp.where(wp.dot(d, v.normal) >= 0.0, v.normal, -v.normal))
         nxt = free_flight(scene, origin, d, v.medium, rng)
+        total = total + wp.cw_mul(beta, nxt.emitted)
         if nxt.kind == VERTEX_ESCAPED:
             # the dome seen by a path ray; the first vertex's direct light was estimated by next-event alone,
             # and a layered surface's BSDF sample met it in emitter_seen
@@ -674,7 +685,7 @@ def single_scatter(
         # free-flight sampling in a grid is delta tracking: its density is sigma_t(x) T(x), its weight
         # T sigma_s / pdf; the camera's transmittance up to the lit interval by the telescoping estimate
         pick = light_pick_probability(scene, index)
-        scattered, t, w = grid_flight(scene.grids[gi], scene.majorants, o, d, lit[0], lit[1], rng)
+        scattered, t, w, unused = grid_flight(scene.grids[gi], scene.majorants, o, d, lit[0], lit[1], rng)
         if not scattered:
             return zero
         before = transmittance_over(scene, seg.medium, o, d, seg.t0, lit[0], lit[0] - seg.t0, rng)
@@ -743,9 +754,12 @@ def camera_sample(
             radiance = radiance + wp.cw_mul(beta, ss)
             length = seg.t1 - seg.t0
             gi = grid_of(scene, seg.medium)
+            if gi >= 0:
+                # what an emitting grid emits toward the camera (its own estimate: the flight's is for paths)
+                radiance = radiance + wp.cw_mul(beta, grid_emission(scene.grids[gi], scene.majorants, o, d, seg.t0, seg.t1, rng))
             if track:
                 if gi >= 0:
-                    scattered, t, w = grid_flight(scene.grids[gi], scene.majorants, o, d, seg.t0, seg.t1, rng)
+                    scattered, t, w, unused = grid_flight(scene.grids[gi], scene.majorants, o, d, seg.t0, seg.t1, rng)
                     grid_w = wp.cw_mul(grid_w, w)
                     if scattered:
                         first = grid_scattering_vertex(scene, o + d * t, d, seg.medium, wp.cw_mul(flight_tr / mean3(flight_tr), grid_w))

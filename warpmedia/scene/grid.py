@@ -9,10 +9,12 @@ density 1 and whose ``density`` is a DenseGrid; its box is its boundary. The
 readers of grid files are in ``warpmedia.io.vdb``; the device's copy (a
 ``wp.Volume`` and a majorant grid) is built on upload (``device/grids.py``).
 
-Emission is held on the host for the renderer to come (the kernels do not read
-it yet): ``temperature`` (kelvin, for blackbody emission) and ``emission`` (a
-scalar field) times ``emission_color`` (radiance per scene unit per unit of
-the field, RGB), each a DenseGrid in its own index space.
+Emission: ``temperature`` (kelvin) and ``emission`` (a scalar field) times
+``emission_color``, each a DenseGrid in its own index space. The emitted
+radiance per unit length (``emission_radiance``, on the density's voxels) is
+emission x emission_color plus, where a temperature is given, Cycles'
+Principled Volume blackbody at intensity 1: BLACKBODY_SCALE T^4 times the
+blackbody's colour of luminance 1 (``blackbody_rgb``). docs/volumes.md says why.
 """
 
 from dataclasses import dataclass
@@ -20,6 +22,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from .model import Medium, Mesh
+
+# radiance per unit length of a voxel at temperature T: BLACKBODY_SCALE T^4 (Stefan-Boltzmann's sigma / pi, times
+# the 1e-6 Cycles' Principled Volume takes for its blackbody intensity of 1)
+BLACKBODY_SCALE = 5.670373e-8 * 1e-6 / np.pi
+# the blackbody colour table: kelvin from 0 in these steps, up to its end (hotter voxels take its last colour)
+BLACKBODY_STEP, BLACKBODY_MAX = 25.0, 40000.0
 
 
 class GridError(ValueError):
@@ -114,3 +122,88 @@ class GridMedium(Medium):
         if np.linalg.det(self.box_to_world[:3, :3]) < 0:
             triangles = triangles[:, ::-1]  # a mirroring transform turns the winding over
         return Mesh(self.world_bounds(), triangles, interior_medium=index, name=self.name)
+
+
+def _lobe(wavelength, mean, low, high):
+    sigma = np.where(wavelength < mean, low, high)
+    return np.exp(-0.5 * ((wavelength - mean) / sigma) ** 2)
+
+
+def blackbody_rgb(kelvin):
+    """The linear Rec.709 colour of a blackbody at ``kelvin`` (array-like), of luminance 1; 0 at 0 K.
+
+    Planck's law against the CIE 1931 observer (Wyman, Sloan and Shirley's 2013 fit of its
+    curves), from 380 to 780 nm, XYZ to Rec.709 (D65); channels below 0 are clipped.
+    """
+    t = np.asarray(kelvin, dtype=np.float64).reshape(-1)
+    lam = np.arange(380.0, 781.0, 1.0)  # nm
+    x = 1.056 * _lobe(lam, 599.8, 37.9, 31.0) + 0.362 * _lobe(lam, 442.0, 16.0, 26.7) - 0.065 * _lobe(lam, 501.1, 20.4, 26.2)
+    y = 0.821 * _lobe(lam, 568.8, 46.9, 40.5) + 0.286 * _lobe(lam, 530.9, 16.3, 31.1)
+    z = 1.217 * _lobe(lam, 437.0, 11.8, 36.0) + 0.681 * _lobe(lam, 459.0, 26.0, 13.8)
+    c2 = 1.438776877e7  # h c / k, in nm K
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        planck = 1.0 / (lam[None, :] ** 5 * np.expm1(c2 / (lam[None, :] * t[:, None])))
+    planck = np.nan_to_num(planck, nan=0.0, posinf=0.0)
+    xyz = planck @ np.stack([x, y, z], axis=1)
+    to_rgb = np.array([[3.2404542, -1.5371385, -0.4985314], [-0.9692660, 1.8760108, 0.0415560], [0.0556434, -0.2040259, 1.0572252]])
+    rgb = np.clip(xyz @ to_rgb.T, 0.0, None)
+    lum = rgb @ np.array([0.2126, 0.7152, 0.0722])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.where(lum[:, None] > 0, rgb / lum[:, None], 0.0)
+    return out.reshape(np.shape(kelvin) + (3,))
+
+
+def on_lattice(field, density):
+    """``field``'s values at ``density``'s voxels (its index points), 0 outside ``field``'s box.
+
+    Exact (a copy of the overlap) when both share an index-to-world transform, as a simulation's fields do;
+    else trilinear between ``field``'s voxels.
+    """
+    shape = density.values.shape
+    if np.allclose(field.index_to_world, density.index_to_world, rtol=0, atol=1e-9):
+        out = np.zeros(shape, dtype=np.float32)
+        shift = field.index_origin - density.index_origin  # field index 0 sits at this density index
+        lo = np.maximum(shift, 0)
+        hi = np.minimum(shift + np.array(field.values.shape), np.array(shape))
+        if np.all(hi > lo):
+            out[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]] = field.values[
+                lo[0] - shift[0] : hi[0] - shift[0], lo[1] - shift[1] : hi[1] - shift[1], lo[2] - shift[2] : hi[2] - shift[2]
+            ]
+        return out
+    index = np.stack(np.meshgrid(*[np.arange(n) for n in shape], indexing="ij"), axis=-1).reshape(-1, 3) + density.index_origin
+    world = np.c_[index, np.ones(len(index))] @ density.index_to_world
+    q = (world @ field.world_to_index)[:, :3] - field.index_origin
+    n = np.array(field.values.shape)
+    base = np.floor(q).astype(np.int64)
+    frac = q - base
+    total = np.zeros(len(q))
+    for corner in range(8):
+        offset = np.array([(corner >> 2) & 1, (corner >> 1) & 1, corner & 1])
+        at = base + offset
+        weight = np.prod(np.where(offset == 1, frac, 1.0 - frac), axis=1)
+        inside = np.all((at >= 0) & (at < n), axis=1)
+        atc = np.clip(at, 0, n - 1)
+        total += np.where(inside, weight * field.values[atc[:, 0], atc[:, 1], atc[:, 2]], 0.0)
+    return total.reshape(shape).astype(np.float32)
+
+
+_BLACKBODY_TABLE = None
+
+
+def emission_radiance(medium):
+    """The emitted radiance per unit length at ``medium``'s density voxels, (nx, ny, nz, 3) float32; None without emission."""
+    global _BLACKBODY_TABLE
+    if medium.emission is None and medium.temperature is None:
+        return None
+    shape = medium.density.values.shape
+    out = np.zeros(shape + (3,), dtype=np.float32)
+    if medium.emission is not None and np.any(medium.emission_color > 0):
+        out += on_lattice(medium.emission, medium.density)[..., None] * medium.emission_color.astype(np.float32)
+    if medium.temperature is not None:
+        if _BLACKBODY_TABLE is None:
+            _BLACKBODY_TABLE = blackbody_rgb(np.arange(0.0, BLACKBODY_MAX + BLACKBODY_STEP, BLACKBODY_STEP))
+        t = on_lattice(medium.temperature, medium.density).astype(np.float64)
+        grid = np.arange(0.0, BLACKBODY_MAX + BLACKBODY_STEP, BLACKBODY_STEP)
+        colour = np.stack([np.interp(t, grid, _BLACKBODY_TABLE[:, c]) for c in range(3)], axis=-1)
+        out += (BLACKBODY_SCALE * t**4)[..., None].astype(np.float32) * colour.astype(np.float32)
+    return out if np.any(out > 0) else None
