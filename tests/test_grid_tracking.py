@@ -40,12 +40,13 @@ def flight_kernel(
     t0: float,
     t1: float,
     seed: int,
+    first: wp.array(dtype=wp.float32),
     hit_t: wp.array(dtype=wp.float32),
     weight: wp.array(dtype=wp.vec3),
 ):
     i = wp.tid()
     rng = wp.rand_init(seed, i)
-    scattered, t, w, emitted = grid_flight(g, majorants, o, d, t0, t1, rng)
+    scattered, t, w, emitted = grid_flight(g, majorants, o, d, t0, t1, first[i], rng)
     hit_t[i] = wp.where(scattered, t, -1.0)
     weight[i] = w
 
@@ -156,8 +157,13 @@ def test_the_transmittance_estimate_is_unbiased(device):
 
 
 @pytest.mark.parametrize("device", DEVICES)
-def test_delta_tracking_is_unbiased(device):
-    """E[w 1{escape}] = T, and E[w 1{t in bin}] = integral of T sigma_s over the bin, per channel."""
+@pytest.mark.parametrize("first", ["stream", "given"])
+def test_delta_tracking_is_unbiased(device, first):
+    """E[w 1{escape}] = T, and E[w 1{t in bin}] = integral of T sigma_s over the bin, per channel.
+
+    ``given``: the first tentative collision from a number of the caller's (uniform here), carried
+    over block ends as the exponential's residual, as a Sobol' number is.
+    """
     m = medium(smooth_grid())
     g, maj, vol = grid_device(m, device)
     n = 1_000_000
@@ -165,7 +171,8 @@ def test_delta_tracking_is_unbiased(device):
     d = unit(d)
     hit = wp.zeros(n, dtype=wp.float32, device=device)
     weight = wp.zeros(n, dtype=wp.vec3, device=device)
-    wp.launch(flight_kernel, n, inputs=[g, maj, wp.vec3(*o), wp.vec3(*d), t0, t1, 5, hit, weight], device=device)
+    us = np.random.default_rng(6).random(n).astype(np.float32) if first == "given" else np.full(n, -1.0, np.float32)
+    wp.launch(flight_kernel, n, inputs=[g, maj, wp.vec3(*o), wp.vec3(*d), t0, t1, 5, wp.array(us, dtype=wp.float32, device=device), hit, weight], device=device)
     t_hit, w = hit.numpy(), weight.numpy().astype(np.float64)
     t = np.linspace(t0, t1, 40001)
     sigma = reference_density(m, o + np.outer(t, d))
@@ -196,6 +203,25 @@ def test_the_transmittance_is_exact_where_the_density_is_constant_or_zero(device
         wp.launch(transmittance_kernel, 1000, inputs=[g, maj, wp.vec3(*o), wp.vec3(*d), 0.0, 3.0, 3, out], device=device)
         expected = np.exp(-m.sigma_t * reference_depth(m, o, d, 0.0, 3.0))
         np.testing.assert_allclose(out.numpy(), np.broadcast_to(expected, (1000, 3)), rtol=2e-5)
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_a_given_first_number_is_the_inverse_cdf_across_blocks(device):
+    """In a constant grey grid every tentative collision is real: the flight's t is t_in - log(1 - u) / sigma,
+    a function of u alone, also where it lies blocks beyond the first (the number carried as the residual)."""
+    n = 40  # 5 blocks of 8 cells along x
+    v = np.full((n, 4, 4), 2.0, np.float32)
+    m = GridMedium(sigma_a=0.3, sigma_s=0.2, density=DenseGrid.from_voxel_size(v, 0.1, origin=(0.0, 0.0, 0.0)), name="/grey")
+    g, maj, vol = grid_device(m, device)
+    o, d = np.array([-0.5, 0.15, 0.15]), np.array([1.0, 0.0, 0.0])
+    us = np.array([0.0, 0.1, 0.5, 0.8, 0.9, 0.95, 0.99, 0.999], np.float32)
+    hit = wp.zeros(len(us), dtype=wp.float32, device=device)
+    weight = wp.zeros(len(us), dtype=wp.vec3, device=device)
+    wp.launch(flight_kernel, len(us), inputs=[g, maj, wp.vec3(*o), wp.vec3(*d), 0.0, 10.0, 1, wp.array(us, dtype=wp.float32, device=device), hit, weight], device=device)
+    expected = 0.5 - np.log1p(-us.astype(np.float64)) / (0.5 * 2.0)
+    expected = np.where(expected < 0.5 + 3.9, expected, -1.0)  # beyond the box: no collision
+    np.testing.assert_allclose(hit.numpy(), expected, rtol=1e-5, atol=1e-5)
+    assert np.sum(expected > 0.5 + 0.8) >= 3 and np.sum(expected < 0) >= 1  # past the first block, and out of the box
 
 
 @pytest.mark.parametrize("device", DEVICES)

@@ -30,7 +30,7 @@ The grids and their (max, min, mean) blocks are built on upload (``device/grids.
 
 import warp as wp
 
-from ..constants import FLOAT_INF
+from ..constants import FLOAT_INF, ONE_MINUS_EPSILON
 from ..device.grids import BLOCK_FLOATS
 from ..device.structs import GridDevice
 from .rgb import max3
@@ -334,8 +334,14 @@ def grid_emission(
 
 
 @wp.func
-def grid_flight(g: wp.ref[GridDevice], majorants: wp.array(dtype=wp.float32), o: wp.vec3, d: wp.vec3, t0: float, t1: float, rng: wp.ref[wp.uint32]):
+def grid_flight(
+    g: wp.ref[GridDevice], majorants: wp.array(dtype=wp.float32), o: wp.vec3, d: wp.vec3, t0: float, t1: float, u_first: float, rng: wp.ref[wp.uint32]
+):
     """Delta tracking over [t0, t1]: (scattered, t, weight, emitted).
+
+    ``u_first`` in [0, 1) draws the first tentative collision (a Sobol' number, which it then
+    stratifies), carried over empty blocks and block ends as the exponential's residual (as Cycles
+    reuses its number); negative: every draw from the stream.
 
     At a tentative collision x (rate sigma_bar), it scatters with probability
     P = mean(sigma_t(x)) / sigma_bar, weight sigma_s(x) / mean(sigma_t(x)), else it
@@ -350,6 +356,7 @@ def grid_flight(g: wp.ref[GridDevice], majorants: wp.array(dtype=wp.float32), o:
     emitted = wp.vec3(0.0, 0.0, 0.0)
     st_max = max3(g.sigma_t)
     st_mean = (g.sigma_t[0] + g.sigma_t[1] + g.sigma_t[2]) / 3.0
+    first = u_first
     w = majorant_begin(g, o, d, t0, t1)
     alive = w.alive != 0 and (st_max > 0.0 or g.emissive != 0)
     while alive:
@@ -361,7 +368,16 @@ def grid_flight(g: wp.ref[GridDevice], majorants: wp.array(dtype=wp.float32), o:
         if emax > 0.0:
             sbar = wp.max(sbar, EMISSION_POINTS_PER_BLOCK / (s1 - s0))
         if alive and sbar > 0.0:
-            t = s0 - wp.log(1.0 - uniform(rng)) / sbar
+            u = first
+            if first < 0.0:
+                u = uniform(rng)
+            t = s0 - wp.log(1.0 - u) / sbar
+            if first >= 0.0:
+                first = -1.0
+                if t >= s1:
+                    # past this block: the same number, as the residual of the exponential beyond it
+                    first = wp.min(1.0 - (1.0 - u) * wp.exp(sbar * (s1 - s0)), ONE_MINUS_EPSILON)
+                    first = wp.max(first, 0.0)
             while t < s1:
                 x = o + d * t
                 if emax > 0.0:

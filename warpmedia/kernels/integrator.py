@@ -184,7 +184,7 @@ def free_flight(scene: wp.ref[SceneData], o: wp.vec3, d: wp.vec3, medium: wp.int
         length = seg.gap + seg.reach
         gi = grid_of(scene, seg.medium)
         if gi >= 0:
-            scattered, t, w, e = grid_flight(scene.grids[gi], scene.majorants, o, d, seg.t0, seg.t1, rng)
+            scattered, t, w, e = grid_flight(scene.grids[gi], scene.majorants, o, d, seg.t0, seg.t1, -1.0, rng)
             # the homogeneous segments before: passed with probability mean(tr), as the vertices' weights say
             emitted = emitted + wp.cw_mul(wp.cw_mul(tr / mean3(tr), grid_w), e)
             grid_w = wp.cw_mul(grid_w, w)
@@ -685,7 +685,8 @@ def single_scatter(
         # free-flight sampling in a grid is delta tracking: its density is sigma_t(x) T(x), its weight
         # T sigma_s / pdf; the camera's transmittance up to the lit interval by the telescoping estimate
         pick = light_pick_probability(scene, index)
-        scattered, t, w, unused = grid_flight(scene.grids[gi], scene.majorants, o, d, lit[0], lit[1], rng)
+        # the segment's distance number draws the first tentative collision (stratified with Sobol' points)
+        scattered, t, w, unused = grid_flight(scene.grids[gi], scene.majorants, o, d, lit[0], lit[1], u[3], rng)
         if not scattered:
             return zero
         before = transmittance_over(scene, seg.medium, o, d, seg.t0, lit[0], lit[0] - seg.t0, rng)
@@ -759,7 +760,7 @@ def camera_sample(
                 radiance = radiance + wp.cw_mul(beta, grid_emission(scene.grids[gi], scene.majorants, o, d, seg.t0, seg.t1, rng))
             if track:
                 if gi >= 0:
-                    scattered, t, w, unused = grid_flight(scene.grids[gi], scene.majorants, o, d, seg.t0, seg.t1, rng)
+                    scattered, t, w, unused = grid_flight(scene.grids[gi], scene.majorants, o, d, seg.t0, seg.t1, -1.0, rng)
                     grid_w = wp.cw_mul(grid_w, w)
                     if scattered:
                         first = grid_scattering_vertex(scene, o + d * t, d, seg.medium, wp.cw_mul(flight_tr / mean3(flight_tr), grid_w))
