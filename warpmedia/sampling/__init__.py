@@ -13,8 +13,10 @@ happens only where nothing on the segment is lit. ``sample_distance_by_id``
 picks the technique by its index in ``TECHNIQUES``.
 
 Also here: the Henyey-Greenstein phase function (``hg_eval``, ``hg_sample``),
-points on lights (``sample_rect``, ``sample_disk``, ``sample_sphere``,
-``sample_triangle``, ``sample_mesh``), the two-piece exponential that the
+points on lights by area (``sample_rect``, ``sample_disk``, ``sample_sphere``,
+``sample_triangle``, ``sample_mesh``) and by solid angle from a point
+(``sample_rect_solid_angle``, ``sample_disk_solid_angle``,
+``sample_sphere_solid_angle``), the two-piece exponential that the
 renderer fits on segments lit by a distant light (``two_piece_exponential``
 and its sample, pdf and cdf) and the NumPy host API
 (``sample_distance``, ``pdf_distance``).
@@ -29,7 +31,26 @@ from .exponential import (
     two_piece_exponential,
 )
 from .host import pdf_distance, sample_distance
-from .lights import pick_by_cdf, sample_disk, sample_mesh, sample_rect, sample_sphere, sample_triangle
+from .lights import (
+    SPHERE_CONE_MIN_DISTANCE2,
+    SphericalRect,
+    disk_square,
+    pdf_sphere_solid_angle,
+    pick_by_cdf,
+    rect_solid_angle,
+    sample_disk,
+    sample_disk_solid_angle,
+    sample_mesh,
+    sample_rect,
+    sample_rect_solid_angle,
+    sample_sphere,
+    sample_sphere_solid_angle,
+    sample_triangle,
+    solid_angle_area_pdf,
+    sphere_cone,
+    spherical_rect,
+    spherical_rect_point,
+)
 from .phase import frame_from, hg_eval, hg_sample, hg_sample_cos
 from .registry import (
     PAPER_TECHNIQUES,
@@ -40,7 +61,7 @@ from .registry import (
     technique_functions,
     technique_id,
 )
-from .types import ONE_MINUS_EPSILON, AreaSample, DistanceSample, LightPoint, MediumParams, RaySegment
+from .types import ONE_MINUS_EPSILON, AreaSample, DistanceSample, LightPoint, MediumParams, RaySegment, SolidAngleSample
 
 # every technique's sample_<name> and pdf_<name>, from the one table
 for _technique in _registry.TECHNIQUE_INFO.values():

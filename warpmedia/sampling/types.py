@@ -70,3 +70,19 @@ class AreaSample:
     position: wp.vec3
     normal: wp.vec3
     pdf: wp.float32
+
+
+@wp.struct
+class SolidAngleSample:
+    """A point on a light drawn uniformly in a solid angle seen from a reference point x.
+
+    ``pdf`` is the point's density in area measure, |cos at the light| / (r^2 solid_angle); 0 means
+    "no point": the direction missed the light (a disk, sampled through its square) or x sees none of it.
+    ``solid_angle`` is the solid angle sampled, 1 / the density in solid angle: for the point drawn it is
+    G / pdf exactly (G = |cos at the light| / r^2), free of the cosine and the r^2 that it cancels.
+    """
+
+    position: wp.vec3
+    normal: wp.vec3
+    pdf: wp.float32
+    solid_angle: wp.float32
