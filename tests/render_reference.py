@@ -54,21 +54,22 @@ def single_scatter_open_ray(origin, dirs, light_points, light_normal, sigma_t, s
     Returns (R, P) per channel-free factor: integral over t in [0, inf) of
     sigma_s rho T(o->x) T(x->p) G dt, for unit Le, scalar coefficients. The
     integral is done in theta (t = delta + D tan theta), split where the ray
-    crosses the light's plane, with n_theta Gauss nodes per piece.
+    crosses the plane tangent to the light at the point, with n_theta Gauss nodes per piece.
+    ``light_normal``: one emitting side's normal (3,) for a planar light, or one per point (P, 3).
     """
     o = np.asarray(origin, float)
     w = dirs[:, None, :]  # (R, 1, 3)
     p = light_points[None, :, :]  # (1, P, 3)
-    n = np.asarray(light_normal, float)
+    n = np.broadcast_to(np.asarray(light_normal, float), light_points.shape)[None, :, :]  # (1, P, 3)
     delta = np.einsum("rpk,rpk->rp", np.broadcast_to(w, (w.shape[0], p.shape[1], 3)), p - o)
     c = o + delta[..., None] * w
     dist = np.linalg.norm(c - p, axis=-1)
     th0 = np.arctan2(-delta, dist)  # t = 0
     th1 = np.full_like(th0, np.pi / 2)
     # the plane crossing, where the light's cosine changes sign
-    nw = (w[..., 0] * n[0] + w[..., 1] * n[1] + w[..., 2] * n[2]) * np.ones_like(delta)
+    nw = np.einsum("rqk,qpk->rp", w, n)
     with np.errstate(divide="ignore", invalid="ignore"):
-        t_hit = ((p - o) @ n) / nw
+        t_hit = np.einsum("qpk,qpk->qp", p - o, n) / nw
     th_hit = np.where(np.isfinite(t_hit) & (t_hit > 0), np.arctan2(t_hit - delta, dist), th0)
     total = np.zeros_like(delta)
     for a, b in ((th0, th_hit), (th_hit, th1)):
@@ -80,7 +81,7 @@ def single_scatter_open_ray(origin, dirs, light_points, light_normal, sigma_t, s
         d = xpt - p[:, :, None, :]
         r = np.linalg.norm(d, axis=-1)
         u = d / r[..., None]
-        cos_l = np.maximum(u @ n, 0.0)
+        cos_l = np.maximum(np.einsum("rpqk,xpk->rpq", u, n), 0.0)
         cos_s = -np.einsum("rpqk,rk->rpq", u, dirs)
         f = sigma_s * hg(cos_s, g) * np.exp(-sigma_t * (t + r)) * cos_l / r**2
         dt = dist[..., None] / np.cos(th) ** 2

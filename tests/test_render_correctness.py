@@ -11,7 +11,7 @@ import pytest
 import warpmedia as wm
 from reference import Config
 from render_stats import assert_within, seeds_mean_and_error
-from render_reference import pixel_rays, rect_irradiance, rect_points, single_scatter_open_ray
+from render_reference import gauss, pixel_rays, rect_irradiance, rect_points, single_scatter_open_ray
 from render_scenes import box_mesh, icosphere, quad_mesh
 from samplerstats import reference as adaptive_reference
 from warpmedia.device.upload import medium_at
@@ -63,6 +63,64 @@ def test_rect_light_in_infinite_medium_matches_quadrature(g, device):
     for c in range(3):
         assert_within(mean[..., c], ref, se[..., c], what=f"g={g}")
     assert np.all(ref > 0)
+
+
+def sphere_points(center, radius, n):
+    """Gauss points over a sphere (in cos theta and phi), their outward normals and area weights."""
+    c, cw = gauss(n, -1.0, 1.0)
+    phi, pw = gauss(2 * n, 0.0, 2 * np.pi)
+    s = np.sqrt(1 - c**2)
+    normals = np.stack([s[:, None] * np.cos(phi)[None, :], s[:, None] * np.sin(phi)[None, :], np.broadcast_to(c[:, None], (n, 2 * n))], axis=-1).reshape(-1, 3)
+    return np.asarray(center) + radius * normals, normals, (cw[:, None] * pw[None, :]).reshape(-1) * radius**2
+
+
+def disk_points(center, normal, radius, n):
+    """Polar Gauss points over a disk and their area weights."""
+    rs, rw = gauss(n, 0.0, radius)
+    ph, pwt = gauss(2 * n, 0.0, 2 * np.pi)
+    a = np.cross(normal, [1.0, 0, 0])
+    a /= np.linalg.norm(a)
+    b = np.cross(normal, a)
+    pts = np.asarray(center) + (rs[:, None, None] * (np.cos(ph)[None, :, None] * a + np.sin(ph)[None, :, None] * b)).reshape(-1, 3)
+    return pts, (rw[:, None] * rs[:, None] * pwt[None, :]).reshape(-1)
+
+
+def open_medium_points_reference(points, normals, weights, g, n_pixel=2):
+    """Pixel averages of single scattering from unit-radiance light points (per-point normals), by chunks of rays."""
+    dirs, pw = pixel_rays(EYE, TARGET, FOV, W, H, n=n_pixel)
+    flat = dirs.reshape(-1, 3)
+    per_ray = np.concatenate([single_scatter_open_ray(EYE, flat[k : k + 8], points, normals, SIGMA_S + SIGMA_A, SIGMA_S, g, n_theta=48) @ weights
+                              for k in range(0, len(flat), 8)])
+    return per_ray.reshape(H, W, -1) @ pw
+
+
+# just outside the view, as the rect above; the camera's rays pass within one to two radii of the sphere
+SPHERE_CENTER, SPHERE_RADIUS = np.array([1.6, 1.1, -3.2]), 0.3
+DISK_CENTER, DISK_RADIUS = np.array([1.5, 1.0, -3.0]), 0.45
+DISK_NORMAL = LIGHT_NORMAL
+
+
+@pytest.mark.parametrize("g", [0.0, 0.7])
+@pytest.mark.parametrize("kind", ["sphere", "disk"])
+def test_sphere_and_disk_lights_in_infinite_medium_match_quadrature(kind, g, device):
+    """The camera segments near a sphere or disk light (their points by solid angle, in two orders with MIS) against quadrature."""
+    if kind == "sphere":
+        light = wm.SphereLight(SPHERE_CENTER, SPHERE_RADIUS, [4.0, 4.0, 4.0])
+        pts, nrm, wts = sphere_points(SPHERE_CENTER, SPHERE_RADIUS, 24)
+        coarse_pts, coarse_nrm, coarse_wts = sphere_points(SPHERE_CENTER, SPHERE_RADIUS, 16)
+    else:
+        light = wm.DiskLight(DISK_CENTER, DISK_NORMAL, DISK_RADIUS, [4.0, 4.0, 4.0])
+        pts, wts = disk_points(DISK_CENTER, DISK_NORMAL, DISK_RADIUS, 16)
+        coarse_pts, coarse_wts = disk_points(DISK_CENTER, DISK_NORMAL, DISK_RADIUS, 10)
+        nrm = coarse_nrm = DISK_NORMAL
+    ref = 4.0 * open_medium_points_reference(pts, nrm, wts, g)
+    coarse = 4.0 * open_medium_points_reference(coarse_pts, coarse_nrm, coarse_wts, g)
+    np.testing.assert_allclose(coarse, ref, rtol=2e-3)  # the reference is converged to well under the tolerance below
+    cam = wm.Camera.look_at(EYE, TARGET, fov_x_deg=FOV, resolution=(W, H))
+    scene = wm.Scene(camera=cam, lights=[light], media=[wm.Medium(SIGMA_A, SIGMA_S, g)], global_medium=0)
+    mean, se = seeds_mean_and_error(scene, range(16), 64, device=device)
+    assert np.all(ref > 0)
+    assert_within(mean[..., 1], ref, se[..., 1], rel=2e-3, what=f"{kind}, g={g}")
 
 
 # ---------------------------------------------------------------------------

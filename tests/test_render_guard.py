@@ -110,7 +110,7 @@ def segment_estimate_kernel(technique):
     from warpmedia.kernels.render_kernel import distance_choice
     from warpmedia.renderer.techniques import resolve_technique
 
-    segment_distance, tracks_distance = distance_choice(*resolve_technique(technique))
+    segment_distance, segment_pdf, tracks_distance = distance_choice(*resolve_technique(technique))
 
     @wp.kernel(enable_backward=False, module="unique")
     def estimate(scene: SceneData, o: wp.array(dtype=wp.vec3), d: wp.array(dtype=wp.vec3), u: wp.array(dtype=wp.vec4), out: wp.array(dtype=wp.vec3)):
@@ -118,7 +118,7 @@ def segment_estimate_kernel(technique):
         walk = medium.walk_begin(o[i], d[i], 0.0, 1.0e30, scene.camera_medium, 0)
         seg, walk = medium.walk_next_segment(scene, walk)
         rng = wp.rand_init(7, i)
-        out[i] = integrator.single_scatter(scene, o[i], d[i], seg, u[i], 0, rng, segment_distance, tracks_distance)
+        out[i] = integrator.single_scatter(scene, o[i], d[i], seg, u[i], 0, rng, segment_distance, segment_pdf, tracks_distance)
 
     return estimate
 

@@ -233,7 +233,9 @@ def test_sphere_is_uniform_in_its_cone(where, device):
     if where != "small and far":  # a cone of 1e-6 sr: its directions' float32 angles are too coarse to bin
         counts = np.bincount(band * sectors + sector, minlength=bands * sectors)
         assert stats.chisquare(counts, np.full(bands * sectors, n / (bands * sectors))).pvalue > 1e-3
-    check_density(x, p, pdf, 2 * np.pi * (1 - cos_max), (p - CENTER) / RADIUS, rtol=2e-3 if where != "small and far" else 0.05)
+    assert np.all(pdf > 0)  # every direction of the cone meets the sphere
+    limb = pdf > 1e-4 * np.median(pdf)  # at the limb the cosine is a rounding error of float32 positions
+    check_density(x, p[limb], pdf[limb], 2 * np.pi * (1 - cos_max), ((p - CENTER) / RADIUS)[limb], rtol=2e-3 if where != "small and far" else 0.05)
 
 
 def test_sphere_from_inside_gives_no_point(device):

@@ -24,7 +24,7 @@ import warp as wp
 import warpmedia.sampling as ws
 
 from ..constants import FLOAT_INF, INV_PI
-from ..device.structs import COUNTER_CROSSINGS, LIGHT_DOME, Light, SceneData
+from ..device.structs import COUNTER_CROSSINGS, LIGHT_DISK, LIGHT_DOME, LIGHT_RECT, LIGHT_SPHERE, Light, SceneData
 from .camera import camera_ray
 from .dome import dome_radiance
 from .geometry import facing_normal, offset_along
@@ -38,6 +38,9 @@ from .lights import (
     distant_radiance_seen,
     dome_light_pdf,
     first_visible_light,
+    from_solid_angle,
+    is_area_light,
+    light_extent,
     light_geometry,
     light_pick_probability,
     pick_light,
@@ -61,7 +64,7 @@ from .medium import (
     walk_begin,
     walk_next_segment,
 )
-from .qmc import PixelSample, segment_numbers, surface_numbers
+from .qmc import PixelSample, continuous_mixture_u, segment_numbers, surface_numbers
 from .rgb import max3, mean3
 from .rng import skip_draws, uniform, uniform3
 from .scattering import medium_params, phase_value
@@ -295,24 +298,25 @@ def lit_interval(o: wp.vec3, d: wp.vec3, light: wp.ref[Light], ls: wp.ref[LightS
 
 @wp.func(inline=True)
 def in_scattered(
-    scene: wp.ref[SceneData], o: wp.vec3, d: wp.vec3, seg: wp.ref[MediumSegment], ls: wp.ref[LightSample], pick: float, ds: ws.DistanceSample, rng: wp.ref[wp.uint32]
+    scene: wp.ref[SceneData], o: wp.vec3, d: wp.vec3, seg: wp.ref[MediumSegment], ls: wp.ref[LightSample], pick: float, t: float, geometry: float, rng: wp.ref[wp.uint32]
 ) -> wp.vec3:
-    """The single-scattering estimate at o + ds.t d: light from ``ls`` through its shadow ray, then to the camera.
+    """The single-scattering estimate at o + t d: light from ``ls`` through its shadow ray, then to the camera.
 
     ``pick``: the probability of having picked the light; the camera's transmittance runs from the segment's start.
-    The light's cosine over r^2 over the distance's pdf is the technique's own ``ds.weight``, formed where
-    its factors cancel: a cosine recomputed here at the float32 point carries a rounding error that the
-    pdf, vanishing with the cosine at the lit range's ends, does not share (a sample there would weigh
-    1e9 times its pixel). In a grid medium both transmittances are ratio-tracking estimates and sigma_s
-    is the density's at x: unbiased for any distance pdf that is positive where the integrand is.
+    ``geometry``: G over the density of (t, the light point), formed where its factors cancel: the
+    technique's own ``DistanceSample.weight`` over the point's density (``single_scatter``), or the
+    solid-angle orders' (``near_light_scatter``). A G recomputed here at the float32 point carries a
+    rounding error that the pdf, vanishing with the cosine at the lit range's ends, does not share (a
+    sample there would weigh 1e9 times its pixel). The spot's cone is applied here. In a grid medium both
+    transmittances are ratio-tracking estimates and sigma_s is the density's at x: unbiased for any
+    distance pdf that is positive where the integrand is.
     """
     zero = wp.vec3(0.0, 0.0, 0.0)
     m = scene.media[seg.medium]
-    x = o + d * ds.t
+    x = o + d * t
     to_light, dist = direction_to_light(ls, x)
-    # G / (pdf_t pdf_light): the technique's G / pdf_t, the spot's cone, the light point's own density
-    geometry = ds.weight * cone_factor(ls.spot_axis, ls.cone_angle, ls.cone_start, -to_light) / ls.pdf
-    if not (geometry > 0.0):
+    g = geometry * cone_factor(ls.spot_axis, ls.cone_angle, ls.cone_start, -to_light)
+    if not (g > 0.0):
         return zero
     sigma_s = m.sigma_s
     gi = grid_of(scene, seg.medium)
@@ -321,9 +325,214 @@ def in_scattered(
         if not (mean3(sigma_s) > 0.0):
             return zero
     tr_light = shadow_transmittance(scene, x, seg.medium, to_light, dist, rng)
-    tr_camera = transmittance_over(scene, seg.medium, o, d, seg.t0, ds.t, ds.t - seg.t0, rng)
-    weight = geometry * phase_value(scene, seg.medium, to_light, -d) / pick
+    tr_camera = transmittance_over(scene, seg.medium, o, d, seg.t0, t, t - seg.t0, rng)
+    weight = g * phase_value(scene, seg.medium, to_light, -d) / pick
     return wp.cw_mul(wp.cw_mul(wp.cw_mul(tr_camera, sigma_s), tr_light), ls.radiance) * weight
+
+
+# ---------------------------------------------------------------------------
+# camera segments near an area light: the point by solid angle, in two orders
+# ---------------------------------------------------------------------------
+
+# a camera segment passing nearer a rect or disk light's centre than this many times its extent (light_extent)
+# is estimated by near_light_scatter; farther, the point by area and the distance by the technique. A sphere's
+# segments are near at every distance: its cone beats its area everywhere (benchmarks/results/near_light_orders.md)
+NEAR_SEGMENT = wp.constant(8.0)
+# the point-free distance density of the second order is the technique's own for a virtual point this many
+# extents behind a planar light's centre (a sphere's centre, isotropic): T, the phase and the cosine toward
+# the light, and 1 / r^2 softened where the light's solid angle stops growing as 1 / r^2
+NEAR_VIRTUAL_DEPTH = wp.constant(0.7)
+# the first order's reference point is at least this many extents above a planar light's plane: closer, its
+# spherical rectangle degenerates (seen edge-on) and the point's density with it
+NEAR_REFERENCE_HEIGHT = wp.constant(0.25)
+# the probability of the first order (point first) on a segment that passes q extents from a planar light's
+# centre: NEAR_FIRST_LOW + NEAR_FIRST_PHASE |g| up to q = 1/2 (the distance first wins there in isotropic
+# media, where no phase concentrates the light's directions), rising linearly to 1 at q = 2; the second order
+# alone on a sphere's segments (benchmarks/results/near_light_orders.md)
+NEAR_FIRST_LOW = wp.constant(0.25)
+NEAR_FIRST_PHASE = wp.constant(0.5)
+
+
+@wp.struct
+class NearLight:
+    """A camera segment near an area light, and what its two orders of sampling need (``near_light``).
+
+    All of it depends on the segment and the light alone, so that both orders' densities are exact.
+    """
+
+    t_begin: wp.float32  # the part of the segment on the light's emitting side (all of it for a sphere)
+    t_end: wp.float32
+    virtual_point: wp.vec3  # the point and normal of the point-free distance density
+    virtual_normal: wp.vec3
+    has_reference: wp.int32  # 1: the first order draws its point by solid angle from ``reference``
+    reference: ws.SphericalRect  # a rect's (a disk's square's) spherical rectangle from the reference point
+    share_point_first: wp.float32
+
+
+@wp.func
+def light_solid_angle(light: wp.ref[Light], x: wp.vec3) -> float:
+    """The solid angle that the second order's point sampler covers from x: the rect's, the disk's square's, the sphere's cone (0 from inside it)."""
+    if light.kind == LIGHT_RECT:
+        return ws.rect_solid_angle(light.position, light.axis_u, light.axis_v, x)
+    if light.kind == LIGHT_DISK:
+        return ws.disk_square(light.position, light.normal, light.radius, x).solid_angle
+    to_center = light.position - x
+    if wp.dot(to_center, to_center) <= light.radius * light.radius * ws.SPHERE_CONE_MIN_DISTANCE2:
+        return 0.0
+    return ws.sphere_cone(light.position, light.radius, x)[1]
+
+
+@wp.func
+def emitting_side(light: wp.ref[Light], o: wp.vec3, d: wp.vec3, height: float, t0: float, t1: float) -> wp.vec2:
+    """The part of [t0, t1] of the ray o + t d at least ``height`` above a planar light's plane, on its emitting side (ends crossed: none)."""
+    h0 = wp.dot(o - light.position, light.normal) - height
+    dn = wp.dot(d, light.normal)
+    lo = t0
+    hi = t1
+    if dn > 0.0:
+        lo = wp.max(lo, -h0 / dn)
+    elif dn < 0.0:
+        hi = wp.min(hi, -h0 / dn)
+    elif h0 <= 0.0:
+        return wp.vec2(1.0, 0.0)
+    return wp.vec2(lo, hi)
+
+
+@wp.func
+def near_light(light: wp.ref[Light], o: wp.vec3, d: wp.vec3, t0: float, t1: float, g: float, reach: float):
+    """Whether [t0, t1] of o + t d is estimated by ``near_light_scatter`` for this light, and its NearLight.
+
+    Rect and disk lights without a spot cone, where the segment's emitting side passes within ``reach``
+    extents of the centre; sphere lights without a spot cone, at any distance. ``g``: the medium's anisotropy.
+    """
+    near = NearLight()
+    if not is_area_light(light) or light.cone_angle >= 0.0:
+        return False, near
+    extent = light_extent(light)
+    lit = wp.vec2(t0, t1)
+    if light.kind != LIGHT_SPHERE:
+        lit = emitting_side(light, o, d, 0.0, t0, t1)
+    if not (lit[1] > lit[0]):
+        return False, near
+    foot = wp.dot(light.position - o, d)
+    closest = o + d * wp.clamp(foot, lit[0], lit[1]) - light.position
+    q = wp.sqrt(wp.dot(closest, closest)) / extent
+    if light.kind != LIGHT_SPHERE and q >= reach:
+        return False, near
+    near.t_begin = lit[0]
+    near.t_end = lit[1]
+    near.virtual_point = light.position
+    if light.kind == LIGHT_SPHERE:
+        return True, near  # share_point_first 0
+    near.virtual_point = light.position - light.normal * (NEAR_VIRTUAL_DEPTH * extent)
+    near.virtual_normal = light.normal
+    low = NEAR_FIRST_LOW + NEAR_FIRST_PHASE * wp.abs(g)
+    near.share_point_first = wp.clamp(low + (1.0 - low) * (q - 0.5) / 1.5, low, 1.0)
+    high = emitting_side(light, o, d, NEAR_REFERENCE_HEIGHT * extent, lit[0], lit[1])
+    if high[1] > high[0]:
+        x_ref = o + d * wp.clamp(foot, high[0], high[1])
+        if light.kind == LIGHT_RECT:
+            near.reference = ws.spherical_rect(light.position, light.axis_u, light.axis_v, x_ref)
+        else:
+            near.reference = ws.disk_square(light.position, light.normal, light.radius, x_ref)
+        near.has_reference = wp.where(near.reference.solid_angle > 0.0, 1, 0)
+    return True, near
+
+
+@wp.func
+def reference_point_pdf(light: wp.ref[Light], near: wp.ref[NearLight], y: wp.vec3) -> float:
+    """The first order's area density of the light point y: by solid angle from the reference point, or uniform in area."""
+    if near.has_reference != 0:
+        return ws.solid_angle_area_pdf(near.reference.origin, y, light.normal, near.reference.solid_angle)
+    return 1.0 / light.area
+
+
+@wp.func
+def near_light_scatter(
+    scene: wp.ref[SceneData],
+    o: wp.vec3,
+    d: wp.vec3,
+    seg: wp.ref[MediumSegment],
+    light: wp.ref[Light],
+    pick: float,
+    near: wp.ref[NearLight],
+    params: ws.MediumParams,
+    u: wp.vec4,
+    sobol: int,
+    rng: wp.ref[wp.uint32],
+    segment_distance: wp.Function,
+    segment_pdf: wp.Function,
+) -> wp.vec3:
+    """Single scattering on a camera segment near an area light: two orders of (light point, distance), one-sample MIS.
+
+    Point first (the paper's order): the point by solid angle from the reference point, a point of the
+    segment (``near_light``), else by area; then the distance from the technique for that point. Distance
+    first: the distance from a point-free density toward the light, the technique's own for a virtual
+    point behind the light (``NEAR_VIRTUAL_DEPTH``), on the emitting side's part of the segment; then the
+    point by solid angle from the scattering point, which makes G / pdf the light's solid angle there.
+    The order is drawn with probability ``share_point_first`` from the distance's number (each piece
+    keeps a stratum of it), and the sample is weighed by the balance heuristic, f / (c_A p_A + c_B p_B),
+    with both densities divided by G, so that no weight has a G of its own to cancel.
+    """
+    zero = wp.vec3(0.0, 0.0, 0.0)
+    share = near.share_point_first
+    u_t = u[3]
+    if sobol != 0:
+        u_t = continuous_mixture_u(u_t, share)
+    ray = ws.RaySegment(origin=o, direction=d, tmin=seg.t0, tmax=seg.t1)
+    lit_ray = ws.RaySegment(origin=o, direction=d, tmin=near.t_begin, tmax=near.t_end)
+    ls = sample_light(light, u[1], u[2])
+    t = float(0.0)
+    # the two orders' densities over G: c_A p_point p_t / G, and c_B p_t / the solid angle
+    first = float(0.0)
+    second = float(0.0)
+    if u_t < share:
+        if near.has_reference != 0:
+            y = ws.spherical_rect_point(near.reference, u[1], u[2])
+            off = y - light.position
+            if light.kind == LIGHT_DISK and wp.dot(off, off) > light.radius * light.radius:
+                return zero  # the disk's square sampled past the disk
+            ls.position = y
+            ls.pdf = ws.solid_angle_area_pdf(near.reference.origin, y, light.normal, near.reference.solid_angle)
+        ds = segment_distance(scene, ray, params, ls, seg, wp.min(u_t / share, ws.ONE_MINUS_EPSILON), sobol)
+        if not (ds.pdf > 0.0 and ds.weight > 0.0 and ls.pdf > 0.0):
+            return zero
+        t = ds.t
+        first = share * ls.pdf / ds.weight
+        if share < 1.0 and t >= near.t_begin and t <= near.t_end:
+            solid_angle = light_solid_angle(light, o + d * t)
+            if not (solid_angle > 0.0):
+                return zero
+            second = (1.0 - share) * segment_pdf(scene, lit_ray, params, near.virtual_point, near.virtual_normal, t) / solid_angle
+    else:
+        virtual = ls
+        virtual.position = near.virtual_point
+        virtual.normal = near.virtual_normal
+        dv = segment_distance(scene, lit_ray, params, virtual, seg, wp.min((u_t - share) / (1.0 - share), ws.ONE_MINUS_EPSILON), sobol)
+        if not (dv.pdf > 0.0):
+            return zero
+        t = dv.t
+        x = o + d * t
+        s = ws.SolidAngleSample()
+        if light.kind == LIGHT_RECT:
+            s = ws.sample_rect_solid_angle(light.position, light.axis_u, light.axis_v, light.normal, x, u[1], u[2])
+        elif light.kind == LIGHT_DISK:
+            s = ws.sample_disk_solid_angle(light.position, light.normal, light.radius, x, u[1], u[2])
+        else:
+            s = ws.sample_sphere_solid_angle(light.position, light.radius, x, u[1], u[2])
+        if not (s.pdf > 0.0):
+            return zero
+        ls = from_solid_angle(ls, s)
+        second = (1.0 - share) * dv.pdf / s.solid_angle
+        if share > 0.0:
+            w = x - s.position
+            r2 = wp.dot(w, w)
+            g = wp.dot(s.normal, w) / (r2 * wp.sqrt(r2))
+            if g > 0.0:
+                first = share * reference_point_pdf(light, near, s.position) * segment_pdf(scene, ray, params, s.position, s.normal, t) / g
+    if not (first + second > 0.0):
+        return zero
+    return in_scattered(scene, o, d, seg, ls, pick, t, 1.0 / (first + second), rng)
 
 
 @wp.func
@@ -450,14 +659,17 @@ def single_scatter(
     sobol: int,
     rng: wp.ref[wp.uint32],
     segment_distance: wp.Function,
+    segment_pdf: wp.Function,
     tracks_distance: wp.Function,
 ) -> wp.vec3:
     """One estimate of the light scattered once toward the camera on [seg.t0, seg.t1] of the camera ray o + t d.
 
-    A light picked by power (u[0]) and a point on it (u[1], u[2]); the part of the segment that point
-    lights (``lit_interval``); a distance there from the technique, ``segment_distance(scene, ray, params,
-    ls, seg, u[3], sobol)``, weighed by ``in_scattered``. Where the technique is free flight alone
-    (``tracks_distance(params)``) or the light is distant, a grid medium is crossed by delta tracking.
+    A light picked by power (u[0]). Near an area light (``near_light``), the point on it by solid angle and
+    the distance, in two orders combined by MIS (``near_light_scatter``). Elsewhere a point on it by area
+    (u[1], u[2]); the part of the segment that point lights (``lit_interval``); a distance there from the
+    technique, ``segment_distance(scene, ray, params, ls, seg, u[3], sobol)``, weighed by ``in_scattered``.
+    Where the technique is free flight alone (``tracks_distance(params)``) or the light is distant, a grid
+    medium is crossed by delta tracking.
     """
     zero = wp.vec3(0.0, 0.0, 0.0)
     if scene.light_count == 0 or mean3(scene.media[seg.medium].sigma_s) <= 0.0 or not (seg.t1 > seg.t0):
@@ -488,11 +700,15 @@ def single_scatter(
         if not (depth > 0.0):
             return zero  # no density anywhere on it
         params.sigma_t = params.sigma_t * depth / (lit[1] - lit[0])
+    pick = light_pick_probability(scene, index)
+    is_near, near = near_light(light, o, d, seg.t0, seg.t1, params.g, NEAR_SEGMENT)
+    if is_near:
+        return near_light_scatter(scene, o, d, seg, light, pick, near, params, u, sobol, rng, segment_distance, segment_pdf)
     ds = ws.DistanceSample()
     ds = segment_distance(scene, ray, params, ls, seg, u[3], sobol)
     if not (ds.pdf > 0.0):
         return zero
-    return in_scattered(scene, o, d, seg, ls, light_pick_probability(scene, index), ds, rng)
+    return in_scattered(scene, o, d, seg, ls, pick, ds.t, ds.weight / ls.pdf, rng)
 
 
 @wp.func(inline=True)
@@ -505,6 +721,7 @@ def camera_sample(
     sobol: int,
     rng: wp.ref[wp.uint32],
     segment_distance: wp.Function,
+    segment_pdf: wp.Function,
     tracks_distance: wp.Function,
 ) -> wp.vec3:
     """The radiance of one camera ray through film position (px, py): the estimator.
@@ -544,7 +761,7 @@ def camera_sample(
         seg, light_index = clip_to_seen_light(scene, seg, d)
         if seg.medium >= 0:
             u = segment_numbers_of(qs, crossing, first_numbers, sobol, rng)
-            ss = single_scatter(scene, o, d, seg, u, sobol, rng, segment_distance, tracks_distance)
+            ss = single_scatter(scene, o, d, seg, u, sobol, rng, segment_distance, segment_pdf, tracks_distance)
             radiance = radiance + wp.cw_mul(beta, ss)
             length = seg.t1 - seg.t0
             gi = grid_of(scene, seg.medium)

@@ -1,8 +1,10 @@
 """Lights on the device: choosing one, points on it, what it sends toward a point, and seeing it.
 
 A light is picked in proportion to its power (``pick_light``), then a point
-on it (``sample_light``; ``sample_light_from`` for next-event estimation, which
-samples a sphere by the cone it subtends). ``light_geometry`` is the cosine at
+on it (``sample_light``, uniform in area; ``sample_light_from`` for next-event
+estimation at a point x, which samples a sphere by the cone it subtends, and a
+rect or disk that x is near by the solid angle it subtends: Urena et al.'s
+spherical rectangle, the disk through its square). ``light_geometry`` is the cosine at
 the light over r^2 over the point's area density, with a spot's cone
 (UsdLux ShapingAPI, ``cone_factor``). Camera rays see the emitting side of area
 lights (``first_visible_light``) and, escaping, the dome and distant lights.
@@ -22,9 +24,10 @@ wp.set_module_options({"enable_backward": False})
 # cone_interval needs a cone narrower than a half-space (pi / 2); the camera segments of wider
 # spots are sampled whole, and cone_factor gives their unlit part zero weight
 SPOT_CLIP_MAX_ANGLE = wp.constant(1.5)
-# a point within this squared distance of a sphere light's centre, in units of r^2, is on or inside it:
-# its cone of directions is undefined, and the sphere's area is sampled instead
-SPHERE_CONE_MIN_DISTANCE2 = wp.constant(1.0001)
+# next-event estimation samples a rect or disk light by the solid angle it subtends from points nearer its
+# centre than this many times its extent (half-diagonal, radius): there its cosine and r^2 vary over it, and
+# area sampling's weight with them; farther, area sampling is as good and costs nothing (docs/decisions.md)
+SOLID_ANGLE_NEAR = wp.constant(8.0)
 
 
 @wp.struct
@@ -40,8 +43,9 @@ class LightSample:
     spot_axis: wp.vec3
     cone_angle: wp.float32
     cone_start: wp.float32
-    # a sample drawn by solid angle (a sphere's cone of directions): 1 / its solid-angle density, which is G / pdf
-    # (times the spot's cone) without recomputing the cosine at the light; 0 for the others
+    # a sample drawn by solid angle (a sphere's cone of directions, a rect's spherical rectangle, a disk's square):
+    # 1 / its solid-angle density, which is G / pdf (times the spot's cone) without recomputing the cosine at the
+    # light; 0 for the others. With solid_angle > 0, pdf = 0 means "no point" (a disk's square missed the disk)
     solid_angle: wp.float32
 
 
@@ -63,16 +67,6 @@ def light_pick_probability(scene: wp.ref[SceneData], index: int) -> float:
     if index == 0:
         return scene.light_cdf[0]
     return scene.light_cdf[index] - scene.light_cdf[index - 1]
-
-
-@wp.func
-def sample_cone(axis: wp.vec3, cos_max: float, u1: float, u2: float) -> wp.vec3:
-    """Uniform direction in the cone of half-angle acos(cos_max) around the unit axis."""
-    c = 1.0 - u1 * (1.0 - cos_max)
-    s = wp.sqrt(wp.max(0.0, 1.0 - c * c))
-    phi = TWO_PI * u2
-    wx, wy = ws.frame_from(axis)
-    return wp.normalize(wx * (s * wp.cos(phi)) + wy * (s * wp.sin(phi)) + axis * c)
 
 
 @wp.func
@@ -230,46 +224,63 @@ def sample_light(light: wp.ref[Light], u1: float, u2: float) -> LightSample:
         ls.pdf = 1.0
         ls.direction = toward
         if light.cos_half_angle < 1.0:
-            ls.direction = sample_cone(toward, light.cos_half_angle, u1, u2)
+            ls.direction = ws.sample_cone(toward, 1.0 - light.cos_half_angle, u1, u2)
             ls.pdf = 1.0 / (TWO_PI * (1.0 - light.cos_half_angle))
     return ls
 
 
 @wp.func
+def light_extent(light: wp.ref[Light]) -> float:
+    """The radius of a sphere about an area light's centre that holds it: a rect's half-diagonal, a disk's or sphere's radius."""
+    if light.kind == LIGHT_RECT:
+        return wp.sqrt(wp.length_sq(light.axis_u) + wp.length_sq(light.axis_v))
+    return light.radius
+
+
+@wp.func
+def solid_angle_pays(light: wp.ref[Light], x: wp.vec3) -> wp.bool:
+    """Whether next-event estimation at x samples a rect or disk light by solid angle: x on its emitting side, near it."""
+    if light.kind != LIGHT_RECT and light.kind != LIGHT_DISK:
+        return False
+    w = x - light.position
+    near = SOLID_ANGLE_NEAR * light_extent(light)
+    return wp.dot(w, light.normal) > 0.0 and wp.dot(w, w) < near * near
+
+
+@wp.func
+def from_solid_angle(ls: LightSample, s: ws.SolidAngleSample) -> LightSample:
+    """A light's sample with its point from a solid-angle sampler."""
+    out = ls
+    out.position = s.position
+    out.normal = s.normal
+    out.pdf = s.pdf
+    out.solid_angle = s.solid_angle
+    return out
+
+
+@wp.func
 def sample_light_from(light: wp.ref[Light], x: wp.vec3, u1: float, u2: float) -> LightSample:
-    """A light sample for next-event estimation at x: for a sphere seen from outside, uniform in the
-    cone of directions it subtends (half the points of uniform area sampling are on its far side).
-    The pdf stays in area measure, pdf_solid_angle * cos_light / r^2, and ``solid_angle`` holds
-    G / pdf = 1 / pdf_solid_angle. The intersection is found from the ray's distance to the centre,
-    not from b^2 - (|c|^2 - r^2): for a small sphere far away those two differ in their 8th digit, and
-    float32 left the point, and the cosine at it, to rounding (pixels lit 4e4 times too brightly).
+    """A light sample for next-event estimation at x: by the solid angle the light subtends where that pays.
+
+    A sphere seen from outside: uniform in its cone of directions (half the points of uniform area
+    sampling are on its far side). A rect or disk that x is near, on its emitting side
+    (``solid_angle_pays``): uniform in its spherical rectangle, or its square's. The pdf stays in area
+    measure, and ``solid_angle`` holds G / pdf = 1 / pdf_solid_angle (ws.SolidAngleSample).
     """
-    if light.kind != LIGHT_SPHERE:
-        return sample_light(light, u1, u2)
-    to_center = light.position - x
-    dist2 = wp.dot(to_center, to_center)
-    r2 = light.radius * light.radius
-    if dist2 <= r2 * SPHERE_CONE_MIN_DISTANCE2:
-        return sample_light(light, u1, u2)
-    dist = wp.sqrt(dist2)
-    axis = to_center / dist
-    sin2_max = r2 / dist2
-    cos_max = wp.sqrt(wp.max(0.0, 1.0 - sin2_max))
-    one_minus_cos_max = sin2_max / (1.0 + cos_max)
-    d = sample_cone(axis, cos_max, u1, u2)
-    # the near intersection of x + s d with the sphere (tangent when rounding misses it): perp is the
-    # centre's offset from the ray's line, so r^2 - |perp|^2 = (half the chord)^2, free of cancellation
-    b = wp.dot(to_center, d)
-    perp = to_center - d * b
-    half_chord = wp.sqrt(wp.max(r2 - wp.dot(perp, perp), 0.0))
-    s = b - half_chord
     ls = sample_light(light, u1, u2)
-    ls.position = x + d * s
-    # position - centre = -(perp + d half_chord), of length r: its cosine with -d is half_chord / r
-    ls.normal = -(perp + d * half_chord) / light.radius
-    cos_light = half_chord / light.radius
-    ls.solid_angle = TWO_PI * one_minus_cos_max
-    ls.pdf = cos_light / (s * s * ls.solid_angle)
+    if light.kind == LIGHT_SPHERE:
+        s = ws.sample_sphere_solid_angle(light.position, light.radius, x, u1, u2)
+        if s.pdf > 0.0:
+            return from_solid_angle(ls, s)
+        return ls  # x on or inside the sphere: its area
+    if solid_angle_pays(light, x):
+        s = ws.SolidAngleSample()
+        if light.kind == LIGHT_RECT:
+            s = ws.sample_rect_solid_angle(light.position, light.axis_u, light.axis_v, light.normal, x, u1, u2)
+        else:
+            s = ws.sample_disk_solid_angle(light.position, light.normal, light.radius, x, u1, u2)
+        if s.solid_angle > 0.0:
+            return from_solid_angle(ls, s)
     return ls
 
 
@@ -289,6 +300,8 @@ def light_geometry(ls: wp.ref[LightSample], d: wp.vec3, dist: float) -> float:
     if ls.distant != 0:
         return 1.0 / ls.pdf
     if ls.solid_angle > 0.0:
+        if not (ls.pdf > 0.0):
+            return 0.0  # a disk's square sampled a direction past the disk
         return ls.solid_angle * cone_factor(ls.spot_axis, ls.cone_angle, ls.cone_start, -d)
     cosine = float(1.0)
     if wp.length_sq(ls.normal) > 0.0:

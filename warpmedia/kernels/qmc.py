@@ -67,10 +67,18 @@ FMIX_2 = wp.constant(wp.uint32(0xC2B2AE35))
 
 @wp.struct
 class PixelSample:
-    """Where a camera sample sits in its pixel's point sets: the pixel's scramble seed and the sample's index."""
+    """Where a camera sample sits in its pixel's point sets: the pixel's scramble seed and the sample's index.
+
+    ``alt_mask`` bit 2 k + c, when set, takes the randomization of coordinate c of decision k (c = 0: its
+    shuffle and its first coordinate's scramble; c = 1: its second coordinate's scramble) from ``alt_seed``
+    instead of ``seed``. The renderer leaves it 0; the per-decision variance breakdown
+    (benchmarks/lamp_variance.py) re-randomizes one decision at a time with it.
+    """
 
     seed: wp.uint32
     index: wp.uint32
+    alt_seed: wp.uint32
+    alt_mask: wp.uint32
 
 
 @wp.func
@@ -139,8 +147,17 @@ def to_unit(x: wp.uint32) -> float:
 
 
 @wp.func
-def decision_seed(p: PixelSample, decision: wp.int32) -> wp.uint32:
-    return mix_u32(p.seed ^ mix_u32(wp.uint32(decision) * GOLDEN + QMC_SALT))
+def alt_bit(p: PixelSample, decision: wp.int32, coordinate: wp.int32) -> wp.uint32:
+    return (p.alt_mask >> wp.uint32(2 * decision + coordinate)) & wp.uint32(1)
+
+
+@wp.func
+def decision_seed(p: PixelSample, decision: wp.int32, coordinate: wp.int32) -> wp.uint32:
+    """The scramble seed of a decision's coordinate (0: its shuffle and first coordinate; see PixelSample.alt_mask)."""
+    base = p.seed
+    if alt_bit(p, decision, coordinate) != wp.uint32(0):
+        base = p.alt_seed
+    return mix_u32(base ^ mix_u32(wp.uint32(decision) * GOLDEN + QMC_SALT))
 
 
 @wp.func
@@ -161,7 +178,7 @@ def shuffled_index(p: PixelSample, seed: wp.uint32) -> wp.uint32:
 @wp.func
 def sobol_1d(p: PixelSample, decision: wp.int32) -> float:
     """The decision's number in [0, 1): scrambled van der Corput at the shuffled index."""
-    seed = decision_seed(p, decision)
+    seed = decision_seed(p, decision, 0)
     i = shuffled_index(p, seed)
     # van der Corput is reverse_bits(i); its scramble works on reverse_bits of that, i itself
     return to_unit(reverse_bits(owen_reversed(i, next_seed(seed))))
@@ -170,10 +187,12 @@ def sobol_1d(p: PixelSample, decision: wp.int32) -> float:
 @wp.func
 def sobol_2d(p: PixelSample, decision: wp.int32) -> wp.vec2:
     """The decision's point in [0, 1)^2: the first two Sobol' dimensions, scrambled, at the shuffled index."""
-    seed = decision_seed(p, decision)
+    seed = decision_seed(p, decision, 0)
     i = shuffled_index(p, seed)
     seed_x = next_seed(seed)
     seed_y = next_seed(seed_x)
+    if alt_bit(p, decision, 0) != alt_bit(p, decision, 1):
+        seed_y = next_seed(next_seed(decision_seed(p, decision, 1)))
     x = reverse_bits(owen_reversed(i, seed_x))
     y = reverse_bits(owen_reversed(sobol_partner_reversed(i), seed_y))
     return wp.vec2(to_unit(x), to_unit(y))
@@ -229,7 +248,7 @@ def points_kernel(seed: int, pixel: int, first: int, decision: int, dims: int, m
     i = p.index
     y = sobol_partner_reversed(i)
     if mode == POINTS_SCRAMBLED:
-        seed_x = next_seed(decision_seed(p, decision))
+        seed_x = next_seed(decision_seed(p, decision, 0))
         i = owen_reversed(i, seed_x)
         y = owen_reversed(y, next_seed(seed_x))
     out[k] = wp.vec2(to_unit(reverse_bits(i)), to_unit(reverse_bits(y)))

@@ -1,11 +1,13 @@
 """The render kernel, one per distance-sampling technique: the technique's distance choice, and the kernel.
 
-``distance_choice(iso, aniso, mis)`` builds the two Warp functions through which a
+``distance_choice(iso, aniso, mis)`` builds the three Warp functions through which a
 technique enters the estimator (``integrator.camera_sample``): ``segment_distance``,
 a distance on a camera segment, from technique ``iso`` in isotropic media (g = 0)
 and ``aniso`` in the others, or with ``mis`` from ``transmittance`` or the
-technique with probability 1/2, weighed by the balance heuristic; and
-``tracks_distance``, whether a medium's technique is free flight alone. Only
+technique with probability 1/2, weighed by the balance heuristic; ``segment_pdf``,
+its density at a given distance for a given light point (the multiple importance
+sampling near area lights needs it); and ``tracks_distance``, whether a medium's
+technique is free flight alone. Only
 this choice depends on the technique. On camera segments lit by a distant light,
 where no point-based technique applies, the distance comes from free flight, or
 with ``distant_product`` techniques from free flight times the light's
@@ -19,6 +21,8 @@ OUTLIER_FACTOR times their pixel's mean so far (a guard that reports, never
 alters), and with ``clamp`` > 0 caps each sample's luminance there, as
 Cycles' sample clamp does (off unless asked for).
 """
+
+from collections import namedtuple
 
 import warp as wp
 
@@ -57,8 +61,12 @@ def task_count(n_pixels, pixels_per_task):
     return -(-int(n_pixels) // int(pixels_per_task))
 
 
+# the Warp functions of a technique pair on camera segments, which camera_sample takes in this order
+DistanceChoice = namedtuple("DistanceChoice", "segment_distance segment_pdf tracks_distance")
+
+
 def distance_choice(iso_technique, aniso_technique, mis=False):
-    """(segment_distance, tracks_distance): the Warp functions of a technique pair on camera segments."""
+    """The ``DistanceChoice`` of a technique pair: its Warp functions on camera segments."""
     iso_sample, iso_pdf = ws.technique_functions(iso_technique)
     aniso_sample, aniso_pdf = ws.technique_functions(aniso_technique)
     use_mis = bool(mis)
@@ -110,6 +118,13 @@ def distance_choice(iso_technique, aniso_technique, mis=False):
         return ws.sample_transmittance(ray, no_light_point(ray), medium, u)
 
     @wp.func
+    def camera_segment_pdf(ray: ws.RaySegment, light: ws.LightPoint, medium: ws.MediumParams, t: float) -> float:
+        """The density of ``camera_segment_sample`` at t (its mixture's, with MIS)."""
+        if wp.static(use_mis):
+            return 0.5 * (ws.pdf_transmittance(ray, light, medium, t) + technique_pdf(ray, light, medium, t))
+        return technique_pdf(ray, light, medium, t)
+
+    @wp.func
     def camera_segment_sample(ray: ws.RaySegment, light: ws.LightPoint, medium: ws.MediumParams, u: float, sobol: int) -> ws.DistanceSample:
         if wp.static(use_mis):
             # one-sample MIS, balance heuristic, between free-flight and the technique
@@ -122,12 +137,17 @@ def distance_choice(iso_technique, aniso_technique, mis=False):
                 ds = technique_sample(ray, light, medium, wp.min(2.0 * u - 1.0, ws.ONE_MINUS_EPSILON))
             if not (ds.pdf > 0.0):
                 return ds  # "no sample": the technique finds nothing lit, so the integrand is zero here
-            mixture = 0.5 * (ws.pdf_transmittance(ray, light, medium, ds.t) + technique_pdf(ray, light, medium, ds.t))
+            mixture = camera_segment_pdf(ray, light, medium, ds.t)
             # G / mixture from the drawn piece's G / pdf: at most twice it, as the mixture is at least half its pdf
             ds.weight = ds.weight * (ds.pdf / mixture)
             ds.pdf = mixture
             return ds
         return technique_sample(ray, light, medium, u)
+
+    @wp.func
+    def segment_pdf(scene: wp.ref[SceneData], ray: ws.RaySegment, params: ws.MediumParams, position: wp.vec3, normal: wp.vec3, t: float) -> float:
+        """The density with which ``segment_distance`` draws t on ``ray`` for the light point (position, normal)."""
+        return camera_segment_pdf(ray, ws.LightPoint(position=position, normal=normal), params, t)
 
     @wp.func
     def segment_distance(
@@ -151,7 +171,7 @@ def distance_choice(iso_technique, aniso_technique, mis=False):
             return wp.static(iso_free_flight)
         return wp.static(aniso_free_flight)
 
-    return segment_distance, tracks_distance
+    return DistanceChoice(segment_distance, segment_pdf, tracks_distance)
 
 
 def render_kernel(iso_technique, aniso_technique, mis=False):
@@ -159,7 +179,7 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
     key = (iso_technique, aniso_technique, bool(mis))
     if key in _CACHE:
         return _CACHE[key]
-    segment_distance, tracks_distance = distance_choice(iso_technique, aniso_technique, mis)
+    segment_distance, segment_pdf, tracks_distance = distance_choice(iso_technique, aniso_technique, mis)
 
     @wp.kernel(enable_backward=False, module="unique")
     def render(
@@ -198,7 +218,7 @@ def render_kernel(iso_technique, aniso_technique, mis=False):
                 else:
                     jx = uniform(rng)
                     jy = uniform(rng)
-                value = camera_sample(scene, px + jx, py + jy, max_depth, qs, sobol, rng, segment_distance, tracks_distance)
+                value = camera_sample(scene, px + jx, py + jy, max_depth, qs, sobol, rng, segment_distance, segment_pdf, tracks_distance)
                 # a non-finite sample would poison the pixel for good: it is dropped, and counted
                 if all_finite(value):
                     lum = luminance(value)

@@ -39,6 +39,7 @@ from .lights import (
     pick_by_cdf,
     rect_solid_angle,
     sample_disk,
+    sample_cone,
     sample_disk_solid_angle,
     sample_mesh,
     sample_rect,

@@ -300,11 +300,26 @@ def sample_disk_solid_angle(center: wp.vec3, normal: wp.vec3, radius: float, x: 
 
 @wp.func
 def sphere_cone(center: wp.vec3, radius: float, x: wp.vec3) -> wp.vec2:
-    """(cos of the half-angle, solid angle) of the cone of directions a sphere subtends from x outside it."""
+    """(1 - cos of the half-angle, solid angle) of the cone of directions a sphere subtends from x outside it."""
     to_center = center - x
     sin2_max = radius * radius / wp.dot(to_center, to_center)
-    cos_max = wp.sqrt(wp.max(0.0, 1.0 - sin2_max))
-    return wp.vec2(cos_max, TWO_PI * sin2_max / (1.0 + cos_max))
+    one_minus_cos = sin2_max / (1.0 + wp.sqrt(wp.max(0.0, 1.0 - sin2_max)))
+    return wp.vec2(one_minus_cos, TWO_PI * one_minus_cos)
+
+
+@wp.func
+def sample_cone(axis: wp.vec3, one_minus_cos_max: float, u1: float, u2: float) -> wp.vec3:
+    """Uniform direction in the cone of half-angle acos(1 - one_minus_cos_max) around the unit axis.
+
+    The cone is given by 1 - cos of its half-angle, and the sine by (1 - c)(1 + c), so that a narrow
+    cone (a small sphere far away) keeps its digits: 1 - cos_max formed in float32 lost 12% of a 1e-6 sr one.
+    """
+    below = u1 * one_minus_cos_max
+    c = 1.0 - below
+    s = wp.sqrt(wp.max(0.0, below * (2.0 - below)))
+    phi = TWO_PI * u2
+    wx, wy = frame_from(axis)
+    return wp.normalize(wx * (s * wp.cos(phi)) + wy * (s * wp.sin(phi)) + axis * c)
 
 
 @wp.func
@@ -325,12 +340,7 @@ def sample_sphere_solid_angle(center: wp.vec3, radius: float, x: wp.vec3, u1: fl
     dist = wp.sqrt(dist2)
     axis = to_center / dist
     cone = sphere_cone(center, radius, x)
-    # uniform in the cone of half-angle acos(cos_max) about the axis
-    c = 1.0 - u1 * (1.0 - cone[0])
-    sn = wp.sqrt(wp.max(0.0, 1.0 - c * c))
-    phi = TWO_PI * u2
-    wx, wy = frame_from(axis)
-    d = wp.normalize(wx * (sn * wp.cos(phi)) + wy * (sn * wp.sin(phi)) + axis * c)
+    d = sample_cone(axis, cone[0], u1, u2)
     # the near intersection of x + s d with the sphere (tangent when rounding misses it): perp is the
     # centre's offset from the ray's line, so r^2 - |perp|^2 = (half the chord)^2, free of cancellation
     b = wp.dot(to_center, d)
@@ -341,7 +351,9 @@ def sample_sphere_solid_angle(center: wp.vec3, radius: float, x: wp.vec3, u1: fl
     # position - centre = -(perp + d half_chord), of length r: its cosine with -d is half_chord / r
     s.normal = -(perp + d * half_chord) / radius
     s.solid_angle = cone[1]
-    s.pdf = (half_chord / radius) / (t * t * cone[1])
+    # a direction that rounding puts past the limb meets it tangentially: its cosine is floored, so that
+    # every direction of the cone gives a point (pdf > 0), as it does in exact arithmetic
+    s.pdf = wp.max(half_chord / radius, 1.0e-7) / (t * t * cone[1])
     return s
 
 
