@@ -51,7 +51,7 @@ def scene_with(light, medium):
 
 def make_kernel(technique):
     """A kernel drawing distances on one ray with ``technique`` in grid 0, for light 0 sampled at (0.5, 0.5)."""
-    segment_distance, _, _ = distance_choice(*resolve_technique(technique))
+    segment_distance = distance_choice(*resolve_technique(technique)).segment_distance
 
     @wp.kernel(enable_backward=False, module="unique")
     def draw(

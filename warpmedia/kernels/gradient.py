@@ -868,7 +868,8 @@ def gradient_kernel(iso_technique, aniso_technique, mis=False):
     key = (iso_technique, aniso_technique, bool(mis))
     if key in _CACHE:
         return _CACHE[key]
-    segment_distance, tracks_distance, _ = distance_choice(iso_technique, aniso_technique, mis)
+    choice = distance_choice(iso_technique, aniso_technique, mis)
+    segment_distance, tracks_distance = choice.segment_distance, choice.tracks_distance
 
     @wp.kernel(enable_backward=False, module="unique")
     def gradient(
