@@ -1,0 +1,81 @@
+"""Write the grid stages of the Cycles comparison: third-party .vdb volumes under one light (issue 31).
+
+    python benchmarks/grid_stages.py      # benchmarks/stages/vdb_smoke_lamp.usda, vdb_cloud_sun.usda
+
+Each stage is a ``UsdVol.Volume`` over one of the .vdb files in
+``scenes/third_party`` (referenced by a relative path, not copied; their
+licences are there), with warpmedia's own medium convention: an
+``ND_anisotropic_vdf`` bound to the Volume, whose absorption and scattering are
+per metre at density 1, so that sigma(x) = coefficient x density(x). One UsdLux
+light, a diffuse floor, a pinhole camera and a RenderSettings prim at 96x64.
+``benchmarks/cycles_compare.py`` builds the same scene in Blender Cycles.
+"""
+
+import os
+import sys
+
+from pxr import Gf, Sdf, UsdLux
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+STAGES = os.path.join(HERE, "stages")
+SCENES = os.path.join(HERE, "..", "scenes")
+sys.path.insert(0, SCENES)
+import make_gallery as mg  # noqa: E402
+import make_volumes as mv  # noqa: E402
+
+RESOLUTION = (96, 64)
+
+
+def grid_volume(stage, file_path, size, absorption, scattering, anisotropy):
+    """The Volume over ``scenes/<file_path>``'s density grid, ``size`` metres tall on the floor; its world box."""
+    transform = mv.placed(file_path, "density", size)
+    material = mg.medium_material(stage, "/World/Materials/Medium", absorption, scattering, anisotropy)
+    relative = os.path.relpath(os.path.join(SCENES, file_path), STAGES)
+    mv.field_volume(stage, "/World/Volume", relative, "density", transform, material)
+    # field_volume writes "./" + its argument: keep the path relative to this stage's folder
+    stage.GetPrimAtPath("/World/Volume/density").GetAttribute("filePath").Set(Sdf.AssetPath(relative))
+    return mv.world_box(file_path, "density", transform)
+
+
+def smoke_lamp(path):
+    """The Houdini smoke plume, 2 m tall, with a warm sphere lamp inside it, behind its dense lower core as the camera sees it."""
+    stage, settings = mg.new_stage(path, *RESOLUTION)
+    lo, hi = grid_volume(stage, mv.SMOKE, 2.0, (4.0, 4.0, 4.0), (16.0, 16.0, 16.0), 0.3)
+    centre = 0.5 * (lo + hi)
+    mg.camera(stage, settings, eye=(centre[0], 0.95, hi[2] + 2.1), target=(centre[0], 0.95, centre[2]), focal=35.0)
+    mg.floor(stage, material=mg.surface_material(stage, "/World/Materials/Floor", (0.4, 0.4, 0.4)))
+    lamp = UsdLux.SphereLight.Define(stage, "/World/Lamp")
+    lamp.CreateRadiusAttr(0.05)
+    lamp.CreateIntensityAttr(1000.0)
+    lamp.CreateColorAttr(Gf.Vec3f(1.0, 0.7, 0.4))
+    mg.set_transform(lamp.GetPrim(), Gf.Matrix4d(1.0).SetTranslate(Gf.Vec3d(centre[0], 0.8, centre[2] - 0.3)))
+    return stage
+
+
+def cloud_sun(path):
+    """The WDAS cloud (1/16), 2.4 m tall, under one small sun from the side and above, on a floor."""
+    stage, settings = mg.new_stage(path, *RESOLUTION)
+    lo, hi = grid_volume(stage, mv.CLOUD, 2.4, (0.05, 0.05, 0.05), (4.0, 4.0, 4.0), 0.5)
+    centre = 0.5 * (lo + hi)
+    mg.camera(stage, settings, eye=(centre[0] - 1.0, centre[1] + 0.2, hi[2] + 4.0), target=tuple(centre), focal=35.0)
+    mg.floor(stage, material=mg.surface_material(stage, "/World/Materials/Floor", (0.35, 0.4, 0.35)))
+    mv.distant(stage, "/World/Sun", 3.0, 6.0, (1.0, 0.92, 0.8), (0.9, -0.55, -0.1), normalize=True)
+    return stage
+
+
+GRID_STAGES = {"vdb_smoke_lamp": smoke_lamp, "vdb_cloud_sun": cloud_sun}
+
+
+def main():
+    for name, build in GRID_STAGES.items():
+        path = os.path.join(STAGES, name + ".usda")
+        if os.path.exists(path):
+            os.remove(path)
+        stage = build(path)
+        stage.GetRootLayer().documentation = f"{build.__doc__} Written by benchmarks/grid_stages.py for benchmarks/cycles_compare.py."
+        stage.GetRootLayer().Save()
+        print(path)
+
+
+if __name__ == "__main__":
+    main()
