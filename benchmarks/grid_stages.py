@@ -38,7 +38,11 @@ def grid_volume(stage, file_path, size, absorption, scattering, anisotropy):
 
 
 def smoke_lamp(path):
-    """The Houdini smoke plume, 2 m tall, with a warm sphere lamp inside it, behind its dense lower core as the camera sees it."""
+    """The Houdini smoke plume, 2 m tall, with a warm sphere lamp inside it, low, in a pocket of thin smoke behind its dense core.
+
+    Seen through the core (optical depth about 13), the lamp adds little to the pixels that see it: a lamp seen
+    through thinner smoke made those few pixels 98% of the image mean's variance (its transmittance's noise).
+    """
     stage, settings = mg.new_stage(path, *RESOLUTION)
     lo, hi = grid_volume(stage, mv.SMOKE, 2.0, (4.0, 4.0, 4.0), (16.0, 16.0, 16.0), 0.3)
     centre = 0.5 * (lo + hi)
@@ -48,7 +52,7 @@ def smoke_lamp(path):
     lamp.CreateRadiusAttr(0.05)
     lamp.CreateIntensityAttr(1000.0)
     lamp.CreateColorAttr(Gf.Vec3f(1.0, 0.7, 0.4))
-    mg.set_transform(lamp.GetPrim(), Gf.Matrix4d(1.0).SetTranslate(Gf.Vec3d(centre[0], 0.8, centre[2] - 0.3)))
+    mg.set_transform(lamp.GetPrim(), Gf.Matrix4d(1.0).SetTranslate(Gf.Vec3d(centre[0], 0.3, centre[2] - 0.25)))
     return stage
 
 
@@ -72,7 +76,7 @@ def main():
         if os.path.exists(path):
             os.remove(path)
         stage = build(path)
-        stage.GetRootLayer().documentation = f"{build.__doc__} Written by benchmarks/grid_stages.py for benchmarks/cycles_compare.py."
+        stage.GetRootLayer().documentation = f"{build.__doc__.splitlines()[0]} Written by benchmarks/grid_stages.py for benchmarks/cycles_compare.py."
         stage.GetRootLayer().Save()
         print(path)
 
