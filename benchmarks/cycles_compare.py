@@ -545,7 +545,8 @@ def build_blender_scene(desc, threads, pattern="AUTOMATIC"):
     world.node_tree.nodes.clear()
     world.node_tree.nodes.new("ShaderNodeOutputWorld")
     world.cycles.sampling_method = "NONE"
-    BLENDER_MEDIA[desc["medium"]["kind"]](bpy, scene, desc["medium"])
+    if desc.get("medium"):  # none only in the light-unit checks (test_cycles_benchmark.py)
+        BLENDER_MEDIA[desc["medium"]["kind"]](bpy, scene, desc["medium"])
 
     img = scene.render.image_settings
     img.media_type = "IMAGE"
