@@ -939,6 +939,15 @@ CYCLES_MEDIA = {
 }
 
 
+FULL_COMMAND = "PYTHONPATH=$PWD nice python benchmarks/cycles_compare.py --cycles-python /work/cyclesenv/bin/python"
+FULL_GRID_COMMAND = FULL_COMMAND + " --grids --chunks 8"
+
+
+def quick_run(args):
+    """Whether this run is shorter or smaller than the defaults' (its figures are not the comparison's)."""
+    return args.time < 5.0 or args.resolution is not None or len(args.seeds) < 3 or args.reference_spp is not None or args.reference_time < 240.0
+
+
 def write_report(path, args, runs, info):
     """benchmarks/results/cycles.md (the fog lamp) or cycles_grids.md (the grid stages), from this run's figures."""
     grids = any(r["desc"]["medium"]["kind"] == "grid" for r in runs)
@@ -948,6 +957,10 @@ def write_report(path, args, runs, info):
     L.append("# Blender Cycles against warpmedia at equal time" + (" on third-party .vdb volumes (issue 31)\n" if grids else " (issue 18)\n"))
     L.append(f"Written by `benchmarks/cycles_compare.py` on {info['date']}; rerun with\n")
     L.append(f"    {info['command']}\n")
+    if quick_run(args):
+        L.append("**A quick run** (shorter renders and references than the defaults, or a smaller image): its figures show "
+                 "that the comparison runs and that the references agree, not how the two renderers compare. The full run:\n")
+        L.append(f"    {FULL_GRID_COMMAND if grids else FULL_COMMAND}\n")
     L.append("## Set-up\n")
     kinds = {(r["desc"]["lamp"]["kind"], r["desc"]["medium"]["kind"]) for r in runs}
     guided = any(True in r["profile"]["guiding"] for r in runs)
