@@ -153,7 +153,11 @@ def to_unit(x: wp.uint32) -> float:
 
 @wp.func
 def alt_bit(p: PixelSample, decision: wp.int32, coordinate: wp.int32) -> wp.uint32:
-    return (p.alt_mask >> wp.uint32(2 * decision + coordinate)) & wp.uint32(1)
+    """Bit 2 decision + coordinate of ``alt_mask``; 0 for the camera's negative decisions and past bit 31."""
+    bit = 2 * decision + coordinate
+    if bit < 0 or bit > 31:
+        return wp.uint32(0)  # a shift by a negative or too large count is undefined in C++
+    return (p.alt_mask >> wp.uint32(bit)) & wp.uint32(1)
 
 
 @wp.func
