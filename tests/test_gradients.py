@@ -116,18 +116,23 @@ def test_light_gradients_account_for_every_contribution(device):
 
     A distant light, area lights seen directly, surfaces, a bounded medium, three bounces: the
     backward pass's own radiance estimate must be all light gradient, against the forward renderer
-    at the same seed (the estimators are the same in homogeneous media: equal up to float32 sums).
+    at the same seeds. The estimators are the same but for camera segments near an area light (the
+    forward pass's solid-angle orders, which the backward pass does not differentiate), so the paired
+    differences over 8 seeds must have mean 0 within 4 standard errors (plus float32 sums, 2e-5).
     """
     scene = mixed_scene(global_haze=False)
     w = np.random.default_rng(4).random((8, 12, 3))
     paths = [f"{light.name}.inputs:intensity" for light in scene.lights]
     for depth in (1, 3):
-        r = wm.Renderer(scene, max_depth=depth, seed=5, device=device)
-        expected = loss(r.render(spp=32), w)
-        grads = r.gradient(w, paths, spp=32, seed=5)
-        total = sum(float(grads[p]) for p in paths)  # each intensity is 1: I dL/dI is dL/dI
-        assert abs(total - expected) <= 2e-5 * abs(expected), f"max_depth {depth}: {total} vs {expected}"
-        assert all(float(grads[p]) > 0 for p in paths)
+        diffs, expected = [], []
+        for seed in range(5, 13):
+            r = wm.Renderer(scene, max_depth=depth, seed=seed, device=device)
+            expected.append(loss(r.render(spp=32), w))
+            grads = r.gradient(w, paths, spp=32, seed=seed)
+            assert all(float(grads[p]) > 0 for p in paths)
+            diffs.append(sum(float(grads[p]) for p in paths) - expected[-1])  # each intensity is 1: I dL/dI is dL/dI
+        mean, se = np.mean(diffs), np.std(diffs, ddof=1) / np.sqrt(len(diffs))
+        assert abs(mean) <= 4.0 * se + 2e-5 * np.mean(expected), f"max_depth {depth}: sum of light gradients - loss = {mean} +- {se}"
 
 
 # ---------------------------------------------------------------------------
