@@ -254,7 +254,7 @@ def test_emission_fields_are_read_into_the_grid_medium_and_warned_about_and_othe
     assert grid.emission.values.max() == pytest.approx(4.0 * values.max())
     assert len(warned) == 2
     assert "/Smoke: 2 field(s) not read, skipped: color, velocity" in warned[0]
-    assert "emission field(s) temperature, heat are read, but volume emission is not rendered yet" in warned[1]
+    assert "/Smoke: 2 emission field(s) with voxels other than the density's, resampled (trilinear) onto the density's voxels: temperature, heat" in warned[1]
 
 
 def _bad_cases(tmp_path):

@@ -270,9 +270,10 @@ def read_field_volume(reader, prim):
     density = _read_field(reader, prim, medium.density_field, fields[medium.density_field])
     temperature = _read_field(reader, prim, temperature_name, fields[temperature_name]) if temperature_name else None
     emission = _read_field(reader, prim, emission_name, fields[emission_name]) if emission_name else None
-    for name, grid in ((temperature_name, temperature), (emission_name, emission)):
-        if grid is not None and not np.allclose(grid.index_to_world, density.index_to_world, rtol=0, atol=1e-9):
-            reader.warn(prim, f"field '{name}' has voxels other than the density's: its emission is resampled (trilinear) onto the density's voxels", "fields")
+    resampled = [n for n, grid in ((temperature_name, temperature), (emission_name, emission))
+                 if grid is not None and not np.allclose(grid.index_to_world, density.index_to_world, rtol=0, atol=1e-9)]
+    if resampled:
+        reader.warn(prim, f"{len(resampled)} emission field(s) with voxels other than the density's, resampled (trilinear) onto the density's voxels: {', '.join(resampled)}", "fields")
     name = str(prim.GetPath())
     grid_medium = GridMedium(
         medium.sigma_a, medium.sigma_s, medium.g, name=name, density=density, temperature=temperature, emission=emission, emission_color=np.maximum(medium.emission_color, 0.0)
