@@ -200,8 +200,10 @@ def test_unreadable_usd_is_one_clean_line(tmp_path, name, content, needles):
 # ---------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_the_first_render_says_it_compiles_and_keeps_compile_time_apart(tmp_path):
-    # an empty Warp kernel cache, as after an install
+    # an empty Warp kernel cache, as after an install: every kernel of a render compiles (about a minute on
+    # one core), so it runs in the slow tier
     env = {"WARP_CACHE_PATH": str(tmp_path / "warp-cache")}
     args = ("render", SCENE, "-o", tmp_path / "o.exr", "--resolution", "8x6", "--spp", "1", "--technique", "uniform", "--quiet")
     cold = run(*args, env=env)
