@@ -19,6 +19,7 @@ script works; its ratios mean nothing). Writes benchmarks/results/lamp_versions.
 """
 
 import argparse
+import concurrent.futures
 import hashlib
 import json
 import os
@@ -88,7 +89,9 @@ def reference(path, resolution, seconds, spp, env):
     file = os.path.join(cache, f"lamp_reference_{os.path.basename(path)}_{key}.npy")
     if os.path.exists(file):
         return np.load(file)
-    halves = [one_render(sys.executable, env, path, 1000 + k, seconds / 2, spp // 2, resolution)[0] for k in range(2)]
+    # the two halves side by side, one per core (each render is one thread)
+    with concurrent.futures.ThreadPoolExecutor(2) as pool:
+        halves = list(pool.map(lambda k: one_render(sys.executable, env, path, 1000 + k, seconds / 2, spp // 2, resolution)[0], range(2)))
     image = 0.5 * (halves[0] + halves[1])
     np.save(file, image)
     return image
