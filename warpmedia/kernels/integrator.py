@@ -673,7 +673,11 @@ def near_light_scatter(
             return zero
         t = ds.t
         first = share * ls.pdf / ds.weight
-        if share < 1.0 and t >= near.t_begin and t <= near.t_end:
+        if share < 1.0:
+            if t < near.t_begin or t > near.t_end:
+                # off the light's emitting side, where the integrand is 0 but for rounding at its plane: there
+                # the second order's density is unbounded (the solid angle vanishes) and the MIS weight 0
+                return zero
             solid_angle = light_solid_angle(light, o + d * t)
             if not (solid_angle > 0.0):
                 return zero
