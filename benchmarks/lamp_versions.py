@@ -6,8 +6,8 @@
 Each stage is rendered by each version in a fresh process of its own
 interpreter (1 thread, the default technique and sampler, max_depth 1), for
 the same wall-clock budget per render (``Renderer.render(time_budget=...)``:
-passes until the budget is spent), with 3 seeds; the versions take turns. The
-reference is this checkout's render of the stage for 40 x the budget (64 x the
+passes until the budget is spent), with 3 seeds; the versions take turns. Each
+version's reference is its own render of the stage for 20 x the budget (64 x the
 spp with ``--equal-spp``), two halves of other seeds, cached in $WARPMEDIA_CACHE (or ~/.cache/warpmedia).
 Per stage: relMSE (median over the seeds: one firefly in one seed would set a
 mean) and SMAPE (mean), each version's, and the ratio this / older. The
@@ -69,6 +69,12 @@ print(json.dumps({"spp": r.spp, "file": wm.__file__}))
 """
 
 
+def luminance_mean(image):
+    from warpmedia.constants import luminance
+
+    return float(luminance(image).mean())
+
+
 def one_render(python, env, path, seed, seconds, spp, resolution, threads=1):
     with tempfile.TemporaryDirectory() as tmp:
         out = os.path.join(tmp, "image.npy")
@@ -80,18 +86,18 @@ def one_render(python, env, path, seed, seconds, spp, resolution, threads=1):
         return np.load(out).astype(np.float64), json.loads(lines[-1])
 
 
-def reference(path, resolution, seconds, spp, env):
-    """This checkout's long render of a stage, for ``seconds`` or ``spp`` (cached by the stage's text, the resolution and either)."""
+def reference(python, path, resolution, seconds, spp, env):
+    """A version's own long render of a stage, for ``seconds`` or ``spp`` (cached by the version's package file, the stage's text, the resolution and either)."""
     cache = os.environ.get("WARPMEDIA_CACHE", os.path.join(os.path.expanduser("~"), ".cache", "warpmedia"))
     os.makedirs(cache, exist_ok=True)
     with open(path, "rb") as f:
-        key = hashlib.sha1(f.read() + repr((resolution, seconds, spp)).encode()).hexdigest()[:16]
+        key = hashlib.sha1(f.read() + repr((python, env.get("PYTHONPATH"), resolution, seconds, spp)).encode()).hexdigest()[:16]
     file = os.path.join(cache, f"lamp_reference_{os.path.basename(path)}_{key}.npy")
     if os.path.exists(file):
         return np.load(file)
     # the two halves side by side, one per core (each render is one thread)
     with concurrent.futures.ThreadPoolExecutor(2) as pool:
-        halves = list(pool.map(lambda k: one_render(sys.executable, env, path, 1000 + k, seconds / 2, spp // 2, resolution)[0], range(2)))
+        halves = list(pool.map(lambda k: one_render(python, env, path, 1000 + k, seconds / 2, spp // 2, resolution)[0], range(2)))
     image = 0.5 * (halves[0] + halves[1])
     np.save(file, image)
     return image
@@ -107,6 +113,7 @@ def main():
     parser.add_argument("--stages", default=",".join(STAGES))
     parser.add_argument("--quick", action="store_true", help="small images, short budgets, three stages")
     parser.add_argument("--equal-spp", type=int, default=0, help="render N spp per render instead of a time budget (a loaded machine's check)")
+    parser.add_argument("--reference-factor", type=float, default=20.0, help="each version's reference renders for this many times the budget")
     parser.add_argument("--out", default=RESULTS)
     args = parser.parse_args()
     sys.path.insert(0, ROOT)
@@ -124,17 +131,19 @@ def main():
     files = {}
     for name in stages:
         path = STAGES[name]
-        ref = reference(path, resolution, 0 if args.equal_spp else 40 * seconds, 64 * args.equal_spp, new_env)
+        # each version against its own reference: the versions' estimands differ where the models changed
+        # (UsdPreviewSurface's specular layer, fixed biases), and a shared reference would count that as noise
+        refs = {v: reference(versions[v][0], path, resolution, 0 if args.equal_spp else args.reference_factor * seconds, 64 * args.equal_spp, versions[v][1]) for v in versions}
         scores = {v: {"relmse": [], "smape": [], "spp": []} for v in versions}
         for s in range(args.seeds):
             for v in (["old", "new"] if s % 2 == 0 else ["new", "old"]):
                 python, env = versions[v]
                 image, info = one_render(python, env, path, 1 + s, 0 if args.equal_spp else seconds, args.equal_spp, resolution)
                 files[v] = info["file"]
-                scores[v]["relmse"].append(relmse(ref, image))
-                scores[v]["smape"].append(smape(ref, image))
+                scores[v]["relmse"].append(relmse(refs[v], image))
+                scores[v]["smape"].append(smape(refs[v], image))
                 scores[v]["spp"].append(info["spp"])
-        row = {"stage": name}
+        row = {"stage": name, "estimands": float(luminance_mean(refs["new"]) / luminance_mean(refs["old"]))}
         for v in versions:
             row[v] = {"relmse": statistics.median(scores[v]["relmse"]), "smape": statistics.mean(scores[v]["smape"]), "spp": statistics.mean(scores[v]["spp"])}
         rows.append(row)
@@ -149,12 +158,16 @@ def main():
         f"(`{files.get('old')}`); this version: `{files.get('new')}`. Load average at the end: {load[0]:.1f}, {load[1]:.1f}, {load[2]:.1f}.",
         f"Targets: relMSE ratio at most {RELMSE_TARGET} on {', '.join(RELMSE_STAGES)}; SMAPE ratio at most 1 everywhere, {DOME_TARGET} on dome_lamp.",
         "",
-        "| stage | spp older / this | relMSE older | relMSE this | ratio | SMAPE older | SMAPE this | ratio |",
-        "|---|---|---|---|---|---|---|---|",
+        f"Each version's errors are against its own reference ({args.reference_factor:g} x the budget, two halves of other seeds): where the",
+        "models changed (UsdPreviewSurface's specular layer since issue 28, biases fixed since) the two converge to different",
+        "images, whose mean luminances' ratio is the column `this / older mean`.",
+        "",
+        "| stage | spp older / this | this / older mean | relMSE older | relMSE this | ratio | SMAPE older | SMAPE this | ratio |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
         o, n = row["old"], row["new"]
-        lines.append(f"| `{row['stage']}` | {o['spp']:.0f} / {n['spp']:.0f} | {o['relmse']:.3g} | {n['relmse']:.3g} | **{n['relmse'] / o['relmse']:.2f}x** | "
+        lines.append(f"| `{row['stage']}` | {o['spp']:.0f} / {n['spp']:.0f} | {row['estimands']:.4f} | {o['relmse']:.3g} | {n['relmse']:.3g} | **{n['relmse'] / o['relmse']:.2f}x** | "
                      f"{o['smape']:.4f} | {n['smape']:.4f} | **{n['smape'] / o['smape']:.2f}x** |")
     text = "\n".join(lines) + "\n"
     print(text)
