@@ -36,7 +36,7 @@ RESULTS = os.path.join(HERE, "results", "near_light_orders.md")
 import warpmedia as wm  # noqa: E402
 from warpmedia.device.structs import SceneData  # noqa: E402
 from warpmedia.kernels import integrator, medium  # noqa: E402
-from warpmedia.kernels.lights import light_pick_probability, sample_light  # noqa: E402
+from warpmedia.kernels.lights import power_pick_probability, sample_light  # noqa: E402
 from warpmedia.kernels.render_kernel import distance_choice  # noqa: E402
 from warpmedia.kernels.scattering import medium_params  # noqa: E402
 from warpmedia.renderer.techniques import DEFAULT_TECHNIQUE, resolve_technique  # noqa: E402
@@ -60,7 +60,7 @@ def estimate_kernel(technique):
         seg, walk = medium.walk_next_segment(scene, walk)
         seg, seen = integrator.clip_to_seen_light(scene, seg, d[i])  # a ray that meets the light ends there
         light = scene.lights[0]
-        pick = light_pick_probability(scene, 0)
+        pick = power_pick_probability(scene, 0)  # one light
         params = medium_params(scene, seg.medium)
         rng = wp.rand_init(seed, i)
         total = float(0.0)

@@ -22,7 +22,7 @@ import warpmedia.sampling as ws
 from warpmedia.device.structs import SceneData
 from warpmedia.kernels.camera import CameraSample, camera_ray
 from warpmedia.kernels.integrator import clip_to_seen_light, lit_interval, shade_camera_hit
-from warpmedia.kernels.lights import direction_to_light, light_geometry, light_pick_probability, pick_light, reads_maps, sample_light, sample_mapped_light
+from warpmedia.kernels.lights import choose_light, direction_to_light, light_geometry, reads_maps, sample_light, sample_mapped_light, segment_query
 from warpmedia.kernels.rng import sample_stream, uniform, uniform3
 from warpmedia.kernels.scattering import medium_params, phase_value
 from warpmedia.kernels.render_kernel import render_inputs, render_kernel
@@ -70,8 +70,8 @@ def probe_kernel(technique, steps):
                         u1 = uniform(rng)
                         u2 = uniform(rng)
                         u_dist = uniform(rng)
-                        index = pick_light(scene, u_pick)
-                        pick = light_pick_probability(scene, index)
+                        q = segment_query(scene, o, d, seg.t0, seg.t1, seg.medium)
+                        index, pick = choose_light(scene, q, u_pick)
                         total = total + wp.vec3(pick, 0.0, 0.0)
                         if wp.static(steps >= 5):
                             light = scene.lights[index]

@@ -4,13 +4,22 @@
 the record and the luminance of its emitted flux (the light's share of the
 selection CDF). A spot cone (UsdLux ShapingAPI) scales the flux by the share
 inside the cone. Emissive meshes become one triangle light per triangle.
+In a scene of at most ``CONTRIBUTION_MAX_LIGHTS`` lights the kernels choose by
+contribution at each point (kernels/lights.py), each light scaled by its
+``choice_strength``; above that (mesh lights: one light per triangle), by the power CDF alone.
 """
 
 import numpy as np
 
 from ..constants import luminance
 from ..scene.model import DiskLight, DistantLight, PointLight, RectLight, SphereLight
-from .structs import LIGHT_DISK, LIGHT_DISTANT, LIGHT_POINT, LIGHT_RECT, LIGHT_SPHERE, LIGHT_TRIANGLE, SOURCE_TEXTURE, Light, to_vec3
+from .structs import LIGHT_DISK, LIGHT_DISTANT, LIGHT_DOME, LIGHT_POINT, LIGHT_RECT, LIGHT_SPHERE, LIGHT_TRIANGLE, SOURCE_TEXTURE, Light, to_vec3
+
+# the choice by contribution loops over every light at each point and segment: up to this many lights;
+# above it the power CDF (a mesh light uploads one light per triangle, and a light tree is not built)
+CONTRIBUTION_MAX_LIGHTS = 16
+# the share of a dome's fluence that a point sees: the upper half, as a ground leaves it
+DOME_SEEN_SHARE = 0.5
 
 def _unit(v):
     return to_vec3(np.asarray(v) / np.linalg.norm(v))
@@ -131,3 +140,28 @@ def upload_mesh_lights(meshes, first_triangle, shading):
             lights.append(d)
             power.append(np.pi * areas[k] * luminance(mesh.emission))
     return lights, power
+
+
+def choice_strength(d, mean_radiance=None):
+    """A light record's scale in the choice by contribution (kernels/lights.py: light_importance).
+
+    What each light sends to a point at distance r, times r^2 for the local ones: a point light's
+    intensity, a sphere's radiance x pi r^2 (its intensity toward any side), a planar light's radiance x
+    its area (times the cosine bound the kernel applies), a distant light's irradiance (radiance x the
+    solid angle of its cone), a dome's mean radiance x 4 pi x DOME_SEEN_SHARE (its fluence over the upper
+    half). Luminance of each. ``mean_radiance``: a textured light's mean (the dome's, a textured emitter's).
+    """
+    radiance = np.asarray([d.radiance[0], d.radiance[1], d.radiance[2]], dtype=np.float64) if mean_radiance is None else np.asarray(mean_radiance, dtype=np.float64)
+    value = max(float(luminance(radiance)), 0.0)
+    if d.kind == LIGHT_POINT:
+        return value
+    if d.kind == LIGHT_SPHERE:
+        return value * np.pi * float(d.radius) ** 2
+    if d.kind in (LIGHT_RECT, LIGHT_DISK, LIGHT_TRIANGLE):
+        return value * float(d.area)
+    if d.kind == LIGHT_DISTANT:
+        cos_half = float(d.cos_half_angle)
+        return value * (2.0 * np.pi * (1.0 - cos_half) if cos_half < 1.0 else 1.0)
+    if d.kind == LIGHT_DOME:
+        return value * 4.0 * np.pi * DOME_SEEN_SHARE
+    raise ValueError(f"unknown light kind {d.kind}")

@@ -225,7 +225,9 @@ class SceneData:
     global_medium: wp.int32  # -1: vacuum outside bounded media
     camera_medium: wp.int32
     lights: wp.array(dtype=Light)
-    light_cdf: wp.array(dtype=wp.float32)
+    light_cdf: wp.array(dtype=wp.float32)  # the choice by power
+    light_strength: wp.array(dtype=wp.float32)  # each light's scale in the choice by contribution (kernels/lights.py)
+    light_choice: wp.int32  # 1: lights chosen by contribution at each point or segment; 0: by power alone
     light_count: wp.int32
     epsilon: wp.float32  # ray offset, relative to the scene's size
     camera: CameraData

@@ -2,7 +2,7 @@
 
 Triangles go into one wp.Mesh (opaque surfaces in group 0, medium boundaries in
 group 1, cut-out surfaces in group 2); lights become ``Light`` records with a
-power CDF for light selection (``lights.py``); per-corner normals, uvs and
+power CDF and a strength each for light selection (``lights.py``); per-corner normals, uvs and
 colours become flat arrays of three entries per triangle, images one texel
 atlas (``textures.py``), a dome light its ``DomeData`` and sampling table
 (``dome.py``), grid media ``wp.Volume``s with majorant blocks (``grids.py``).
@@ -17,7 +17,7 @@ from ..scene.model import Mesh, Scene
 from . import structs
 from .dome import dome_data
 from .grids import light_caches, upload_grids
-from .lights import new_light, upload_light, upload_mesh_lights
+from .lights import CONTRIBUTION_MAX_LIGHTS, choice_strength, new_light, upload_light, upload_mesh_lights
 from .microfacet import albedo_table
 from .structs import to_vec3
 from .textures import TextureAtlas, surface_shading
@@ -25,6 +25,9 @@ from .textures import TextureAtlas, surface_shading
 # rays leave a surface this far along, relative to the scene's size (SceneData.epsilon)
 RAY_EPSILON = 1.0e-5
 SIGMA_T_MODES = ("mean", "max", "min", "luminance")
+# how the kernels choose a light: by an estimate of its contribution at each point or camera segment (up to
+# CONTRIBUTION_MAX_LIGHTS lights; the power CDF above), or by the power CDF alone
+LIGHT_CHOICES = ("contribution", "power")
 # the parity ray of medium_at: the diagonal, tilted off it, so that it misses the edges and vertices of boxes
 PARITY_DIRECTION = np.array([0.5773502691896258, 0.5773502691896257, 0.5773502691896259]) + np.array([1e-3, -2e-3, 3e-3])
 PARITY_DIRECTION /= np.linalg.norm(PARITY_DIRECTION)
@@ -134,7 +137,9 @@ def medium_at(scene: Scene, point, device="cpu"):
 class DeviceScene:
     """A Scene uploaded to a Warp device: the SceneData struct and the arrays it points to."""
 
-    def __init__(self, scene: Scene, resolution=None, device="cpu", sigma_t_mode="mean"):
+    def __init__(self, scene: Scene, resolution=None, device="cpu", sigma_t_mode="mean", light_choice="contribution"):
+        if light_choice not in LIGHT_CHOICES:
+            raise ValueError(f"unknown light choice {light_choice!r}; valid: {', '.join(LIGHT_CHOICES)}")
         scene.validate()
         self.device = device
         width, height = resolution if resolution is not None else scene.camera.resolution
@@ -250,6 +255,7 @@ class DeviceScene:
         self.arrays["tri_light"] = wp.array(tri_light, dtype=wp.int32, device=device)
         self.arrays["ggx_albedo"] = wp.array(albedo_table(), dtype=wp.float32, device=device)
         self.dome, dome_table = dome_data(scene, atlas, len(lights))
+        dome_mean = None
         self.arrays["dome_table"] = wp.array(dome_table, dtype=wp.float32, device=device)
         if scene.dome_lights:
             d = new_light(structs.LIGHT_DOME)
@@ -263,11 +269,15 @@ class DeviceScene:
             power = np.append(power, max(np.pi * luminance(mean) * np.pi * self.radius**2, 0.0))
             if power.sum() <= 0:
                 power = np.ones(len(power))
+            dome_mean = mean
         self.light_count = len(lights)
+        strength = [choice_strength(d, dome_mean if d.kind == structs.LIGHT_DOME else None) for d in lights]
         if not lights:
             placeholder = structs.Light()
             placeholder.cone_angle = -1.0
-            lights, power = [placeholder], np.ones(1)
+            lights, power, strength = [placeholder], np.ones(1), [0.0]
+        self.light_choice = light_choice
+        by_contribution = light_choice == "contribution" and 1 < self.light_count <= CONTRIBUTION_MAX_LIGHTS
         cdf = np.cumsum(power) / np.sum(power)
         cdf[-1] = 1.0
         self.arrays["lights"] = wp.array(lights, dtype=structs.Light, device=device)
@@ -275,6 +285,7 @@ class DeviceScene:
         self.arrays["light_cache"] = wp.array(cache, dtype=wp.float32, device=device)
         self.arrays["cache_slot"] = wp.array(slots, dtype=wp.int32, device=device)
         self.arrays["light_cdf"] = wp.array(cdf.astype(np.float32), dtype=wp.float32, device=device)
+        self.arrays["light_strength"] = wp.array(np.asarray(strength, dtype=np.float32), dtype=wp.float32, device=device)
 
         self.arrays["textures"] = wp.array(atlas.records or [structs.TextureRecord()], dtype=structs.TextureRecord, device=device)
         self.arrays["texels"] = wp.array(atlas.texels(), dtype=wp.vec4, device=device)
@@ -285,6 +296,7 @@ class DeviceScene:
         cam_medium = medium_at(scene, scene.camera.to_world[3, :3], device=device)
         data.camera_medium = -1 if cam_medium is None else int(cam_medium)
         data.light_count = self.light_count
+        data.light_choice = 1 if by_contribution else 0
         data.epsilon = RAY_EPSILON
         data.camera = self._camera(scene.camera)
         data.width = self.width

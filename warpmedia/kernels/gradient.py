@@ -74,12 +74,13 @@ from .lights import (
     distant_radiance_seen,
     dome_light_pdf,
     light_geometry,
-    light_pick_probability,
-    pick_light,
+    choose_light,
+    point_query,
     reads_maps,
     sample_light,
     sample_light_from,
     sample_mapped_light,
+    segment_query,
 )
 from .medium import (
     MAX_CROSSINGS,
@@ -405,13 +406,14 @@ def free_flight_g(
 @wp.func
 def light_seen_from_g(scene: wp.ref[SceneData], x: wp.vec3, u: wp.vec3):
     """``integrator.light_seen_from``, with the light's index: (index, sample, direction, distance, G / pdf, pick, dome)."""
-    index = pick_light(scene, u[0])
+    q = point_query(x)
+    index, pick = choose_light(scene, q, u[0])
     light = scene.lights[index]
     ls = sample_light_from(light, x, u[1], u[2])
     if reads_maps(light):
         ls = sample_mapped_light(scene, light, u[1], u[2])
     d, dist = direction_to_light(ls, x)
-    return index, ls, d, dist, light_geometry(ls, d, dist), light_pick_probability(scene, index), light.kind == LIGHT_DOME
+    return index, ls, d, dist, light_geometry(ls, d, dist), pick, light.kind == LIGHT_DOME
 
 
 @wp.func
@@ -603,7 +605,8 @@ def single_scatter_g(
     seg_t0 = seg.t0
     if scene.light_count == 0 or not (seg.t1 > seg.t0):
         return zero
-    index = pick_light(scene, u[0])
+    q = segment_query(scene, o, d, seg.t0, seg.t1, seg_medium)
+    index, pick = choose_light(scene, q, u[0])
     light = scene.lights[index]
     ls = sample_light(light, u[1], u[2])
     if reads_maps(light):
@@ -611,7 +614,6 @@ def single_scatter_g(
     lit = lit_interval(o, d, light, ls, seg.t0, seg.t1)
     if not (lit[1] > lit[0]):
         return zero
-    pick = light_pick_probability(scene, index)
     ray = ws.RaySegment(origin=o, direction=d, tmin=lit[0], tmax=lit[1])
     params = medium_params(scene, seg_medium)
     gi = grid_of(scene, seg_medium)
@@ -694,7 +696,7 @@ def continue_path_g(
         if nxt.kind == VERTEX_ESCAPED:
             if depth > 2 and scene.dome.present != 0:
                 seen = wp.cw_mul(wp.cw_mul(beta, nxt.weight), dome_radiance(scene.dome, scene.textures, scene.texels, d))
-                total = total + seen * power_heuristic(scatter_density(scene, v, d), dome_light_pdf(scene, d))
+                total = total + seen * power_heuristic(scatter_density(scene, v, d), dome_light_pdf(scene, v.position, d))
             break
         beta = wp.cw_mul(beta, nxt.weight)
         mis = depth < max_depth

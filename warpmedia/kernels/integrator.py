@@ -3,7 +3,7 @@
 As pbrt-v4's ``VolPathIntegrator::Li`` and Mitsuba 3's ``volpath``, in one
 place: the camera ray (``camera_ray``); the medium walk along it
 (``medium.py``), with a single-scattering estimate per medium segment
-(``single_scatter``: a light picked by power, the part of the segment it can
+(``single_scatter``: a light chosen for the segment, the part of the segment it can
 reach, ``lit_interval``, a distance from the technique, weighed by
 ``in_scattered``); emitters seen directly (``clip_to_seen_light``); direct
 light where the ray ends on a surface (``shade_camera_hit``); and for
@@ -43,12 +43,16 @@ from .lights import (
     is_area_light,
     light_extent,
     light_geometry,
+    choose_light,
+    emitting_side,
     light_pick_probability,
     pick_light,
+    point_query,
     reads_maps,
     sample_light,
     sample_light_from,
     sample_mapped_light,
+    segment_query,
     solid_angle_pays,
 )
 from .medium import (
@@ -226,7 +230,7 @@ def free_flight(scene: wp.ref[SceneData], o: wp.vec3, d: wp.vec3, medium: wp.int
 
 @wp.func
 def light_seen_from(scene: wp.ref[SceneData], x: wp.vec3, u: wp.vec3):
-    """Next-event estimation's light sample at x: a light picked by power (u[0]) and a point on it (u[1], u[2]).
+    """Next-event estimation's light sample at x: a light chosen for x (u[0], ``choose_light``) and a point on it (u[1], u[2]).
 
     Returns (sample, unit direction to it, distance, G / pdf, pick probability, whether it is the dome).
     G / pdf is 0 where nothing is lit, also in a scene without lights; callers draw
@@ -234,13 +238,14 @@ def light_seen_from(scene: wp.ref[SceneData], x: wp.vec3, u: wp.vec3):
     """
     if scene.light_count == 0:
         return LightSample(), wp.vec3(0.0, 0.0, 1.0), 0.0, 0.0, 1.0, False
-    index = pick_light(scene, u[0])
+    q = point_query(x)
+    index, pick = choose_light(scene, q, u[0])
     light = scene.lights[index]
     ls = sample_light_from(light, x, u[1], u[2])
     if reads_maps(light):
         ls = sample_mapped_light(scene, light, u[1], u[2])
     d, dist = direction_to_light(ls, x)
-    return ls, d, dist, light_geometry(ls, d, dist), light_pick_probability(scene, index), light.kind == LIGHT_DOME
+    return ls, d, dist, light_geometry(ls, d, dist), pick, light.kind == LIGHT_DOME
 
 
 @wp.func
@@ -316,7 +321,8 @@ def light_density(scene: wp.ref[SceneData], index: int, x: wp.vec3, d: wp.vec3, 
     0 for the delta lights (points, distant lights of angle 0), which only next-event estimation reaches.
     """
     light = scene.lights[index]
-    pick = light_pick_probability(scene, index)
+    q = point_query(x)
+    pick = light_pick_probability(scene, q, index)
     if light.kind == LIGHT_DOME:
         return pick * dome_pdf(scene.dome, scene.dome_table, d)
     if light.kind == LIGHT_POINT:
@@ -361,7 +367,8 @@ def sample_density(scene: wp.ref[SceneData], u_pick: float, ls: wp.ref[LightSamp
     """light_density of a next-event sample drawn with the choice number u_pick (the light it picked)."""
     if scene.light_count == 0:
         return 0.0
-    return light_density(scene, pick_light(scene, u_pick), x, d, dist)
+    q = point_query(x)
+    return light_density(scene, pick_light(scene, q, u_pick), x, d, dist)
 
 
 @wp.func
@@ -554,22 +561,6 @@ def light_solid_angle(light: wp.ref[Light], x: wp.vec3) -> float:
     if wp.dot(to_center, to_center) <= light.radius * light.radius * ws.SPHERE_CONE_MIN_DISTANCE2:
         return 0.0
     return ws.sphere_cone(light.position, light.radius, x)[1]
-
-
-@wp.func
-def emitting_side(light: wp.ref[Light], o: wp.vec3, d: wp.vec3, height: float, t0: float, t1: float) -> wp.vec2:
-    """The part of [t0, t1] of the ray o + t d at least ``height`` above a planar light's plane, on its emitting side (ends crossed: none)."""
-    h0 = wp.dot(o - light.position, light.normal) - height
-    dn = wp.dot(d, light.normal)
-    lo = t0
-    hi = t1
-    if dn > 0.0:
-        lo = wp.max(lo, -h0 / dn)
-    elif dn < 0.0:
-        hi = wp.min(hi, -h0 / dn)
-    elif h0 <= 0.0:
-        return wp.vec2(1.0, 0.0)
-    return wp.vec2(lo, hi)
 
 
 @wp.func
@@ -812,7 +803,7 @@ def continue_path(scene: wp.ref[SceneData], first: wp.ref[PathVertex], throughpu
             # and a layered surface's BSDF sample met it in emitter_seen
             if depth > 2 and scene.dome.present != 0 and not layered:
                 seen = wp.cw_mul(wp.cw_mul(beta, nxt.weight), dome_radiance(scene.dome, scene.textures, scene.texels, d))
-                total = total + seen * power_heuristic(scatter_density(scene, v, d), dome_light_pdf(scene, d))
+                total = total + seen * power_heuristic(scatter_density(scene, v, d), dome_light_pdf(scene, v.position, d))
             break
         beta = wp.cw_mul(beta, nxt.weight)
         # MIS against the dome only where the path goes on to sample the complementary escape
@@ -876,7 +867,7 @@ def single_scatter(
 ) -> wp.vec3:
     """One estimate of the light scattered once toward the camera on [seg.t0, seg.t1] of the camera ray o + t d.
 
-    A light picked by power (u[0]). In a homogeneous medium near an area light (``near_light``), the
+    A light chosen for the segment [seg.t0, seg.t1] (u[0], ``choose_light``). In a homogeneous medium near an area light (``near_light``), the
     point on it by solid angle and the distance, in two orders combined by MIS (``near_light_scatter``).
     Elsewhere a point on it by area (u[1], u[2]); the part of the segment that point lights
     (``lit_interval``); a distance there from the technique, ``segment_distance(scene, ray, params, ls,
@@ -888,7 +879,8 @@ def single_scatter(
     zero = wp.vec3(0.0, 0.0, 0.0)
     if scene.light_count == 0 or mean3(scene.media[seg.medium].sigma_s) <= 0.0 or not (seg.t1 > seg.t0):
         return zero
-    index = pick_light(scene, u[0])
+    q = segment_query(scene, o, d, seg.t0, seg.t1, seg.medium)
+    index, pick = choose_light(scene, q, u[0])
     light = scene.lights[index]
     ls = sample_light(light, u[1], u[2])
     if reads_maps(light):
@@ -899,7 +891,6 @@ def single_scatter(
     ray = ws.RaySegment(origin=o, direction=d, tmin=lit[0], tmax=lit[1])
     params = medium_params(scene, seg.medium)
     gi = grid_of(scene, seg.medium)
-    pick = light_pick_probability(scene, index)
     if gi >= 0 and (tracks_distance(params) or (ls.distant != 0 and not samples_distant_product(params))):
         # free-flight sampling in a grid is delta tracking: its density is sigma_t(x) T(x), its weight
         # T sigma_s / pdf; the camera's transmittance up to the lit interval by the telescoping estimate

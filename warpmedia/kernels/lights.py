@@ -1,6 +1,9 @@
 """Lights on the device: choosing one, points on it, what it sends toward a point, and seeing it.
 
-A light is picked in proportion to its power (``pick_light``), then a point
+A light is chosen for a point or a camera segment (``LightQuery``): in a scene of at most
+``CONTRIBUTION_MAX_LIGHTS`` lights by an estimate of what each gives there (``light_importance``,
+mixed with a ``POWER_SHARE`` of the power CDF), above that by power alone (``choose_light``;
+docs/sampling-math.md). Then a point
 on it (``sample_light``, uniform in area; ``sample_light_from`` for next-event
 estimation at a point x, which samples a sphere by the cone it subtends, and a
 rect or disk that x is near by the solid angle it subtends: Urena et al.'s
@@ -14,7 +17,7 @@ import warp as wp
 
 import warpmedia.sampling as ws
 
-from ..constants import FLOAT_INF, TWO_PI
+from ..constants import FLOAT_INF, PI, TWO_PI
 from ..device.structs import LIGHT_DISK, LIGHT_DISTANT, LIGHT_DOME, LIGHT_POINT, LIGHT_RECT, LIGHT_SPHERE, LIGHT_TRIANGLE, Light, SceneData
 from .dome import dome_pdf, dome_radiance, sample_dome
 from .surface import surface_emission
@@ -49,24 +52,261 @@ class LightSample:
     solid_angle: wp.float32
 
 
-@wp.func
-def pick_light(scene: wp.ref[SceneData], u: float) -> int:
-    """A light index drawn in proportion to power (the CDF's first entry above u)."""
-    return ws.pick_by_cdf(scene.light_cdf, 0, scene.light_count, u)
+# the share of the power CDF in every choice by contribution: a light that the importance estimate
+# misses (a spot's soft edge, an area light's cosine) keeps at least this share of its power's probability
+POWER_SHARE = wp.constant(0.1)
+# a point light's importance has this floor under its squared distance, and a camera segment's under its
+# distance to the light: finite where the point or the ray passes through it
+IMPORTANCE_MIN_DISTANCE = wp.constant(1.0e-6)
+
+
+@wp.struct
+class LightQuery:
+    """Where a light is chosen for: a point x (``point_query``) or a camera segment (``segment_query``).
+
+    The choice and every density that divides by it take the same query, so that the probability in
+    each weight is the one the choice used.
+    """
+
+    origin: wp.vec3  # the point, or the ray's origin
+    direction: wp.vec3  # the ray's unit direction (segments)
+    t0: wp.float32
+    t1: wp.float32
+    sigma_t: wp.float32  # a homogeneous medium's least extinction over the segment, 0 elsewhere
+    segment: wp.int32
+
 
 @wp.func
-def dome_light_pdf(scene: wp.ref[SceneData], d: wp.vec3) -> float:
-    """The solid-angle density with which next-event estimation draws direction d from the dome (0 without one)."""
-    if scene.dome.present == 0:
+def point_query(x: wp.vec3) -> LightQuery:
+    """The light choice at a point (next-event estimation at a surface or medium vertex, and its MIS densities)."""
+    q = LightQuery()
+    q.origin = x
+    return q
+
+
+@wp.func
+def segment_query(scene: wp.ref[SceneData], o: wp.vec3, d: wp.vec3, t0: float, t1: float, medium: int) -> LightQuery:
+    """The light choice for [t0, t1] of a camera ray o + t d in ``medium`` (single scattering)."""
+    q = LightQuery()
+    q.origin = o
+    q.direction = d
+    q.t0 = t0
+    q.t1 = t1
+    q.segment = 1
+    m = scene.media[medium]
+    if m.grid < 0:
+        q.sigma_t = wp.min(wp.min(m.sigma_t[0], m.sigma_t[1]), m.sigma_t[2])
+    return q
+
+
+@wp.func
+def choice_center_extent(light: wp.ref[Light]):
+    """A local light's centre and the radius of a ball about it that holds it (a triangle's about its centroid)."""
+    if light.kind == LIGHT_TRIANGLE:
+        center = light.position + (light.axis_u + light.axis_v) / 3.0
+        r0 = wp.length(light.position - center)
+        r1 = wp.length(light.position + light.axis_u - center)
+        r2 = wp.length(light.position + light.axis_v - center)
+        return center, wp.max(r0, wp.max(r1, r2))
+    if light.kind == LIGHT_POINT:
+        return light.position, 0.0
+    return light.position, light_extent(light)
+
+
+@wp.func
+def is_planar_light(light: wp.ref[Light]) -> wp.bool:
+    return light.kind == LIGHT_RECT or light.kind == LIGHT_DISK or light.kind == LIGHT_TRIANGLE
+
+
+@wp.func
+def cone_bound(light: wp.ref[Light], center: wp.vec3, extent: float, x: wp.vec3) -> float:
+    """An upper bound of a spot's ``cone_factor`` toward x over the ball (center, extent) that holds the light."""
+    if light.cone_angle < 0.0:
+        return 1.0
+    w = x - center
+    dist = wp.length(w)
+    if dist <= extent:
+        return 1.0
+    spread = wp.asin(extent / dist)
+    off_axis = wp.acos(wp.clamp(wp.dot(light.spot_axis, w / dist), -1.0, 1.0)) - spread
+    if off_axis > light.cone_angle:
         return 0.0
-    return light_pick_probability(scene, scene.dome.light_index) * dome_pdf(scene.dome, scene.dome_table, d)
+    if off_axis <= light.cone_start:
+        return 1.0
+    s = (off_axis - light.cone_start) / (light.cone_angle - light.cone_start)
+    return 1.0 - s * s * (3.0 - 2.0 * s)
 
 
 @wp.func
-def light_pick_probability(scene: wp.ref[SceneData], index: int) -> float:
+def cosine_bound(normal: wp.vec3, w: wp.vec3, extent: float) -> float:
+    """An upper bound of the cosine at a planar light toward x = centre + w, over the ball of radius extent; 0 behind it."""
+    h = wp.dot(w, normal)
+    if h <= 0.0:
+        return 0.0
+    dist = wp.length(w)
+    if dist <= extent:
+        return 1.0
+    cos_c = h / dist
+    sin_spread = extent / dist
+    cos_spread = wp.sqrt(wp.max(1.0 - sin_spread * sin_spread, 0.0))
+    if cos_c >= cos_spread:
+        return 1.0
+    sin_c = wp.sqrt(wp.max(1.0 - cos_c * cos_c, 0.0))
+    return cos_c * cos_spread + sin_c * sin_spread
+
+
+@wp.func
+def emitting_side(light: wp.ref[Light], o: wp.vec3, d: wp.vec3, height: float, t0: float, t1: float) -> wp.vec2:
+    """The part of [t0, t1] of the ray o + t d at least ``height`` above a planar light's plane, on its emitting side (ends crossed: none)."""
+    h0 = wp.dot(o - light.position, light.normal) - height
+    dn = wp.dot(d, light.normal)
+    lo = t0
+    hi = t1
+    if dn > 0.0:
+        lo = wp.max(lo, -h0 / dn)
+    elif dn < 0.0:
+        hi = wp.min(hi, -h0 / dn)
+    elif h0 <= 0.0:
+        return wp.vec2(1.0, 0.0)
+    return wp.vec2(lo, hi)
+
+
+@wp.func
+def effective_length(length: float, sigma_t: float) -> float:
+    """The integral of exp(-sigma_t s) over [0, length]: the length, or less where extinction makes the far part negligible."""
+    x = sigma_t * length
+    if x < 1.0e-3:
+        return length * (1.0 - 0.5 * x)
+    return (1.0 - wp.exp(-x)) / sigma_t
+
+
+@wp.func
+def light_importance(scene: wp.ref[SceneData], index: int, q: wp.ref[LightQuery]) -> float:
+    """An estimate of the unoccluded light that light ``index`` sends to the query's point (fluence) or along its segment.
+
+    ``scene.light_strength`` holds each light's scale (device/lights.py: choice_strength). At a point:
+    a dome or distant light its strength (no falloff); a local light its strength over max(d^2, extent^2),
+    times a bound of its spot cone and, for a planar light, of its cosine (0 behind it). On a segment: the
+    integral of that over the segment, by the equi-angular normalisation (theta_b - theta_a) / h with h at
+    least the light's extent, on the part of the segment in front of a planar light and inside a spot's
+    cone widened to hold the light; a dome or distant light its strength times the segment's length, where
+    a homogeneous medium's extinction shortens it (``effective_length``).
+    """
+    light = scene.lights[index]
+    strength = scene.light_strength[index]
+    if not (strength > 0.0):
+        return 0.0
+    if light.kind == LIGHT_DOME or light.kind == LIGHT_DISTANT:
+        if q.segment == 0:
+            return strength
+        return strength * effective_length(q.t1 - q.t0, q.sigma_t)
+    center, extent = choice_center_extent(light)
+    planar = is_planar_light(light)
+    if q.segment == 0:
+        w = q.origin - center
+        bound = cone_bound(light, center, extent, q.origin)
+        if planar:
+            bound = bound * cosine_bound(light.normal, w, extent)
+        return strength * bound / wp.max(wp.max(wp.dot(w, w), extent * extent), IMPORTANCE_MIN_DISTANCE * IMPORTANCE_MIN_DISTANCE)
+    o = q.origin
+    d = q.direction
+    lo = q.t0
+    hi = q.t1
+    if planar:
+        side = emitting_side(light, o, d, 0.0, lo, hi)
+        lo = side[0]
+        hi = side[1]
+    if light.cone_angle >= 0.0 and light.cone_angle < SPOT_CLIP_MAX_ANGLE and hi > lo:
+        # the cone from an apex this far behind the centre holds every point's cone of the light
+        apex = center - light.spot_axis * (extent / wp.sin(light.cone_angle))
+        lit = cone_interval(o, d, apex, light.spot_axis, light.cone_angle, lo, hi)
+        lo = lit[0]
+        hi = lit[1]
+    if not (hi > lo):
+        return 0.0
+    tc = wp.dot(center - o, d)
+    h = wp.max(wp.length(center - (o + d * tc)), wp.max(extent, IMPORTANCE_MIN_DISTANCE))
+    return strength * (wp.atan((hi - tc) / h) - wp.atan((lo - tc) / h)) / h
+
+
+@wp.func
+def power_pick_probability(scene: wp.ref[SceneData], index: int) -> float:
+    """The probability of light ``index`` in the power CDF."""
     if index == 0:
         return scene.light_cdf[0]
     return scene.light_cdf[index] - scene.light_cdf[index - 1]
+
+
+@wp.func
+def importance_scale(scene: wp.ref[SceneData], q: wp.ref[LightQuery]) -> float:
+    """(1 - POWER_SHARE) / the lights' total importance for q; 0 where the choice is by power alone.
+
+    By power alone: a scene of more than CONTRIBUTION_MAX_LIGHTS lights (``light_choice`` 0), and a query
+    whose total is 0 or not finite.
+    """
+    if scene.light_choice == 0:
+        return 0.0
+    total = float(0.0)
+    for i in range(scene.light_count):
+        total = total + light_importance(scene, i, q)
+    if not (total > 0.0 and total < FLOAT_INF):
+        return 0.0
+    return (1.0 - POWER_SHARE) / total
+
+
+@wp.func
+def mixed_probability(scene: wp.ref[SceneData], q: wp.ref[LightQuery], index: int, scale: float) -> float:
+    if scale == 0.0:
+        return power_pick_probability(scene, index)
+    return light_importance(scene, index, q) * scale + POWER_SHARE * power_pick_probability(scene, index)
+
+
+@wp.func
+def choose_light(scene: wp.ref[SceneData], q: wp.ref[LightQuery], u: float):
+    """(index, probability) of a light chosen for q with the number u: by contribution, or by power (``importance_scale``).
+
+    The index is the first whose running sum of probabilities passes u, among lights of positive
+    probability (the last of them where rounding leaves the sum short of u).
+    """
+    scale = importance_scale(scene, q)
+    if scale == 0.0:
+        index = ws.pick_by_cdf(scene.light_cdf, 0, scene.light_count, u)
+        return index, power_pick_probability(scene, index)
+    running = float(0.0)
+    chosen = int(-1)
+    chosen_p = float(0.0)
+    found = int(0)
+    for i in range(scene.light_count):
+        p = mixed_probability(scene, q, i, scale)
+        running = running + p
+        if p > 0.0 and found == 0:
+            chosen = i
+            chosen_p = p
+            if u < running:
+                found = 1
+    return chosen, chosen_p
+
+
+@wp.func
+def pick_light(scene: wp.ref[SceneData], q: wp.ref[LightQuery], u: float) -> int:
+    """The index ``choose_light`` draws for q with the number u."""
+    index, p = choose_light(scene, q, u)
+    return index
+
+
+@wp.func
+def light_pick_probability(scene: wp.ref[SceneData], q: wp.ref[LightQuery], index: int) -> float:
+    """The probability with which ``choose_light`` draws light ``index`` for q."""
+    return mixed_probability(scene, q, index, importance_scale(scene, q))
+
+
+@wp.func
+def dome_light_pdf(scene: wp.ref[SceneData], x: wp.vec3, d: wp.vec3) -> float:
+    """The solid-angle density with which next-event estimation at x draws direction d from the dome (0 without one)."""
+    if scene.dome.present == 0:
+        return 0.0
+    q = point_query(x)
+    return light_pick_probability(scene, q, scene.dome.light_index) * dome_pdf(scene.dome, scene.dome_table, d)
 
 
 @wp.func

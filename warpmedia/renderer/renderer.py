@@ -78,12 +78,16 @@ class Renderer:
     biases the image, as Cycles' does). Either way the render counts the samples whose luminance
     exceeds OUTLIER_FACTOR times their pixel's mean so far (``outlier_samples``).
 
+    ``light_choice``: ``"contribution"`` (the default) chooses a light at each point and camera
+    segment by an estimate of what it gives there, in scenes of at most 16 lights
+    (``warpmedia.device.lights.CONTRIBUTION_MAX_LIGHTS``; above that, and with ``"power"``, the power CDF).
+
     ``aovs`` names first-hit outputs to render beside the beauty, over the same
     camera samples (``"albedo"``, ``"normal"``, ``"depth"``, ``"alpha"``; a list or a
     comma-separated string): ``aov_images`` holds them (``renderer/aovs.py``).
     """
 
-    def __init__(self, scene, technique=DEFAULT_TECHNIQUE, max_depth=1, seed=0, threads=None, resolution=None, device="cpu", sigma_t_mode="mean", verbose=None, sampler=DEFAULT_SAMPLER, clamp=None, aovs=()):
+    def __init__(self, scene, technique=DEFAULT_TECHNIQUE, max_depth=1, seed=0, threads=None, resolution=None, device="cpu", sigma_t_mode="mean", verbose=None, sampler=DEFAULT_SAMPLER, clamp=None, aovs=(), light_choice="contribution"):
         if int(max_depth) < 1:
             raise ValueError(f"max_depth must be >= 1, got {max_depth}")
         self.technique = technique
@@ -104,7 +108,7 @@ class Renderer:
         init_warp(verbose)
         t0 = time.perf_counter()
         self.host_scene = scene
-        self._upload_options = dict(resolution=resolution, device=device, sigma_t_mode=sigma_t_mode)
+        self._upload_options = dict(resolution=resolution, device=device, sigma_t_mode=sigma_t_mode, light_choice=light_choice)
         self.scene = DeviceScene(scene, **self._upload_options)
         self.width, self.height = self.scene.width, self.scene.height
         self.timings = {"upload": time.perf_counter() - t0, "compile": 0.0, "render": 0.0, "aovs": 0.0}
@@ -299,7 +303,7 @@ class Renderer:
         return render_range(self, pixels, samples, stop=stop)
 
 
-def render(scene, spp=64, technique=DEFAULT_TECHNIQUE, max_depth=1, seed=0, threads=None, resolution=None, time_budget=None, progress=None, device="cpu", sigma_t_mode="mean", stop=None, verbose=None, sampler=DEFAULT_SAMPLER):
+def render(scene, spp=64, technique=DEFAULT_TECHNIQUE, max_depth=1, seed=0, threads=None, resolution=None, time_budget=None, progress=None, device="cpu", sigma_t_mode="mean", stop=None, verbose=None, sampler=DEFAULT_SAMPLER, light_choice="contribution"):
     """Render ``scene`` and return a float32 (H, W, 3) array of linear radiance. See :class:`Renderer`."""
-    renderer = Renderer(scene, technique=technique, max_depth=max_depth, seed=seed, threads=threads, resolution=resolution, device=device, sigma_t_mode=sigma_t_mode, verbose=verbose, sampler=sampler)
+    renderer = Renderer(scene, technique=technique, max_depth=max_depth, seed=seed, threads=threads, resolution=resolution, device=device, sigma_t_mode=sigma_t_mode, verbose=verbose, sampler=sampler, light_choice=light_choice)
     return renderer.render(spp=spp, time_budget=time_budget, progress=progress, stop=stop)
