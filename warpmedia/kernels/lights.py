@@ -17,7 +17,8 @@ import warp as wp
 
 import warpmedia.sampling as ws
 
-from ..constants import FLOAT_INF, PI, TWO_PI
+from ..constants import FLOAT_INF, TWO_PI
+from ..device.lights import CONTRIBUTION_MAX_LIGHTS
 from ..device.structs import LIGHT_DISK, LIGHT_DISTANT, LIGHT_DOME, LIGHT_POINT, LIGHT_RECT, LIGHT_SPHERE, LIGHT_TRIANGLE, Light, SceneData
 from .dome import dome_pdf, dome_radiance, sample_dome
 from .surface import surface_emission
@@ -58,6 +59,10 @@ POWER_SHARE = wp.constant(0.1)
 # a point light's importance has this floor under its squared distance, and a camera segment's under its
 # distance to the light: finite where the point or the ray passes through it
 IMPORTANCE_MIN_DISTANCE = wp.constant(1.0e-6)
+
+
+# the choice by contribution's importance of each light, computed once per choice
+LightImportances = wp.types.vector(length=CONTRIBUTION_MAX_LIGHTS, dtype=wp.float32)
 
 
 @wp.struct
@@ -263,21 +268,28 @@ def mixed_probability(scene: wp.ref[SceneData], q: wp.ref[LightQuery], index: in
 
 @wp.func
 def choose_light(scene: wp.ref[SceneData], q: wp.ref[LightQuery], u: float):
-    """(index, probability) of a light chosen for q with the number u: by contribution, or by power (``importance_scale``).
+    """(index, probability) of a light chosen for q with the number u: by contribution, or by power (``importance_scale``'s rule).
 
     The index is the first whose running sum of probabilities passes u, among lights of positive
     probability (the last of them where rounding leaves the sum short of u).
     """
-    scale = importance_scale(scene, q)
-    if scale == 0.0:
+    importance = LightImportances()
+    total = float(0.0)
+    if scene.light_choice != 0:
+        for i in range(scene.light_count):
+            importance[i] = light_importance(scene, i, q)
+            total = total + importance[i]
+    if not (total > 0.0 and total < FLOAT_INF):
         index = ws.pick_by_cdf(scene.light_cdf, 0, scene.light_count, u)
         return index, power_pick_probability(scene, index)
+    scale = (1.0 - POWER_SHARE) / total
     running = float(0.0)
     chosen = int(-1)
     chosen_p = float(0.0)
     found = int(0)
     for i in range(scene.light_count):
-        p = mixed_probability(scene, q, i, scale)
+        # as mixed_probability, from the importance computed once
+        p = importance[i] * scale + POWER_SHARE * power_pick_probability(scene, i)
         running = running + p
         if p > 0.0 and found == 0:
             chosen = i
