@@ -22,6 +22,14 @@ from render_stats import assert_within, seeds_mean_and_error
 MAX_LIGHTS = 24  # the test kernels' room for probabilities per query
 
 
+@wp.func
+def _query(scene: wm.device.structs.SceneData, o: wp.vec3, d: wp.vec3, span: wp.vec2, segment: int) -> kl.LightQuery:
+    """A point query at o, or the segment [span] of o + t d in medium 0."""
+    if segment != 0:
+        return kl.segment_query(scene, o, d, span[0], span[1], 0)
+    return kl.point_query(o)
+
+
 @wp.kernel(enable_backward=False, module="unique")
 def _probabilities(
     scene: wm.device.structs.SceneData,
@@ -32,9 +40,7 @@ def _probabilities(
     probabilities: wp.array2d(dtype=float),
 ):
     k = wp.tid()
-    q = kl.point_query(origins[k])
-    if segment != 0:
-        q = kl.segment_query(scene, origins[k], directions[k], spans[k][0], spans[k][1], 0)
+    q = _query(scene, origins[k], directions[k], spans[k], segment)
     for i in range(scene.light_count):
         probabilities[k, i] = kl.light_pick_probability(scene, q, i)
 
@@ -52,9 +58,7 @@ def _draws(
     recomputed: wp.array2d(dtype=float),
 ):
     k, j = wp.tid()
-    q = kl.point_query(origins[k])
-    if segment != 0:
-        q = kl.segment_query(scene, origins[k], directions[k], spans[k][0], spans[k][1], 0)
+    q = _query(scene, origins[k], directions[k], spans[k], segment)
     index, p = kl.choose_light(scene, q, us[j])
     picks[k, j] = index
     returned[k, j] = p
