@@ -4,7 +4,8 @@ The probabilities at a point or on a camera segment sum to 1, are what ``choose_
 its draw, and match the frequency of its draws (chi-square, fixed seed); each light keeps the power
 floor; a light behind a planar light's plane gets the floor alone; above CONTRIBUTION_MAX_LIGHTS the
 choice is the power CDF's. A render by contribution and one by power are two unbiased estimators of the
-same image: their means agree within 4 standard errors, single scattering and multiple scattering.
+same image: their means agree within 4 standard errors, in fog (single and multiple scattering), in
+a grid medium, and over a layered surface (MIS of light and BSDF sampling).
 """
 
 import numpy as np
@@ -65,10 +66,16 @@ def _draws(
     recomputed[k, j] = kl.light_pick_probability(scene, q, index)
 
 
-def _stage(extra_point_lights=0, medium=True):
-    """A dome, a small bright sphere, a rect facing down, a spot, a distant light and a disk, over a floor, in fog."""
+def _stage(extra_point_lights=0, medium="fog"):
+    """A dome, a small bright sphere, a rect facing down, a spot, a distant light and a disk, over a floor, in fog.
+
+    ``medium``: "fog" (global), "grid" (a lumpy box of smoke in vacuum), or "layered" (fog, and a
+    floor of the layered surface model, whose direct light is MIS of light and BSDF sampling).
+    """
     cam = wm.Camera.look_at([0.0, 1.5, 6.0], [0.0, 0.8, 0.0], fov_x_deg=50.0, resolution=(12, 8))
-    floor = quad_mesh([0, 0, 0], [4, 0, 0], [0, 0, -4], albedo=(0.5, 0.5, 0.5))
+    surface = wm.SurfaceModel(specular=True, metallic=0.3, roughness=0.3) if medium == "layered" else None
+    floor = quad_mesh([0, 0, 0], [4, 0, 0], [0, 0, -4], albedo=(0.5, 0.5, 0.5), surface=surface)
+    meshes = [floor]
     lights = [
         wm.SphereLight(np.array([1.5, 1.0, -1.0]), 0.05, np.array([4000.0, 3600.0, 3000.0])),
         wm.RectLight(np.array([-1.0, 2.0, 0.0]), np.array([0.3, 0.0, 0.0]), np.array([0.0, 0.0, 0.2]), np.array([0.0, -1.0, 0.0]), np.array([20.0, 20.0, 20.0])),
@@ -78,10 +85,13 @@ def _stage(extra_point_lights=0, medium=True):
     ]
     for k in range(extra_point_lights):
         lights.append(wm.PointLight(np.array([-1.5 + 0.2 * k, 1.0, -1.5]), np.array([1.0, 1.0, 1.0])))
-    media, global_medium = [], None
-    if medium:
-        media, global_medium = [wm.Medium(sigma_a=np.array([0.02, 0.02, 0.02]), sigma_s=np.array([0.1, 0.1, 0.1]), g=0.3)], 0
-    return wm.Scene(camera=cam, meshes=[floor], lights=lights, media=media, global_medium=global_medium, dome_lights=[wm.DomeLight(np.array([0.5, 0.55, 0.6]))])
+    media, global_medium = [wm.Medium(sigma_a=np.array([0.02, 0.02, 0.02]), sigma_s=np.array([0.1, 0.1, 0.1]), g=0.3)], 0
+    if medium == "grid":
+        values = (0.2 + 1.5 * np.random.default_rng(3).random((8, 6, 8))).astype(np.float32)
+        smoke = wm.GridMedium([0.1, 0.1, 0.1], [0.8, 0.7, 0.6], 0.3, name="smoke", density=wm.DenseGrid.from_voxel_size(values, 0.3, origin=(-1.0, 0.05, -1.2)))
+        media, global_medium = [smoke], None
+        meshes.append(smoke.boundary(0))
+    return wm.Scene(camera=cam, meshes=meshes, lights=lights, media=media, global_medium=global_medium, dome_lights=[wm.DomeLight(np.array([0.5, 0.55, 0.6]))])
 
 
 # points: beside the sphere, under the rect, inside the spot's cone, behind the disk (z > 2), far off
@@ -172,16 +182,16 @@ def test_power_choice_above_the_light_count_and_by_option(device):
         DeviceScene(_stage(), device=device, light_choice="tree")
 
 
-@pytest.mark.parametrize("max_depth", [1, 3])
-def test_contribution_and_power_renders_agree(max_depth, device):
+@pytest.mark.parametrize("medium, max_depth", [("fog", 1), ("fog", 3), ("grid", 1), ("layered", 1)])
+def test_contribution_and_power_renders_agree(medium, max_depth, device):
     """Two unbiased estimators of one image: the means of 12 seeds each agree within 4 standard errors of their difference.
 
     The power choice is the noisier here, with rare large samples (a skewed mean, whose spread
     over few seeds understates its error): it gets 8 times the samples.
     """
-    scene = _stage()
+    scene = _stage(medium=medium)
     spp = 16 if max_depth == 1 else 8
     a, sa = seeds_mean_and_error(scene, range(12), spp, device=device, max_depth=max_depth, light_choice="contribution")
     b, sb = seeds_mean_and_error(scene, range(100, 112), 8 * spp, device=device, max_depth=max_depth, light_choice="power")
-    assert_within(a, b, np.sqrt(sa**2 + sb**2), sigmas=4.0, rel=1e-4, what=f"contribution against power, max_depth {max_depth}")
+    assert_within(a, b, np.sqrt(sa**2 + sb**2), sigmas=4.0, rel=1e-4, what=f"contribution against power, {medium}, max_depth {max_depth}")
     assert a.mean() > 0
