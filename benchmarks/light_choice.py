@@ -7,15 +7,16 @@ so both run the same compiled kernel in this process. Each stage is rendered wit
 the same wall-clock budget per render (``Renderer.render(time_budget=...)``, 1 thread, the default
 technique and sampler, max_depth 1), with ``--seeds`` seeds; the choices take turns, the first of
 each round alternating. The reference is the stage rendered for 40 x the budget, half by each
-choice (each is unbiased), with other seeds; cached in $WARPMEDIA_CACHE (or ~/.cache/warpmedia).
+choice (each is unbiased, one per core), with other seeds; cached in $WARPMEDIA_CACHE (or ~/.cache/warpmedia).
 Per stage: SMAPE (mean over the seeds), relMSE (median: one firefly in one seed would set a mean),
 the samples per pixel each choice reached, and the ratio contribution / power. The issue's figure:
 SMAPE at most 0.7x on dome_lamp (a dome and a small bright lamp that the power CDF picks 89% of
 the time). Timed figures: run on a quiet machine. ``--quick`` renders small images for half a
-second (a check that the script works; its ratios mean little). Writes benchmarks/results/light_choice.md.
+second on dome_lamp and foggy_room (a check that the script works; its ratios mean little). Writes benchmarks/results/light_choice.md.
 """
 
 import argparse
+import concurrent.futures
 import hashlib
 import os
 import statistics
@@ -63,7 +64,9 @@ def reference(name, scene, resolution, seconds):
     file = os.path.join(cache, f"light_choice_reference_{name}_{key}.npy")
     if os.path.exists(file):
         return np.load(file)
-    halves = [render(scene, choice, 1000 + k, REFERENCE_FACTOR * seconds / 2, resolution)[0] for k, choice in enumerate(CHOICES)]
+    # the two halves side by side, one per core (each render is one thread)
+    with concurrent.futures.ThreadPoolExecutor(2) as pool:
+        halves = list(pool.map(lambda k: render(scene, CHOICES[k], 1000 + k, REFERENCE_FACTOR * seconds / 2, resolution)[0], range(2)))
     image = 0.5 * (halves[0] + halves[1])
     np.save(file, image)
     return image
@@ -98,14 +101,14 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=10.0, help="wall-clock budget per render")
     parser.add_argument("--seeds", type=int, default=3)
-    parser.add_argument("--stages", default=",".join(STAGES))
+    parser.add_argument("--stages", default=None, help=f"comma-separated, of {', '.join(STAGES)} (default: all; with --quick, {', '.join(QUICK_STAGES)})")
     parser.add_argument("--quick", action="store_true", help="small images, half-second budgets, two stages; writes nothing")
     parser.add_argument("--out", default=RESULTS)
     args = parser.parse_args()
     resolution = (48, 32) if args.quick else (160, 120)
     seconds = 0.5 if args.quick else args.seconds
     seeds = 2 if args.quick else args.seeds
-    stages = list(QUICK_STAGES) if args.quick else args.stages.split(",")
+    stages = args.stages.split(",") if args.stages else list(QUICK_STAGES if args.quick else STAGES)
     load = os.getloadavg()[0]
     lines = [
         "# Light choice: by contribution against the power CDF, at equal time",
