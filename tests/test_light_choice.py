@@ -32,21 +32,6 @@ def _query(scene: wm.device.structs.SceneData, o: wp.vec3, d: wp.vec3, span: wp.
 
 
 @wp.kernel(enable_backward=False, module="unique")
-def _probabilities(
-    scene: wm.device.structs.SceneData,
-    origins: wp.array(dtype=wp.vec3),
-    directions: wp.array(dtype=wp.vec3),
-    spans: wp.array(dtype=wp.vec2),
-    segment: int,
-    probabilities: wp.array2d(dtype=float),
-):
-    k = wp.tid()
-    q = _query(scene, origins[k], directions[k], spans[k], segment)
-    for i in range(scene.light_count):
-        probabilities[k, i] = kl.light_pick_probability(scene, q, i)
-
-
-@wp.kernel(enable_backward=False, module="unique")
 def _draws(
     scene: wm.device.structs.SceneData,
     origins: wp.array(dtype=wp.vec3),
@@ -57,13 +42,29 @@ def _draws(
     picks: wp.array2d(dtype=int),
     returned: wp.array2d(dtype=float),
     recomputed: wp.array2d(dtype=float),
+    probabilities: wp.array2d(dtype=float),
 ):
+    """Query k's draw j (light, returned probability, recomputed probability); draw 0 also writes every light's probability."""
     k, j = wp.tid()
     q = _query(scene, origins[k], directions[k], spans[k], segment)
     index, p = kl.choose_light(scene, q, us[j])
     picks[k, j] = index
     returned[k, j] = p
     recomputed[k, j] = kl.light_pick_probability(scene, q, index)
+    if j == 0:
+        for i in range(scene.light_count):
+            probabilities[k, i] = kl.light_pick_probability(scene, q, i)
+
+
+def _launch_draws(ds, segment, us, device):
+    """(picks, returned, recomputed, probabilities) of the queries' draws with the numbers ``us``."""
+    o, d, spans, flag = _queries(segment)
+    shape = (len(o), len(us))
+    outputs = [wp.zeros(shape, dtype=int, device=device), wp.zeros(shape, dtype=float, device=device), wp.zeros(shape, dtype=float, device=device), wp.zeros((len(o), MAX_LIGHTS), dtype=float, device=device)]
+    inputs = [ds.data, wp.array(o, dtype=wp.vec3, device=device), wp.array(d, dtype=wp.vec3, device=device), wp.array(spans, dtype=wp.vec2, device=device), flag, wp.array(us, dtype=float, device=device)]
+    wp.launch(_draws, dim=shape, inputs=inputs + outputs, device=device)
+    picks, returned, recomputed, probabilities = (a.numpy() for a in outputs)
+    return picks, returned, recomputed, probabilities[:, : ds.light_count].astype(np.float64)
 
 
 def _stage(extra_point_lights=0, medium="fog"):
@@ -111,11 +112,7 @@ def _queries(segment):
 
 
 def _probabilities_of(ds, segment, device):
-    o, d, spans, flag = _queries(segment)
-    args = [wp.array(o, dtype=wp.vec3, device=device), wp.array(d, dtype=wp.vec3, device=device), wp.array(spans, dtype=wp.vec2, device=device), flag]
-    out = wp.zeros((len(o), MAX_LIGHTS), dtype=float, device=device)
-    wp.launch(_probabilities, dim=len(o), inputs=[ds.data, *args, out], device=device)
-    return out.numpy()[:, : ds.light_count].astype(np.float64), args
+    return _launch_draws(ds, segment, np.full(1, 0.5, dtype=np.float32), device)[3]
 
 
 def _power(ds):
@@ -127,20 +124,15 @@ def _power(ds):
 def test_probabilities_sum_to_one_and_match_the_draws(segment, device):
     ds = DeviceScene(_stage(), device=device)
     assert ds.data.light_choice == 1 and ds.light_count == 6
-    p, args = _probabilities_of(ds, segment, device)
-    np.testing.assert_allclose(p.sum(axis=1), 1.0, atol=2e-6)
-    # the floor: every light keeps POWER_SHARE of its power's probability
-    assert np.all(p >= kl.POWER_SHARE * _power(ds) * (1 - 1e-5))
     n = 200_000
     rng = np.random.default_rng(7)
     us = rng.random(n, dtype=np.float32)
     us[:2] = (0.0, 1.0 - 2.0**-24)  # the ends
-    picks = wp.zeros((len(p), n), dtype=int, device=device)
-    returned = wp.zeros((len(p), n), dtype=float, device=device)
-    recomputed = wp.zeros((len(p), n), dtype=float, device=device)
-    wp.launch(_draws, dim=(len(p), n), inputs=[ds.data, *args, wp.array(us, dtype=float, device=device), picks, returned, recomputed], device=device)
-    picks, returned, recomputed = picks.numpy(), returned.numpy(), recomputed.numpy()
-    assert picks.min() >= 0 and picks.max() < ds.light_count
+    picks, returned, recomputed, p = _launch_draws(ds, segment, us, device)
+    np.testing.assert_allclose(p.sum(axis=1), 1.0, atol=2e-6)
+    # the floor: every light keeps POWER_SHARE of its power's probability
+    assert np.all(p >= kl.POWER_SHARE * _power(ds) * (1 - 1e-5))
+    assert picks.min() >= 0 and picks.max() < ds.light_count and returned.min() > 0.0
     # the probability returned with a draw is the one every weight recomputes for that light
     np.testing.assert_allclose(returned, recomputed, rtol=1e-6)
     np.testing.assert_allclose(returned, p[np.arange(len(p))[:, None], picks], rtol=1e-6)
@@ -154,7 +146,7 @@ def test_probabilities_sum_to_one_and_match_the_draws(segment, device):
 def test_choice_follows_what_each_light_gives(device):
     """Beside the bright sphere it takes nearly every draw; far off, the dome and distant light lead; behind the disk it has the floor alone."""
     ds = DeviceScene(_stage(), device=device)
-    p, _ = _probabilities_of(ds, False, device)
+    p = _probabilities_of(ds, False, device)
     power = _power(ds)
     floor = kl.POWER_SHARE * power
     sphere, rect, spot, distant, disk, dome = range(6)
@@ -164,7 +156,7 @@ def test_choice_follows_what_each_light_gives(device):
     assert p[4, dome] + p[4, distant] > 0.8
     # the power choice would give the dome far less where it leads
     assert p[4, dome] > 2 * power[dome]
-    ps, _ = _probabilities_of(ds, True, device)
+    ps = _probabilities_of(ds, True, device)
     # the segment along the floor far from every lamp: the dome and distant light; the one past the sphere: the sphere
     assert ps[2, dome] + ps[2, distant] > 0.8
     assert ps[0, sphere] > 0.5
@@ -174,7 +166,7 @@ def test_choice_follows_what_each_light_gives(device):
 def test_power_choice_above_the_light_count_and_by_option(device):
     ds = DeviceScene(_stage(extra_point_lights=CONTRIBUTION_MAX_LIGHTS), device=device)
     assert ds.light_count > CONTRIBUTION_MAX_LIGHTS and ds.data.light_choice == 0
-    p, _ = _probabilities_of(ds, False, device)
+    p = _probabilities_of(ds, False, device)
     np.testing.assert_allclose(p, np.tile(_power(ds), (len(p), 1)), rtol=1e-6)
     by_power = DeviceScene(_stage(), device=device, light_choice="power")
     assert by_power.data.light_choice == 0
