@@ -133,13 +133,7 @@ def cone_bound(light: wp.ref[Light], center: wp.vec3, extent: float, x: wp.vec3)
     if dist <= extent:
         return 1.0
     spread = wp.asin(extent / dist)
-    off_axis = wp.acos(wp.clamp(wp.dot(light.spot_axis, w / dist), -1.0, 1.0)) - spread
-    if off_axis > light.cone_angle:
-        return 0.0
-    if off_axis <= light.cone_start:
-        return 1.0
-    s = (off_axis - light.cone_start) / (light.cone_angle - light.cone_start)
-    return 1.0 - s * s * (3.0 - 2.0 * s)
+    return cone_falloff(wp.acos(wp.clamp(wp.dot(light.spot_axis, w / dist), -1.0, 1.0)) - spread, light.cone_angle, light.cone_start)
 
 
 @wp.func
@@ -326,7 +320,12 @@ def cone_factor(axis: wp.vec3, cone_angle: float, cone_start: float, emit_dir: w
     """ShapingAPI's cone: 1 inside cone_start, 0 beyond cone_angle, a smoothstep in angle between."""
     if cone_angle < 0.0:
         return 1.0
-    off_axis = wp.acos(wp.clamp(wp.dot(axis, emit_dir), -1.0, 1.0))
+    return cone_falloff(wp.acos(wp.clamp(wp.dot(axis, emit_dir), -1.0, 1.0)), cone_angle, cone_start)
+
+
+@wp.func
+def cone_falloff(off_axis: float, cone_angle: float, cone_start: float) -> float:
+    """A spot's emission at an angle off_axis from its axis: 1 inside cone_start, 0 beyond cone_angle, a smoothstep between."""
     if off_axis > cone_angle:
         return 0.0
     if off_axis <= cone_start:
