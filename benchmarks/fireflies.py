@@ -66,7 +66,7 @@ def main(argv=None):
         mean = luminance_of(sums[0] / counts[0])
         for s in samples:
             value = luminance_of(r.render_range(pixels=slice(pixel, pixel + 1), samples=(s, 1))[0][0])
-            rows.append((pixel, s, value, mean, value / mean if mean > 0 else float("inf")))
+            rows.append((pixel, s, value, mean, value / mean if mean > 0 else (float("inf") if value > 0 else 0.0)))  # 0 in a black pixel is no firefly
     rows.sort(key=lambda row: -row[4])
     scans = []
     for pixel, s, value, mean, ratio in rows[: args.top]:
