@@ -6,7 +6,7 @@ files at once (a render's EXR and preview): all are reserved before the render
 and renamed into place only when all are written. A write that fails (a full
 disk, a quota, an I/O error) is an ``OutputError`` naming the file and why.
 
-A temporary is ``.NAME.XXXXXXXX.tmp`` beside its target, and the process that
+A temporary is ``.NAME.<8 random characters>.tmp`` beside its target, and the process that
 made it holds a lock on it (``flock``) until it is renamed or removed. A
 killed process (``kill -9``, a lost farm node) leaves its temporaries behind,
 unlocked: the next reservation in that folder removes those of ours (an

@@ -22,22 +22,12 @@ multiplies (the factor itself included). Where that is only known after the
 estimate (a single-scattering term's own transmittances), the estimate is run
 once for its value and replayed from a copy of the random state to scatter.
 
-Grid media (``kernels/grid.py``) are differentiated by differential ratio
-tracking (Nimier-David et al. 2022): the tracking estimates' tentative
-collisions are a Poisson process of a rate that is held fixed, and so is the
-control density of residual ratio tracking, so the derivative of the estimate
-with the collisions held is unbiased (docs/gradients.md). The rate is the
-block's bound times ``1 + MAJORANT_MARGIN``, which keeps every factor
-positive; a trainable grid's rate also has a floor (``GradientData.grid_floor``)
-so that its voxels of density 0 get a gradient. Its single-scattering delta
-tracking scatters with at least ``REAL_COLLISION_FLOOR`` at each collision,
-with weights that keep it unbiased.
-
-Limits (docs/gradients.md): past the first vertex a path is traced by free flight,
-whose density vanishes where the extinction does, so a path vertex never lands
-where the density is 0: there a trainable grid's voxels get no gradient from
-multiple scattering (single scattering and transmittance still give it one).
-The dome, textured mesh lights and surfaces carry no parameters.
+Grid media are differentiated by differential ratio tracking (Nimier-David et
+al. 2022) at the block's bound times ``1 + MAJORANT_MARGIN``, with a floor
+(``GradientData.grid_floor``) so that a trainable grid's empty voxels get a
+gradient. The proof, and the limits (no gradient to empty voxels from multiple
+scattering; the dome, textured mesh lights and surfaces carry no parameters),
+are in docs/gradients.md.
 """
 
 import warp as wp

@@ -24,13 +24,9 @@ time where it would barely lower the variance; its pdf function makes the same
 choice. ``fitted_technique(bins)`` builds both with another piece count, as
 Warp functions of their own (for the benchmark that measures the count).
 
-Written for latency (a sample is one chain of dependent roots and divisions):
-a branch-free node loop, float32 where only the proposal's shape depends on it,
-fused multiply-adds (``fused.py``). Math: docs/sampling-math.md 3.6; the
-choices measured: docs/decisions.md; figures: benchmarks/results/fitted.md.
-
-Where it loses: to the Taylor products where they are near exact (thin, weakly
-anisotropic media), and on open segments in thin media.
+Written for latency (a branch-free node loop, float32 where only the proposal's
+shape depends on it, fused multiply-adds). Math: docs/sampling-math.md 3.6;
+choices and where it loses (to the near-exact Taylor products): docs/decisions.md.
 """
 
 import functools
