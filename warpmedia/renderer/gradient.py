@@ -17,11 +17,9 @@ random numbers in both would correlate the two and bias their product. So the
 backward pass draws from another seed than the image (``seed + 1`` by default).
 """
 
-import itertools
-import threading
 import time
 import warnings
-from concurrent.futures import ThreadPoolExecutor, wait
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import warp as wp
@@ -33,6 +31,7 @@ from ..kernels.qmc import SAMPLER_CODES
 from ..kernels.render_kernel import task_count
 from ..scene.parameters import DensityField, ParameterError, resolve_parameters, scene_parameters
 from .renderer import RenderWarning
+from .schedule import run_launches
 
 # the backward pass's pixel blocks: about this many pixels each, at most MAX_BLOCKS, and their
 # accumulators at most BLOCK_MEMORY bytes of trainable voxels in all
@@ -135,28 +134,7 @@ class BackwardPass:
             wp.launch(kernel, dim=dim, inputs=inputs, device=r.device)
 
         t0 = time.perf_counter()
-        if self.pool is None:
-            for i in range(len(launches)):
-                launch(i)
-        else:
-            counter = itertools.count()
-            stop = threading.Event()
-
-            def work():
-                while not stop.is_set():
-                    i = next(counter)
-                    if i >= len(launches):
-                        return
-                    launch(i)
-
-            futures = [self.pool.submit(work) for _ in range(r.threads)]
-            try:
-                for f in futures:
-                    f.result()
-            except KeyboardInterrupt:
-                stop.set()
-                wait(futures)
-                raise
+        run_launches(self.pool, r.threads, len(launches), launch)
         wp.synchronize_device(r.device)
         r.timings["gradient"] = r.timings.get("gradient", 0.0) + time.perf_counter() - t0
         events = sum(c.numpy().astype(np.int64) for c in self.counters)

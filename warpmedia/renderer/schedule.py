@@ -67,6 +67,36 @@ def is_cuda(device):
     return str(device).startswith("cuda")
 
 
+
+def run_launches(pool, threads, count, launch):
+    """``launch(i)`` for i in range(count): in turn without a pool, else from ``threads`` workers taking the next i.
+
+    Ctrl-C stops the workers after their current launch (each launch releases the GIL).
+    """
+    if pool is None:
+        for i in range(count):
+            launch(i)
+        return
+    # next() of an itertools.count is atomic under the GIL: each launch goes to exactly one worker
+    counter = itertools.count()
+    stop = threading.Event()
+
+    def work():
+        while not stop.is_set():
+            i = next(counter)
+            if i >= count:
+                return
+            launch(i)
+
+    futures = [pool.submit(work) for _ in range(threads)]
+    try:
+        for f in futures:
+            f.result()
+    except KeyboardInterrupt:
+        stop.set()
+        wait(futures)
+        raise
+
 class PassRunner:
     """Runs passes of a render kernel over pixels ``first_pixel .. first_pixel + n_pixels - 1``.
 
@@ -145,29 +175,7 @@ class PassRunner:
             cmd.set_param_by_name("sample_start", int(sample_start))
             cmd.set_param_by_name("sample_count", int(count))
             cmd.set_param_by_name("prior_count", int(prior_count if prior is not None else 0))
-        if self.pool is None:
-            for cmd in launches:
-                cmd.launch()
-        else:
-            # next() of an itertools.count is atomic under the GIL: each chunk goes to exactly one worker
-            counter = itertools.count()
-            stop = threading.Event()
-
-            def work():
-                while not stop.is_set():
-                    i = next(counter)
-                    if i >= len(launches):
-                        return
-                    launches[i].launch()
-
-            futures = [self.pool.submit(work) for _ in range(self.threads)]
-            try:
-                for f in futures:
-                    f.result()
-            except KeyboardInterrupt:
-                stop.set()
-                wait(futures)
-                raise
+        run_launches(self.pool, self.threads, len(launches), lambda i: launches[i].launch())
         wp.synchronize_device(self.device)
         events = sum(c.numpy().astype(np.int64) for c in counters)
         return values.numpy()[self.first_pixel:].astype(np.float64), events
