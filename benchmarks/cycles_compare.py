@@ -80,10 +80,18 @@ def _rigid(m, what):
                 raise StageError(f"{what}: only rotation and translation are supported (the transform scales or shears)")
 
 
-def _diffuse_albedo(prim, UsdShade):
+def _diffuse_albedo(prim, UsdShade, UsdGeom):
+    """The albedo of a Lambert surface: an unbound mesh's constant displayColor (0.5 without one, as warpmedia shades it),
+    or a UsdPreviewSurface's constant diffuseColor (whose specular layer warpmedia renders and this set-up does not)."""
     material, _ = UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial()
     if not material:
-        return [0.5, 0.5, 0.5]
+        primvar = UsdGeom.PrimvarsAPI(prim).FindPrimvarWithInheritance("displayColor")
+        value = primvar.Get() if primvar and primvar.HasValue() else None
+        if value is None:
+            return [0.5, 0.5, 0.5]
+        if len(value) != 1:
+            raise StageError(f"{prim.GetPath()}: only a constant displayColor is supported")
+        return [float(c) for c in value[0]]
     shader = material.ComputeSurfaceSource()[0]
     if not shader or shader.GetIdAttr().Get() != "UsdPreviewSurface":
         raise StageError(f"{prim.GetPath()}: the surface must be a UsdPreviewSurface")
@@ -295,7 +303,7 @@ def describe_stage(path, resolution=None):
                 k += n
             if mesh.GetOrientationAttr().Get() == UsdGeom.Tokens.leftHanded:
                 faces = [f[::-1] for f in faces]
-            desc["meshes"].append({"path": str(prim.GetPath()), "points": points, "faces": faces, "albedo": _diffuse_albedo(prim, UsdShade)})
+            desc["meshes"].append({"path": str(prim.GetPath()), "points": points, "faces": faces, "albedo": _diffuse_albedo(prim, UsdShade, UsdGeom)})
         elif reader is not None:
             if desc["lamp"] is not None:
                 raise StageError(f"{prim.GetPath()}: only one lamp is supported")

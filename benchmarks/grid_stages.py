@@ -7,14 +7,17 @@ Each stage is a ``UsdVol.Volume`` over one of the .vdb files in
 licences are there), with warpmedia's own medium convention: an
 ``ND_anisotropic_vdf`` bound to the Volume, whose absorption and scattering are
 per metre at density 1, so that sigma(x) = coefficient x density(x). One UsdLux
-light, a diffuse floor, a pinhole camera and a RenderSettings prim at 96x64.
+light, a Lambert floor, a pinhole camera and a RenderSettings prim at 96x64.
+The floor is an unbound mesh with a displayColor: a UsdPreviewSurface would
+have a specular layer in warpmedia and only a Diffuse BSDF in the Cycles set-up,
+and the two references would then differ by the floor, not by the volume.
 ``benchmarks/cycles_compare.py`` builds the same scene in Blender Cycles.
 """
 
 import os
 import sys
 
-from pxr import Gf, Sdf, UsdLux
+from pxr import Gf, Sdf, UsdGeom, UsdLux
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 STAGES = os.path.join(HERE, "stages")
@@ -37,6 +40,13 @@ def grid_volume(stage, file_path, size, absorption, scattering, anisotropy):
     return mv.world_box(file_path, "density", transform)
 
 
+def lambert_floor(stage, albedo):
+    """The floor as an unbound mesh whose displayColor is its albedo: Lambert in both renderers."""
+    floor = mg.floor(stage)
+    UsdGeom.PrimvarsAPI(floor).CreatePrimvar("displayColor", Sdf.ValueTypeNames.Color3fArray, UsdGeom.Tokens.constant).Set([Gf.Vec3f(*albedo)])
+    return floor
+
+
 def smoke_lamp(path):
     """The Houdini smoke plume, 2 m tall, with a warm sphere lamp inside it, low, in a pocket of thin smoke behind its dense core.
 
@@ -47,7 +57,7 @@ def smoke_lamp(path):
     lo, hi = grid_volume(stage, mv.SMOKE, 2.0, (4.0, 4.0, 4.0), (16.0, 16.0, 16.0), 0.3)
     centre = 0.5 * (lo + hi)
     mg.camera(stage, settings, eye=(centre[0], 0.95, hi[2] + 2.1), target=(centre[0], 0.95, centre[2]), focal=35.0)
-    mg.floor(stage, material=mg.surface_material(stage, "/World/Materials/Floor", (0.4, 0.4, 0.4)))
+    lambert_floor(stage, (0.4, 0.4, 0.4))
     lamp = UsdLux.SphereLight.Define(stage, "/World/Lamp")
     lamp.CreateRadiusAttr(0.05)
     lamp.CreateIntensityAttr(1000.0)
@@ -62,7 +72,7 @@ def cloud_sun(path):
     lo, hi = grid_volume(stage, mv.CLOUD, 2.4, (0.05, 0.05, 0.05), (4.0, 4.0, 4.0), 0.5)
     centre = 0.5 * (lo + hi)
     mg.camera(stage, settings, eye=(centre[0] - 1.0, centre[1] + 0.2, hi[2] + 4.0), target=tuple(centre), focal=35.0)
-    mg.floor(stage, material=mg.surface_material(stage, "/World/Materials/Floor", (0.35, 0.4, 0.35)))
+    lambert_floor(stage, (0.35, 0.4, 0.35))
     mv.distant(stage, "/World/Sun", 3.0, 6.0, (1.0, 0.92, 0.8), (0.9, -0.55, -0.1), normalize=True)
     return stage
 
