@@ -98,6 +98,17 @@ def test_a_volume_with_a_density_field_becomes_a_grid_medium_in_its_box(tmp_path
     np.testing.assert_allclose(boundary[0].vertices.max(0), corners.max(0))
 
 
+def test_a_grid_inside_the_global_medium_is_warned_as_replacing_it_in_its_box(tmp_path):
+    stage, _ = stage_with_grid(tmp_path, values=lumpy())
+    assert load(stage)[1] == []
+    mg.global_fog(stage, (0.1, 0.1, 0.1), (0.2, 0.2, 0.2), 0.0)
+    stage.GetRootLayer().Save()
+    scene, warned = load(stage)
+    assert scene.global_medium is not None and isinstance(the_grid(scene), GridMedium)
+    about_it = [w for w in warned if "inside the global medium" in w]
+    assert len(about_it) == 1 and "/Smoke: a grid Volume inside the global medium: within the grid's box the grid is the only medium" in about_it[0], warned
+
+
 def test_without_a_material_the_default_medium_is_hydras_fallback_and_warned_once(tmp_path):
     stage, _ = stage_with_grid(tmp_path, values=lumpy(), mpu=0.01, material=None)
     scene, warned = load(stage)
