@@ -74,9 +74,12 @@ def test_a_rough_conductor_under_a_uniform_dome_matches_quadrature(mu_o):
     assert_within(mean, np.broadcast_to(reference, mean.shape), se, sigmas=6.0, rel=0.01, what=f"conductor at mu_o {mu_o}")
 
 
+# roughness 0.3: MIS of the light's and the BSDF's samples at the camera hit; 0.6: a broad, weak layer
+# (kernels/bsdf.py: is_broad), shaded by next-event estimation alone
+@pytest.mark.parametrize("roughness", [0.3, 0.6])
 @pytest.mark.parametrize("mu_o", [0.9, 0.4])
-def test_a_dielectric_plane_under_a_uniform_dome_matches_quadrature(mu_o):
-    base, roughness, ior = np.full(3, 0.5), 0.3, 1.5
+def test_a_dielectric_plane_under_a_uniform_dome_matches_quadrature(mu_o, roughness):
+    base, ior = np.full(3, 0.5), 1.5
     surface = wm.SurfaceModel(specular=True, metallic=0.0, roughness=roughness, ior=ior)
     alpha = roughness**2
     f0 = ((1 - ior) / (1 + ior)) ** 2 * np.ones(3)
@@ -84,7 +87,7 @@ def test_a_dielectric_plane_under_a_uniform_dome_matches_quadrature(mu_o):
     layer = e_ss + kulla_conty(mu_o, alpha, f0, np.ones(3))
     reference = layer + (1 - layer) * base  # the coupled Lambert base returns (1 - E(mu_o)) x its albedo
     mean, se = seeds_mean_and_error(plane_under_dome(surface, base, mu_o), range(8), 64, max_depth=1)
-    assert_within(mean, np.broadcast_to(reference, mean.shape), se, sigmas=6.0, rel=0.01, what=f"dielectric at mu_o {mu_o}")
+    assert_within(mean, np.broadcast_to(reference, mean.shape), se, sigmas=6.0, rel=0.01, what=f"dielectric of roughness {roughness} at mu_o {mu_o}")
 
 
 def test_a_white_furnace_plane_at_depth_four_returns_the_dome():

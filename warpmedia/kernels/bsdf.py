@@ -51,6 +51,13 @@ COSINE_MIN = wp.constant(1.0e-6)
 # 1 / 21: the cosine-weighted hemispherical mean of Schlick's (1 - cos)^5
 SCHLICK_MEAN = wp.constant(1.0 / 21.0)
 
+# a specular layer at least this rough (alpha = roughness^2; UsdPreviewSurface's default roughness 0.5 gives
+# 0.25) and at most this reflective at normal incidence (a dielectric up to ior 1.8) is broad and weak:
+# next-event estimation alone then shades it with little more variance than MIS with BSDF sampling,
+# and without the BSDF ray's cost (see is_broad)
+BROAD_ALPHA_MIN = wp.constant(0.2)
+WEAK_LAYER_F0_MAX = wp.constant(0.09)
+
 # sample_bsdf's lobes
 LOBE_NONE = wp.constant(-1)
 LOBE_DIFFUSE = wp.constant(0)
@@ -90,6 +97,17 @@ class BsdfSample:
     pdf: wp.float32  # solid-angle density of the non-delta lobes (0 for a delta lobe)
     delta: wp.int32
     lobe: wp.int32
+
+
+@wp.func
+def is_broad(b: wp.ref[Bsdf]) -> wp.bool:
+    """Whether the model at this point has no lobe that next-event estimation samples poorly: a rough, weak
+    dielectric layer over the diffuse base, no metal, coat or transmission (light sampling alone suffices)."""
+    if b.specular == 0:
+        return True
+    if b.metal > 0.0 or b.coat > 0.0 or b.transmission > 0.0 or b.alpha < BROAD_ALPHA_MIN:
+        return False
+    return wp.max(b.layer_f0[0], wp.max(b.layer_f0[1], b.layer_f0[2])) <= WEAK_LAYER_F0_MAX
 
 
 @wp.func

@@ -71,7 +71,7 @@ from .medium import (
     walk_next_segment,
 )
 from .qmc import PixelSample, continuous_mixture_u, segment_numbers, surface_numbers
-from .bsdf import LOBE_NONE, Bsdf, BsdfSample, eval_bsdf, pdf_bsdf, sample_bsdf
+from .bsdf import LOBE_NONE, Bsdf, BsdfSample, eval_bsdf, is_broad, pdf_bsdf, sample_bsdf
 from .rgb import max3, mean3
 from .rng import skip_draws, uniform, uniform3
 from .scattering import medium_params, phase_value
@@ -729,7 +729,8 @@ def shade_camera_hit(
 ) -> wp.vec3:
     """The radiance with the camera ray's (direction d) opaque hit added: its emission (front side) and its direct light (numbers ``u``).
 
-    Lambert surfaces take next-event estimation alone, as before the layered model; layered ones
+    Lambert surfaces and broad layered ones (``bsdf.is_broad``: rough and weak specular) take next-event
+    estimation alone, which is unbiased as every emitter is a light it samples; other layered surfaces
     MIS between a light sample and a BSDF sample (three more numbers from the stream).
     """
     total = radiance
@@ -746,10 +747,12 @@ def shade_camera_hit(
     ns = mapped_normal(scene, h.face, h.u, h.v, ns, n)
     b = bsdf_at(scene, h.face, h.u, h.v, albedo, h.front)
     wo = -d
-    direct = direct_at_layered(scene, seg.end_point, n, ns, wo, b, seg.medium, True, u, rng)
-    s = sample_bsdf(scene.ggx_albedo, b, n, ns, wo, uniform3(rng))
-    if s.lobe != LOBE_NONE:
-        direct = direct + emitter_seen(scene, seg.end_point, n, s, seg.medium, rng)
+    mis = not is_broad(b)
+    direct = direct_at_layered(scene, seg.end_point, n, ns, wo, b, seg.medium, mis, u, rng)
+    if mis:
+        s = sample_bsdf(scene.ggx_albedo, b, n, ns, wo, uniform3(rng))
+        if s.lobe != LOBE_NONE:
+            direct = direct + emitter_seen(scene, seg.end_point, n, s, seg.medium, rng)
     return total + wp.cw_mul(beta, direct)
 
 
