@@ -91,14 +91,30 @@ def perturbed_loss_gradient(r, params, scale):
     return d_image
 
 
+def ratio_interval(ratio, seeds):
+    """The 95% interval of a ratio of two sample variances of ``seeds`` values each (F distribution, seeds - 1 and seeds - 1)."""
+    from scipy import stats
+
+    n = seeds - 1
+    return ratio / stats.f.ppf(0.975, n, n), ratio / stats.f.ppf(0.025, n, n)
+
+
 def variance_at_equal_time(name, resolution, budget, seeds, threads):
-    """Per parameter: the variance of the default technique's gradient over free flight's, at equal time."""
+    """Per parameter: the variance of the default technique's gradient over free flight's, at equal time.
+
+    Both techniques differentiate the same loss: one dL/dI, from the default technique's images, at the same
+    perturbed parameters, so that the two estimate the same number and only their noise differs.
+    """
     out = {}
     stats = {}
+    d_image = None
     for technique in ("fitted_product_adaptive", "transmittance"):
         scene, params = load(name)
         r = wm.Renderer(scene, resolution=resolution, threads=threads, technique=technique)
-        d_image = perturbed_loss_gradient(r, params, 0.8)
+        if d_image is None:
+            d_image = perturbed_loss_gradient(r, params, 0.8)
+        else:
+            r.set_parameters({p: np.asarray(v) * 0.8 for p, v in r.parameters(params).items() if not p.endswith("anisotropy")})
         r.gradient(d_image, params, spp=1)
         t = time.perf_counter()
         r.gradient(d_image, params, spp=4, seed=3)
@@ -147,11 +163,15 @@ def report(results, quick, threads):
     lines.append("The gradient of the relative L2 between the scene at 0.8x its coefficients and its own image, over independent seeds,")
     lines.append("each technique with the spp that takes the same time. Ratio: the default's variance over free flight's (a grid: summed over its voxels).")
     lines.append("")
-    lines.append("| scene | parameter | spp default / free flight | variance ratio | load |")
-    lines.append("|---|---|---|---|---|")
+    lines.append(f"Both differentiate the same dL/dI (from the default technique's images). {results['seeds']} seeds each; the interval is")
+    lines.append("the 95% one of a ratio of two sample variances (F distribution; for a grid's sum over voxels only a guide).")
+    lines.append("")
+    lines.append("| scene | parameter | spp default / free flight | mean gradient (absolute; a grid: summed), default / free flight | variance ratio | 95% interval | load |")
+    lines.append("|---|---|---|---|---|---|---|")
     for name, (ratios, spp_a, spp_b, load) in results["variance"].items():
-        for p, (ratio, _, _) in ratios.items():
-            lines.append(f"| {name} | `{p}` | {spp_a} / {spp_b} | {ratio:.3f} | {load:.1f} |")
+        for p, (ratio, mean_a, mean_b) in ratios.items():
+            lo, hi = ratio_interval(ratio, results["seeds"])
+            lines.append(f"| {name} | `{p}` | {spp_a} / {spp_b} | {mean_a:.4g} / {mean_b:.4g} | {ratio:.3f} | {lo:.3f} to {hi:.3f} | {load:.1f} |")
     lines.append("")
     lines.append("The target is at most 0.3x on the lamp in fog.")
     lines.append("")
@@ -184,13 +204,13 @@ def main(argv=None):
     parser.add_argument("--out", default=None)
     args = parser.parse_args(argv)
     quick = args.quick
-    results = {"cost": {}, "variance": {}}
+    results = {"cost": {}, "variance": {}, "seeds": 3 if quick else 32}
     for name in ("fog", "smoke"):
         f, b = cost(name, (32, 24) if quick else (160, 120), 2 if quick else 16, 1 if quick else 3, 1)
         results["cost"][name] = (f, b, load_average())
         print(f"cost {name}: forward {f * 1e6:.2f} us, gradient {b * 1e6:.2f} us per sample ({b / f:.2f}x)")
     for name in ("fog", "smoke"):
-        ratios, spp_a, spp_b = variance_at_equal_time(name, (24, 18) if quick else (80, 60), 0.05 if quick else 1.0, 3 if quick else 32, args.threads)
+        ratios, spp_a, spp_b = variance_at_equal_time(name, (24, 18) if quick else (80, 60), 0.05 if quick else 1.0, results["seeds"], args.threads)
         results["variance"][name] = (ratios, spp_a, spp_b, load_average())
         for p, (ratio, _, _) in ratios.items():
             print(f"variance {name} {p}: default / free flight {ratio:.3f} (spp {spp_a} / {spp_b})")
