@@ -63,6 +63,24 @@ def plane_under_dome(surface, albedo, mu_o):
     return wm.Scene(camera=cam, meshes=[plane], dome_lights=[wm.DomeLight(radiance=np.ones(3))])
 
 
+def plane_in_an_emitting_box(surface, albedo, mu_o):
+    """plane_under_dome's plane and camera inside a box whose inner faces emit 1: the same uniform light from
+    every direction above the plane, but from a mesh light that next-event estimation samples (no dome)."""
+    scene = plane_under_dome(surface, albedo, mu_o)
+    h = 200.0
+    corners = np.array([[x, y, z] for x in (-h, h) for y in (-1.0, h) for z in (-h, h)])  # index 4x + 2y + z
+    # the ceiling and four walls, each quad's triangles wound so that their front faces point into the box
+    quads = [(2, 6, 7, 3), (0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 6, 2), (1, 5, 7, 3)]
+    triangles = []
+    for a, b, c, d in quads:
+        for tri in ((a, b, c), (a, c, d)):
+            p0, p1, p2 = corners[list(tri)]
+            inward = -(p0 + p1 + p2) / 3.0 + np.array([0.0, h / 2, 0.0])
+            triangles.append(tri if np.dot(np.cross(p1 - p0, p2 - p0), inward) > 0 else tri[::-1])
+    box = wm.Mesh(corners, triangles, albedo=(0.0, 0.0, 0.0), emission=(1.0, 1.0, 1.0), name="emitting box")
+    return wm.Scene(camera=scene.camera, meshes=[scene.meshes[0], box])
+
+
 @pytest.mark.parametrize("mu_o", [0.9, 0.4])
 def test_a_rough_conductor_under_a_uniform_dome_matches_quadrature(mu_o):
     base, roughness = np.array([0.9, 0.6, 0.3]), 0.5
@@ -75,10 +93,11 @@ def test_a_rough_conductor_under_a_uniform_dome_matches_quadrature(mu_o):
 
 
 # roughness 0.3: MIS of the light's and the BSDF's samples at the camera hit; 0.6: a broad, weak layer
-# (kernels/bsdf.py: is_broad), shaded by next-event estimation alone
+# (kernels/bsdf.py: is_broad), which without a dome is shaded by next-event estimation alone
+@pytest.mark.parametrize("lit_by", [plane_under_dome, plane_in_an_emitting_box])
 @pytest.mark.parametrize("roughness", [0.3, 0.6])
 @pytest.mark.parametrize("mu_o", [0.9, 0.4])
-def test_a_dielectric_plane_under_a_uniform_dome_matches_quadrature(mu_o, roughness):
+def test_a_dielectric_plane_under_a_uniform_dome_matches_quadrature(mu_o, roughness, lit_by):
     base, ior = np.full(3, 0.5), 1.5
     surface = wm.SurfaceModel(specular=True, metallic=0.0, roughness=roughness, ior=ior)
     alpha = roughness**2
@@ -86,8 +105,8 @@ def test_a_dielectric_plane_under_a_uniform_dome_matches_quadrature(mu_o, roughn
     e_ss, _ = ggx_albedo_quadrature(mu_o, alpha, f0, np.ones(3))
     layer = e_ss + kulla_conty(mu_o, alpha, f0, np.ones(3))
     reference = layer + (1 - layer) * base  # the coupled Lambert base returns (1 - E(mu_o)) x its albedo
-    mean, se = seeds_mean_and_error(plane_under_dome(surface, base, mu_o), range(8), 64, max_depth=1)
-    assert_within(mean, np.broadcast_to(reference, mean.shape), se, sigmas=6.0, rel=0.01, what=f"dielectric of roughness {roughness} at mu_o {mu_o}")
+    mean, se = seeds_mean_and_error(lit_by(surface, base, mu_o), range(8), 64, max_depth=1)
+    assert_within(mean, np.broadcast_to(reference, mean.shape), se, sigmas=6.0, rel=0.01, what=f"dielectric of roughness {roughness} at mu_o {mu_o}, {lit_by.__name__}")
 
 
 def test_a_white_furnace_plane_at_depth_four_returns_the_dome():

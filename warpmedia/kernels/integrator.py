@@ -729,9 +729,9 @@ def shade_camera_hit(
 ) -> wp.vec3:
     """The radiance with the camera ray's (direction d) opaque hit added: its emission (front side) and its direct light (numbers ``u``).
 
-    Lambert surfaces and broad layered ones (``bsdf.is_broad``: rough and weak specular) take next-event
-    estimation alone, which is unbiased as every emitter is a light it samples; other layered surfaces
-    MIS between a light sample and a BSDF sample (three more numbers from the stream).
+    Lambert surfaces and, without a dome, broad layered ones (``bsdf.is_broad``: rough and weak specular)
+    take next-event estimation alone, which is unbiased as every emitter is a light it samples; other
+    layered surfaces MIS between a light sample and a BSDF sample (three more numbers from the stream).
     """
     total = radiance
     h = seg.hit
@@ -747,7 +747,9 @@ def shade_camera_hit(
     ns = mapped_normal(scene, h.face, h.u, h.v, ns, n)
     b = bsdf_at(scene, h.face, h.u, h.v, albedo, h.front)
     wo = -d
-    mis = not is_broad(b)
+    # a dome is a light that the BSDF's sample meets often and the light's sample can miss where the
+    # surface reflects most: there MIS stays, whatever the surface
+    mis = scene.dome.present != 0 or not is_broad(b)
     direct = direct_at_layered(scene, seg.end_point, n, ns, wo, b, seg.medium, mis, u, rng)
     if mis:
         s = sample_bsdf(scene.ggx_albedo, b, n, ns, wo, uniform3(rng))
