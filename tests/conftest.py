@@ -47,9 +47,9 @@ def pytest_configure(config):
     """Before the tests (in the xdist controller, or the only process): the shared render kernels, compiled two at a time."""
     if hasattr(config, "workerinput") or config.getoption("collectonly"):
         return
-    from precompile import SHARED_TECHNIQUES
+    from precompile import SHARED_MODULES, SHARED_TECHNIQUES
 
-    halves = [SHARED_TECHNIQUES[0::2], SHARED_TECHNIQUES[1::2]]
+    halves = [SHARED_TECHNIQUES, SHARED_MODULES]
     script = os.path.join(os.path.dirname(__file__), "precompile.py")
     workers = [subprocess.Popen([sys.executable, script, *names]) for names in halves if names]
     try:

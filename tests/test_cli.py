@@ -48,15 +48,17 @@ def test_render_writes_exr_with_attributes_and_a_preview(tmp_path):
     assert "2 spp" in summary and "samples/s" in summary
 
 
-def test_render_half_time_budget_and_technique(tmp_path):
+# a technique other than the default compiles a second render kernel: that case is slow-tier
+@pytest.mark.parametrize("technique", ["fitted_product_adaptive", pytest.param("equiangular", marks=pytest.mark.slow)])
+def test_render_half_time_budget_and_technique(tmp_path, technique):
     out = tmp_path / "half.exr"
-    r = run("render", GALLERY_SCENE, "-o", out, "--time", 0.5, "--resolution", "16x12", "--half", "--technique", "mis:point_normal", "--max-depth", 2, "--quiet", "--absolute-paths")
+    r = run("render", GALLERY_SCENE, "-o", out, "--time", 0.5, "--resolution", "16x12", "--half", "--technique", technique, "--max-depth", 2, "--quiet", "--absolute-paths")
     assert r.returncode == 0, r.stderr
     import OpenEXR
 
     with OpenEXR.File(str(out)) as f:
         assert f.channels()["RGB"].pixels.dtype == np.float16
-        assert f.header()["warpmedia:technique"] == "mis:point_normal"
+        assert f.header()["warpmedia:technique"] == technique
         assert f.header()["warpmedia:scene"] == os.path.abspath(GALLERY_SCENE)
         assert f.header()["warpmedia:spp"] >= 1  # however loaded the machine, a time budget renders a pass
 

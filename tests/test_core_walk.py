@@ -274,6 +274,7 @@ def own_functions_kernel(origin: wp.array(dtype=wp.vec3), direction: wp.array(dt
         out[k, i, 2] = wp.static(OWN_PDF[k])(ray, light, med, at[i])
 
 
+@pytest.mark.slow  # its kernel compiles every technique (about 20 s of one core)
 def test_dispatch_by_id_is_each_techniques_own_function():
     n = 256
     rng = np.random.default_rng(4)

@@ -183,19 +183,32 @@ def fog_box_reference(n_pixel=8, n_t=64, pieces=16):
     return per_ray.reshape(H, W, -1) @ pw
 
 
+@pytest.mark.slow  # a finer quadrature than the tests use: a check of their reference, not of the renderer
 def test_fog_box_reference_is_converged():
     # the pixel rule converges slowly where the exit face toward the light changes across a pixel
     np.testing.assert_allclose(fog_box_reference(), fog_box_reference(n_pixel=12, n_t=96, pieces=24), rtol=3e-4)
 
 
+class FogBoxRenders(dict):
+    """The fog box's mean and standard error per technique, rendered on first use (free flight only in the slow tier)."""
+
+    def __init__(self, device):
+        super().__init__()
+        self.device = device
+
+    def __missing__(self, technique):
+        # independent numbers: the variance ratio below is the distance samplers' (tests/test_qmc.py renders the box with Sobol' points)
+        self[technique] = seeds_mean_and_error(fog_box_scene(), range(16), 32, technique=technique, device=self.device, sampler="independent")
+        return self[technique]
+
+
 @pytest.fixture(scope="module")
 def fog_box_renders(device):
-    scene = fog_box_scene()
-    # independent numbers: the variance ratio below is the distance samplers' (tests/test_qmc.py renders the box with Sobol' points)
-    return {t: seeds_mean_and_error(scene, range(16), 32, technique=t, device=device, sampler="independent") for t in ("fitted_product_adaptive", "transmittance")}
+    return FogBoxRenders(device)
 
 
-@pytest.mark.parametrize("technique", ["fitted_product_adaptive", "transmittance"])
+# free flight's render kernel is compiled for these tests alone: they run in the slow tier
+@pytest.mark.parametrize("technique", ["fitted_product_adaptive", pytest.param("transmittance", marks=pytest.mark.slow)])
 def test_distant_light_on_a_fog_box_matches_quadrature(fog_box_renders, technique):
     mean, se = fog_box_renders[technique]
     ref = fog_box_reference()
@@ -203,6 +216,7 @@ def test_distant_light_on_a_fog_box_matches_quadrature(fog_box_renders, techniqu
     assert_within(mean[..., 0], ref, se[..., 0], what=technique)
 
 
+@pytest.mark.slow
 def test_product_sampler_cuts_the_variance_of_free_flight(fog_box_renders):
     """Half the box's light comes through its top: the product must beat free flight by far, pixel by pixel."""
     ratio = (fog_box_renders["fitted_product_adaptive"][1][..., 0] / fog_box_renders["transmittance"][1][..., 0]) ** 2

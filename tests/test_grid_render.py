@@ -54,20 +54,22 @@ def lit_box_scene(grid):
 
 @pytest.fixture(scope="module")
 def homogeneous_images():
-    return {depth: seeds_mean_and_error(lit_box_scene(False), range(100, 116), 16, technique="equiangular", max_depth=depth) for depth in (1, 3)}
+    # the default technique in the homogeneous medium's own code (closed-form transmittance), the grid's cases against it
+    return {depth: seeds_mean_and_error(lit_box_scene(False), range(100, 116), 16, technique="fitted_product_adaptive", max_depth=depth) for depth in (1, 3)}
 
 
 @pytest.mark.parametrize(
     "technique,max_depth",
-    # the default tier renders with the techniques whose kernels its other tests compile; the rest are slow
+    # the default tier renders with its one shared kernel (tests/precompile.py); the rest are slow
     [
-        ("equiangular", 1),
+        pytest.param("equiangular", 1, marks=pytest.mark.slow),
         pytest.param("transmittance", 1, marks=pytest.mark.slow),
-        ("product", 1),
+        pytest.param("product", 1, marks=pytest.mark.slow),
         pytest.param("mis:product", 1, marks=pytest.mark.slow),
         pytest.param("point_normal", 1, marks=pytest.mark.slow),
         ("fitted_product_adaptive", 1),
-        ("product", 3),
+        ("fitted_product_adaptive", 3),
+        pytest.param("product", 3, marks=pytest.mark.slow),
     ],
 )
 def test_a_constant_grid_renders_like_the_homogeneous_medium(technique, max_depth, homogeneous_images):
@@ -159,13 +161,14 @@ def slab_scene():
     return wm.Scene(camera=cam, meshes=[grid.boundary(0)], lights=[wm.PointLight(LAMP, LAMP_I)], media=[grid])
 
 
+@pytest.mark.slow  # a finer quadrature than the tests use: a check of their reference, not of the renderer
 def test_slab_reference_is_converged_and_sees_both_slabs():
     coarse, fine = slab_reference(), slab_reference(n_pixel=16, n_t=48)
     np.testing.assert_allclose(coarse, fine, rtol=1e-3)  # the pixels that hold the density's ramp converge slowest
     assert coarse.min() > 0 and coarse[..., 0].max() > 0
 
 
-@pytest.mark.parametrize("technique", [pytest.param("equiangular", marks=pytest.mark.slow), pytest.param("transmittance", marks=pytest.mark.slow), "product", "fitted_product_adaptive"])
+@pytest.mark.parametrize("technique", [pytest.param("equiangular", marks=pytest.mark.slow), pytest.param("transmittance", marks=pytest.mark.slow), pytest.param("product", marks=pytest.mark.slow), "fitted_product_adaptive"])
 def test_two_slab_grid_matches_a_per_pixel_quadrature(technique):
     ref = slab_reference()
     # 48 seeds: delta tracking's per-pixel estimates are heavy-tailed, and with 16 seeds the standard error

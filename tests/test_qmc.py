@@ -284,6 +284,7 @@ def test_sobol_renders_of_a_fog_box_under_a_distant_light_match_quadrature(devic
     assert_unbiased(images[..., :1], ref[..., None], what="sobol, fog box under a distant light")
 
 
+@pytest.mark.slow  # an MIS render kernel of its own: the default tier compiles two (tests/precompile.py)
 def test_sobol_one_sample_mis_matches_quadrature(device):
     scene, light = open_medium_scene(-0.7)
     ref = open_medium_reference(light, -0.7)[..., None] * np.ones(3)
@@ -322,7 +323,7 @@ def test_sobol_is_bit_identical_at_one_and_two_threads_and_differs_from_independ
 def test_sobol_lowers_the_error_of_single_scattering(device):
     """Stratified distances and jitter: over 8 seeds at 64 spp the spread of a pixel is well below independent sampling's."""
     scene, _ = open_medium_scene(0.0)
-    spread = {s: seed_images(scene, range(8), 64, technique="equiangular", sampler=s, device=device).std(axis=0, ddof=1).mean() for s in SAMPLERS}
+    spread = {s: seed_images(scene, range(8), 64, technique="fitted_product_adaptive", sampler=s, device=device).std(axis=0, ddof=1).mean() for s in SAMPLERS}
     assert spread["sobol"] < 0.5 * spread["independent"], spread
 
 

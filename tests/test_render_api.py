@@ -29,7 +29,7 @@ def test_render_returns_linear_float32_of_the_requested_resolution(device):
 
 
 def test_renderer_exposes_spp_and_timings(device):
-    r = wm.Renderer(small_scene(), technique="mis:point_normal", device=device)
+    r = wm.Renderer(small_scene(), technique="fitted_product_adaptive", device=device)
     r.render(spp=3)
     r.render(spp=2)
     assert r.spp == 5
@@ -45,7 +45,7 @@ def test_unknown_technique_lists_valid_names():
 
 
 def test_time_budget_stops_at_the_pass_that_crosses_it(device):
-    r = wm.Renderer(small_scene((64, 48)), technique="equiangular", device=device)
+    r = wm.Renderer(small_scene((64, 48)), device=device)
     r.compile()
     t0 = time.perf_counter()
     r.render(spp=None, time_budget=0.5)
@@ -75,7 +75,7 @@ import numpy as np
 sys.path.insert(0, sys.argv[1])
 import warpmedia as wm
 from test_render_api import small_scene
-r = wm.Renderer(small_scene((96, 72)), technique="product", max_depth=4, device=sys.argv[2])
+r = wm.Renderer(small_scene((96, 72)), max_depth=4, device=sys.argv[2])
 r.render(spp=1)  # every module a pass needs is built: a SIGINT during Warp's compile is Warp's to handle
 threading.Timer(1.0, os.kill, (os.getpid(), signal.SIGINT)).start()
 img = r.render(spp=None, time_budget=60.0)
@@ -101,6 +101,7 @@ def test_ctrl_c_keeps_the_passes_done(device):
     assert result["finite"] and result["max"] > 0, result
 
 
+@pytest.mark.slow  # two techniques: a second render kernel, which the default tier does not compile
 def test_equal_time_comparison_takes_turns_until_each_has_its_budget(monkeypatch):
     from warpmedia.cli.benchmark import equal_time
 

@@ -55,13 +55,14 @@ def test_open_medium_reference_is_converged():
     assert abs(ours - 0.3 * adaptive_reference(cfg)) <= 1e-9 * abs(ours)
 
 
+@pytest.mark.parametrize("technique", ["fitted_product_adaptive", pytest.param("product", marks=pytest.mark.slow)])
 @pytest.mark.parametrize("g", [0.0, 0.7, -0.7])
-def test_rect_light_in_infinite_medium_matches_quadrature(g, device):
+def test_rect_light_in_infinite_medium_matches_quadrature(g, technique, device):
     scene, light = open_medium_scene(g)
     ref = open_medium_reference(light, g)
-    mean, se = seeds_mean_and_error(scene, range(16), 64, technique="product", device=device)
+    mean, se = seeds_mean_and_error(scene, range(16), 64, technique=technique, device=device)
     for c in range(3):
-        assert_within(mean[..., c], ref, se[..., c], what=f"g={g}")
+        assert_within(mean[..., c], ref, se[..., c], what=f"{technique}, g={g}")
     assert np.all(ref > 0)
 
 
@@ -141,11 +142,11 @@ def mixed_scene():
     return wm.Scene(camera=cam, meshes=[floor, fog_box], lights=lights, media=media, global_medium=0)
 
 
-# every render technique is a Warp module of its own, compiled on first use: the default run renders
-# with the default technique, the paper's recommendation and one MIS mix (the CLI's tests use it too);
-# the slow tier with every other technique
-TECHNIQUES_TO_COMPARE = ("fitted_product_adaptive", "product", "mis:point_normal")
-SLOW_TECHNIQUES = ("mis:product", "mis:equiangular") + tuple(
+# every render technique is a Warp module of its own (about a minute of one core to compile), and the default
+# tier compiles one (tests/precompile.py): this comparison of every technique with equi-angular is slow-tier,
+# while the default technique meets its quadratures in the default tier
+TECHNIQUES_TO_COMPARE = ()
+SLOW_TECHNIQUES = ("fitted_product_adaptive", "mis:product", "mis:equiangular", "mis:point_normal") + tuple(
     t for t in wm.sampling.TECHNIQUES if t not in ("equiangular",) + TECHNIQUES_TO_COMPARE
 )
 

@@ -131,6 +131,7 @@ def assert_bad_input(result, *needles):
         assert needle in lines[0], (needle, lines[0])
 
 
+@pytest.mark.slow  # seven renders in processes of their own, one of them with a second render kernel
 def test_merge_refuses_parts_that_do_not_belong_together(tmp_path):
     def part(name, *extra, samples="0:4", pixels=None, resolution=f"{W}x{H}"):
         path = tmp_path / name
