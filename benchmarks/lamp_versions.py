@@ -86,12 +86,26 @@ def one_render(python, env, path, seed, seconds, spp, resolution, threads=1):
         return np.load(out).astype(np.float64), json.loads(lines[-1])
 
 
+def package_source_hash(python, env):
+    """A hash of the Python sources of the warpmedia that ``python`` imports: a cached reference is its code's."""
+    run = subprocess.run([python, "-c", "import os, warpmedia; print(os.path.dirname(warpmedia.__file__))"], capture_output=True, text=True, env=env, cwd="/")
+    if run.returncode != 0:
+        raise RuntimeError(f"{python} cannot import warpmedia: {run.stderr[-300:]}")
+    root = run.stdout.strip().splitlines()[-1]
+    digest = hashlib.sha1()
+    for folder, _, files in sorted(os.walk(root)):
+        for name in sorted(f for f in files if f.endswith(".py")):
+            with open(os.path.join(folder, name), "rb") as f:
+                digest.update(name.encode() + f.read())
+    return digest.hexdigest()
+
+
 def reference(python, path, resolution, seconds, spp, env):
-    """A version's own long render of a stage, for ``seconds`` or ``spp`` (cached by the version's package file, the stage's text, the resolution and either)."""
+    """A version's own long render of a stage, for ``seconds`` or ``spp`` (cached by the version's source code, the stage's text, the resolution and either)."""
     cache = os.environ.get("WARPMEDIA_CACHE", os.path.join(os.path.expanduser("~"), ".cache", "warpmedia"))
     os.makedirs(cache, exist_ok=True)
     with open(path, "rb") as f:
-        key = hashlib.sha1(f.read() + repr((python, env.get("PYTHONPATH"), resolution, seconds, spp)).encode()).hexdigest()[:16]
+        key = hashlib.sha1(f.read() + repr((package_source_hash(python, env), resolution, seconds, spp)).encode()).hexdigest()[:16]
     file = os.path.join(cache, f"lamp_reference_{os.path.basename(path)}_{key}.npy")
     if os.path.exists(file):
         return np.load(file)
