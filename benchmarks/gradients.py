@@ -81,11 +81,15 @@ def cost(name, resolution, spp, rounds, threads):
     return min(forward), min(backward)
 
 
+def perturb(r, params, scale):
+    """Scale the renderer's coefficients among ``params`` (not the anisotropy) by ``scale``."""
+    r.set_parameters({p: np.asarray(v) * scale for p, v in r.parameters(params).items() if not p.endswith("anisotropy")})
+
+
 def perturbed_loss_gradient(r, params, scale):
     """dL/dI of the relative L2 between the image at parameters scaled by ``scale`` and the scene's own image."""
     target = fresh_image(r, 256, 7)
-    values = r.parameters(params)
-    r.set_parameters({p: np.asarray(v) * scale for p, v in values.items() if not p.endswith("anisotropy")})
+    perturb(r, params, scale)
     image = fresh_image(r, 256, 8)
     _, d_image = relative_l2_loss(image, target)
     return d_image
@@ -114,7 +118,7 @@ def variance_at_equal_time(name, resolution, budget, seeds, threads):
         if d_image is None:
             d_image = perturbed_loss_gradient(r, params, 0.8)
         else:
-            r.set_parameters({p: np.asarray(v) * 0.8 for p, v in r.parameters(params).items() if not p.endswith("anisotropy")})
+            perturb(r, params, 0.8)
         r.gradient(d_image, params, spp=1)
         t = time.perf_counter()
         r.gradient(d_image, params, spp=4, seed=3)

@@ -7,9 +7,11 @@ compiling the same kernels side by side. It compiles into whatever cache
 ``WARP_CACHE_PATH`` names, as the tests then use it.
 """
 
+import importlib
 import sys
 
 import numpy as np
+import warp as wp
 
 import warpmedia as wm
 
@@ -29,10 +31,6 @@ def tiny_scene():
 
 def compile_module(name):
     """Load one of SHARED_MODULES (compiling it into the cache), through the public calls the tests make."""
-    import importlib
-
-    import warp as wp
-
     if name == "gradient":
         renderer = wm.Renderer(tiny_scene(), threads=1)
         renderer.gradient(np.ones((renderer.height, renderer.width, 3)), ["medium.inputs:scattering"], spp=1)

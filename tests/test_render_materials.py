@@ -97,7 +97,7 @@ def test_a_rough_conductor_under_a_uniform_dome_matches_quadrature(mu_o):
 @pytest.mark.parametrize("lit_by", [plane_under_dome, plane_in_an_emitting_box])
 @pytest.mark.parametrize("roughness", [0.3, 0.6])
 @pytest.mark.parametrize("mu_o", [0.9, 0.4])
-def test_a_dielectric_plane_under_a_uniform_dome_matches_quadrature(mu_o, roughness, lit_by):
+def test_a_dielectric_plane_under_uniform_light_matches_quadrature(mu_o, roughness, lit_by):
     base, ior = np.full(3, 0.5), 1.5
     surface = wm.SurfaceModel(specular=True, metallic=0.0, roughness=roughness, ior=ior)
     alpha = roughness**2

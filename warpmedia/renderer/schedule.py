@@ -67,7 +67,6 @@ def is_cuda(device):
     return str(device).startswith("cuda")
 
 
-
 def run_launches(pool, threads, count, launch):
     """``launch(i)`` for i in range(count): in turn without a pool, else from ``threads`` workers taking the next i.
 
@@ -96,6 +95,7 @@ def run_launches(pool, threads, count, launch):
         stop.set()
         wait(futures)
         raise
+
 
 class PassRunner:
     """Runs passes of a render kernel over pixels ``first_pixel .. first_pixel + n_pixels - 1``.
