@@ -197,6 +197,147 @@ def test_empty_voxels_get_their_gradient(device):
 
 
 # ---------------------------------------------------------------------------
+# 3b. an emitting grid: its emission and temperature fields, and the density through the light it emits
+# ---------------------------------------------------------------------------
+
+EMISSION_VALUES = (0.3 + 2.0 * GRID_RNG.random(GRID_VALUES.shape)).astype(np.float32)
+KELVIN_VALUES = (1200.0 + 800.0 * GRID_RNG.random(GRID_VALUES.shape)).astype(np.float32)
+EMISSION_PATHS = ("smoke.field:emission", "smoke.field:temperature")
+
+
+def emitting_grid_scene(emission=EMISSION_VALUES, temperature=KELVIN_VALUES, colour=(1.0, 0.6, 0.3)):
+    """grid_scene's smoke with an emission field (times a colour) and a temperature field, both trainable."""
+    cam = wm.Camera.look_at([0.0, 0.5, 3.0], [0.0, 0.5, 0.0], fov_x_deg=40, resolution=(10, 8))
+    on_grid = lambda values, name: wm.DenseGrid.from_voxel_size(values, 0.25, origin=(-0.6, 0.0, -0.7), name=name)  # noqa: E731
+    fields = {"emission": on_grid(emission, "emission") if emission is not None else None, "temperature": on_grid(temperature, "temperature") if temperature is not None else None}
+    smoke = wm.GridMedium([0.3, 0.4, 0.5], [1.5, 1.2, 1.0], 0.3, name="smoke", density=on_grid(GRID_VALUES, "density"), emission_color=colour, **fields)
+    floor = quad_mesh([0, 0, 0], [3, 0, 0], [0, 0, -3], name="floor")
+    scene = wm.Scene(camera=cam, meshes=[floor, smoke.boundary(0)], lights=[wm.PointLight([0.8, 1.6, 0.5], [3, 3, 3], name="lamp")], media=[smoke])
+    trainable_density(scene, "smoke.field:density")
+    for path in EMISSION_PATHS:
+        wm.trainable_emission(scene, path)
+    return scene
+
+
+def emission_check(seed=5):
+    """(dL/dI, directions): positive directions through every voxel of each field, and the absorption."""
+    rng = np.random.default_rng(seed)
+    w = rng.random((8, 10, 3))
+    directions = {
+        "smoke.field:emission": np.abs(rng.standard_normal(GRID_VALUES.shape)),
+        "smoke.field:temperature": 100.0 * np.abs(rng.standard_normal(GRID_VALUES.shape)),
+        "smoke.field:density": np.abs(rng.standard_normal(GRID_VALUES.shape)),
+        "smoke.inputs:absorption": np.array([0.3, 1.0, 0.6]),
+    }
+    return w, directions
+
+
+def test_emission_grid_gradients_match_finite_differences(device):
+    """Emission voxels, temperature voxels (through the blackbody), and the density and absorption through
+    what the grid emits toward the camera: the backward pass's emission estimate against the forward's."""
+    w, directions = emission_check()
+    check_directional(emitting_grid_scene, directions, w, range(8), 64, 256, 0.02, device=device)
+
+
+def test_an_emission_grown_from_nothing_gets_its_gradient(device):
+    """A medium with no emission field: trainable_emission makes one of zeros (and colour 1), whose voxels still get
+    dL/dE, against one-sided differences (the emission is linear in its voxels: no step error)."""
+    make = lambda: emitting_grid_scene(emission=None, temperature=None, colour=0.0)  # noqa: E731
+    scene = make()
+    assert np.all(scene.media[0].emission.values == 0) and np.all(scene.media[0].emission_color == 1.0)
+    rng = np.random.default_rng(6)
+    w = rng.random((8, 10, 3))
+    u = np.abs(rng.standard_normal(GRID_VALUES.shape))
+    grads = gradient_samples(make, ["smoke.field:emission"], w, range(8), 64, device=device)
+    g = np.array([np.sum(x["smoke.field:emission"] * u) for x in grads])
+    f = []
+    for s in range(8):
+        out = []
+        for step in (0.05, 0.0):
+            r = wm.Renderer(make(), seed=s, device=device)
+            r.set_parameters({"smoke.field:emission": step * u})
+            out.append(loss(r.render(spp=256), w))
+        f.append((out[0] - out[1]) / 0.05)
+    f = np.array(f)
+    se = np.sqrt(g.var(ddof=1) / 8 + f.var(ddof=1) / 8)
+    assert abs(g.mean() - f.mean()) <= 4.0 * se, f"{g.mean()} vs {f.mean()} (se {se})"
+    assert g.mean() > 10 * g.std(ddof=1) / np.sqrt(8)
+
+
+def test_the_blackbody_derivative_matches_finite_differences():
+    """dE/dT of the uploaded blackbody (T^4 times the tabulated colour) off the table's knots, and 0 at 0 K."""
+    from warpmedia.scene.grid import BLACKBODY_STEP, blackbody_radiance, blackbody_radiance_derivative
+
+    kelvin = np.array([512.3, 1512.3, 3333.3, 6512.0, 11111.1])
+    assert np.all(kelvin % BLACKBODY_STEP > 0.1)
+    h = 1e-3
+    numeric = (blackbody_radiance(kelvin + h) - blackbody_radiance(kelvin - h)) / (2 * h)
+    np.testing.assert_allclose(blackbody_radiance_derivative(kelvin), numeric, rtol=1e-6, atol=1e-30)
+    assert np.all(blackbody_radiance_derivative(np.array([0.0])) == 0.0)
+
+
+EMITTING_STAGE = """#usda 1.0
+def Camera "Camera"
+{{
+    double3 xformOp:translate = (0, 0, 40)
+    uniform token[] xformOpOrder = ["xformOp:translate"]
+}}
+def Volume "Fire"
+{{
+    rel field:density = </Fire/Density>
+    rel field:temperature = </Fire/Temperature>
+    def OpenVDBAsset "Density"
+    {{
+        asset filePath = @{vdb}@
+        token fieldName = "density"
+    }}
+    def OpenVDBAsset "Temperature"
+    {{
+        asset filePath = @{vdb}@
+        token fieldName = "temperature"
+    }}
+}}
+def SphereLight "Lamp"
+{{
+    float inputs:radius = 0.5
+    float inputs:intensity = 20
+    double3 xformOp:translate = (0, 10, 10)
+    uniform token[] xformOpOrder = ["xformOp:translate"]
+}}
+"""
+
+
+def test_usd_emission_fields_are_named_by_their_relationships(tmp_path, device):
+    """``/Fire.field:temperature`` (the Volume's relationship), ``/Fire.field:emission`` for the field it lacks;
+    read from a file, not trainable until trainable_emission puts it on the density's voxels."""
+    import warnings
+
+    stage = tmp_path / "fire.usda"
+    stage.write_text(EMITTING_STAGE.format(vdb=os.path.join(ROOT, "tests", "assets", "openvdb", "multi.vdb")))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the fallback medium's warning: not what this test is about
+        scene = wm.load_usd(str(stage))
+    assert {"/Fire.field:density", "/Fire.field:temperature", "/Fire.field:emission"} <= set(scene.parameters)
+    r = wm.Renderer(scene, resolution=(6, 4), device=device)
+    with pytest.raises(ParameterError, match=r"^/Fire\.field:temperature: the temperature field read from .*multi\.vdb is not trainable"):
+        r.gradient(np.ones((4, 6, 3)), ["/Fire.field:temperature"])
+    with pytest.raises(ParameterError, match=r"^/Fire\.field:emission: the medium has no emission field"):
+        r.gradient(np.ones((4, 6, 3)), ["/Fire.field:emission"])
+    r.close()
+    medium = scene.media[scene.parameters["/Fire.field:temperature"].medium]
+    grid = wm.trainable_emission(scene, "/Fire.field:temperature")
+    assert grid.trainable and medium.temperature is grid and grid.values.shape == medium.density.values.shape
+    r = wm.Renderer(scene, resolution=(6, 4), device=device)
+    # the fixture's temperature lies outside its density's box: 0 K on the density's voxels, where dE/dT is 0
+    assert np.all(grid.values == 0)
+    assert np.all(r.gradient(np.ones((4, 6, 3)), ["/Fire.field:temperature"], spp=2)["/Fire.field:temperature"] == 0.0)
+    r.set_parameters({"/Fire.field:temperature": np.full(grid.values.shape, 1500.0)})
+    g = r.gradient(np.ones((4, 6, 3)), ["/Fire.field:temperature"], spp=4)["/Fire.field:temperature"]
+    assert g.shape == medium.density.values.shape and np.all(np.isfinite(g)) and np.all(g >= 0) and np.any(g > 0)
+    r.close()
+
+
+# ---------------------------------------------------------------------------
 # 4. exact zeros, threads, the mapping to USD attributes
 # ---------------------------------------------------------------------------
 

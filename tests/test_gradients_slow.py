@@ -12,7 +12,7 @@ import pytest
 
 import warpmedia as wm
 from gradient_checks import check_directional, gradient_samples
-from test_gradients import H, W, grid_check, grid_scene, open_medium_scene, quadrature_derivatives
+from test_gradients import H, W, emission_check, emitting_grid_scene, grid_check, grid_scene, open_medium_scene, quadrature_derivatives
 
 pytestmark = pytest.mark.slow
 
@@ -54,3 +54,9 @@ def test_grid_paths_of_three_vertices_match_finite_differences(device):
     w = rng.random((8, 10, 3))
     directions = {"smoke.inputs:scattering": np.array([1.0, 0.5, 0.2]), "smoke.inputs:absorption": np.array([0.3, 1.0, 0.6])}
     check_directional(grid_scene, directions, w, range(12), 128, 1024, 0.05, max_depth=3, min_snr=3.0, device=device)
+
+
+def test_emitting_grid_paths_of_three_vertices_match_finite_differences(device):
+    """Path rays gather the grid's emission by delta tracking: its fields' gradients and the density's through it."""
+    w, directions = emission_check(seed=8)
+    check_directional(emitting_grid_scene, directions, w, range(16), 64, 256, 0.02, max_depth=3, device=device)

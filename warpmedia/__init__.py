@@ -12,7 +12,7 @@ __version__ = "0.1.0"
 _EXPORTS = {
     **{name: "warpmedia.scene" for name in (
         "Camera", "DenseGrid", "DiskLight", "DistantLight", "DomeLight", "GridMedium", "Medium", "Mesh", "PointLight", "RectLight",
-        "ParameterError", "Scene", "SphereLight", "Spot", "SurfaceModel", "Texture", "rect_light", "trainable_density",
+        "ParameterError", "Scene", "SphereLight", "Spot", "SurfaceModel", "Texture", "rect_light", "trainable_density", "trainable_emission",
     )},
     **{name: "warpmedia.renderer" for name in ("Adam", "RenderWarning", "Renderer", "denoise", "render")},
     **{name: "warpmedia.usd" for name in ("SceneError", "SceneWarning", "load_usd")},

@@ -13,12 +13,17 @@ voxel, -1 for a grid that is not trainable) and a density floor
 (``trainable_floor``): the least rate of tentative collisions that its
 tracking keeps everywhere in its box, so that voxels of density 0 still get a
 gradient.
+
+Trainable emission: a grid medium whose emission or temperature field is
+trainable gets a run of ``d_emitted``, dL/d(the emitted radiance at each of its
+density's voxels) (``emission_voxels`` its first, -1 otherwise); the host maps
+it to the field (scene/parameters.py, ``EmissionField``).
 """
 
 import numpy as np
 import warp as wp
 
-from ..scene.grid import GridMedium
+from ..scene.grid import GridMedium, emission_trainable
 
 wp.set_module_options({"enable_backward": False})
 
@@ -39,6 +44,8 @@ class GradientData:
     grid_voxels: wp.array(dtype=wp.int32)  # per grid (SceneData.grids): its first voxel in d_density, or -1
     grid_shape: wp.array(dtype=wp.vec3i)  # per grid: its voxel array's shape
     grid_floor: wp.array(dtype=wp.float32)  # per grid: the density floor of its tentative collisions (0 if not trainable)
+    d_emitted: wp.array(dtype=wp.vec3)  # every trainable emission's voxels (the density's), each a run of grid_shape's size
+    emission_voxels: wp.array(dtype=wp.int32)  # per grid: its first voxel in d_emitted, or -1
 
 
 def grid_media(media):
@@ -63,11 +70,19 @@ class GradientLayout:
         self.light_count = max(int(light_count), 1)
         self.grid_media = grid_media(media)
         self.voxel_offset = {}  # medium index -> first voxel
-        offsets, shapes, floors = [], [], []
+        self.emitted_offset = {}  # medium index -> first voxel of d_emitted
+        offsets, shapes, floors, emitted = [], [], [], []
         total = 0
+        emitted_total = 0
         for i in self.grid_media:
             m = media[i]
             shape = m.density.values.shape
+            if emission_trainable(m):
+                self.emitted_offset[i] = emitted_total
+                emitted.append(emitted_total)
+                emitted_total += int(np.prod(shape))
+            else:
+                emitted.append(-1)
             if getattr(m.density, "trainable", False):
                 self.voxel_offset[i] = total
                 offsets.append(total)
@@ -78,6 +93,8 @@ class GradientLayout:
                 floors.append(0.0)
             shapes.append(shape)
         self.voxel_count = total
+        self.emitted_count = emitted_total
+        self.emitted_offsets = np.array(emitted or [-1], dtype=np.int32)
         self.offsets = np.array(offsets or [-1], dtype=np.int32)
         self.shapes = np.array(shapes or [(1, 1, 1)], dtype=np.int32)
         self.floors = np.array(floors or [0.0], dtype=np.float32)
@@ -94,17 +111,19 @@ def gradient_data(layout, device="cpu"):
     g.grid_voxels = wp.array(layout.offsets, dtype=wp.int32, device=device)
     g.grid_shape = wp.array(layout.shapes, dtype=wp.vec3i, device=device)
     g.grid_floor = wp.array(layout.floors, dtype=wp.float32, device=device)
+    g.d_emitted = wp.zeros(max(layout.emitted_count, 1), dtype=wp.vec3, device=device)
+    g.emission_voxels = wp.array(layout.emitted_offsets, dtype=wp.int32, device=device)
     return g
 
 
 def zero_gradient_data(g):
-    for array in (g.d_sigma_t, g.d_sigma_s, g.d_g, g.d_radiance, g.d_density):
+    for array in (g.d_sigma_t, g.d_sigma_s, g.d_g, g.d_radiance, g.d_density, g.d_emitted):
         array.zero_()
 
 
 def gradient_sums(datas):
     """The float64 sums over launches of each accumulator: a dict of NumPy arrays."""
-    names = ("d_sigma_t", "d_sigma_s", "d_g", "d_radiance", "d_density")
+    names = ("d_sigma_t", "d_sigma_s", "d_g", "d_radiance", "d_density", "d_emitted")
     sums = {}
     for name in names:
         total = None

@@ -40,7 +40,18 @@ from ..device.structs import COUNTER_CROSSINGS, COUNTER_NONFINITE, LIGHT_DISTANT
 from .camera import CameraSample, camera_numbers, camera_ray, sample_state
 from .dome import dome_radiance
 from .geometry import facing_normal, occluded, offset_along
-from .grid import RATIO_TRACKING_ROULETTE, grid_density, majorant_begin, majorant_next, segment_control_depth, to_box
+from .grid import (
+    EMISSION_POINTS_PER_BLOCK,
+    RATIO_TRACKING_ROULETTE,
+    MajorantWalk,
+    block_emission,
+    grid_density,
+    grid_emitted,
+    majorant_begin,
+    majorant_next,
+    segment_control_depth,
+    to_box,
+)
 from .integrator import (
     ROULETTE_MAX_SURVIVAL,
     ROULETTE_MIN_SURVIVAL,
@@ -132,6 +143,27 @@ def safe_div(a: wp.vec3, b: wp.vec3) -> wp.vec3:
 
 
 @wp.func
+def voxel_corner(shape: wp.vec3i, q: wp.vec3, corner: int):
+    """(flat index, trilinear weight) of the corner-th of the 8 voxels around box point q; index -1 outside the grid."""
+    fx = wp.floor(q[0])
+    fy = wp.floor(q[1])
+    fz = wp.floor(q[2])
+    a = (corner >> 2) & 1
+    b = (corner >> 1) & 1
+    c = corner & 1
+    i = int(fx) + a
+    j = int(fy) + b
+    k = int(fz) + c
+    if i < 0 or i >= shape[0] or j < 0 or j >= shape[1] or k < 0 or k >= shape[2]:
+        return -1, 0.0
+    tx = q[0] - fx
+    ty = q[1] - fy
+    tz = q[2] - fz
+    w = wp.where(a == 1, tx, 1.0 - tx) * wp.where(b == 1, ty, 1.0 - ty) * wp.where(c == 1, tz, 1.0 - tz)
+    return (i * shape[1] + j) * shape[2] + k, w
+
+
+@wp.func
 def scatter_voxels(grads: wp.ref[GradientData], gi: int, g: wp.ref[GridDevice], p: wp.vec3, amount: float):
     """Add amount x (the trilinear weight of each voxel at world point p) to a trainable grid's voxels."""
     base = grads.grid_voxels[gi]
@@ -139,25 +171,24 @@ def scatter_voxels(grads: wp.ref[GradientData], gi: int, g: wp.ref[GridDevice], 
         return
     shape = grads.grid_shape[gi]
     q = to_box(g, p)
-    fx = wp.floor(q[0])
-    fy = wp.floor(q[1])
-    fz = wp.floor(q[2])
-    tx = q[0] - fx
-    ty = q[1] - fy
-    tz = q[2] - fz
-    i0 = int(fx)
-    j0 = int(fy)
-    k0 = int(fz)
     for corner in range(8):
-        a = (corner >> 2) & 1
-        b = (corner >> 1) & 1
-        c = corner & 1
-        i = i0 + a
-        j = j0 + b
-        k = k0 + c
-        if i >= 0 and i < shape[0] and j >= 0 and j < shape[1] and k >= 0 and k < shape[2]:
-            w = wp.where(a == 1, tx, 1.0 - tx) * wp.where(b == 1, ty, 1.0 - ty) * wp.where(c == 1, tz, 1.0 - tz)
-            wp.atomic_add(grads.d_density, base + (i * shape[1] + j) * shape[2] + k, amount * w)
+        index, w = voxel_corner(shape, q, corner)
+        if index >= 0:
+            wp.atomic_add(grads.d_density, base + index, amount * w)
+
+
+@wp.func
+def scatter_emitted(grads: wp.ref[GradientData], gi: int, g: wp.ref[GridDevice], p: wp.vec3, amount: wp.vec3):
+    """Add amount x (the trilinear weight of each voxel at world point p) to dL/d(emitted radiance) of a trainable emission."""
+    base = grads.emission_voxels[gi]
+    if base < 0:
+        return
+    shape = grads.grid_shape[gi]
+    q = to_box(g, p)
+    for corner in range(8):
+        index, w = voxel_corner(shape, q, corner)
+        if index >= 0:
+            wp.atomic_add(grads.d_emitted, base + index, amount * w)
 
 
 @wp.func
@@ -226,6 +257,82 @@ def grid_transmittance_g(
 
 
 @wp.func
+def block_emits(grads: wp.ref[GradientData], gi: int, g: wp.ref[GridDevice], majorants: wp.array(dtype=wp.float32), w: wp.ref[MajorantWalk]) -> wp.bool:
+    """Whether the block the walk is at needs points for its emission (EMISSION_POINTS_PER_BLOCK over its length):
+    where it emits, or everywhere in a trainable emission, whose voxels of 0 then get their gradient."""
+    if g.emissive == 0 or w.alive == 0:
+        return False
+    return block_emission(g, majorants, w) > 0.0 or grads.emission_voxels[gi] >= 0
+
+
+@wp.func
+def grid_emission_g(
+    scene: wp.ref[SceneData],
+    grads: wp.ref[GradientData],
+    gi: int,
+    medium: int,
+    o: wp.vec3,
+    d: wp.vec3,
+    t0: float,
+    t1: float,
+    adj: wp.vec3,
+    total: wp.vec3,
+    scatter: wp.bool,
+    rng: wp.ref[wp.uint32],
+) -> wp.vec3:
+    """``grid.grid_emission`` at the backward pass's rates; with ``scatter`` (``total`` its primal run's value,
+    ``adj`` dL/dI times the throughput it is seen through) its gradient.
+
+    Point k adds W_k Le(x_k) / rate, W_k the product of the null factors f_j = 1 - sigma_t0 density(x_j) / rate
+    before it: Le's voxels get adj W_k / rate (trilinear), and each f_j's d log multiplies the points after it,
+    ``total`` less what the points up to j added.
+    """
+    g = scene.grids[gi]
+    st = g.sigma_t
+    st_max = max3(st)
+    scale = wp.where(st_max > 0.0, st_max, 1.0)
+    floor = grads.grid_floor[gi]
+    trainable = grads.grid_voxels[gi] >= 0
+    gathered = wp.vec3(0.0, 0.0, 0.0)
+    weight = wp.vec3(1.0, 1.0, 1.0)
+    d_st = wp.vec3(0.0, 0.0, 0.0)  # dL/d sigma_t0
+    w = majorant_begin(g, o, d, t0, t1)
+    alive = w.alive != 0
+    while alive:
+        emits = block_emits(grads, gi, g, scene.majorants, w)
+        alive, s0, s1, dmax, dmin, w = majorant_next(g, scene.majorants, w)
+        rate = scale * (dmax * (1.0 + MAJORANT_MARGIN) + floor)
+        if emits and s1 > s0:
+            rate = wp.max(rate, EMISSION_POINTS_PER_BLOCK / (s1 - s0))
+        if alive and rate > 0.0:
+            t = s0 - wp.log(1.0 - uniform(rng)) / rate
+            while t < s1:
+                x = o + d * t
+                if emits:
+                    gathered = gathered + wp.cw_mul(weight, grid_emitted(g, x)) / rate
+                    if scatter:
+                        scatter_emitted(grads, gi, g, x, wp.cw_mul(adj, weight) / rate)
+                dens = grid_density(g, x)
+                f = wp.vec3(1.0, 1.0, 1.0) - st * (dens / rate)
+                weight = wp.cw_mul(weight, f)
+                if scatter:
+                    after = wp.cw_mul(adj, total - gathered)
+                    d_st = d_st - wp.cw_div(after * dens, f) / rate
+                    if trainable:
+                        scatter_voxels(grads, gi, g, x, -sum3(wp.cw_div(wp.cw_mul(after, st), f)) / rate)
+                t = t - wp.log(1.0 - uniform(rng)) / rate
+            m = max3(weight)
+            if m < RATIO_TRACKING_ROULETTE:
+                if m <= 0.0 or uniform(rng) >= m:
+                    alive = wp.bool(False)
+                else:
+                    weight = weight / m
+    if scatter:
+        wp.atomic_add(grads.d_sigma_t, medium, d_st)
+    return gathered
+
+
+@wp.func
 def grid_flight_g(
     scene: wp.ref[SceneData],
     grads: wp.ref[GradientData],
@@ -237,15 +344,19 @@ def grid_flight_g(
     t1: float,
     real_floor: float,
     adj: wp.vec3,
+    emit_adj: wp.vec3,
+    gather: wp.bool,
     scatter: wp.bool,
     rng: wp.ref[wp.uint32],
 ):
-    """Delta tracking over [t0, t1] at the backward pass's rate: (scattered, t, weight, density at t).
+    """Delta tracking over [t0, t1] at the backward pass's rate: (scattered, t, weight, density at t, emitted).
 
     A collision scatters with probability P = max(density sigma_t0_mean / rate, real_floor),
     weight sigma_s0 density / (rate P), of which the weight returned leaves out sigma_s0 density
     (the caller's factor); else it goes on with weight (rate - sigma_t0 density) / (rate (1 - P)).
-    With ``scatter`` the null factors' gradients are added (``adj`` weighs all after them).
+    With ``gather`` every tentative collision adds weight Le / rate to ``emitted`` (as ``grid.grid_flight``).
+    With ``scatter`` the gradients are added: ``adj`` weighs all after the flight's start (its emission
+    included), ``emit_adj`` the emission (dL/dI times the throughput it is seen through).
     """
     g = scene.grids[gi]
     st = g.sigma_t
@@ -255,32 +366,42 @@ def grid_flight_g(
     floor = grads.grid_floor[gi]
     trainable = grads.grid_voxels[gi] >= 0
     weight = wp.vec3(1.0, 1.0, 1.0)
-    d_st = wp.vec3(0.0, 0.0, 0.0)
+    emitted = wp.vec3(0.0, 0.0, 0.0)
+    d_st = wp.vec3(0.0, 0.0, 0.0)  # dL/d sigma_t0
     w = majorant_begin(g, o, d, t0, t1)
     alive = w.alive != 0
     while alive:
+        emits = gather and block_emits(grads, gi, g, scene.majorants, w)
         alive, s0, s1, dmax, dmin, w = majorant_next(g, scene.majorants, w)
         rate = scale * (dmax * (1.0 + MAJORANT_MARGIN) + floor)
+        if emits and s1 > s0:
+            rate = wp.max(rate, EMISSION_POINTS_PER_BLOCK / (s1 - s0))
         if alive and rate > 0.0:
             t = s0 - wp.log(1.0 - uniform(rng)) / rate
             while t < s1:
                 x = o + d * t
+                if emits:
+                    emitted = emitted + wp.cw_mul(weight, grid_emitted(g, x)) / rate
+                    if scatter:
+                        scatter_emitted(grads, gi, g, x, wp.cw_mul(emit_adj, weight) / rate)
                 dens = grid_density(g, x)
                 p = wp.max(dens * st_mean / rate, real_floor)
                 if uniform(rng) < p:
                     if scatter:
-                        wp.atomic_add(grads.d_sigma_t, medium, wp.cw_mul(adj, d_st))
-                    return True, t, weight / (rate * p), dens
+                        wp.atomic_add(grads.d_sigma_t, medium, d_st)
+                    return True, t, weight / (rate * p), dens, emitted
                 f = wp.vec3(rate, rate, rate) - st * dens
                 weight = wp.cw_mul(weight, f) / (rate * (1.0 - p))
                 if scatter:
-                    d_st = d_st - wp.cw_div(wp.vec3(dens, dens, dens), f)
+                    # f multiplies everything after the flight's start but the emission gathered up to here
+                    after = adj - wp.cw_mul(emit_adj, emitted)
+                    d_st = d_st - wp.cw_div(after * dens, f)
                     if trainable:
-                        scatter_voxels(grads, gi, g, x, -sum3(wp.cw_div(wp.cw_mul(adj, st), f)))
+                        scatter_voxels(grads, gi, g, x, -sum3(wp.cw_div(wp.cw_mul(after, st), f)))
                 t = t - wp.log(1.0 - uniform(rng)) / rate
     if scatter:
-        wp.atomic_add(grads.d_sigma_t, medium, wp.cw_mul(adj, d_st))
-    return False, t1, weight, 0.0
+        wp.atomic_add(grads.d_sigma_t, medium, d_st)
+    return False, t1, weight, 0.0, emitted
 
 
 @wp.func
@@ -336,30 +457,49 @@ def shadow_transmittance_g(
 
 @wp.func
 def free_flight_g(
-    scene: wp.ref[SceneData], grads: wp.ref[GradientData], o: wp.vec3, d: wp.vec3, medium: wp.int32, adj: wp.vec3, scatter: wp.bool, rng: wp.ref[wp.uint32]
+    scene: wp.ref[SceneData],
+    grads: wp.ref[GradientData],
+    o: wp.vec3,
+    d: wp.vec3,
+    medium: wp.int32,
+    adj: wp.vec3,
+    w_beta: wp.vec3,
+    scatter: wp.bool,
+    rng: wp.ref[wp.uint32],
 ) -> PathVertex:
     """``integrator.free_flight`` at the backward pass's rates; with ``scatter`` the gradient of the vertex's
-    weight (its transmittances and sigma_s; its density, mean(sigma_t T), is held), ``adj`` weighing all after."""
+    weight (its transmittances and sigma_s; its density, mean(sigma_t T), is held) and of the emission it
+    gathers (``emitted``), ``adj`` weighing all after the flight's start, ``w_beta`` dL/dI times the
+    throughput the emission is seen through."""
     flight = begin_free_flight(rng)
     escaped = PathVertex()
     escaped.kind = VERTEX_ESCAPED
     escaped.direction = d
     tr = wp.vec3(1.0, 1.0, 1.0)
     grid_w = wp.vec3(1.0, 1.0, 1.0)
+    emitted = wp.vec3(0.0, 0.0, 0.0)
+    # what the factors met from here on multiply: adj, less the emission gathered before them
+    rest = adj
     walk = walk_begin(o, d, 0.0, FLOAT_INF, medium, 0)
     for crossing in range(MAX_CROSSINGS):
         seg, walk = walk_next_segment(scene, walk)
         length = seg.gap + seg.reach
         gi = grid_of(scene, seg.medium)
         if gi >= 0:
-            scattered, t, w, dens = grid_flight_g(scene, grads, gi, seg.medium, o, d, seg.t0, seg.t1, 0.0, adj, scatter, rng)
+            prefix = wp.cw_mul(tr / mean3(tr), grid_w)
+            emit_adj = wp.cw_mul(w_beta, prefix)
+            scattered, t, w, dens, e = grid_flight_g(scene, grads, gi, seg.medium, o, d, seg.t0, seg.t1, 0.0, rest, emit_adj, True, scatter, rng)
+            emitted = emitted + wp.cw_mul(prefix, e)
+            rest = rest - wp.cw_mul(emit_adj, e)
             if scattered:
                 x = o + d * t
                 grid_w = wp.cw_mul(grid_w, w * dens)
                 grid_w = wp.cw_mul(grid_w, scene.grids[gi].sigma_s)
                 if scatter:
-                    scatter_real_collision(scene, grads, gi, seg.medium, x, dens, adj)
-                return grid_scattering_vertex(scene, x, d, seg.medium, wp.cw_mul(tr / mean3(tr), grid_w))
+                    scatter_real_collision(scene, grads, gi, seg.medium, x, dens, rest)
+                v = grid_scattering_vertex(scene, x, d, seg.medium, wp.cw_mul(tr / mean3(tr), grid_w))
+                v.emitted = emitted
+                return v
             grid_w = wp.cw_mul(grid_w, w)
         elif seg.medium >= 0:
             scattered, t, flight = flight_through(scene, flight, seg.medium, length)
@@ -367,21 +507,24 @@ def free_flight_g(
                 tr_t = wp.cw_mul(tr, segment_transmittance(scene, seg.medium, t))
                 v = scattering_vertex(scene, seg.start + d * (t - seg.gap), d, seg.medium, tr_t)
                 v.weight = wp.cw_mul(v.weight, grid_w)
+                v.emitted = emitted
                 if scatter:
-                    wp.atomic_add(grads.d_sigma_t, seg.medium, -adj * t)
-                    wp.atomic_add(grads.d_sigma_s, seg.medium, safe_div(adj, scene.media[seg.medium].sigma_s))
+                    wp.atomic_add(grads.d_sigma_t, seg.medium, -rest * t)
+                    wp.atomic_add(grads.d_sigma_s, seg.medium, safe_div(rest, scene.media[seg.medium].sigma_s))
                 return v
         if gi < 0:
             tr = wp.cw_mul(tr, segment_transmittance(scene, seg.medium, length))
             if scatter and seg.medium >= 0 and length < FLOAT_INF:
-                wp.atomic_add(grads.d_sigma_t, seg.medium, -adj * length)
+                wp.atomic_add(grads.d_sigma_t, seg.medium, -rest * length)
         if seg.kind == SEGMENT_ESCAPE:
             v = escaped_vertex(d, tr)
             v.weight = wp.cw_mul(v.weight, grid_w)
+            v.emitted = emitted
             return v
         if seg.kind == SEGMENT_SURFACE:
             v = surface_vertex(scene, seg, d, tr)
             v.weight = wp.cw_mul(v.weight, grid_w)
+            v.emitted = emitted
             return v
     if not scatter:
         wp.atomic_add(scene.counters, COUNTER_CROSSINGS, 1)
@@ -611,7 +754,7 @@ def single_scatter_g(
         # delta tracking over the lit interval; the camera's transmittance up to it by ratio tracking
         real_floor = wp.where(grads.grid_voxels[gi] >= 0, REAL_COLLISION_FLOOR, 0.0)
         flight_state = rng
-        scattered, t, w, dens = grid_flight_g(scene, grads, gi, seg_medium, o, d, lit[0], lit[1], real_floor, zero, False, rng)
+        scattered, t, w, dens, unused = grid_flight_g(scene, grads, gi, seg_medium, o, d, lit[0], lit[1], real_floor, zero, zero, False, False, rng)
         if not scattered:
             return zero
         before_state = rng
@@ -621,7 +764,7 @@ def single_scatter_g(
         if scatter:
             ae = wp.cw_mul(adj, value)
             if not is_zero(ae):
-                grid_flight_g(scene, grads, gi, seg_medium, o, d, lit[0], lit[1], real_floor, ae, True, flight_state)
+                grid_flight_g(scene, grads, gi, seg_medium, o, d, lit[0], lit[1], real_floor, ae, zero, False, True, flight_state)
                 transmittance_g(scene, grads, seg_medium, o, d, seg_t0, lit[0], lit[0] - seg_t0, ae, True, before_state)
         return value
     if gi >= 0:
@@ -682,7 +825,8 @@ def continue_path_g(
             if not (v.shading[0] == v.normal[0] and v.shading[1] == v.normal[1] and v.shading[2] == v.normal[2]):
                 beta = beta * wp.where(cos_s > 0.0, lambert_cosine(v.normal, v.shading, d) / cos_s, 0.0)
             origin = offset_along(scene, v.position, v.normal)
-        nxt = free_flight_g(scene, grads, origin, d, v.medium, left, scatter, rng)
+        nxt = free_flight_g(scene, grads, origin, d, v.medium, left, wp.cw_mul(w, beta), scatter, rng)
+        total = total + wp.cw_mul(beta, nxt.emitted)
         if nxt.kind == VERTEX_ESCAPED:
             if depth > 2 and scene.dome.present != 0:
                 seen = wp.cw_mul(wp.cw_mul(beta, nxt.weight), dome_radiance(scene.dome, scene.textures, scene.texels, d))
@@ -766,9 +910,16 @@ def camera_sample_g(
             radiance = radiance + wp.cw_mul(beta, ss)
             length = seg.t1 - seg.t0
             gi = grid_of(scene, seg.medium)
+            if gi >= 0:
+                if scene.grids[gi].emissive != 0:
+                    replay = rng
+                    e = grid_emission_g(scene, grads, gi, seg.medium, o, d, seg.t0, seg.t1, zero, zero, False, rng)
+                    radiance = radiance + wp.cw_mul(beta, e)
+                    if scatter and (grads.emission_voxels[gi] >= 0 or not is_zero(e)):
+                        grid_emission_g(scene, grads, gi, seg.medium, o, d, seg.t0, seg.t1, wp.cw_mul(w, beta), e, True, replay)
             if track:
                 if gi >= 0:
-                    scattered, t, fw, dens = grid_flight_g(scene, grads, gi, seg.medium, o, d, seg.t0, seg.t1, 0.0, path_adj, scatter, rng)
+                    scattered, t, fw, dens, unused = grid_flight_g(scene, grads, gi, seg.medium, o, d, seg.t0, seg.t1, 0.0, path_adj, zero, False, scatter, rng)
                     grid_w = wp.cw_mul(grid_w, fw)
                     if scattered:
                         x = o + d * t

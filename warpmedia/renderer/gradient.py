@@ -86,7 +86,11 @@ def host_gradients(sums, layout):
     for i, offset in layout.voxel_offset.items():
         shape = tuple(int(n) for n in layout.shapes[layout.grid_media.index(i)])
         density[i] = sums["d_density"][offset : offset + int(np.prod(shape))].reshape(shape)
-    return {"sigma_t": sums["d_sigma_t"], "sigma_s": sums["d_sigma_s"], "g": sums["d_g"], "radiance": sums["d_radiance"], "density": density}
+    emitted = {}
+    for i, offset in layout.emitted_offset.items():
+        shape = tuple(int(n) for n in layout.shapes[layout.grid_media.index(i)])
+        emitted[i] = sums["d_emitted"][offset : offset + int(np.prod(shape))].reshape(shape + (3,))
+    return {"sigma_t": sums["d_sigma_t"], "sigma_s": sums["d_sigma_s"], "g": sums["d_g"], "radiance": sums["d_radiance"], "density": density, "emitted": emitted}
 
 
 class BackwardPass:
@@ -98,7 +102,7 @@ class BackwardPass:
         scene = renderer.host_scene
         self.layout = GradientLayout(scene.media or [], renderer.scene.light_count)
         n_pixels = renderer.width * renderer.height
-        self.blocks = gradient_blocks(n_pixels, self.layout.voxel_count)
+        self.blocks = gradient_blocks(n_pixels, self.layout.voxel_count + 3 * self.layout.emitted_count)
         device = renderer.device
         self.grads = [gradient_data(self.layout, device) for _ in self.blocks]
         self.counters = [wp.zeros(COUNTERS, dtype=wp.int32, device=device) for _ in self.blocks]

@@ -23,10 +23,10 @@ from .model import (
     Texture,
     rect_light,
 )
-from .parameters import ParameterError, scene_parameters, trainable_density
+from .parameters import ParameterError, scene_parameters, trainable_density, trainable_emission
 
 __all__ = [
     "Camera", "DenseGrid", "DiskLight", "DistantLight", "DomeLight", "GridError", "GridMedium", "LIGHT_TYPES", "Medium", "Mesh",
     "ParameterError", "PointLight", "RectLight", "Scene", "SphereLight", "Spot", "SurfaceModel", "Texture", "rect_light", "scene_parameters",
-    "trainable_density",
+    "trainable_density", "trainable_emission",
 ]

@@ -190,9 +190,47 @@ def on_lattice(field, density):
 _BLACKBODY_TABLE = None
 
 
-def emission_radiance(medium):
-    """The emitted radiance per unit length at ``medium``'s density voxels, (nx, ny, nz, 3) float32; None without emission."""
+def _blackbody_table():
     global _BLACKBODY_TABLE
+    if _BLACKBODY_TABLE is None:
+        _BLACKBODY_TABLE = blackbody_rgb(np.arange(0.0, BLACKBODY_MAX + BLACKBODY_STEP, BLACKBODY_STEP))
+    return _BLACKBODY_TABLE
+
+
+def blackbody_radiance(kelvin):
+    """The emitted radiance per unit length (..., 3) of voxels at ``kelvin``: BLACKBODY_SCALE T^4 times the
+    tabulated colour of luminance 1, linear between the table's entries (what the renderer uploads)."""
+    t = np.asarray(kelvin, dtype=np.float64)
+    table = _blackbody_table()
+    knots = np.arange(0.0, BLACKBODY_MAX + BLACKBODY_STEP, BLACKBODY_STEP)
+    colour = np.stack([np.interp(t, knots, table[:, c]) for c in range(3)], axis=-1)
+    return (BLACKBODY_SCALE * t**4)[..., None] * colour
+
+
+def blackbody_radiance_derivative(kelvin):
+    """d blackbody_radiance / dT (..., 3): 4 S T^3 c(T) + S T^4 c'(T), c' the slope of the table's piece
+    that holds T (the right-hand piece at a knot; 0 beyond the table's end, where the colour is constant)."""
+    t = np.asarray(kelvin, dtype=np.float64)
+    table = _blackbody_table()
+    knots = np.arange(0.0, BLACKBODY_MAX + BLACKBODY_STEP, BLACKBODY_STEP)
+    colour = np.stack([np.interp(t, knots, table[:, c]) for c in range(3)], axis=-1)
+    piece = np.clip(np.floor(t / BLACKBODY_STEP).astype(np.int64), 0, len(knots) - 2)
+    slope = (table[piece + 1] - table[piece]) / BLACKBODY_STEP
+    slope = np.where((t >= BLACKBODY_MAX)[..., None], 0.0, slope)
+    return (4.0 * BLACKBODY_SCALE * t**3)[..., None] * colour + (BLACKBODY_SCALE * t**4)[..., None] * slope
+
+
+def emission_trainable(medium):
+    """Whether the backward pass differentiates ``medium``'s emission (its emission or temperature field is trainable)."""
+    return any(f is not None and f.trainable for f in (getattr(medium, "emission", None), getattr(medium, "temperature", None)))
+
+
+def emission_radiance(medium):
+    """The emitted radiance per unit length at ``medium``'s density voxels, (nx, ny, nz, 3) float32; None without emission.
+
+    A medium whose emission is trainable gets an array even where it is all 0, so that the backward
+    pass has a grid to differentiate.
+    """
     if medium.emission is None and medium.temperature is None:
         return None
     shape = medium.density.values.shape
@@ -200,10 +238,6 @@ def emission_radiance(medium):
     if medium.emission is not None and np.any(medium.emission_color > 0):
         out += on_lattice(medium.emission, medium.density)[..., None] * medium.emission_color.astype(np.float32)
     if medium.temperature is not None:
-        if _BLACKBODY_TABLE is None:
-            _BLACKBODY_TABLE = blackbody_rgb(np.arange(0.0, BLACKBODY_MAX + BLACKBODY_STEP, BLACKBODY_STEP))
         t = on_lattice(medium.temperature, medium.density).astype(np.float64)
-        grid = np.arange(0.0, BLACKBODY_MAX + BLACKBODY_STEP, BLACKBODY_STEP)
-        colour = np.stack([np.interp(t, grid, _BLACKBODY_TABLE[:, c]) for c in range(3)], axis=-1)
-        out += (BLACKBODY_SCALE * t**4)[..., None].astype(np.float32) * colour.astype(np.float32)
-    return out if np.any(out > 0) else None
+        out += blackbody_radiance(t).astype(np.float32)
+    return out if np.any(out > 0) or emission_trainable(medium) else None

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .grid import DenseGrid, GridMedium
+from .grid import DenseGrid, GridMedium, blackbody_radiance_derivative, on_lattice
 from .model import PointLight
 
 LN2 = math.log(2.0)
@@ -184,6 +184,78 @@ class DensityField:
         return (0.0, np.inf)
 
 
+# the emission fields a grid medium can have: GridMedium attribute names
+EMISSION_KINDS = ("emission", "temperature")
+
+
+@dataclass
+class EmissionField:
+    """The ``kind`` field ("emission" or "temperature") of ``scene.media[medium]``: its voxels, shaped like the grid.
+
+    The renderer uploads the emitted radiance at the density's voxels, E = emission x emission_color +
+    blackbody(T); a trainable field lies on those voxels (``trainable_emission``), so dL/d(its voxel) is
+    dL/dE there times dE/d(voxel): emission_color, or the blackbody's derivative at the voxel's T.
+    """
+
+    path: str
+    medium: int
+    kind: str
+
+    @property
+    def shape(self):
+        return None  # the grid's own
+
+    def grid(self, scene):
+        return getattr(scene.media[self.medium], self.kind)
+
+    def value(self, scene):
+        grid = self.grid(scene)
+        if grid is None:
+            return np.zeros(scene.media[self.medium].density.values.shape)
+        return grid.values.astype(np.float64).copy()
+
+    def check_trainable(self, scene):
+        grid = self.grid(scene)
+        if grid is None or not grid.trainable:
+            where = "" if grid is None else (f" read from {grid.path}" if grid.path else "")
+            what = f"the medium has no {self.kind} field" if grid is None else f"the {self.kind} field{where} is not trainable"
+            raise ParameterError(f"{self.path}: {what}: make it so with warpmedia.trainable_emission(scene, {self.path!r})")
+        if not on_density_lattice(grid, scene.media[self.medium].density):
+            raise ParameterError(f"{self.path}: the trainable {self.kind} field no longer lies on the density's voxels: call trainable_emission again")
+
+    def assign(self, scene, value):
+        self.check_trainable(scene)
+        grid = self.grid(scene)
+        a = np.asarray(value, dtype=np.float64)
+        if a.shape != grid.values.shape or not np.all(np.isfinite(a)) or np.any(a < 0):
+            raise ParameterError(f"{self.path}: needs finite values >= 0 of shape {grid.values.shape}")
+        grid.values = a.astype(np.float32)
+
+    def gradient(self, grads):
+        d_emitted = grads["emitted"][self.medium]
+        if self.kind == "emission":
+            return d_emitted @ self.colour
+        return np.sum(d_emitted * blackbody_radiance_derivative(self.kelvin), axis=-1)
+
+    def bind(self, scene):
+        """Record what ``gradient`` needs of the scene's current values (resolve_parameters calls this)."""
+        m = scene.media[self.medium]
+        self.colour = np.asarray(m.emission_color, dtype=np.float64)
+        self.kelvin = self.grid(scene).values.astype(np.float64) if self.kind == "temperature" else None
+
+    def bounds(self):
+        return (0.0, np.inf)
+
+
+def on_density_lattice(grid, density):
+    """Whether ``grid``'s voxels are ``density``'s: the same shape, origin and index-to-world transform."""
+    return (
+        grid.values.shape == density.values.shape
+        and np.array_equal(grid.index_origin, density.index_origin)
+        and np.allclose(grid.index_to_world, density.index_to_world, rtol=0, atol=1e-12)
+    )
+
+
 def medium_inputs(shader_path, index, scale, shapes):
     """The bindings of one ND_anisotropic_vdf shader whose medium is ``scene.media[index]``.
 
@@ -211,12 +283,12 @@ def add_medium_target(parameters, index, new_index):
 def default_parameters(scene, taken=()):
     """Bindings named after the scene's objects, for those no binding in ``taken`` covers.
 
-    ``NAME.inputs:absorption`` / ``scattering`` / ``anisotropy`` per medium, ``NAME.field:density`` per
-    grid medium, ``NAME.inputs:intensity`` / ``exposure`` / ``color`` per light (intensity 1 and color its
+    ``NAME.inputs:absorption`` / ``scattering`` / ``anisotropy`` per medium, ``NAME.field:density``,
+    ``NAME.field:emission`` and ``NAME.field:temperature`` per grid medium, ``NAME.inputs:intensity`` / ``exposure`` / ``color`` per light (intensity 1 and color its
     radiance). Names shared by two objects are left out.
     """
     covered_media = {i for b in taken if isinstance(b, MediumInput) for i in b.media}
-    covered_media |= {b.medium for b in taken if isinstance(b, DensityField)}
+    covered_media |= {b.medium for b in taken if isinstance(b, (DensityField, EmissionField))}
     covered_lights = {b.light for b in taken if isinstance(b, LightInput)}
     out = {}
     names = [m.name for m in scene.media] + [light.name for light in scene.lights]
@@ -227,6 +299,8 @@ def default_parameters(scene, taken=()):
         out.update(medium_inputs(m.name, i, 1.0, {}))
         if isinstance(m, GridMedium):
             out[f"{m.name}.field:density"] = DensityField(f"{m.name}.field:density", i)
+            for kind in EMISSION_KINDS:
+                out[f"{m.name}.field:{kind}"] = EmissionField(f"{m.name}.field:{kind}", i, kind)
     for i, light in enumerate(scene.lights):
         if i in covered_lights or light.name not in unique:
             continue
@@ -254,8 +328,10 @@ def resolve_parameters(scene, paths):
             hint = f" (parameters of that kind: {', '.join(close)})" if close else f" ({len(known)} parameters; see Renderer.parameter_names())"
             raise ParameterError(f"{path}: the scene has no such parameter{hint}")
         binding = known[path]
-        if isinstance(binding, DensityField):
+        if isinstance(binding, (DensityField, EmissionField)):
             binding.check_trainable(scene)
+        if isinstance(binding, EmissionField):
+            binding.bind(scene)
         bindings.append(binding)
     return bindings
 
@@ -307,4 +383,38 @@ def trainable_density(scene, path, resolution=None, values=None):
     to_old = np.diag(np.append(spacing, 1.0))
     grid = DenseGrid(new_values.astype(np.float32), (0, 0, 0), to_old @ medium.box_to_world, name=old.name, trainable=True)
     medium.density = grid
+    for kind in EMISSION_KINDS:
+        field_grid = getattr(medium, kind)
+        if field_grid is not None and field_grid.trainable and not on_density_lattice(field_grid, grid):
+            # a trainable emission field stays on the density's voxels, where the backward pass differentiates it
+            setattr(medium, kind, DenseGrid(on_lattice(field_grid, grid), grid.index_origin, grid.index_to_world, name=field_grid.name, trainable=True))
+    return grid
+
+
+def trainable_emission(scene, path, values=None):
+    """Make the emission or temperature field named ``path`` trainable, on the density's voxels, and return it.
+
+    ``values`` (the density grid's shape, >= 0) are its voxels; else the field as it is, resampled
+    (trilinear) onto the density's voxels, or zeros where the medium has none. A new emission field
+    of a medium whose emission_color is 0 gets emission_color 1, or it could never emit.
+    """
+    known = scene_parameters(scene)
+    binding = known.get(path)
+    if not isinstance(binding, EmissionField):
+        raise ParameterError(f"{path}: the scene has no emission or temperature field of that name")
+    medium = scene.media[binding.medium]
+    density = medium.density
+    old = getattr(medium, binding.kind)
+    if values is not None:
+        new_values = np.asarray(values, dtype=np.float64)
+        if new_values.shape != density.values.shape:
+            raise ParameterError(f"{path}: a trainable {binding.kind} field needs the density's shape {density.values.shape}, got {new_values.shape}")
+    elif old is not None:
+        new_values = on_lattice(old, density)
+    else:
+        new_values = np.zeros(density.values.shape)
+    if binding.kind == "emission" and old is None and not np.any(medium.emission_color > 0):
+        medium.emission_color = np.ones(3)
+    grid = DenseGrid(new_values.astype(np.float32), density.index_origin, density.index_to_world, name=binding.kind, trainable=True)
+    setattr(medium, binding.kind, grid)
     return grid

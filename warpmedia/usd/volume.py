@@ -32,7 +32,7 @@ import numpy as np
 
 from ..io.vdb import DenseGrid, GridError, read_grid
 from ..scene.grid import GridMedium
-from ..scene.parameters import DensityField, medium_inputs
+from ..scene.parameters import EMISSION_KINDS, DensityField, EmissionField, medium_inputs
 
 DENSITY = "density"
 TEMPERATURE_FIELDS = ("temperature", "temp")
@@ -241,10 +241,18 @@ def _read_field(reader, prim, field_name, field_path):
     return DenseGrid(grid.values, grid.index_origin, grid.index_to_world @ world, name=grid.name, path=grid.path)
 
 
-def register_parameters(reader, prim, medium, index):
-    """The gradient bindings of a grid medium read from USD: its density field and an ND_anisotropic_vdf's inputs."""
+def register_parameters(reader, prim, medium, index, emission_names=None):
+    """The gradient bindings of a grid medium read from USD: its density and emission fields and an ND_anisotropic_vdf's inputs.
+
+    ``emission_names``: GridMedium field ("emission", "temperature") -> its relationship's name, where the
+    Volume has one; a field it lacks is named after its kind (``field:emission``), for trainable_emission.
+    """
     path = f"{prim.GetPath()}.field:density"
     reader.parameters[path] = DensityField(path, index)
+    for kind in EMISSION_KINDS:
+        name = (emission_names or {}).get(kind) or kind
+        field_path = f"{prim.GetPath()}.field:{name}"
+        reader.parameters[field_path] = EmissionField(field_path, index, kind)
     shader = medium.shader
     if shader is not None and shader.GetIdAttr().Get() == "ND_anisotropic_vdf":
         shapes = {}
@@ -281,5 +289,5 @@ def read_field_volume(reader, prim):
     )
     reader.media.append(grid_medium)
     index = len(reader.media) - 1
-    register_parameters(reader, prim, medium, index)
+    register_parameters(reader, prim, medium, index, {"emission": emission_name, "temperature": temperature_name})
     reader.meshes.append(grid_medium.boundary(index))
