@@ -76,10 +76,13 @@ def test_homogeneous_gradients_match_the_derivative_of_quadrature(device):
 # ---------------------------------------------------------------------------
 
 
-def mixed_scene(global_haze=True):
-    """A floor, a box of smoke, haze, and four kinds of light; without the haze a distant light shines in."""
+def mixed_scene(global_haze=True, floor_surface=None):
+    """A floor, a box of smoke, haze, and four kinds of light; without the haze a distant light shines in.
+
+    ``floor_surface``: a SurfaceModel for the floor (the layered model), else Lambert.
+    """
     cam = wm.Camera.look_at([0.0, 1.0, 4.0], [0.0, 0.6, 0.0], fov_x_deg=50, resolution=(12, 8))
-    floor = quad_mesh([0, 0, 0], [3, 0, 0], [0, 0, -3], albedo=(0.6, 0.5, 0.4), name="floor")
+    floor = quad_mesh([0, 0, 0], [3, 0, 0], [0, 0, -3], albedo=(0.6, 0.5, 0.4), name="floor", surface=floor_surface)
     fog_box = box_mesh([-0.6, 0.0, -0.8], [0.4, 1.0, 0.2], interior_medium=1, name="fog box")
     media = [wm.Medium([0.02, 0.03, 0.04], [0.1, 0.12, 0.15], 0.0, "haze"), wm.Medium([0.1, 0.1, 0.1], [0.8, 0.6, 0.5], 0.6, "smoke")]
     lights = [
@@ -104,6 +107,13 @@ def test_medium_gradients_match_finite_differences(device):
     check_directional(mixed_scene, directions, w, range(6), 64, 64, 0.01, device=device)
 
 
+def test_medium_gradients_through_a_layered_floor_match_finite_differences(device):
+    """The layered surface model's next-event estimate and its BSDF ray's transmittance (MIS at the camera hit)."""
+    w = np.random.default_rng(2).random((8, 12, 3))
+    directions = {"haze.inputs:scattering": np.array([1.0, 0.6, 0.3]), "smoke.inputs:absorption": np.array([1.0, 0.3, 0.6])}
+    check_directional(lambda: mixed_scene(floor_surface=LAYERED_FLOORS["layered_mis"]), directions, w, range(12), 64, 256, 0.01, device=device)
+
+
 def test_light_gradients_match_finite_differences(device):
     # a light's power moves the light choice's CDF: the finite differences decorrelate, so more samples
     w = np.random.default_rng(3).random((8, 12, 3))
@@ -111,8 +121,18 @@ def test_light_gradients_match_finite_differences(device):
     check_directional(mixed_scene, directions, w, range(6), 64, 256, 0.01, device=device)
 
 
-def test_light_gradients_account_for_every_contribution(device):
-    """Radiance is linear in each light's: sum_i Le_i dL/dLe_i is the loss itself, at every depth.
+# a layered floor that takes MIS at the camera hit (not broad: metal, roughness 0.3), and one that takes next-event
+# estimation alone there (broad); paths meet both kinds by BSDF sampling
+LAYERED_FLOORS = {
+    "lambert": None,
+    "layered_mis": wm.SurfaceModel(specular=True, metallic=0.3, roughness=0.3),
+    "layered_broad": wm.SurfaceModel(specular=True, roughness=0.7),
+}
+
+
+@pytest.mark.parametrize("floor", list(LAYERED_FLOORS))
+def test_light_gradients_account_for_every_contribution(floor, device):
+    """Radiance is linear in each light's: sum_i Le_i dL/dLe_i is the loss itself, at every depth, on every surface model.
 
     A distant light, area lights seen directly, surfaces, a bounded medium, three bounces: the
     backward pass's own radiance estimate must be all light gradient, against the forward renderer
@@ -120,7 +140,7 @@ def test_light_gradients_account_for_every_contribution(device):
     forward pass's solid-angle orders, which the backward pass does not differentiate), so the paired
     differences over 8 seeds must have mean 0 within 4 standard errors (plus float32 sums, 2e-5).
     """
-    scene = mixed_scene(global_haze=False)
+    scene = mixed_scene(global_haze=False, floor_surface=LAYERED_FLOORS[floor])
     w = np.random.default_rng(4).random((8, 12, 3))
     paths = [f"{light.name}.inputs:intensity" for light in scene.lights]
     for depth in (1, 3):

@@ -52,16 +52,20 @@ from .grid import (
     segment_control_depth,
     to_box,
 )
+from .bsdf import LOBE_NONE, Bsdf, BsdfSample, eval_bsdf, is_broad, pdf_bsdf, sample_bsdf
 from .integrator import (
     ROULETTE_MAX_SURVIVAL,
     ROULETTE_MIN_SURVIVAL,
     VERTEX_ESCAPED,
     VERTEX_MEDIUM,
+    VERTEX_SURFACE,
     PathVertex,
     clip_to_seen_light,
     escaped_vertex,
     grid_scattering_vertex,
     lit_interval,
+    mis_weight,
+    sample_density,
     power_heuristic,
     scatter_density,
     scattering_vertex,
@@ -71,6 +75,7 @@ from .integrator import (
 from .lights import (
     LightSample,
     cone_factor,
+    first_visible_light,
     direction_to_light,
     distant_radiance_seen,
     dome_light_pdf,
@@ -102,7 +107,7 @@ from .render_kernel import distance_choice
 from .rgb import all_finite, max3, mean3
 from .rng import skip_draws, uniform, uniform3
 from .scattering import medium_params
-from .surface import cosine_direction, lambert_cosine, shading_normal, surface_albedo, surface_emission
+from .surface import bsdf_at, cosine_direction, is_layered, lambert_cosine, mapped_normal, shading_normal, surface_albedo, surface_emission
 
 wp.set_module_options({"enable_backward": False})
 
@@ -596,6 +601,19 @@ def direct_at_medium_g(
 
 
 @wp.func
+def surface_shadow_ray(scene: wp.ref[SceneData], x: wp.vec3, n: wp.vec3, ls: wp.ref[LightSample], d: wp.vec3, dist: float):
+    """(start, direction, distance) of ``integrator.surface_shadow``'s ray: from x offset along n, aimed at the light point."""
+    start = offset_along(scene, x, n)
+    shadow_d = d
+    shadow_dist = dist
+    if dist < FLOAT_INF:
+        to_light = ls.position - start
+        shadow_dist = wp.length(to_light)
+        shadow_d = to_light / shadow_dist
+    return start, shadow_d, shadow_dist
+
+
+@wp.func
 def direct_at_surface_g(
     scene: wp.ref[SceneData],
     grads: wp.ref[GradientData],
@@ -618,13 +636,7 @@ def direct_at_surface_g(
     cos_s = lambert_cosine(n, ns, d)
     if cos_s <= 0.0 or geometry <= 0.0:
         return zero
-    start = offset_along(scene, x, n)
-    shadow_d = d
-    shadow_dist = dist
-    if dist < FLOAT_INF:
-        to_light = ls.position - start
-        shadow_dist = wp.length(to_light)
-        shadow_d = to_light / shadow_dist
+    start, shadow_d, shadow_dist = surface_shadow_ray(scene, x, n, ls, d, dist)
     replay = rng
     tr = shadow_transmittance_g(scene, grads, start, medium, shadow_d, shadow_dist, zero, False, rng)
     weight = geometry * cos_s * INV_PI / pick
@@ -637,6 +649,159 @@ def direct_at_surface_g(
         if not is_zero(ae):
             shadow_transmittance_g(scene, grads, start, medium, shadow_d, shadow_dist, ae, True, replay)
     return value
+
+
+@wp.func
+def direct_at_layered_g(
+    scene: wp.ref[SceneData],
+    grads: wp.ref[GradientData],
+    x: wp.vec3,
+    n: wp.vec3,
+    ns: wp.vec3,
+    wo: wp.vec3,
+    b: wp.ref[Bsdf],
+    medium: wp.int32,
+    mis: wp.bool,
+    u: wp.vec3,
+    adj: wp.vec3,
+    scatter: wp.bool,
+    rng: wp.ref[wp.uint32],
+) -> wp.vec3:
+    """``integrator.direct_at_layered``; with ``scatter`` its gradient (the BSDF is not a parameter)."""
+    zero = wp.vec3(0.0, 0.0, 0.0)
+    if scene.light_count == 0:
+        return zero
+    index, ls, d, dist, geometry, pick, dome = light_seen_from_g(scene, x, u)
+    if geometry <= 0.0:
+        return zero
+    f = eval_bsdf(scene.ggx_albedo, b, n, ns, wo, d)
+    if not (max3(f) > 0.0):
+        return zero
+    start, shadow_d, shadow_dist = surface_shadow_ray(scene, x, n, ls, d, dist)
+    replay = rng
+    tr = shadow_transmittance_g(scene, grads, start, medium, shadow_d, shadow_dist, zero, False, rng)
+    weight = geometry / pick
+    if mis:
+        p_light = sample_density(scene, u[0], ls, x, d, dist)
+        if p_light > 0.0:
+            weight = weight * power_heuristic(p_light, pdf_bsdf(scene.ggx_albedo, b, n, ns, wo, d))
+    value = wp.cw_mul(wp.cw_mul(tr, ls.radiance), f) * weight
+    if scatter:
+        add_radiance_gradient(scene, grads, index, wp.cw_mul(wp.cw_mul(adj, tr), f) * weight)
+        ae = wp.cw_mul(adj, value)
+        if not is_zero(ae):
+            shadow_transmittance_g(scene, grads, start, medium, shadow_d, shadow_dist, ae, True, replay)
+    return value
+
+
+@wp.func
+def emitter_seen_g(
+    scene: wp.ref[SceneData],
+    grads: wp.ref[GradientData],
+    x: wp.vec3,
+    n: wp.vec3,
+    s: wp.ref[BsdfSample],
+    medium: wp.int32,
+    adj: wp.vec3,
+    value: wp.vec3,
+    scatter: wp.bool,
+    rng: wp.ref[wp.uint32],
+) -> wp.vec3:
+    """``integrator.emitter_seen``; with ``scatter`` (a replay, ``value`` its primal run's result) its gradient:
+    every transmittance on the way multiplies the whole value, and the light met gets its radiance's."""
+    zero = wp.vec3(0.0, 0.0, 0.0)
+    ae = wp.cw_mul(adj, value)
+    d = s.direction
+    side = wp.where(wp.dot(d, n) >= 0.0, n, -n)
+    o = offset_along(scene, x, side)
+    tr = wp.vec3(1.0, 1.0, 1.0)
+    walk = walk_begin(o, d, 0.0, FLOAT_INF, medium, 0)
+    for crossing in range(MAX_CROSSINGS):
+        seg, walk = walk_next_segment(scene, walk)
+        seen = first_visible_light(scene, seg.start, d, seg.t1 - seg.start_t)
+        index = int(seen[1])
+        if index >= 0:
+            t = seg.start_t + seen[0]
+            tr = wp.cw_mul(tr, transmittance_g(scene, grads, seg.medium, o, d, seg.t0, t, t - seg.t0, ae, scatter, rng))
+            light = scene.lights[index]
+            shaping = cone_factor(light.spot_axis, light.cone_angle, light.cone_start, -d)
+            weight = mis_weight(scene, s, index, x, d, t)
+            if scatter:
+                add_radiance_gradient(scene, grads, index, wp.cw_mul(wp.cw_mul(adj, tr), s.weight) * (shaping * weight))
+            return wp.cw_mul(wp.cw_mul(tr, light.radiance * shaping), s.weight) * weight
+        if seg.kind == SEGMENT_ESCAPE:
+            tr = wp.cw_mul(tr, transmittance_g(scene, grads, seg.medium, o, d, seg.t0, FLOAT_INF, FLOAT_INF, ae, scatter, rng))
+            if not (max3(tr) > 0.0):
+                return zero
+            total = zero
+            if scene.dome.present != 0:
+                dome_le = dome_radiance(scene.dome, scene.textures, scene.texels, d)
+                total = total + dome_le * mis_weight(scene, s, scene.dome.light_index, x, d, FLOAT_INF)
+            for i in range(scene.light_count):
+                light = scene.lights[i]
+                if light.kind == LIGHT_DISTANT and light.cos_half_angle < 1.0:
+                    if wp.dot(-light.normal, d) >= light.cos_half_angle:
+                        weight = mis_weight(scene, s, i, x, d, FLOAT_INF)
+                        total = total + light.radiance * weight
+                        if scatter:
+                            wp.atomic_add(grads.d_radiance, i, wp.cw_mul(wp.cw_mul(adj, tr), s.weight) * weight)
+            return wp.cw_mul(wp.cw_mul(tr, total), s.weight)
+        tr = wp.cw_mul(tr, transmittance_g(scene, grads, seg.medium, o, d, seg.t0, seg.t1, seg.gap + seg.reach, ae, scatter, rng))
+        if seg.kind == SEGMENT_SURFACE:
+            index = scene.tri_light[seg.hit.face]
+            if seg.hit.front == 0 or index < 0:
+                return zero
+            le = surface_emission(scene, seg.hit.face, seg.hit.u, seg.hit.v)
+            return wp.cw_mul(wp.cw_mul(tr, le), s.weight) * mis_weight(scene, s, index, x, d, seg.t1)
+    return zero
+
+
+@wp.func
+def emitter_seen_with_g(
+    scene: wp.ref[SceneData],
+    grads: wp.ref[GradientData],
+    x: wp.vec3,
+    n: wp.vec3,
+    s: wp.ref[BsdfSample],
+    medium: wp.int32,
+    adj: wp.vec3,
+    scatter: wp.bool,
+    rng: wp.ref[wp.uint32],
+) -> wp.vec3:
+    """``emitter_seen_g`` run for its value and, with ``scatter``, replayed from a copy of the random state for its gradient."""
+    zero = wp.vec3(0.0, 0.0, 0.0)
+    replay = rng
+    value = emitter_seen_g(scene, grads, x, n, s, medium, zero, zero, False, rng)
+    if scatter and not is_zero(value):
+        emitter_seen_g(scene, grads, x, n, s, medium, adj, value, True, replay)
+    return value
+
+
+@wp.func
+def shade_camera_hit_g(
+    scene: wp.ref[SceneData], grads: wp.ref[GradientData], seg: wp.ref[MediumSegment], d: wp.vec3, u: wp.vec3, adj: wp.vec3, scatter: wp.bool, rng: wp.ref[wp.uint32]
+) -> wp.vec3:
+    """``integrator.shade_camera_hit``'s emission and direct light (without the throughput before the hit, which
+    ``adj`` holds); with ``scatter`` its gradient. Layered surfaces as there: NEE alone where broad without a dome, else MIS."""
+    h = seg.hit
+    radiance = wp.vec3(0.0, 0.0, 0.0)
+    if h.front != 0:
+        radiance = surface_emission(scene, h.face, h.u, h.v)
+    albedo = surface_albedo(scene, h.face, h.u, h.v)
+    n = facing_normal(h)
+    ns = shading_normal(scene, h.face, h.u, h.v, n)
+    if not is_layered(scene, h.face):
+        return radiance + direct_at_surface_g(scene, grads, seg.end_point, n, ns, albedo, seg.medium, False, u, adj, scatter, rng)
+    ns = mapped_normal(scene, h.face, h.u, h.v, ns, n)
+    b = bsdf_at(scene, h.face, h.u, h.v, albedo, h.front)
+    wo = -d
+    mis = scene.dome.present != 0 or not is_broad(b)
+    direct = direct_at_layered_g(scene, grads, seg.end_point, n, ns, wo, b, seg.medium, mis, u, adj, scatter, rng)
+    if mis:
+        s = sample_bsdf(scene.ggx_albedo, b, n, ns, wo, uniform3(rng))
+        if s.lobe != LOBE_NONE:
+            direct = direct + emitter_seen_with_g(scene, grads, seg.end_point, n, s, seg.medium, adj, scatter, rng)
+    return radiance + direct
 
 
 # ---------------------------------------------------------------------------
@@ -812,23 +977,36 @@ def continue_path_g(
         u1 = uniform(rng)
         u2 = uniform(rng)
         d = wp.vec3()
+        layered = v.kind == VERTEX_SURFACE and is_layered(scene, v.face)
         if v.kind == VERTEX_MEDIUM:
             g = scene.media[v.medium].g
             d = ws.hg_sample(v.direction, g, u1, u2)
             if scatter:
                 # HG sampling's weight is rho / pdf with the pdf held: its gradient is rho's
                 wp.atomic_add(grads.d_g, v.medium, sum3(left) * hg_dlog_g(wp.dot(d, v.direction), g))
-        else:
+        elif not layered:
             d = cosine_direction(v.shading, u1, u2)
             beta = wp.cw_mul(beta, v.albedo)
             cos_s = wp.dot(v.shading, d)
             if not (v.shading[0] == v.normal[0] and v.shading[1] == v.normal[1] and v.shading[2] == v.normal[2]):
                 beta = beta * wp.where(cos_s > 0.0, lambert_cosine(v.normal, v.shading, d) / cos_s, 0.0)
             origin = offset_along(scene, v.position, v.normal)
+        else:
+            b = bsdf_at(scene, v.face, v.bu, v.bv, v.albedo, v.front)
+            s = sample_bsdf(scene.ggx_albedo, b, v.normal, v.shading, -v.direction, wp.vec3(uniform(rng), u1, u2))
+            if s.lobe == LOBE_NONE:
+                break
+            if depth > 2:
+                seen = wp.cw_mul(beta, emitter_seen_with_g(scene, grads, v.position, v.normal, s, v.medium, wp.cw_mul(w, beta), scatter, rng))
+                total = total + seen
+                left = left - wp.cw_mul(w, seen)  # the BSDF ray's emitter is not after the flight
+            d = s.direction
+            beta = wp.cw_mul(beta, s.weight)
+            origin = offset_along(scene, v.position, wp.where(wp.dot(d, v.normal) >= 0.0, v.normal, -v.normal))
         nxt = free_flight_g(scene, grads, origin, d, v.medium, left, wp.cw_mul(w, beta), scatter, rng)
         total = total + wp.cw_mul(beta, nxt.emitted)
         if nxt.kind == VERTEX_ESCAPED:
-            if depth > 2 and scene.dome.present != 0:
+            if depth > 2 and scene.dome.present != 0 and not layered:
                 seen = wp.cw_mul(wp.cw_mul(beta, nxt.weight), dome_radiance(scene.dome, scene.textures, scene.texels, d))
                 total = total + seen * power_heuristic(scatter_density(scene, v, d), dome_light_pdf(scene, v.position, d))
             break
@@ -837,9 +1015,14 @@ def continue_path_g(
         if nxt.kind == VERTEX_MEDIUM:
             direct = direct_at_medium_g(scene, grads, nxt.position, nxt.medium, -d, mis, wp.cw_mul(w, beta), scatter, rng)
             total = total + wp.cw_mul(beta, direct)
-        else:
+        elif not is_layered(scene, nxt.face):
             u = uniform3(rng)
             direct = direct_at_surface_g(scene, grads, nxt.position, nxt.normal, nxt.shading, nxt.albedo, nxt.medium, mis, u, wp.cw_mul(w, beta), scatter, rng)
+            total = total + wp.cw_mul(beta, direct)
+        else:
+            u = uniform3(rng)
+            b = bsdf_at(scene, nxt.face, nxt.bu, nxt.bv, nxt.albedo, nxt.front)
+            direct = direct_at_layered_g(scene, grads, nxt.position, nxt.normal, nxt.shading, -d, b, nxt.medium, mis, u, wp.cw_mul(w, beta), scatter, rng)
             total = total + wp.cw_mul(beta, direct)
         if depth >= 3:
             survive = wp.clamp(max3(beta), ROULETTE_MIN_SURVIVAL, ROULETTE_MAX_SURVIVAL)
@@ -975,14 +1158,7 @@ def camera_sample_g(
             u_hit = hit_numbers
             if sobol == 0:
                 u_hit = uniform3(rng)
-            h = seg.hit
-            if h.front != 0:
-                radiance = radiance + wp.cw_mul(beta, surface_emission(scene, h.face, h.u, h.v))
-            albedo = surface_albedo(scene, h.face, h.u, h.v)
-            n = facing_normal(h)
-            ns = shading_normal(scene, h.face, h.u, h.v, n)
-            direct = direct_at_surface_g(scene, grads, seg.end_point, n, ns, albedo, seg.medium, False, u_hit, wp.cw_mul(w, beta), scatter, rng)
-            radiance = radiance + wp.cw_mul(beta, direct)
+            radiance = radiance + wp.cw_mul(beta, shade_camera_hit_g(scene, grads, seg, d, u_hit, wp.cw_mul(w, beta), scatter, rng))
             if track:
                 first = surface_vertex(scene, seg, d, flight_tr)
                 first.weight = wp.cw_mul(first.weight, grid_w)
