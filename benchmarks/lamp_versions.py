@@ -47,6 +47,8 @@ STAGES = {
     "smoke_plume": os.path.join(ROOT, "scenes", "smoke_plume.usda"),
     "cloud_sun": os.path.join(ROOT, "scenes", "cloud_sun.usda"),
     "lamp_through_fog": os.path.join(ROOT, "scenes", "lamp_through_fog.usda"),
+    "vdb_smoke_lamp": os.path.join(HERE, "stages", "vdb_smoke_lamp.usda"),
+    "wdas_cloud": os.path.join(ROOT, "scenes", "wdas_cloud.usda"),
 }
 RELMSE_STAGES = ("fog_lamp_60", "anisotropic_fog", "foggy_room")
 RELMSE_TARGET = 0.6

@@ -14,7 +14,7 @@ from scipy.ndimage import map_coordinates
 from warpmedia.io.vdb import DenseGrid
 from warpmedia.device.grids import grid_device, majorant_grid, minorant_grid
 from warpmedia.device.structs import GridDevice
-from warpmedia.kernels.grid import DEBIAS_MAX_ORDER, DEBIAS_RATIO, debias_order, grid_density, grid_flight, grid_transmittance, segment_control_depth
+from warpmedia.kernels.grid import DEBIAS_MAX_ORDER, DEBIAS_RATIO, RATIO_TRACKING_ROULETTE, debias_order, grid_density, grid_flight, grid_transmittance, segment_control_depth
 from warpmedia.scene import GridMedium
 
 wp.config.quiet = True
@@ -154,6 +154,28 @@ def test_the_transmittance_estimate_is_unbiased(device):
         assert expected.min() > 1e-3 and expected.max() < 0.999  # the ray sees the medium
         se = est.std(axis=0) / np.sqrt(n)
         assert np.all(np.abs(est.mean(axis=0) - expected) <= 4 * se + 1e-6), (k, est.mean(axis=0), expected, se)
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_a_deep_transmittance_stays_unbiased_with_a_bounded_weight(device):
+    """Optical depths of 10 to 16 (T 1e-5 to 1e-7), where Russian roulette decides: the mean within 4 SE,
+    no estimate above RATIO_TRACKING_ROULETTE (a survivor is set back to it, not to 1), and a relative
+    variance near threshold / T - 1 (with survival m and survivors at 1 it would be near 1 / T)."""
+    m = medium(smooth_grid(), sigma_a=(1.0, 2.0, 3.0), sigma_s=(4.0, 4.0, 4.0))
+    g, maj, vol = grid_device(m, device)
+    n = 1_000_000
+    o, d, t0, t1 = RAYS[0]
+    d = unit(d)
+    out = wp.zeros(n, dtype=wp.vec3, device=device)
+    wp.launch(transmittance_kernel, n, inputs=[g, maj, wp.vec3(*o), wp.vec3(*d), t0, t1, 5, out], device=device)
+    est = out.numpy().astype(np.float64)
+    expected = np.exp(-m.sigma_t * reference_depth(m, o, d, t0, t1))
+    assert expected.max() < 0.2 * RATIO_TRACKING_ROULETTE  # the roulette's region
+    se = est.std(axis=0) / np.sqrt(n)
+    assert np.all(np.abs(est.mean(axis=0) - expected) <= 4 * se), (est.mean(axis=0), expected, se)
+    assert est.max() <= RATIO_TRACKING_ROULETTE * (1 + 1e-5)
+    rel_var = est[:, 0].var() / expected[0] ** 2
+    assert rel_var <= 1.5 * RATIO_TRACKING_ROULETTE / expected[0], rel_var
 
 
 @pytest.mark.parametrize("device", DEVICES)

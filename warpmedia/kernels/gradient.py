@@ -49,6 +49,7 @@ from .grid import (
     grid_emitted,
     majorant_begin,
     majorant_next,
+    roulette_survival,
     segment_control_depth,
     to_box,
 )
@@ -253,9 +254,10 @@ def grid_transmittance_g(
             m = max3(tr)
             if m < RATIO_TRACKING_ROULETTE:
                 # Russian roulette, its survival held: a path it ends has no value and no gradient
-                if m <= 0.0 or uniform(rng) >= m:
+                survive = roulette_survival(m)
+                if m <= 0.0 or uniform(rng) >= survive:
                     return wp.vec3(0.0, 0.0, 0.0)
-                tr = tr / m
+                tr = tr / survive
     if scatter:
         wp.atomic_add(grads.d_sigma_t, medium, wp.cw_mul(adj, d_st))
     return tr
@@ -328,10 +330,11 @@ def grid_emission_g(
                 t = t - wp.log(1.0 - uniform(rng)) / rate
             m = max3(weight)
             if m < RATIO_TRACKING_ROULETTE:
-                if m <= 0.0 or uniform(rng) >= m:
+                survive = roulette_survival(m)
+                if m <= 0.0 or uniform(rng) >= survive:
                     alive = wp.bool(False)
                 else:
-                    weight = weight / m
+                    weight = weight / survive
     if scatter:
         wp.atomic_add(grads.d_sigma_t, medium, d_st)
     return gathered

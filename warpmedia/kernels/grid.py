@@ -40,7 +40,7 @@ wp.set_module_options({"enable_backward": False})
 
 # a transmittance estimate goes on by Russian roulette (survival = its largest channel) once every
 # channel is below this
-RATIO_TRACKING_ROULETTE = wp.constant(0.1)
+RATIO_TRACKING_ROULETTE = wp.constant(0.0001)
 # floats per majorant block in SceneData.majorants: (max, min, mean) density, the largest emitted luminance
 BLOCK_STRIDE = wp.constant(BLOCK_FLOATS)
 # an emitting block is crossed with at least this many points (on average) by the emission estimate
@@ -255,6 +255,12 @@ def marched_transmittance(g: wp.ref[GridDevice], o: wp.vec3, d: wp.vec3, s0: flo
 
 
 @wp.func
+def roulette_survival(m: float) -> float:
+    """The survival probability of a transmittance estimate whose largest channel m fell below RATIO_TRACKING_ROULETTE."""
+    return wp.min(m / RATIO_TRACKING_ROULETTE, 1.0)
+
+
+@wp.func
 def grid_transmittance(
     g: wp.ref[GridDevice], majorants: wp.array(dtype=wp.float32), o: wp.vec3, d: wp.vec3, t0: float, t1: float, rng: wp.ref[wp.uint32]
 ) -> wp.vec3:
@@ -279,9 +285,10 @@ def grid_transmittance(
                 tr = wp.cw_mul(tr, optical_transmittance(g.sigma_t, dmin * (s1 - s0)))
             m = wp.max(wp.max(wp.abs(tr[0]), wp.abs(tr[1])), wp.abs(tr[2]))
             if m < RATIO_TRACKING_ROULETTE:
-                if m <= 0.0 or uniform(rng) >= m:
+                survive = roulette_survival(m)
+                if m <= 0.0 or uniform(rng) >= survive:
                     return wp.vec3(0.0, 0.0, 0.0)
-                tr = tr / m
+                tr = tr / survive
     return tr
 
 
@@ -327,9 +334,10 @@ def grid_emission(
                 t = t - wp.log(1.0 - uniform(rng)) / rate
             m = max3(weight)
             if m < RATIO_TRACKING_ROULETTE:
-                if m <= 0.0 or uniform(rng) >= m:
+                survive = roulette_survival(m)
+                if m <= 0.0 or uniform(rng) >= survive:
                     return total
-                weight = weight / m
+                weight = weight / survive
     return total
 
 
