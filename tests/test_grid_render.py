@@ -47,6 +47,7 @@ def lit_box_scene(grid):
     lights = [
         wm.rect_light([0.5, 2.0, -0.5], 0.6, 0.4, [-0.3, -1.0, 0.2], radiance=[6.0, 5.0, 4.0]),
         wm.PointLight([-0.1, 0.5, -0.3], [0.8, 0.9, 1.0]),  # inside the box
+        wm.SphereLight([0.15, 0.35, -0.45], 0.08, [4.0, 4.0, 4.0]),  # inside the box: its point drawn after the distance
         wm.DistantLight([0.3, -1.0, -0.4], [1.0, 1.0, 1.0], angle_deg=3.0),
     ]
     return wm.Scene(camera=cam, meshes=[floor, fog_box], lights=lights, media=media, global_medium=0)
@@ -77,6 +78,34 @@ def test_a_constant_grid_renders_like_the_homogeneous_medium(technique, max_dept
     mean, se = seeds_mean_and_error(lit_box_scene(True), range(200, 216), 16, technique=technique, max_depth=max_depth)
     assert_within(mean, ref, np.sqrt(se**2 + ref_se**2), sigmas=4.0, rel=0.0, absolute=1e-6, what=f"{technique}, max_depth {max_depth}")
     assert ref.max() > 0
+
+
+def sphere_lamp_box_scene(grid):
+    """A sphere lamp inside the box of smoke, the only light: in a grid, the distance first, then the point in its cone."""
+    cam = wm.Camera.look_at([0.0, 1.0, 4.0], [0.0, 0.6, 0.0], fov_x_deg=50, resolution=(12, 8))
+    if grid:
+        medium = box_grid(BOX_LO, BOX_HI, (5, 4, 6), name="smoke grid", **SMOKE)
+        box = medium.boundary(0)
+    else:
+        medium = wm.Medium(name="smoke", **SMOKE)
+        box = box_mesh(BOX_LO, BOX_HI, interior_medium=0, name="fog box")
+    lamp = wm.SphereLight([0.15, 0.35, -0.45], 0.08, [20.0, 20.0, 20.0], name="lamp")
+    # a black card hides the lamp itself from the camera, whose pixels' coverage of it would dominate the image's noise
+    card = quad_mesh([0.15, 0.35, -0.3], [0.12, 0, 0], [0, 0.12, 0], albedo=(0.0, 0.0, 0.0), name="card")
+    return wm.Scene(camera=cam, meshes=[box, card], lights=[lamp], media=[medium])
+
+
+@pytest.mark.parametrize("technique", [pytest.param("transmittance", marks=pytest.mark.slow), "fitted_product_adaptive"])
+def test_a_sphere_lamp_in_a_constant_grid_renders_like_the_homogeneous_medium(technique):
+    """Per pixel, and the image's sum, whose standard error (under 1%) lets it see a 4% error in the lamp's weight."""
+    ref, ref_se = seeds_mean_and_error(sphere_lamp_box_scene(False), range(300, 316), 512, technique="fitted_product_adaptive")
+    mean, se = seeds_mean_and_error(sphere_lamp_box_scene(True), range(400, 416), 512, technique=technique)
+    # delta tracking's pixels at the box's silhouette collide rarely: some are all 0 over the seeds, their spread none
+    absolute = 1e-4 if technique == "transmittance" else 1e-6
+    assert_within(mean, ref, np.sqrt(se**2 + ref_se**2), sigmas=4.0, rel=0.0, absolute=absolute, what=technique)
+    total_se = np.sqrt(np.sum(se**2) + np.sum(ref_se**2))
+    assert abs(mean.sum() - ref.sum()) <= 4.0 * total_se, f"{technique}: image sum {mean.sum():.6g} vs {ref.sum():.6g} (se {total_se:.3g})"
+    assert total_se < 0.0125 * ref.sum()
 
 
 # ---------------------------------------------------------------------------

@@ -705,6 +705,14 @@ def near_light_scatter(
 
 
 @wp.func
+def point_after_distance(light: wp.ref[Light]) -> wp.bool:
+    """Whether a camera segment in a grid may draw the light's point after its distance: an area light whose
+    lit interval does not depend on the point (no spot cone clipping it) and whose point needs no texture map."""
+    clipped = light.cone_angle >= 0.0 and light.cone_angle < SPOT_CLIP_MAX_ANGLE
+    return is_area_light(light) and not clipped and not reads_maps(light)
+
+
+@wp.func
 def in_scattered_tracked(
     scene: wp.ref[SceneData], o: wp.vec3, d: wp.vec3, seg: wp.ref[MediumSegment], ls: wp.ref[LightSample], pick: float, t: float, weight: wp.vec3, rng: wp.ref[wp.uint32]
 ) -> wp.vec3:
@@ -908,7 +916,24 @@ def single_scatter(
         if not scattered:
             return zero
         before = transmittance_over(scene, seg.medium, o, d, seg.t0, lit[0], lit[0] - seg.t0, rng)
+        if point_after_distance(light):
+            # the distance did not depend on the point: draw it as next-event estimation does, by solid angle from x
+            ls = sample_light_from(light, o + d * t, u[1], u[2])
         return in_scattered_tracked(scene, o, d, seg, ls, pick, t, wp.cw_mul(before, w), rng)
+    if gi >= 0 and light.kind == LIGHT_SPHERE and point_after_distance(light):
+        # a sphere lamp in a grid: the distance first, from the block sampler toward its centre (point-free), then
+        # the point in its cone from x, so that G / pdf is the cone's solid angle (near_light_scatter's second order)
+        virtual = ls
+        virtual.position = light.position
+        virtual.normal = wp.vec3(0.0, 0.0, 0.0)
+        dv = sample_grid_distance(scene, gi, index, o, d, lit[0], lit[1], virtual, params, seg, u[3], sobol, segment_distance)
+        if not (dv.pdf > 0.0):
+            return zero
+        s = ws.sample_sphere_solid_angle(light.position, light.radius, o + d * dv.t, u[1], u[2])
+        if not (s.pdf > 0.0):
+            return zero  # x on or inside the sphere, whose outward emission it does not see
+        point = from_solid_angle(ls, s)
+        return in_scattered(scene, o, d, seg, point, pick, dv.t, s.solid_angle / dv.pdf, rng)
     if gi < 0:
         # near an area light, in a homogeneous medium: the two orders of point and distance by MIS (the block
         # sampler of a grid has no density for a given light point, which the second order's weight needs)
