@@ -49,6 +49,7 @@ STAGES = {
     "lamp_through_fog": os.path.join(ROOT, "scenes", "lamp_through_fog.usda"),
     "vdb_smoke_lamp": os.path.join(HERE, "stages", "vdb_smoke_lamp.usda"),
     "wdas_cloud": os.path.join(ROOT, "scenes", "wdas_cloud.usda"),
+    "houdini_smoke": os.path.join(ROOT, "scenes", "houdini_smoke.usda"),
 }
 RELMSE_STAGES = ("fog_lamp_60", "anisotropic_fog", "foggy_room")
 RELMSE_TARGET = 0.6
