@@ -124,14 +124,20 @@ def variance_at_equal_time(name, resolution, budget, seeds, threads):
         r.gradient(d_image, params, spp=4, seed=3)
         per_spp = (time.perf_counter() - t) / 4
         spp = max(1, int(round(budget / per_spp)))
+        t = time.perf_counter()
         grads = [r.gradient(d_image, params, spp=spp, seed=1000 + s) for s in range(seeds)]
-        stats[technique] = (spp, {p: np.array([np.ravel(g[p]) for g in grads]) for p in params})
+        seconds = (time.perf_counter() - t) / seeds
+        stats[technique] = (spp, {p: np.array([np.ravel(g[p]) for g in grads]) for p in params}, seconds)
         r.close()
+    # the spp came from one short timing; the seconds the seeds took correct the ratio to equal time
+    time_ratio = stats["fitted_product_adaptive"][2] / stats["transmittance"][2]
     for p in stats["transmittance"][1]:
         a, b = stats["fitted_product_adaptive"][1][p], stats["transmittance"][1][p]
-        # one number per parameter: its components' variances summed (a grid: all its voxels)
-        out[p] = (float(a.var(axis=0, ddof=1).sum() / b.var(axis=0, ddof=1).sum()), float(np.abs(a.mean(axis=0)).sum()), float(np.abs(b.mean(axis=0)).sum()))
-    return out, stats["fitted_product_adaptive"][0], stats["transmittance"][0]
+        # one number per parameter: its components' variances summed (a grid: all its voxels), times the time ratio
+        ratio = float(a.var(axis=0, ddof=1).sum() / b.var(axis=0, ddof=1).sum()) * time_ratio
+        out[p] = (ratio, float(np.abs(a.mean(axis=0)).sum()), float(np.abs(b.mean(axis=0)).sum()))
+    seconds = (stats["fitted_product_adaptive"][2], stats["transmittance"][2])
+    return out, stats["fitted_product_adaptive"][0], stats["transmittance"][0], seconds
 
 
 def fog_fit(quick, threads):
@@ -165,17 +171,18 @@ def report(results, quick, threads):
     lines.append("## 2. Variance at equal time: the default technique against free flight")
     lines.append("")
     lines.append("The gradient of the relative L2 between the scene at 0.8x its coefficients and its own image, over independent seeds,")
-    lines.append("each technique with the spp that takes the same time. Ratio: the default's variance over free flight's (a grid: summed over its voxels).")
+    lines.append("each technique with the spp that one short timing says takes 1 s. Ratio: the default's variance times its seconds per gradient over free flight's")
+    lines.append("(a grid: variances summed over its voxels), the seconds measured over all the seeds: the variance ratio at equal time.")
     lines.append("")
     lines.append(f"Both differentiate the same dL/dI (from the default technique's images). {results['seeds']} seeds each; the interval is")
     lines.append("the 95% one of a ratio of two sample variances (F distribution; for a grid's sum over voxels only a guide).")
     lines.append("")
-    lines.append("| scene | parameter | spp default / free flight | mean gradient (absolute; a grid: summed), default / free flight | variance ratio | 95% interval | load |")
-    lines.append("|---|---|---|---|---|---|---|")
-    for name, (ratios, spp_a, spp_b, load) in results["variance"].items():
+    lines.append("| scene | parameter | spp default / free flight | seconds per gradient, default / free flight | mean gradient (absolute; a grid: summed), default / free flight | variance x time ratio | 95% interval | load |")
+    lines.append("|---|---|---|---|---|---|---|---|")
+    for name, (ratios, spp_a, spp_b, (sec_a, sec_b), load) in results["variance"].items():
         for p, (ratio, mean_a, mean_b) in ratios.items():
             lo, hi = ratio_interval(ratio, results["seeds"])
-            lines.append(f"| {name} | `{p}` | {spp_a} / {spp_b} | {mean_a:.4g} / {mean_b:.4g} | {ratio:.3f} | {lo:.3f} to {hi:.3f} | {load:.1f} |")
+            lines.append(f"| {name} | `{p}` | {spp_a} / {spp_b} | {sec_a:.3f} / {sec_b:.3f} | {mean_a:.4g} / {mean_b:.4g} | {ratio:.3f} | {lo:.3f} to {hi:.3f} | {load:.1f} |")
     lines.append("")
     lines.append("The target is at most 0.3x on the lamp in fog.")
     lines.append("")
@@ -214,8 +221,8 @@ def main(argv=None):
         results["cost"][name] = (f, b, load_average())
         print(f"cost {name}: forward {f * 1e6:.2f} us, gradient {b * 1e6:.2f} us per sample ({b / f:.2f}x)")
     for name in ("fog", "smoke"):
-        ratios, spp_a, spp_b = variance_at_equal_time(name, (24, 18) if quick else (80, 60), 0.05 if quick else 1.0, results["seeds"], args.threads)
-        results["variance"][name] = (ratios, spp_a, spp_b, load_average())
+        ratios, spp_a, spp_b, seconds = variance_at_equal_time(name, (24, 18) if quick else (80, 60), 0.05 if quick else 1.0, results["seeds"], args.threads)
+        results["variance"][name] = (ratios, spp_a, spp_b, seconds, load_average())
         for p, (ratio, _, _) in ratios.items():
             print(f"variance {name} {p}: default / free flight {ratio:.3f} (spp {spp_a} / {spp_b})")
     history, truth, final = fog_fit(quick, args.threads)
