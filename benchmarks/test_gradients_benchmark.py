@@ -12,8 +12,8 @@ def test_gradient_benchmarks(full, results_dir):
     assert "## 1. The cost of a gradient pass" in text and "## 3. The fog fit" in text
     for name, (forward, backward, _) in results["cost"].items():
         assert forward > 0 and backward > 0
-    for name, (ratios, spp_a, spp_b, _) in results["variance"].items():
-        assert spp_a >= 1 and spp_b >= 1 and all(r > 0 for r, _, _ in ratios.values())
+    for name, (ratios, spp_a, spp_b, seconds, _) in results["variance"].items():
+        assert spp_a >= 1 and spp_b >= 1 and all(s > 0 for s in seconds) and all(r > 0 for r, _, _ in ratios.values())
     history, truth, final, _ = results["fit"]
     assert history[-1][1] < history[0][1]  # the fit's loss goes down, even in four steps
     if full:
