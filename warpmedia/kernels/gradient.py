@@ -617,6 +617,37 @@ def surface_shadow_ray(scene: wp.ref[SceneData], x: wp.vec3, n: wp.vec3, ls: wp.
 
 
 @wp.func
+def light_through_shadow_g(
+    scene: wp.ref[SceneData],
+    grads: wp.ref[GradientData],
+    index: int,
+    ls: wp.ref[LightSample],
+    x: wp.vec3,
+    n: wp.vec3,
+    d: wp.vec3,
+    dist: float,
+    medium: wp.int32,
+    factor: wp.vec3,
+    adj: wp.vec3,
+    scatter: wp.bool,
+    rng: wp.ref[wp.uint32],
+) -> wp.vec3:
+    """A surface's next-event estimate, its shadow transmittance x the light's radiance x ``factor`` (the
+    surface's reflectance times G / pdf and MIS); with ``scatter`` the gradients of the radiance and the shadow."""
+    zero = wp.vec3(0.0, 0.0, 0.0)
+    start, shadow_d, shadow_dist = surface_shadow_ray(scene, x, n, ls, d, dist)
+    replay = rng
+    tr = shadow_transmittance_g(scene, grads, start, medium, shadow_d, shadow_dist, zero, False, rng)
+    value = wp.cw_mul(wp.cw_mul(tr, ls.radiance), factor)
+    if scatter:
+        add_radiance_gradient(scene, grads, index, wp.cw_mul(wp.cw_mul(adj, tr), factor))
+        ae = wp.cw_mul(adj, value)
+        if not is_zero(ae):
+            shadow_transmittance_g(scene, grads, start, medium, shadow_d, shadow_dist, ae, True, replay)
+    return value
+
+
+@wp.func
 def direct_at_surface_g(
     scene: wp.ref[SceneData],
     grads: wp.ref[GradientData],
@@ -639,19 +670,10 @@ def direct_at_surface_g(
     cos_s = lambert_cosine(n, ns, d)
     if cos_s <= 0.0 or geometry <= 0.0:
         return zero
-    start, shadow_d, shadow_dist = surface_shadow_ray(scene, x, n, ls, d, dist)
-    replay = rng
-    tr = shadow_transmittance_g(scene, grads, start, medium, shadow_d, shadow_dist, zero, False, rng)
     weight = geometry * cos_s * INV_PI / pick
     if mis and dome:
         weight = weight * power_heuristic(ls.pdf * pick, wp.max(wp.dot(ns, d), 0.0) * INV_PI)
-    value = wp.cw_mul(wp.cw_mul(tr, ls.radiance), albedo) * weight
-    if scatter:
-        add_radiance_gradient(scene, grads, index, wp.cw_mul(wp.cw_mul(adj, tr), albedo) * weight)
-        ae = wp.cw_mul(adj, value)
-        if not is_zero(ae):
-            shadow_transmittance_g(scene, grads, start, medium, shadow_d, shadow_dist, ae, True, replay)
-    return value
+    return light_through_shadow_g(scene, grads, index, ls, x, n, d, dist, medium, albedo * weight, adj, scatter, rng)
 
 
 @wp.func
@@ -680,21 +702,12 @@ def direct_at_layered_g(
     f = eval_bsdf(scene.ggx_albedo, b, n, ns, wo, d)
     if not (max3(f) > 0.0):
         return zero
-    start, shadow_d, shadow_dist = surface_shadow_ray(scene, x, n, ls, d, dist)
-    replay = rng
-    tr = shadow_transmittance_g(scene, grads, start, medium, shadow_d, shadow_dist, zero, False, rng)
     weight = geometry / pick
     if mis:
         p_light = sample_density(scene, u[0], ls, x, d, dist)
         if p_light > 0.0:
             weight = weight * power_heuristic(p_light, pdf_bsdf(scene.ggx_albedo, b, n, ns, wo, d))
-    value = wp.cw_mul(wp.cw_mul(tr, ls.radiance), f) * weight
-    if scatter:
-        add_radiance_gradient(scene, grads, index, wp.cw_mul(wp.cw_mul(adj, tr), f) * weight)
-        ae = wp.cw_mul(adj, value)
-        if not is_zero(ae):
-            shadow_transmittance_g(scene, grads, start, medium, shadow_d, shadow_dist, ae, True, replay)
-    return value
+    return light_through_shadow_g(scene, grads, index, ls, x, n, d, dist, medium, f * weight, adj, scatter, rng)
 
 
 @wp.func

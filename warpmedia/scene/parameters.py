@@ -145,20 +145,34 @@ class LightInput:
         return (-np.inf, np.inf) if self.field == "exposure" else (0.0, np.inf)
 
 
-@dataclass
-class DensityField:
-    """The density grid of ``scene.media[medium]`` (a GridMedium): its voxels, shaped like the grid."""
-
-    path: str
-    medium: int
+class GridField:
+    """A parameter that is a trainable grid's voxels (each >= 0), shaped like the grid; subclasses say which grid."""
 
     @property
     def shape(self):
         return None  # the grid's own
 
+    def assign(self, scene, value):
+        self.check_trainable(scene)
+        grid = self.grid(scene)
+        a = np.asarray(value, dtype=np.float64)
+        if a.shape != grid.values.shape or not np.all(np.isfinite(a)) or np.any(a < 0):
+            raise ParameterError(f"{self.path}: needs finite values >= 0 of shape {grid.values.shape}")
+        grid.values = a.astype(np.float32)
+
+    def bounds(self):
+        return (0.0, np.inf)
+
+
+@dataclass
+class DensityField(GridField):
+    """The density grid of ``scene.media[medium]`` (a GridMedium): its voxels, shaped like the grid."""
+
+    path: str
+    medium: int
+
     def grid(self, scene):
-        m = scene.media[self.medium]
-        return m.density
+        return scene.media[self.medium].density
 
     def value(self, scene):
         return self.grid(scene).values.astype(np.float64).copy()
@@ -169,19 +183,8 @@ class DensityField:
             where = f" read from {grid.path}" if grid.path else ""
             raise ParameterError(f"{self.path}: the density grid{where} is not trainable: make it so with warpmedia.trainable_density(scene, {self.path!r})")
 
-    def assign(self, scene, value):
-        self.check_trainable(scene)
-        grid = self.grid(scene)
-        a = np.asarray(value, dtype=np.float64)
-        if a.shape != grid.values.shape or not np.all(np.isfinite(a)) or np.any(a < 0):
-            raise ParameterError(f"{self.path}: needs finite densities >= 0 of shape {grid.values.shape}")
-        grid.values = a.astype(np.float32)
-
     def gradient(self, grads):
         return grads["density"][self.medium]
-
-    def bounds(self):
-        return (0.0, np.inf)
 
 
 # the emission fields a grid medium can have: GridMedium attribute names
@@ -189,7 +192,7 @@ EMISSION_KINDS = ("emission", "temperature")
 
 
 @dataclass
-class EmissionField:
+class EmissionField(GridField):
     """The ``kind`` field ("emission" or "temperature") of ``scene.media[medium]``: its voxels, shaped like the grid.
 
     The renderer uploads the emitted radiance at the density's voxels, E = emission x emission_color +
@@ -200,10 +203,6 @@ class EmissionField:
     path: str
     medium: int
     kind: str
-
-    @property
-    def shape(self):
-        return None  # the grid's own
 
     def grid(self, scene):
         return getattr(scene.media[self.medium], self.kind)
@@ -223,14 +222,6 @@ class EmissionField:
         if not on_density_lattice(grid, scene.media[self.medium].density):
             raise ParameterError(f"{self.path}: the trainable {self.kind} field no longer lies on the density's voxels: call trainable_emission again")
 
-    def assign(self, scene, value):
-        self.check_trainable(scene)
-        grid = self.grid(scene)
-        a = np.asarray(value, dtype=np.float64)
-        if a.shape != grid.values.shape or not np.all(np.isfinite(a)) or np.any(a < 0):
-            raise ParameterError(f"{self.path}: needs finite values >= 0 of shape {grid.values.shape}")
-        grid.values = a.astype(np.float32)
-
     def gradient(self, grads):
         d_emitted = grads["emitted"][self.medium]
         if self.kind == "emission":
@@ -242,9 +233,6 @@ class EmissionField:
         m = scene.media[self.medium]
         self.colour = np.asarray(m.emission_color, dtype=np.float64)
         self.kelvin = self.grid(scene).values.astype(np.float64) if self.kind == "temperature" else None
-
-    def bounds(self):
-        return (0.0, np.inf)
 
 
 def on_density_lattice(grid, density):
@@ -288,7 +276,7 @@ def default_parameters(scene, taken=()):
     radiance). Names shared by two objects are left out.
     """
     covered_media = {i for b in taken if isinstance(b, MediumInput) for i in b.media}
-    covered_media |= {b.medium for b in taken if isinstance(b, (DensityField, EmissionField))}
+    covered_media |= {b.medium for b in taken if isinstance(b, GridField)}
     covered_lights = {b.light for b in taken if isinstance(b, LightInput)}
     out = {}
     names = [m.name for m in scene.media] + [light.name for light in scene.lights]
@@ -328,7 +316,7 @@ def resolve_parameters(scene, paths):
             hint = f" (parameters of that kind: {', '.join(close)})" if close else f" ({len(known)} parameters; see Renderer.parameter_names())"
             raise ParameterError(f"{path}: the scene has no such parameter{hint}")
         binding = known[path]
-        if isinstance(binding, (DensityField, EmissionField)):
+        if isinstance(binding, GridField):
             binding.check_trainable(scene)
         if isinstance(binding, EmissionField):
             binding.bind(scene)
