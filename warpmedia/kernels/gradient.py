@@ -273,6 +273,16 @@ def block_emits(grads: wp.ref[GradientData], gi: int, g: wp.ref[GridDevice], maj
 
 
 @wp.func
+def tracking_rate(scale: float, dmax: float, floor: float, emits: wp.bool, s0: float, s1: float) -> float:
+    """The backward pass's rate of points over a block [s0, s1]: its bound times 1 + MAJORANT_MARGIN plus the
+    trainable floor (times sigma_t0's largest channel, ``scale``), and EMISSION_POINTS_PER_BLOCK over its length where it emits."""
+    rate = scale * (dmax * (1.0 + MAJORANT_MARGIN) + floor)
+    if emits and s1 > s0:
+        rate = wp.max(rate, EMISSION_POINTS_PER_BLOCK / (s1 - s0))
+    return rate
+
+
+@wp.func
 def grid_emission_g(
     scene: wp.ref[SceneData],
     grads: wp.ref[GradientData],
@@ -308,9 +318,7 @@ def grid_emission_g(
     while alive:
         emits = block_emits(grads, gi, g, scene.majorants, w)
         alive, s0, s1, dmax, dmin, w = majorant_next(g, scene.majorants, w)
-        rate = scale * (dmax * (1.0 + MAJORANT_MARGIN) + floor)
-        if emits and s1 > s0:
-            rate = wp.max(rate, EMISSION_POINTS_PER_BLOCK / (s1 - s0))
+        rate = tracking_rate(scale, dmax, floor, emits, s0, s1)
         if alive and rate > 0.0:
             t = s0 - wp.log(1.0 - uniform(rng)) / rate
             while t < s1:
@@ -381,9 +389,7 @@ def grid_flight_g(
     while alive:
         emits = gather and block_emits(grads, gi, g, scene.majorants, w)
         alive, s0, s1, dmax, dmin, w = majorant_next(g, scene.majorants, w)
-        rate = scale * (dmax * (1.0 + MAJORANT_MARGIN) + floor)
-        if emits and s1 > s0:
-            rate = wp.max(rate, EMISSION_POINTS_PER_BLOCK / (s1 - s0))
+        rate = tracking_rate(scale, dmax, floor, emits, s0, s1)
         if alive and rate > 0.0:
             t = s0 - wp.log(1.0 - uniform(rng)) / rate
             while t < s1:
