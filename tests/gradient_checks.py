@@ -29,6 +29,17 @@ def finite_difference(make_scene, path, direction, h, w, seed, spp, **renderer_k
     return (out[0] - out[1]) / (2.0 * h)
 
 
+def one_sided_difference(make_scene, path, base, direction, h, w, seed, spp, **renderer_kwargs):
+    """(L(v + h u) - L(v)) / h with the forward renderer, seed ``seed`` on both sides: where v may only grow (a density or emission of 0)."""
+    out = []
+    for step in (h, 0.0):
+        r = wm.Renderer(make_scene(), seed=seed, **renderer_kwargs)
+        r.set_parameters({path: np.asarray(base, dtype=np.float64) + step * direction})
+        out.append(loss(r.render(spp=spp), w))
+        r.close()
+    return (out[0] - out[1]) / h
+
+
 def gradient_samples(make_scene, paths, w, seeds, spp, **renderer_kwargs):
     """The backward pass's gradients of ``paths``, one dict per seed."""
     r = wm.Renderer(make_scene(), **renderer_kwargs)

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import warpmedia as wm
-from gradient_checks import check_directional, gradient_samples, loss
+from gradient_checks import check_directional, gradient_samples, loss, one_sided_difference
 from render_reference import pixel_rays, rect_points, single_scatter_open_ray
 from render_scenes import box_mesh, quad_mesh
 from warpmedia.renderer.gradient import l2_loss, relative_l2_loss
@@ -163,10 +163,15 @@ GRID_RNG = np.random.default_rng(3)
 GRID_VALUES = (0.3 + 1.5 * GRID_RNG.random((6, 5, 7))).astype(np.float32)
 
 
-def grid_scene(values=GRID_VALUES):
+def on_smoke_voxels(values, name="density"):
+    """A grid on the smoke's voxels: 0.25 apart from (-0.6, 0, -0.7)."""
+    return wm.DenseGrid.from_voxel_size(values, 0.25, origin=(-0.6, 0.0, -0.7), name=name)
+
+
+def grid_scene(values=GRID_VALUES, **fields):
+    """A box of smoke (a trainable density) over a floor, lit by a point lamp; ``fields``: more GridMedium fields (emission)."""
     cam = wm.Camera.look_at([0.0, 0.5, 3.0], [0.0, 0.5, 0.0], fov_x_deg=40, resolution=(10, 8))
-    grid = wm.DenseGrid.from_voxel_size(values, 0.25, origin=(-0.6, 0.0, -0.7))
-    smoke = wm.GridMedium([0.3, 0.4, 0.5], [1.5, 1.2, 1.0], 0.3, name="smoke", density=grid)
+    smoke = wm.GridMedium([0.3, 0.4, 0.5], [1.5, 1.2, 1.0], 0.3, name="smoke", density=on_smoke_voxels(values), **fields)
     floor = quad_mesh([0, 0, 0], [3, 0, 0], [0, 0, -3], name="floor")
     scene = wm.Scene(camera=cam, meshes=[floor, smoke.boundary(0)], lights=[wm.PointLight([0.8, 1.6, 0.5], [3, 3, 3], name="lamp")], media=[smoke])
     trainable_density(scene, "smoke.field:density")
@@ -201,15 +206,7 @@ def test_empty_voxels_get_their_gradient(device):
     make = lambda: grid_scene(values)  # noqa: E731
     grads = gradient_samples(make, ["smoke.field:density"], w, range(8), 64, device=device)
     g = np.array([np.sum(x["smoke.field:density"] * u) for x in grads])
-    h, f = 0.005, []
-    for s in range(8):
-        out = []
-        for step in (h, 0.0):
-            r = wm.Renderer(make(), seed=s, device=device)
-            r.set_parameters({"smoke.field:density": values.astype(np.float64) + step * u})
-            out.append(loss(r.render(spp=256), w))
-        f.append((out[0] - out[1]) / h)
-    f = np.array(f)
+    f = np.array([one_sided_difference(make, "smoke.field:density", values, u, 0.005, w, s, 256, device=device) for s in range(8)])
     se = np.sqrt(g.var(ddof=1) / 8 + f.var(ddof=1) / 8)
     # one-sided: an O(h) bias besides the noise, a few percent here
     assert abs(g.mean() - f.mean()) <= 4.0 * se + 0.05 * abs(f.mean()), f"{g.mean()} vs {f.mean()} (se {se})"
@@ -227,13 +224,8 @@ EMISSION_PATHS = ("smoke.field:emission", "smoke.field:temperature")
 
 def emitting_grid_scene(emission=EMISSION_VALUES, temperature=KELVIN_VALUES, colour=(1.0, 0.6, 0.3)):
     """grid_scene's smoke with an emission field (times a colour) and a temperature field, both trainable."""
-    cam = wm.Camera.look_at([0.0, 0.5, 3.0], [0.0, 0.5, 0.0], fov_x_deg=40, resolution=(10, 8))
-    on_grid = lambda values, name: wm.DenseGrid.from_voxel_size(values, 0.25, origin=(-0.6, 0.0, -0.7), name=name)  # noqa: E731
-    fields = {"emission": on_grid(emission, "emission") if emission is not None else None, "temperature": on_grid(temperature, "temperature") if temperature is not None else None}
-    smoke = wm.GridMedium([0.3, 0.4, 0.5], [1.5, 1.2, 1.0], 0.3, name="smoke", density=on_grid(GRID_VALUES, "density"), emission_color=colour, **fields)
-    floor = quad_mesh([0, 0, 0], [3, 0, 0], [0, 0, -3], name="floor")
-    scene = wm.Scene(camera=cam, meshes=[floor, smoke.boundary(0)], lights=[wm.PointLight([0.8, 1.6, 0.5], [3, 3, 3], name="lamp")], media=[smoke])
-    trainable_density(scene, "smoke.field:density")
+    fields = {name: None if v is None else on_smoke_voxels(v, name) for name, v in (("emission", emission), ("temperature", temperature))}
+    scene = grid_scene(GRID_VALUES, emission_color=colour, **fields)
     for path in EMISSION_PATHS:
         wm.trainable_emission(scene, path)
     return scene
@@ -270,15 +262,7 @@ def test_an_emission_grown_from_nothing_gets_its_gradient(device):
     u = np.abs(rng.standard_normal(GRID_VALUES.shape))
     grads = gradient_samples(make, ["smoke.field:emission"], w, range(8), 64, device=device)
     g = np.array([np.sum(x["smoke.field:emission"] * u) for x in grads])
-    f = []
-    for s in range(8):
-        out = []
-        for step in (0.05, 0.0):
-            r = wm.Renderer(make(), seed=s, device=device)
-            r.set_parameters({"smoke.field:emission": step * u})
-            out.append(loss(r.render(spp=256), w))
-        f.append((out[0] - out[1]) / 0.05)
-    f = np.array(f)
+    f = np.array([one_sided_difference(make, "smoke.field:emission", np.zeros(GRID_VALUES.shape), u, 0.05, w, s, 256, device=device) for s in range(8)])
     se = np.sqrt(g.var(ddof=1) / 8 + f.var(ddof=1) / 8)
     assert abs(g.mean() - f.mean()) <= 4.0 * se, f"{g.mean()} vs {f.mean()} (se {se})"
     assert g.mean() > 10 * g.std(ddof=1) / np.sqrt(8)

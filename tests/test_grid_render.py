@@ -34,15 +34,18 @@ BOX_LO, BOX_HI = [-0.6, 0.0, -0.8], [0.4, 1.0, 0.2]
 SMOKE = dict(sigma_a=[0.1, 0.1, 0.1], sigma_s=[0.8, 0.6, 0.5], g=0.6)
 
 
+def smoke_box(grid, index):
+    """The box of smoke as ``scene.media[index]``: a constant grid or the homogeneous medium, and its boundary mesh."""
+    if grid:
+        medium = box_grid(BOX_LO, BOX_HI, (5, 4, 6), name="smoke grid", **SMOKE)
+        return medium, medium.boundary(index)
+    return wm.Medium(name="smoke", **SMOKE), box_mesh(BOX_LO, BOX_HI, interior_medium=index, name="fog box")
+
+
 def lit_box_scene(grid):
     cam = wm.Camera.look_at([0.0, 1.0, 4.0], [0.0, 0.6, 0.0], fov_x_deg=50, resolution=(12, 8))
     floor = quad_mesh([0, 0, 0], [3, 0, 0], [0, 0, -3], albedo=(0.6, 0.5, 0.4), name="floor")
-    if grid:
-        medium = box_grid(BOX_LO, BOX_HI, (5, 4, 6), name="smoke grid", **SMOKE)
-        fog_box = medium.boundary(1)
-    else:
-        medium = wm.Medium(name="smoke", **SMOKE)
-        fog_box = box_mesh(BOX_LO, BOX_HI, interior_medium=1, name="fog box")
+    medium, fog_box = smoke_box(grid, 1)
     media = [wm.Medium([0.02, 0.03, 0.04], [0.1, 0.12, 0.15], 0.0, "haze"), medium]
     lights = [
         wm.rect_light([0.5, 2.0, -0.5], 0.6, 0.4, [-0.3, -1.0, 0.2], radiance=[6.0, 5.0, 4.0]),
@@ -83,12 +86,7 @@ def test_a_constant_grid_renders_like_the_homogeneous_medium(technique, max_dept
 def sphere_lamp_box_scene(grid):
     """A sphere lamp inside the box of smoke, the only light: in a grid, the distance first, then the point in its cone."""
     cam = wm.Camera.look_at([0.0, 1.0, 4.0], [0.0, 0.6, 0.0], fov_x_deg=50, resolution=(12, 8))
-    if grid:
-        medium = box_grid(BOX_LO, BOX_HI, (5, 4, 6), name="smoke grid", **SMOKE)
-        box = medium.boundary(0)
-    else:
-        medium = wm.Medium(name="smoke", **SMOKE)
-        box = box_mesh(BOX_LO, BOX_HI, interior_medium=0, name="fog box")
+    medium, box = smoke_box(grid, 0)
     lamp = wm.SphereLight([0.15, 0.35, -0.45], 0.08, [20.0, 20.0, 20.0], name="lamp")
     # a black card hides the lamp itself from the camera, whose pixels' coverage of it would dominate the image's noise
     card = quad_mesh([0.15, 0.35, -0.3], [0.12, 0, 0], [0, 0.12, 0], albedo=(0.0, 0.0, 0.0), name="card")

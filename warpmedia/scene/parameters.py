@@ -344,6 +344,19 @@ def resample_grid(values, shape):
     return out
 
 
+def binding_of(scene, path, kind, what):
+    """The binding of ``path`` if it is a ``kind``; else ParameterError: the scene has no ``what`` of that name."""
+    binding = scene_parameters(scene).get(path)
+    if not isinstance(binding, kind):
+        raise ParameterError(f"{path}: the scene has no {what} of that name")
+    return binding
+
+
+def trainable_on_density(values, density, name):
+    """A trainable grid of ``values`` on ``density``'s voxels (where the backward pass differentiates emission)."""
+    return DenseGrid(np.asarray(values, dtype=np.float32), density.index_origin, density.index_to_world, name=name, trainable=True)
+
+
 def trainable_density(scene, path, resolution=None, values=None):
     """Replace the density grid named ``path`` by a trainable dense grid over the same box, and return it.
 
@@ -351,10 +364,7 @@ def trainable_density(scene, path, resolution=None, values=None):
     (trilinear) to ``resolution`` (an int or three) voxels per axis, or kept at its own.
     The grid's box keeps its corners, so the medium's boundary does not move.
     """
-    known = scene_parameters(scene)
-    binding = known.get(path)
-    if not isinstance(binding, DensityField):
-        raise ParameterError(f"{path}: the scene has no density grid of that name")
+    binding = binding_of(scene, path, DensityField, "density grid")
     medium = scene.media[binding.medium]
     old = medium.density
     if values is not None:
@@ -375,7 +385,7 @@ def trainable_density(scene, path, resolution=None, values=None):
         field_grid = getattr(medium, kind)
         if field_grid is not None and field_grid.trainable and not on_density_lattice(field_grid, grid):
             # a trainable emission field stays on the density's voxels, where the backward pass differentiates it
-            setattr(medium, kind, DenseGrid(on_lattice(field_grid, grid), grid.index_origin, grid.index_to_world, name=field_grid.name, trainable=True))
+            setattr(medium, kind, trainable_on_density(on_lattice(field_grid, grid), grid, field_grid.name))
     return grid
 
 
@@ -386,10 +396,7 @@ def trainable_emission(scene, path, values=None):
     (trilinear) onto the density's voxels, or zeros where the medium has none. A new emission field
     of a medium whose emission_color is 0 gets emission_color 1, or it could never emit.
     """
-    known = scene_parameters(scene)
-    binding = known.get(path)
-    if not isinstance(binding, EmissionField):
-        raise ParameterError(f"{path}: the scene has no emission or temperature field of that name")
+    binding = binding_of(scene, path, EmissionField, "emission or temperature field")
     medium = scene.media[binding.medium]
     density = medium.density
     old = getattr(medium, binding.kind)
@@ -403,6 +410,6 @@ def trainable_emission(scene, path, values=None):
         new_values = np.zeros(density.values.shape)
     if binding.kind == "emission" and old is None and not np.any(medium.emission_color > 0):
         medium.emission_color = np.ones(3)
-    grid = DenseGrid(new_values.astype(np.float32), density.index_origin, density.index_to_world, name=binding.kind, trainable=True)
+    grid = trainable_on_density(new_values, density, binding.kind)
     setattr(medium, binding.kind, grid)
     return grid
