@@ -476,6 +476,17 @@ def test_bad_input_is_refused_before_any_work(device):
         r.set_parameters({"fog.inputs:anisotropy": np.array(1.0)})
 
 
+def test_a_grid_inside_a_global_medium_is_refused_by_name(device):
+    """The backward pass does not add the global medium to the grid in its box: refused before any work."""
+    scene = grid_scene()
+    scene.media.append(wm.Medium([0.01, 0.01, 0.01], [0.05, 0.05, 0.05], 0.0, "haze"))
+    scene.global_medium = len(scene.media) - 1
+    r = wm.Renderer(scene, device=device)
+    with pytest.raises(ParameterError, match=r"^smoke: a grid inside the global medium haze is not differentiable yet"):
+        r.gradient(np.ones((8, 10, 3)), ["smoke.field:density"])
+    assert r._backward is None
+
+
 def test_a_grid_read_from_a_file_is_not_trainable(device):
     scene = wm.load_usd(os.path.join(ROOT, "scenes", "smoke_plume.usda"))
     path = next(p for p in scene.parameters if p.endswith(".field:density"))

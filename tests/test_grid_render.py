@@ -32,21 +32,36 @@ def box_grid(lo, hi, shape, values=None, **medium):
 
 BOX_LO, BOX_HI = [-0.6, 0.0, -0.8], [0.4, 1.0, 0.2]
 SMOKE = dict(sigma_a=[0.1, 0.1, 0.1], sigma_s=[0.8, 0.6, 0.5], g=0.6)
+# the global medium, which fills the box too and adds to the smoke there; its g is the smoke's, so that
+# the sum inside the box is one homogeneous medium
+HAZE = dict(sigma_a=[0.02, 0.03, 0.04], sigma_s=[0.1, 0.12, 0.15], g=0.6)
 
 
-def smoke_box(grid, index):
+def smoke_box(grid, index, **coefficients):
     """The box of smoke as ``scene.media[index]``: a constant grid or the homogeneous medium, and its boundary mesh."""
+    coefficients = coefficients or SMOKE
     if grid:
-        medium = box_grid(BOX_LO, BOX_HI, (5, 4, 6), name="smoke grid", **SMOKE)
+        medium = box_grid(BOX_LO, BOX_HI, (5, 4, 6), name="smoke grid", **coefficients)
         return medium, medium.boundary(index)
-    return wm.Medium(name="smoke", **SMOKE), box_mesh(BOX_LO, BOX_HI, interior_medium=index, name="fog box")
+    return wm.Medium(name="smoke", **coefficients), box_mesh(BOX_LO, BOX_HI, interior_medium=index, name="fog box")
 
 
-def lit_box_scene(grid):
+def summed(a, b):
+    """The coefficients of media a and b in one place, which share their anisotropy: their sum."""
+    assert a["g"] == b["g"]
+    return dict(sigma_a=np.add(a["sigma_a"], b["sigma_a"]), sigma_s=np.add(a["sigma_s"], b["sigma_s"]), g=a["g"])
+
+
+def lit_box_scene(grid, haze=HAZE, box=None):
+    """The smoke box inside the global ``haze``, lit by a rect, a point and a sphere lamp and a sun.
+
+    A grid's box holds the haze too (the renderer adds the two); a homogeneous box holds only its own
+    coefficients, ``box`` (the sum of smoke and haze unless given).
+    """
     cam = wm.Camera.look_at([0.0, 1.0, 4.0], [0.0, 0.6, 0.0], fov_x_deg=50, resolution=(12, 8))
     floor = quad_mesh([0, 0, 0], [3, 0, 0], [0, 0, -3], albedo=(0.6, 0.5, 0.4), name="floor")
-    medium, fog_box = smoke_box(grid, 1)
-    media = [wm.Medium([0.02, 0.03, 0.04], [0.1, 0.12, 0.15], 0.0, "haze"), medium]
+    medium, fog_box = smoke_box(grid, 1, **(SMOKE if grid else box or summed(SMOKE, haze)))
+    media = [wm.Medium(name="haze", **haze), medium]
     lights = [
         wm.rect_light([0.5, 2.0, -0.5], 0.6, 0.4, [-0.3, -1.0, 0.2], radiance=[6.0, 5.0, 4.0]),
         wm.PointLight([-0.1, 0.5, -0.3], [0.8, 0.9, 1.0]),  # inside the box
@@ -76,11 +91,42 @@ def homogeneous_images():
         pytest.param("product", 3, marks=pytest.mark.slow),
     ],
 )
-def test_a_constant_grid_renders_like_the_homogeneous_medium(technique, max_depth, homogeneous_images):
+def test_a_constant_grid_in_the_global_medium_renders_like_their_sum(technique, max_depth, homogeneous_images):
+    """The grid's box holds the global haze too: like one homogeneous box of the two's summed coefficients."""
     ref, ref_se = homogeneous_images[max_depth]
     mean, se = seeds_mean_and_error(lit_box_scene(True), range(200, 216), 16, technique=technique, max_depth=max_depth)
     assert_within(mean, ref, np.sqrt(se**2 + ref_se**2), sigmas=4.0, rel=0.0, absolute=1e-6, what=f"{technique}, max_depth {max_depth}")
     assert ref.max() > 0
+
+
+# a haze of its own anisotropy, unlike the smoke's, and of its own colour
+BACKWARD_HAZE = dict(sigma_a=[0.05, 0.02, 0.04], sigma_s=[0.3, 0.2, 0.1], g=-0.4)
+
+
+@pytest.mark.parametrize("technique", [pytest.param("transmittance", marks=pytest.mark.slow), "fitted_product_adaptive"])
+def test_single_scattering_in_a_grid_and_a_global_medium_of_other_phases_is_the_sum_of_the_two(technique):
+    """Single scattering is linear in sigma_s at fixed sigma_t: with the haze's g unlike the smoke's, the grid
+    in the haze renders like (a) the haze scattering everywhere and the box adding only extinction, plus
+    (b) the box's smoke scattering and the haze only absorbing, less (c) nothing scattering (the floor and
+    the lamps seen, which (a) and (b) both hold); all homogeneous, each of one phase function."""
+    haze, smoke = BACKWARD_HAZE, SMOKE
+    extinction = np.add(haze["sigma_a"], haze["sigma_s"])
+    box_t = np.add(extinction, np.add(smoke["sigma_a"], smoke["sigma_s"]))
+    absorbing_haze = dict(sigma_a=extinction, sigma_s=[0.0, 0.0, 0.0], g=0.0)
+
+    def box_scattering(part):
+        return dict(sigma_a=box_t - np.asarray(part["sigma_s"]), sigma_s=part["sigma_s"], g=part["g"])
+
+    haze_part = lit_box_scene(False, haze, box_scattering(haze))
+    smoke_part = lit_box_scene(False, absorbing_haze, box_scattering(smoke))
+    no_part = lit_box_scene(False, absorbing_haze, box_scattering(absorbing_haze))
+    parts = [seeds_mean_and_error(scene, range(500, 516), 16, technique="fitted_product_adaptive") for scene in (haze_part, smoke_part, no_part)]
+    ref = parts[0][0] + parts[1][0] - parts[2][0]
+    ref_se = np.sqrt(sum(part[1] ** 2 for part in parts))
+    mean, se = seeds_mean_and_error(lit_box_scene(True, haze), range(600, 616), 16, technique=technique)
+    assert_within(mean, ref, np.sqrt(se**2 + ref_se**2), sigmas=4.0, rel=0.0, absolute=1e-6, what=technique)
+    # the haze's part inside the box is no small share of what the box's pixels see
+    assert parts[0][0].sum() - parts[2][0].sum() > 0.2 * (ref.sum() - parts[2][0].sum())
 
 
 def sphere_lamp_box_scene(grid):

@@ -43,12 +43,14 @@ def flight_kernel(
     first: wp.array(dtype=wp.float32),
     hit_t: wp.array(dtype=wp.float32),
     weight: wp.array(dtype=wp.vec3),
+    by_base: wp.array(dtype=wp.int32),
 ):
     i = wp.tid()
     rng = wp.rand_init(seed, i)
-    scattered, t, w, emitted = grid_flight(g, majorants, o, d, t0, t1, first[i], rng)
+    scattered, t, w, emitted, base_lobe = grid_flight(g, majorants, o, d, t0, t1, first[i], rng)
     hit_t[i] = wp.where(scattered, t, -1.0)
     weight[i] = w
+    by_base[i] = wp.where(base_lobe, 1, 0)
 
 
 @wp.kernel(enable_backward=False)
@@ -178,38 +180,89 @@ def test_a_deep_transmittance_stays_unbiased_with_a_bounded_weight(device):
     assert rel_var <= 1.5 * RATIO_TRACKING_ROULETTE / expected[0], rel_var
 
 
+def in_box(m, points):
+    """1 where world points lie in the grid's box [0, n - 1]^3 (box coordinates), else 0."""
+    q = (np.c_[points, np.ones(len(points))] @ np.linalg.inv(m.box_to_world))[:, :3]
+    top = np.array(m.density.values.shape) - 1.0
+    return np.all((q >= 0.0) & (q <= top), axis=1).astype(np.float64)
+
+
+# a global medium that fills the box too (GridDevice.base_*): chromatic, its albedo unlike the grid's
+BASE_SIGMA_A = np.array([0.3, 0.1, 0.05])
+BASE_SIGMA_S = np.array([0.2, 0.5, 0.9])
+
+
+def with_base(g):
+    g.base_sigma_t = wp.vec3(*(BASE_SIGMA_A + BASE_SIGMA_S).tolist())
+    g.base_sigma_s = wp.vec3(*BASE_SIGMA_S.tolist())
+    g.base_medium = 0
+    return g
+
+
 @pytest.mark.parametrize("device", DEVICES)
-@pytest.mark.parametrize("first", ["stream", "given"])
-def test_delta_tracking_is_unbiased(device, first):
+@pytest.mark.parametrize("first, base", [("stream", False), ("given", False), ("stream", True)])
+def test_delta_tracking_is_unbiased(device, first, base):
     """E[w 1{escape}] = T, and E[w 1{t in bin}] = integral of T sigma_s over the bin, per channel.
 
     ``given``: the first tentative collision from a number of the caller's (uniform here), carried
-    over block ends as the exponential's residual, as a Sobol' number is.
+    over block ends as the exponential's residual, as a Sobol' number is. ``base``: a global medium
+    fills the box too: T is the two's, and the collisions that scatter by its phase carry its part
+    of sigma_s, the others the grid's, each bin checked for each part.
     """
     m = medium(smooth_grid())
     g, maj, vol = grid_device(m, device)
+    base_s = BASE_SIGMA_S if base else np.zeros(3)
+    base_t = BASE_SIGMA_A + BASE_SIGMA_S if base else np.zeros(3)
+    if base:
+        g = with_base(g)
     n = 1_000_000
     o, d, t0, t1 = RAYS[0]
     d = unit(d)
     hit = wp.zeros(n, dtype=wp.float32, device=device)
     weight = wp.zeros(n, dtype=wp.vec3, device=device)
+    by_base = wp.zeros(n, dtype=wp.int32, device=device)
     us = np.random.default_rng(6).random(n).astype(np.float32) if first == "given" else np.full(n, -1.0, np.float32)
-    wp.launch(flight_kernel, n, inputs=[g, maj, wp.vec3(*o), wp.vec3(*d), t0, t1, 5, wp.array(us, dtype=wp.float32, device=device), hit, weight], device=device)
-    t_hit, w = hit.numpy(), weight.numpy().astype(np.float64)
+    wp.launch(flight_kernel, n, inputs=[g, maj, wp.vec3(*o), wp.vec3(*d), t0, t1, 5, wp.array(us, dtype=wp.float32, device=device), hit, weight, by_base], device=device)
+    t_hit, w, lobe = hit.numpy(), weight.numpy().astype(np.float64), by_base.numpy()
+    assert base or not lobe.any()
     t = np.linspace(t0, t1, 40001)
-    sigma = reference_density(m, o + np.outer(t, d))
-    depth = np.concatenate([[0.0], np.cumsum(0.5 * (sigma[1:] + sigma[:-1]) * np.diff(t))])
+    points = o + np.outer(t, d)
+    sigma = reference_density(m, points)
+    inside = in_box(m, points)
+    assert 0.3 < inside.mean() < 0.9  # the ray enters the box and leaves it
     edges = np.linspace(t0, t1, 9)
     for c in range(3):
+        extinction = m.sigma_t[c] * sigma + base_t[c] * inside
+        depth = np.concatenate([[0.0], np.cumsum(0.5 * (extinction[1:] + extinction[:-1]) * np.diff(t))])
         escaped = np.where(t_hit < 0, w[:, c], 0.0)
-        expected = np.exp(-m.sigma_t[c] * depth[-1])
+        expected = np.exp(-depth[-1])
         assert abs(escaped.mean() - expected) <= 4 * escaped.std() / np.sqrt(n) + 1e-6
-        integrand = np.exp(-m.sigma_t[c] * depth) * m.sigma_s[c] * sigma
-        for a, b in zip(edges[:-1], edges[1:]):
-            inside = (t >= a) & (t <= b)
-            expected = np.trapezoid(integrand[inside], t[inside])
-            est = np.where((t_hit >= a) & (t_hit < b), w[:, c], 0.0)
-            assert abs(est.mean() - expected) <= 4 * est.std() / np.sqrt(n) + 1e-5, (c, a, est.mean(), expected)
+        parts = [(m.sigma_s[c] * sigma, lobe == 0), (base_s[c] * inside, lobe == 1)]
+        for scattering, of_part in parts[: 2 if base else 1]:
+            integrand = np.exp(-depth) * scattering
+            for a, b in zip(edges[:-1], edges[1:]):
+                span = (t >= a) & (t <= b)
+                expected = np.trapezoid(integrand[span], t[span])
+                est = np.where((t_hit >= a) & (t_hit < b) & of_part, w[:, c], 0.0)
+                assert abs(est.mean() - expected) <= 4 * est.std() / np.sqrt(n) + 1e-5, (c, a, est.mean(), expected)
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_a_global_medium_in_the_box_multiplies_the_transmittance_by_its_closed_form(device):
+    """Over the part of the ray in the box, and over nothing on a ray that misses it."""
+    n = 12
+    v = np.full((n, n, n), 1.7, np.float32)
+    m = medium(DenseGrid.from_voxel_size(v, 0.1, origin=(0.0, 0.0, 0.0)))
+    g, maj, vol = grid_device(m, device)
+    g = with_base(g)
+    for o, d, inside in ((np.array([-0.5, 0.52, 0.41]), unit(np.array([1.0, 0.1, 0.05])), True), (np.array([-0.5, 3.0, 0.41]), np.array([1.0, 0.0, 0.0]), False)):
+        out = wp.zeros(100, dtype=wp.vec3, device=device)
+        wp.launch(transmittance_kernel, 100, inputs=[g, maj, wp.vec3(*o), wp.vec3(*d), 0.0, 3.0, 3, out], device=device)
+        t = np.linspace(0.0, 3.0, 30001)
+        length = np.trapezoid(in_box(m, o + np.outer(t, d)), t)
+        assert (length > 0.5) == inside
+        expected = np.exp(-m.sigma_t * reference_depth(m, o, d, 0.0, 3.0) - (BASE_SIGMA_A + BASE_SIGMA_S) * length)
+        np.testing.assert_allclose(out.numpy(), np.broadcast_to(expected, (100, 3)), rtol=2e-3)
 
 
 @pytest.mark.parametrize("device", DEVICES)
@@ -239,7 +292,8 @@ def test_a_given_first_number_is_the_inverse_cdf_across_blocks(device):
     us = np.array([0.0, 0.1, 0.5, 0.8, 0.9, 0.95, 0.99, 0.999], np.float32)
     hit = wp.zeros(len(us), dtype=wp.float32, device=device)
     weight = wp.zeros(len(us), dtype=wp.vec3, device=device)
-    wp.launch(flight_kernel, len(us), inputs=[g, maj, wp.vec3(*o), wp.vec3(*d), 0.0, 10.0, 1, wp.array(us, dtype=wp.float32, device=device), hit, weight], device=device)
+    by_base = wp.zeros(len(us), dtype=wp.int32, device=device)
+    wp.launch(flight_kernel, len(us), inputs=[g, maj, wp.vec3(*o), wp.vec3(*d), 0.0, 10.0, 1, wp.array(us, dtype=wp.float32, device=device), hit, weight, by_base], device=device)
     expected = 0.5 - np.log1p(-us.astype(np.float64)) / (0.5 * 2.0)
     expected = np.where(expected < 0.5 + 3.9, expected, -1.0)  # beyond the box: no collision
     np.testing.assert_allclose(hit.numpy(), expected, rtol=1e-5, atol=1e-5)

@@ -10,6 +10,7 @@ import pytest
 import warp as wp
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdShade, UsdVol
 
+from warpmedia.device.grids import upload_grids
 from warpmedia.io.vdb import DenseGrid, save_named_volume, write_nvdb
 from warpmedia.scene import GridMedium
 from warpmedia.usd import SceneError, SceneWarning, load_usd
@@ -98,15 +99,20 @@ def test_a_volume_with_a_density_field_becomes_a_grid_medium_in_its_box(tmp_path
     np.testing.assert_allclose(boundary[0].vertices.max(0), corners.max(0))
 
 
-def test_a_grid_inside_the_global_medium_is_warned_as_replacing_it_in_its_box(tmp_path):
+def test_a_grid_inside_the_global_medium_adds_to_it_without_a_warning(tmp_path):
+    """The global medium fills the grid's box too: uploaded as the grid's base (its coefficients, its index)."""
     stage, _ = stage_with_grid(tmp_path, values=lumpy())
-    assert load(stage)[1] == []
-    mg.global_fog(stage, (0.1, 0.1, 0.1), (0.2, 0.2, 0.2), 0.0)
+    mg.global_fog(stage, (0.1, 0.1, 0.1), (0.2, 0.3, 0.4), 0.0)
     stage.GetRootLayer().Save()
     scene, warned = load(stage)
     assert scene.global_medium is not None and isinstance(the_grid(scene), GridMedium)
-    about_it = [w for w in warned if "inside the global medium" in w]
-    assert len(about_it) == 1 and "/Smoke: a grid Volume inside the global medium: within the grid's box the grid is the only medium" in about_it[0], warned
+    assert not [w for w in warned if "global medium" in w], warned
+    index, grids, majorants, volumes = upload_grids(scene.media, "cpu", scene.global_medium)
+    g = grids.numpy()[index[scene.media.index(the_grid(scene))]]
+    fog = scene.media[scene.global_medium]
+    assert g["base_medium"] == scene.global_medium
+    np.testing.assert_allclose(g["base_sigma_t"], fog.sigma_t, rtol=1e-6)
+    np.testing.assert_allclose(g["base_sigma_s"], fog.sigma_s, rtol=1e-6)
 
 
 def test_without_a_material_the_default_medium_is_hydras_fallback_and_warned_once(tmp_path):

@@ -130,6 +130,7 @@ def grid_device(medium, device="cpu", block=MAJORANT_BLOCK):
     g = GridDevice()
     g.volume = volume.id
     g.emissive = 0
+    g.base_medium = -1
     if emitted is not None:
         emission = grid_volume(medium, device, emitted)
         volumes.append(emission)
@@ -242,7 +243,8 @@ def upload_grids(media, device="cpu", global_medium=None):
     """The device side of a scene's grid media: (grid index per medium, -1 for the others; the GridDevice array;
     the shared array of (max, min, mean) blocks; the wp.Volumes, which must outlive the arrays).
 
-    A grid medium is bounded by its box (``GridMedium.boundary``): it cannot be the global medium.
+    A grid medium is bounded by its box (``GridMedium.boundary``): it cannot be the global medium. A global
+    medium fills the box too: its coefficients are each grid's base, which the kernels add to the grid's.
     """
     index, structs, majorants, volumes = [], [], [], []
     offset = 0
@@ -253,6 +255,11 @@ def upload_grids(media, device="cpu", global_medium=None):
         if global_medium is not None and i == global_medium:
             raise ValueError(f"{m.name}: a grid medium cannot be the global medium: bound it by its box (GridMedium.boundary)")
         g, maj, volume = grid_device(m, device)
+        if global_medium is not None:
+            base = media[global_medium]
+            g.base_sigma_t = wp.vec3(*np.asarray(base.sigma_t, dtype=np.float64).tolist())
+            g.base_sigma_s = wp.vec3(*np.asarray(base.sigma_s, dtype=np.float64).tolist())
+            g.base_medium = int(global_medium)
         g.majorant_offset = offset
         offset += maj.shape[0] // BLOCK_FLOATS
         index.append(len(structs))

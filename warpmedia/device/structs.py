@@ -131,6 +131,10 @@ class GridDevice:
     cache_cells: wp.vec3i  # the light-side cache's cells per axis over the box (SceneData.light_cache)
     emissive: wp.int32  # 1: ``emission`` holds the radiance per unit length (a vec3 volume on the density's voxels)
     emission: wp.uint64
+    # the global medium, which fills the box too and adds to the grid there (zero and -1 without one)
+    base_sigma_t: wp.vec3
+    base_sigma_s: wp.vec3
+    base_medium: wp.int32
 
 
 @wp.struct

@@ -24,6 +24,10 @@ In the grid's box coordinates q (index space, shifted so that the box is
   their techniques sample against (any choice that depends on the ray alone
   keeps their pdf exact).
 
+A global medium fills the box too and adds to the grid there (``GridDevice.base_*``, zero without one):
+the transmittance multiplies by its closed form, the emission estimate's points by theirs, and delta
+tracking tracks the sum, its real collisions scattering by the global medium's phase or the grid's.
+
 The grids and their (max, min, mean) blocks are built on upload (``device/grids.py``);
 ``docs/volumes.md`` derives the estimators.
 """
@@ -218,6 +222,18 @@ def optical_transmittance(sigma_t: wp.vec3, density_length: float) -> wp.vec3:
 
 
 @wp.func
+def base_transmittance(g: wp.ref[GridDevice], length: float) -> wp.vec3:
+    """The transmittance over ``length`` of the global medium that fills the grid's box too (1 without one)."""
+    one = wp.vec3(1.0, 1.0, 1.0)
+    if g.base_medium < 0:
+        return one
+    st = g.base_sigma_t
+    if length >= FLOAT_INF:
+        return wp.vec3(wp.where(st[0] > 0.0, 0.0, 1.0), wp.where(st[1] > 0.0, 0.0, 1.0), wp.where(st[2] > 0.0, 0.0, 1.0))
+    return optical_transmittance(st, length)
+
+
+@wp.func
 def marched_transmittance(g: wp.ref[GridDevice], o: wp.vec3, d: wp.vec3, s0: float, s1: float, k: int, rng: wp.ref[wp.uint32]) -> wp.vec3:
     """An unbiased estimate of exp(-sigma_t * integral of the density over [s0, s1]): a telescoping series.
 
@@ -269,10 +285,13 @@ def grid_transmittance(
     Segments of constant density (max = min) are exact; each other segment marches k = its residual
     optical depth points (``marched_transmittance``). Once every channel's magnitude is below
     RATIO_TRACKING_ROULETTE, Russian roulette (survival = the largest) decides whether to go on.
+    A global medium in the box multiplies it by its own closed form over the part of [t0, t1] in the box.
     """
     tr = wp.vec3(1.0, 1.0, 1.0)
     st_max = max3(g.sigma_t)
     w = majorant_begin(g, o, d, t0, t1)
+    if w.alive != 0:
+        tr = base_transmittance(g, w.t_end - w.t)
     alive = w.alive != 0 and st_max > 0.0
     while alive:
         alive, s0, s1, dmax, dmin, w = merged_segment(g, majorants, w, st_max)
@@ -307,7 +326,8 @@ def grid_emission(
     Points of a Poisson process of rate r in each block (at least the majorant, and EMISSION_POINTS_PER_BLOCK
     over an emitting block); each adds W Le(x) / r, W the ratio-tracking transmittance of the points before
     it, and then multiplies W by 1 - sigma_t density(x) / r. E[W] at t is T(t0, t), so the sum's mean is the
-    integral. Russian roulette once W is below RATIO_TRACKING_ROULETTE, as the transmittance's.
+    integral. Russian roulette once W is below RATIO_TRACKING_ROULETTE, as the transmittance's. A global
+    medium in the box attenuates each point's emission by its closed form from where the ray enters the box.
     """
     total = wp.vec3(0.0, 0.0, 0.0)
     if g.emissive == 0:
@@ -315,6 +335,7 @@ def grid_emission(
     weight = wp.vec3(1.0, 1.0, 1.0)
     st_max = max3(g.sigma_t)
     w = majorant_begin(g, o, d, t0, t1)
+    t_in = w.t
     alive = w.alive != 0
     while alive:
         emax = float(0.0)
@@ -329,7 +350,8 @@ def grid_emission(
             while t < s1:
                 x = o + d * t
                 if emax > 0.0:
-                    total = total + wp.cw_mul(weight, grid_emitted(g, x)) / rate
+                    seen = wp.cw_mul(weight, grid_emitted(g, x)) / rate
+                    total = total + wp.cw_mul(seen, base_transmittance(g, t - t_in))
                 weight = wp.cw_mul(weight, wp.vec3(1.0, 1.0, 1.0) - g.sigma_t * (grid_density(g, x) / rate))
                 t = t - wp.log(1.0 - uniform(rng)) / rate
             m = max3(weight)
@@ -342,10 +364,32 @@ def grid_emission(
 
 
 @wp.func
+def real_collision(g: wp.ref[GridDevice], weight: wp.vec3, dens: float, st_mean: float, st_x_mean: float, rng: wp.ref[wp.uint32]):
+    """(weight sigma_s(x) / mean(sigma_t(x)), by the global medium's phase) of a real collision where the density is dens.
+
+    With a global medium in the box, sigma_s(x) = base sigma_s + dens sigma_s: the collision scatters by its
+    phase with probability its share of mean(sigma_s(x)), else by the grid's, each part over its probability,
+    so that the mean over the two is sigma_s(x) times the sigma_s-weighted mixture of the two phase functions.
+    """
+    if g.base_medium < 0:
+        return wp.cw_mul(weight, g.sigma_s) / st_mean, False  # the density cancels
+    grid_s = g.sigma_s * dens
+    base_mean = (g.base_sigma_s[0] + g.base_sigma_s[1] + g.base_sigma_s[2]) / 3.0
+    grid_mean = (grid_s[0] + grid_s[1] + grid_s[2]) / 3.0
+    if not (base_mean + grid_mean > 0.0):
+        return wp.vec3(0.0, 0.0, 0.0), False
+    share = base_mean / (base_mean + grid_mean)
+    w = weight / st_x_mean
+    if share >= 1.0 or (share > 0.0 and uniform(rng) < share):
+        return wp.cw_mul(w, g.base_sigma_s) / share, True
+    return wp.cw_mul(w, grid_s) / (1.0 - share), False
+
+
+@wp.func
 def grid_flight(
     g: wp.ref[GridDevice], majorants: wp.array(dtype=wp.float32), o: wp.vec3, d: wp.vec3, t0: float, t1: float, u_first: float, rng: wp.ref[wp.uint32]
 ):
-    """Delta tracking over [t0, t1]: (scattered, t, weight, emitted).
+    """Delta tracking over [t0, t1]: (scattered, t, weight, emitted, by the global medium's phase).
 
     ``u_first`` in [0, 1) draws the first tentative collision (a Sobol' number, which it then
     stratifies), carried over empty blocks and block ends as the exponential's residual (as Cycles
@@ -356,6 +400,8 @@ def grid_flight(
     goes on with weight (sigma_bar - sigma_t(x)) / (sigma_bar - mean(sigma_t(x))):
     the null-collision estimator's weights, which are 1 and the albedo for grey media.
     With no collision before t1, the weight is the product of the null weights.
+    A global medium in the box adds its coefficients to sigma_t(x), sigma_s(x) and sigma_bar, and a
+    real collision then scatters by its phase or the grid's (``real_collision``).
     In an emitting grid every tentative collision adds weight Le(x) / sigma_bar to ``emitted``
     (whose mean is then the emission seen up to where the flight ends), and an emitting block's
     rate is at least EMISSION_POINTS_PER_BLOCK over its length, so that no emission goes unseen.
@@ -364,15 +410,20 @@ def grid_flight(
     emitted = wp.vec3(0.0, 0.0, 0.0)
     st_max = max3(g.sigma_t)
     st_mean = (g.sigma_t[0] + g.sigma_t[1] + g.sigma_t[2]) / 3.0
+    base_max = float(0.0)
+    base_mean = float(0.0)
+    if g.base_medium >= 0:
+        base_max = max3(g.base_sigma_t)
+        base_mean = (g.base_sigma_t[0] + g.base_sigma_t[1] + g.base_sigma_t[2]) / 3.0
     first = u_first
     w = majorant_begin(g, o, d, t0, t1)
-    alive = w.alive != 0 and (st_max > 0.0 or g.emissive != 0)
+    alive = w.alive != 0 and (st_max > 0.0 or base_max > 0.0 or g.emissive != 0)
     while alive:
         emax = float(0.0)
         if g.emissive != 0 and w.alive != 0:
             emax = block_emission(g, majorants, w)
         alive, s0, s1, dmax, dmin, w = majorant_next(g, majorants, w)
-        sbar = dmax * st_max
+        sbar = dmax * st_max + base_max
         if emax > 0.0:
             sbar = wp.max(sbar, EMISSION_POINTS_PER_BLOCK / (s1 - s0))
         if alive and sbar > 0.0:
@@ -391,9 +442,13 @@ def grid_flight(
                 if emax > 0.0:
                     emitted = emitted + wp.cw_mul(weight, grid_emitted(g, x)) / sbar
                 dens = grid_density(g, x)
-                p_real = dens * st_mean / sbar
-                if uniform(rng) < p_real:
-                    return True, t, wp.cw_mul(weight, g.sigma_s) / st_mean, emitted
-                weight = wp.cw_mul(weight, wp.vec3(sbar, sbar, sbar) - g.sigma_t * dens) / (sbar - dens * st_mean)
+                st_x_mean = base_mean + dens * st_mean
+                if uniform(rng) < st_x_mean / sbar:
+                    real_w, by_base = real_collision(g, weight, dens, st_mean, st_x_mean, rng)
+                    return True, t, real_w, emitted, by_base
+                st_x = g.sigma_t * dens
+                if g.base_medium >= 0:
+                    st_x = st_x + g.base_sigma_t
+                weight = wp.cw_mul(weight, wp.vec3(sbar, sbar, sbar) - st_x) / (sbar - st_x_mean)
                 t = t - wp.log(1.0 - uniform(rng)) / sbar
-    return False, t1, weight, emitted
+    return False, t1, weight, emitted, False

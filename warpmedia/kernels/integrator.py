@@ -103,6 +103,7 @@ class PathVertex:
     position: wp.vec3
     direction: wp.vec3  # the direction the path arrived along
     medium: wp.int32  # the medium the path is in at this vertex
+    scatterer: wp.int32  # scattering points: the medium whose phase scatters (in a grid's box, maybe the global one)
     normal: wp.vec3  # surfaces: geometric normal, turned toward the arriving path
     shading: wp.vec3  # surfaces: shading normal, on the side of normal (normal itself without one)
     albedo: wp.vec3
@@ -123,6 +124,7 @@ def scattering_vertex(scene: wp.ref[SceneData], position: wp.vec3, direction: wp
     v.position = position
     v.direction = direction
     v.medium = medium
+    v.scatterer = medium
     v.weight = wp.cw_mul(tr, m.sigma_s) / mean3(wp.cw_mul(tr, m.sigma_t))
     return v
 
@@ -160,13 +162,23 @@ def escaped_vertex(direction: wp.vec3, tr: wp.vec3) -> PathVertex:
 
 @wp.func
 def grid_scattering_vertex(scene: wp.ref[SceneData], position: wp.vec3, direction: wp.vec3, medium: wp.int32, weight: wp.vec3) -> PathVertex:
-    """A scattering vertex drawn by delta tracking in a grid medium, with its weight."""
+    """A scattering vertex drawn by delta tracking in a grid medium, with its weight (the grid's phase)."""
     v = PathVertex()
     v.kind = VERTEX_MEDIUM
     v.position = position
     v.direction = direction
     v.medium = medium
+    v.scatterer = medium
     v.weight = weight
+    return v
+
+
+@wp.func
+def tracked_vertex(scene: wp.ref[SceneData], position: wp.vec3, direction: wp.vec3, medium: wp.int32, weight: wp.vec3, by_base: wp.bool) -> PathVertex:
+    """A grid_flight's scattering vertex: by the grid's phase, or by the global medium's where that scattered (``by_base``)."""
+    v = grid_scattering_vertex(scene, position, direction, medium, weight)
+    if by_base:
+        v.scatterer = scene.grids[grid_of(scene, medium)].base_medium
     return v
 
 
@@ -191,12 +203,12 @@ def free_flight(scene: wp.ref[SceneData], o: wp.vec3, d: wp.vec3, medium: wp.int
         length = seg.gap + seg.reach
         gi = grid_of(scene, seg.medium)
         if gi >= 0:
-            scattered, t, w, e = grid_flight(scene.grids[gi], scene.majorants, o, d, seg.t0, seg.t1, -1.0, rng)
+            scattered, t, w, e, by_base = grid_flight(scene.grids[gi], scene.majorants, o, d, seg.t0, seg.t1, -1.0, rng)
             # the homogeneous segments before: passed with probability mean(tr), as the vertices' weights say
             emitted = emitted + wp.cw_mul(wp.cw_mul(tr / mean3(tr), grid_w), e)
             grid_w = wp.cw_mul(grid_w, w)
             if scattered:
-                v = grid_scattering_vertex(scene, o + d * t, d, seg.medium, wp.cw_mul(tr / mean3(tr), grid_w))
+                v = tracked_vertex(scene, o + d * t, d, seg.medium, wp.cw_mul(tr / mean3(tr), grid_w), by_base)
                 v.emitted = emitted
                 return v
         elif seg.medium >= 0:
@@ -255,8 +267,10 @@ def power_heuristic(pdf_a: float, pdf_b: float) -> float:
 
 
 @wp.func
-def direct_at_medium(scene: wp.ref[SceneData], x: wp.vec3, medium: wp.int32, view_dir: wp.vec3, mis: wp.bool, rng: wp.ref[wp.uint32]) -> wp.vec3:
-    """Next-event estimate of in-scattered light at x (without sigma_s).
+def direct_at_medium(
+    scene: wp.ref[SceneData], x: wp.vec3, medium: wp.int32, scatterer: wp.int32, view_dir: wp.vec3, mis: wp.bool, rng: wp.ref[wp.uint32]
+) -> wp.vec3:
+    """Next-event estimate of in-scattered light at x in ``medium``, by the phase of ``scatterer`` (without sigma_s).
 
     With ``mis`` a dome sample is weighed by the power heuristic against phase sampling.
     """
@@ -266,7 +280,7 @@ def direct_at_medium(scene: wp.ref[SceneData], x: wp.vec3, medium: wp.int32, vie
     if geometry <= 0.0:
         return zero
     tr = shadow_transmittance(scene, x, medium, d, dist, rng)
-    phase = phase_value(scene, medium, d, view_dir)
+    phase = phase_value(scene, scatterer, d, view_dir)
     weight = geometry * phase / pick
     if mis and dome:
         weight = weight * power_heuristic(ls.pdf * pick, phase)
@@ -490,24 +504,25 @@ def in_scattered(
     rounding error that the pdf, vanishing with the cosine at the lit range's ends, does not share (a
     sample there would weigh 1e9 times its pixel). The spot's cone is applied here. In a grid medium both
     transmittances are ratio-tracking estimates and sigma_s is the density's at x: unbiased for any
-    distance pdf that is positive where the integrand is.
+    distance pdf that is positive where the integrand is. sigma_s and the phase are ``seg.scatterer``'s,
+    the transmittances ``seg.medium``'s.
     """
     zero = wp.vec3(0.0, 0.0, 0.0)
-    m = scene.media[seg.medium]
+    m = scene.media[seg.scatterer]
     x = o + d * t
     to_light, dist = direction_to_light(ls, x)
     g = geometry * cone_factor(ls.spot_axis, ls.cone_angle, ls.cone_start, -to_light)
     if not (g > 0.0):
         return zero
     sigma_s = m.sigma_s
-    gi = grid_of(scene, seg.medium)
+    gi = grid_of(scene, seg.scatterer)
     if gi >= 0:
         sigma_s = sigma_s * grid_density(scene.grids[gi], x)
         if not (mean3(sigma_s) > 0.0):
             return zero
     tr_light = shadow_transmittance(scene, x, seg.medium, to_light, dist, rng)
     tr_camera = transmittance_over(scene, seg.medium, o, d, seg.t0, t, t - seg.t0, rng)
-    weight = g * phase_value(scene, seg.medium, to_light, -d) / pick
+    weight = g * phase_value(scene, seg.scatterer, to_light, -d) / pick
     return wp.cw_mul(wp.cw_mul(wp.cw_mul(tr_camera, sigma_s), tr_light), ls.radiance) * weight
 
 
@@ -728,7 +743,7 @@ def in_scattered_tracked(
     if geometry <= 0.0:
         return zero
     tr_light = shadow_transmittance(scene, x, seg.medium, to_light, dist, rng)
-    return wp.cw_mul(wp.cw_mul(weight, tr_light), ls.radiance) * (geometry * phase_value(scene, seg.medium, to_light, -d) / pick)
+    return wp.cw_mul(wp.cw_mul(weight, tr_light), ls.radiance) * (geometry * phase_value(scene, seg.scatterer, to_light, -d) / pick)
 
 
 @wp.func
@@ -775,7 +790,7 @@ def shade_camera_hit(
 def scatter_density(scene: wp.ref[SceneData], v: wp.ref[PathVertex], d: wp.vec3) -> float:
     """The solid-angle density with which continue_path draws direction d at vertex v (HG, or cosine about the shading normal)."""
     if v.kind == VERTEX_MEDIUM:
-        return phase_value(scene, v.medium, d, -v.direction)
+        return phase_value(scene, v.scatterer, d, -v.direction)
     return wp.max(wp.dot(v.shading, d), 0.0) * INV_PI
 
 
@@ -792,7 +807,7 @@ def continue_path(scene: wp.ref[SceneData], first: wp.ref[PathVertex], throughpu
         d = wp.vec3()
         layered = v.kind == VERTEX_SURFACE and is_layered(scene, v.face)
         if v.kind == VERTEX_MEDIUM:
-            d = ws.hg_sample(v.direction, scene.media[v.medium].g, u1, u2)
+            d = ws.hg_sample(v.direction, scene.media[v.scatterer].g, u1, u2)
         elif not layered:
             d = cosine_direction(v.shading, u1, u2)
             beta = wp.cw_mul(beta, v.albedo)
@@ -826,7 +841,7 @@ def continue_path(scene: wp.ref[SceneData], first: wp.ref[PathVertex], throughpu
         # MIS against the dome only where the path goes on to sample the complementary escape
         mis = depth < max_depth
         if nxt.kind == VERTEX_MEDIUM:
-            direct = direct_at_medium(scene, nxt.position, nxt.medium, -d, mis, rng)
+            direct = direct_at_medium(scene, nxt.position, nxt.medium, nxt.scatterer, -d, mis, rng)
             total = total + wp.cw_mul(beta, direct)
         elif not is_layered(scene, nxt.face):
             u = uniform3(rng)
@@ -869,7 +884,7 @@ def segment_numbers_of(qs: PixelSample, crossing: int, first_numbers: wp.vec4, s
 
 
 @wp.func(inline=True)
-def single_scatter(
+def segment_scatter(
     scene: wp.ref[SceneData],
     o: wp.vec3,
     d: wp.vec3,
@@ -882,7 +897,7 @@ def single_scatter(
     tracks_distance: wp.Function,
     samples_distant_product: wp.Function,
 ) -> wp.vec3:
-    """One estimate of the light scattered once toward the camera on [seg.t0, seg.t1] of the camera ray o + t d.
+    """One estimate of the light that ``seg.scatterer`` scatters once toward the camera on [seg.t0, seg.t1] of the camera ray o + t d.
 
     A light chosen for the segment [seg.t0, seg.t1] (u[0], ``choose_light``). In a homogeneous medium near an area light (``near_light``), the
     point on it by solid angle and the distance, in two orders combined by MIS (``near_light_scatter``).
@@ -891,12 +906,13 @@ def single_scatter(
     seg, u[3], sobol)``, weighed by ``in_scattered``; in a grid, block by block (``sample_grid_distance``).
     Where the technique is free flight alone (``tracks_distance(params)``), or the light is distant and the
     technique samples free flight for it (not ``samples_distant_product(params)``), a grid is crossed by
-    delta tracking.
+    delta tracking; its collisions by a global medium in the box are dropped (single_scatter estimates
+    that medium's part on its own).
     """
     zero = wp.vec3(0.0, 0.0, 0.0)
-    if scene.light_count == 0 or mean3(scene.media[seg.medium].sigma_s) <= 0.0 or not (seg.t1 > seg.t0):
+    if scene.light_count == 0 or mean3(scene.media[seg.scatterer].sigma_s) <= 0.0 or not (seg.t1 > seg.t0):
         return zero
-    q = segment_query(scene, o, d, seg.t0, seg.t1, seg.medium)
+    q = segment_query(scene, o, d, seg.t0, seg.t1, seg.scatterer)
     index, pick = choose_light(scene, q, u[0])
     light = scene.lights[index]
     ls = sample_light(light, u[1], u[2])
@@ -906,14 +922,14 @@ def single_scatter(
     if not (lit[1] > lit[0]):
         return zero
     ray = ws.RaySegment(origin=o, direction=d, tmin=lit[0], tmax=lit[1])
-    params = medium_params(scene, seg.medium)
-    gi = grid_of(scene, seg.medium)
+    params = medium_params(scene, seg.scatterer)
+    gi = grid_of(scene, seg.scatterer)
     if gi >= 0 and (tracks_distance(params) or (ls.distant != 0 and not samples_distant_product(params))):
         # free-flight sampling in a grid is delta tracking: its density is sigma_t(x) T(x), its weight
         # T sigma_s / pdf; the camera's transmittance up to the lit interval by the telescoping estimate
         # the segment's distance number draws the first tentative collision (stratified with Sobol' points)
-        scattered, t, w, unused = grid_flight(scene.grids[gi], scene.majorants, o, d, lit[0], lit[1], u[3], rng)
-        if not scattered:
+        scattered, t, w, unused, by_base = grid_flight(scene.grids[gi], scene.majorants, o, d, lit[0], lit[1], u[3], rng)
+        if not scattered or by_base:
             return zero
         before = transmittance_over(scene, seg.medium, o, d, seg.t0, lit[0], lit[0] - seg.t0, rng)
         if point_after_distance(light):
@@ -949,6 +965,41 @@ def single_scatter(
     if not (ds.pdf > 0.0):
         return zero
     return in_scattered(scene, o, d, seg, ls, pick, ds.t, ds.weight / ls.pdf, rng)
+
+
+@wp.func(inline=True)
+def single_scatter(
+    scene: wp.ref[SceneData],
+    o: wp.vec3,
+    d: wp.vec3,
+    seg: wp.ref[MediumSegment],
+    u: wp.vec4,
+    sobol: int,
+    rng: wp.ref[wp.uint32],
+    segment_distance: wp.Function,
+    segment_pdf: wp.Function,
+    tracks_distance: wp.Function,
+    samples_distant_product: wp.Function,
+) -> wp.vec3:
+    """One estimate of the light scattered once toward the camera on [seg.t0, seg.t1] of the camera ray o + t d.
+
+    The segment's medium's part (``segment_scatter``, numbers ``u``); in a grid's box that a global medium
+    fills too, plus the global medium's part, estimated as in a homogeneous medium with its own numbers from
+    the stream and the transmittances of the two together (single scattering is a sum over the two).
+    """
+    total = segment_scatter(scene, o, d, seg, u, sobol, rng, segment_distance, segment_pdf, tracks_distance, samples_distant_product)
+    gi = grid_of(scene, seg.medium)
+    if gi >= 0:
+        base = scene.grids[gi].base_medium
+        if base >= 0:
+            base_seg = seg
+            base_seg.scatterer = base
+            u_pick = uniform(rng)
+            u1 = uniform(rng)
+            u2 = uniform(rng)
+            u_base = wp.vec4(u_pick, u1, u2, uniform(rng))
+            total = total + segment_scatter(scene, o, d, base_seg, u_base, 0, rng, segment_distance, segment_pdf, tracks_distance, samples_distant_product)
+    return total
 
 
 @wp.func(inline=True)
@@ -1010,10 +1061,10 @@ def camera_sample(
                 radiance = radiance + wp.cw_mul(beta, grid_emission(scene.grids[gi], scene.majorants, o, d, seg.t0, seg.t1, rng))
             if track:
                 if gi >= 0:
-                    scattered, t, w, unused = grid_flight(scene.grids[gi], scene.majorants, o, d, seg.t0, seg.t1, -1.0, rng)
+                    scattered, t, w, unused, by_base = grid_flight(scene.grids[gi], scene.majorants, o, d, seg.t0, seg.t1, -1.0, rng)
                     grid_w = wp.cw_mul(grid_w, w)
                     if scattered:
-                        first = grid_scattering_vertex(scene, o + d * t, d, seg.medium, wp.cw_mul(flight_tr / mean3(flight_tr), grid_w))
+                        first = tracked_vertex(scene, o + d * t, d, seg.medium, wp.cw_mul(flight_tr / mean3(flight_tr), grid_w), by_base)
                         track = False
                 else:
                     scattered, t, flight = flight_through(scene, flight, seg.medium, length)

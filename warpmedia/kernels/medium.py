@@ -66,6 +66,9 @@ class MediumSegment:
     """One medium interval of a walk, from one boundary (or the ray's start) to the next surface."""
 
     medium: wp.int32
+    # the medium whose scattering a camera segment's estimate gathers: ``medium``, or in a grid's box the
+    # global medium that adds to the grid there (single_scatter's second estimate)
+    scatterer: wp.int32
     kind: wp.int32  # SEGMENT_BOUNDARY, SEGMENT_SURFACE or SEGMENT_ESCAPE
     start: wp.vec3  # where the surface query started: gap past the segment's first point
     start_t: wp.float32  # the ray parameter of start
@@ -101,6 +104,7 @@ def walk_next_segment(scene: wp.ref[SceneData], walk: wp.ref[MediumWalk]):
     """The walk's next segment, and the walk advanced past the boundary it ends at (unchanged otherwise)."""
     seg = MediumSegment()
     seg.medium = walk.medium
+    seg.scatterer = walk.medium
     seg.start = walk.position
     seg.start_t = walk.t
     seg.t0 = walk.t_start

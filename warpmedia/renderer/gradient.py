@@ -29,6 +29,7 @@ from ..device.structs import COUNTERS
 from ..kernels.gradient import gradient_inputs, gradient_kernel
 from ..kernels.qmc import SAMPLER_CODES
 from ..kernels.render_kernel import task_count
+from ..scene.grid import GridMedium
 from ..scene.parameters import DensityField, ParameterError, resolve_parameters, scene_parameters
 from .renderer import RenderWarning
 from .schedule import run_launches
@@ -158,6 +159,7 @@ def image_gradient(renderer, d_image, params, spp=16, seed=None, sample_start=0)
     (``ParameterError``), dL/dI's shape and finiteness (``ValueError``).
     """
     bindings = resolve_parameters(renderer.host_scene, params)
+    check_differentiable(renderer.host_scene)
     if int(spp) < 1:
         raise ValueError(f"spp must be >= 1, got {spp}")
     weights = check_d_image(d_image, renderer.width, renderer.height)
@@ -167,6 +169,18 @@ def image_gradient(renderer, d_image, params, spp=16, seed=None, sample_start=0)
         renderer._backward = BackwardPass(renderer)
     grads = renderer._backward.run(weights, spp, seed, sample_start)
     return {b.path: b.gradient(grads) for b in bindings}
+
+
+def check_differentiable(scene):
+    """Refuse, naming it, a grid inside the global medium: the forward render adds the two there, the backward pass does not."""
+    if scene.global_medium is None:
+        return
+    for m in scene.media or []:
+        if isinstance(m, GridMedium):
+            raise ParameterError(
+                f"{m.name}: a grid inside the global medium {scene.media[scene.global_medium].name} is not differentiable yet "
+                "(the backward pass does not add the global medium to the grid in its box)"
+            )
 
 
 def warn_empty_voxels(renderer, bindings):

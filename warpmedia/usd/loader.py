@@ -26,7 +26,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..scene.grid import GridMedium
 from ..scene.model import Camera, DiskLight, DistantLight, DomeLight, Medium, Mesh, PointLight, RectLight, Scene, SphereLight, Spot
 from ..scene.parameters import LightEmission, light_inputs, medium_inputs
 from .geometry import transform_normals, transform_points, winding_number
@@ -1015,8 +1014,3 @@ class _StageReader(MeshReading, SurfaceShading):
         bounded = {m.interior_medium for m in self.meshes if m.interior_medium is not None}
         if self.global_medium is not None and self.global_medium in bounded:
             self.warn(self.media[self.global_medium].name, "the same medium is both global and bounded")
-        if self.global_medium is not None:
-            for medium in self.media:
-                if isinstance(medium, GridMedium):
-                    # other renderers add the two; here a grid's box is a medium boundary like any other
-                    self.warn(medium.name, "a grid Volume inside the global medium: within the grid's box the grid is the only medium (the global medium is not added to it)", "Volumes")

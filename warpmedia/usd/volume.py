@@ -15,8 +15,8 @@ MaterialX ``ND_geompropvalue_*``, Storm's ``HwFieldReader_*``) takes a constant
 primvar of the Volume, or, when the reader names a field, that field: the
 density input's field is the grid that multiplies the coefficients. The grid's
 own index-to-world transform is composed with the Volume's world transform; its
-box is a medium boundary (inside it the grid medium is the only medium; inside
-a global medium, which other renderers add to the grid, that is warned).
+box is a medium boundary, inside which a global medium adds to the grid (the
+kernels sum the two, as other renderers do).
 
 Emission fields (``temperature``; ``heat``, ``flame``, ``fire`` or ``emission``)
 are read into the GridMedium's ``temperature`` and ``emission`` grids, on the
