@@ -92,26 +92,38 @@ def emitting_slab(sigma_a, sigma_s, le):
     return GridMedium(sigma_a, sigma_s, density=density, emission=emission, emission_color=le, name="glow")
 
 
-def test_an_emitting_slab_matches_its_closed_form():
-    """Le / sigma_t (1 - exp(-sigma_t l)) over each pixel's chords, l the chord: no light, no scattering."""
+@pytest.mark.parametrize("absorbing_haze", [False, True])
+def test_an_emitting_slab_matches_its_closed_form(absorbing_haze):
+    """Le / sigma_t (1 - exp(-sigma_t l)) over each pixel's chords, l the chord: no light, no scattering.
+
+    In an absorbing global haze (sigma_h), which fills the slab's box too: exp(-sigma_h t_in) times
+    Le / (sigma_t + sigma_h) (1 - exp(-(sigma_t + sigma_h) l)), t_in where the chord begins.
+    """
     sigma_a, le = np.array([0.6, 1.2, 2.4]), np.array([3.0, 2.0, 1.0])
+    haze = np.array([0.3, 0.2, 0.5]) if absorbing_haze else np.zeros(3)
     g = emitting_slab(sigma_a, 0.0, le)
     cam = wm.Camera.look_at(EYE, TARGET, fov_x_deg=FOV, resolution=(W, H))
-    scene = wm.Scene(camera=cam, meshes=[g.boundary(0)], media=[g])
+    media = [g] + ([wm.Medium(haze, 0.0, 0.0, "haze")] if absorbing_haze else [])
+    scene = wm.Scene(camera=cam, meshes=[g.boundary(0)], media=media, global_medium=1 if absorbing_haze else None)
     dirs, pw = pixel_rays(EYE, TARGET, FOV, W, H, n=12)
     d = dirs.reshape(-1, 3)
     with np.errstate(divide="ignore", invalid="ignore"):
         ta, tb = (SLAB_LO - EYE) / d, (SLAB_HI - EYE) / d
-    chord = np.maximum(np.nanmin(np.maximum(ta, tb), axis=1) - np.maximum(np.nanmax(np.minimum(ta, tb), axis=1), 0.0), 0.0)
-    per_ray = le / sigma_a * (1.0 - np.exp(-np.outer(chord, sigma_a)))
+    t_in = np.maximum(np.nanmax(np.minimum(ta, tb), axis=1), 0.0)
+    chord = np.maximum(np.nanmin(np.maximum(ta, tb), axis=1) - t_in, 0.0)
+    sigma = sigma_a + haze
+    per_ray = np.exp(-np.outer(t_in, haze)) * le / sigma * (1.0 - np.exp(-np.outer(chord, sigma)))
     ref = np.einsum("hwsc,s->hwc", per_ray.reshape(H, W, -1, 3), pw)
     assert ref.min() > 0.02 and ref[..., 2].max() < ref[..., 0].max()  # every pixel sees the slab
     mean, se = seeds_mean_and_error(scene, range(16), 32)
     assert_within(mean, ref, se, sigmas=4.0, rel=0.01, absolute=1e-6, what="emitting slab")
 
 
-def furnace(sigma_s, max_depth, seeds, spp):
-    """Walls of radiance 1 around a lumpy grid that absorbs sigma_a rho and emits sigma_a rho: radiance 1 everywhere."""
+def furnace(sigma_s, max_depth, seeds, spp, haze=None):
+    """Walls of radiance 1 around a lumpy grid that absorbs sigma_a rho and emits sigma_a rho: radiance 1 everywhere.
+
+    ``haze``: a global medium that only scatters, which fills the grid's box too (radiance 1 still).
+    """
     walls = icosphere(1.0, 2, inward=True, albedo=(0, 0, 0), emission=(1.0, 1.0, 1.0), name="walls")
     rng = np.random.default_rng(12)
     values = 0.3 + 3.0 * rng.random((9, 9, 9))
@@ -119,7 +131,8 @@ def furnace(sigma_s, max_depth, seeds, spp):
     density = box_grid([-0.5] * 3, [0.5] * 3, values.shape, values)
     grid = GridMedium(sigma_a, sigma_s, 0.3, density=density, emission=density, emission_color=sigma_a, name="grid")
     cam = wm.Camera.look_at([0.0, 0.0, 0.8], [0.0, 0.0, -1.0], fov_x_deg=70, resolution=(6, 4))
-    scene = wm.Scene(camera=cam, meshes=[walls, grid.boundary(0)], media=[grid])
+    media = [grid] + ([haze] if haze is not None else [])
+    scene = wm.Scene(camera=cam, meshes=[walls, grid.boundary(0)], media=media, global_medium=1 if haze is not None else None)
     return seeds_mean_and_error(scene, seeds, spp, max_depth=max_depth)
 
 
@@ -135,3 +148,11 @@ def test_emission_furnace_of_a_scattering_grid_at_depth_64():
     assert_within(mean, np.ones_like(mean), se, sigmas=4.0, rel=0.0, absolute=1e-6, what="scattering furnace")
     single, _ = furnace(np.array([1.0, 0.5, 2.0]), 1, range(2), 32)
     assert single.mean() < 0.95  # single scattering misses the paths that scatter twice
+
+
+@pytest.mark.slow
+def test_emission_furnace_of_a_scattering_grid_in_a_scattering_haze_of_another_phase_at_depth_64():
+    """The haze's collisions in the box and out, by its own phase (g -0.5 against the grid's 0.3): still radiance 1."""
+    haze = wm.Medium(0.0, [0.8, 1.2, 0.5], -0.5, "haze")
+    mean, se = furnace(np.array([1.0, 0.5, 2.0]), 64, range(16), 64, haze=haze)
+    assert_within(mean, np.ones_like(mean), se, sigmas=4.0, rel=0.0, absolute=1e-6, what="scattering furnace in a haze")
