@@ -73,13 +73,13 @@ def estimate_kernel(technique):
                 ray = wm.sampling.RaySegment(origin=o[i], direction=d[i], tmin=seg.t0, tmax=seg.t1)
                 ds = segment_distance(scene, ray, params, ls, seg, u[3], 0)
                 if ds.pdf > 0.0:
-                    value = integrator.in_scattered(scene, o[i], d[i], seg, ls, pick, ds.t, ds.weight / ls.pdf, rng)
+                    value = integrator.in_scattered(scene, o[i], d[i], seg, ls, pick, ds.t, ds.weight / ls.pdf, wp.vec2(-1.0, -1.0), rng)
             else:
                 is_near, near = integrator.near_light(light, o[i], d[i], seg.t0, seg.t1, params.g, 1.0e30)
                 if is_near:
                     if share >= 0.0:
                         near.share_point_first = share
-                    value = integrator.near_light_scatter(scene, o[i], d[i], seg, light, pick, near, params, u, 0, rng, segment_distance, segment_pdf)
+                    value = integrator.near_light_scatter(scene, o[i], d[i], seg, light, pick, near, params, u, wp.vec2(-1.0, -1.0), 0, rng, segment_distance, segment_pdf)
             y = value[1]
             total = total + y
             total2 = total2 + y * y

@@ -27,8 +27,17 @@ def transmittance_kernel(
 ):
     i = wp.tid()
     rng = wp.rand_init(seed, i)
-    tr = grid_transmittance(g, majorants, o, d, t0, t1, rng)
+    tr = grid_transmittance(g, majorants, o, d, t0, t1, -1.0, rng)
     out[i] = tr
+
+
+@wp.kernel(enable_backward=False)
+def offset_transmittance_kernel(
+    g: GridDevice, majorants: wp.array(dtype=wp.float32), o: wp.vec3, d: wp.vec3, t0: float, t1: float, seed: int, offsets: wp.array(dtype=wp.float32), out: wp.array(dtype=wp.vec3)
+):
+    i = wp.tid()
+    rng = wp.rand_init(seed, i)
+    out[i] = grid_transmittance(g, majorants, o, d, t0, t1, offsets[i], rng)
 
 
 @wp.kernel(enable_backward=False)
@@ -154,6 +163,26 @@ def test_the_transmittance_estimate_is_unbiased(device):
         est = out.numpy().astype(np.float64)
         expected = np.exp(-m.sigma_t * reference_depth(m, o, d, t0, t1))
         assert expected.min() > 1e-3 and expected.max() < 0.999  # the ray sees the medium
+        se = est.std(axis=0) / np.sqrt(n)
+        assert np.all(np.abs(est.mean(axis=0) - expected) <= 4 * se + 1e-6), (k, est.mean(axis=0), expected, se)
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_a_given_first_offset_keeps_the_transmittance_unbiased(device):
+    """The first march's offset from the caller (a Sobol' number; here stratified over the estimates, with
+    u = 0 and 1 - 2^-24 among them), the rest from the stream: the mean within 4 SE of the quadrature."""
+    m = medium(smooth_grid())
+    g, maj, vol = grid_device(m, device)
+    n = 1_000_000
+    offsets = np.random.default_rng(4).permutation((np.arange(n) + 0.5) / n).astype(np.float32)
+    offsets[:2] = [0.0, 1.0 - 2.0**-24]
+    for k, (o, d, t0, t1) in enumerate(RAYS):
+        d = unit(d)
+        out = wp.zeros(n, dtype=wp.vec3, device=device)
+        wp.launch(offset_transmittance_kernel, n, inputs=[g, maj, wp.vec3(*o), wp.vec3(*d), t0, t1, 21 + k, wp.array(offsets, dtype=wp.float32, device=device), out], device=device)
+        est = out.numpy().astype(np.float64)
+        assert np.all(np.isfinite(est[:2]))
+        expected = np.exp(-m.sigma_t * reference_depth(m, o, d, t0, t1))
         se = est.std(axis=0) / np.sqrt(n)
         assert np.all(np.abs(est.mean(axis=0) - expected) <= 4 * se + 1e-6), (k, est.mean(axis=0), expected, se)
 

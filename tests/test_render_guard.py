@@ -118,7 +118,7 @@ def segment_estimate_kernel(technique):
         walk = medium.walk_begin(o[i], d[i], 0.0, 1.0e30, scene.camera_medium, 0)
         seg, walk = medium.walk_next_segment(scene, walk)
         rng = wp.rand_init(7, i)
-        out[i] = integrator.single_scatter(scene, o[i], d[i], seg, u[i], 0, rng, segment_distance, segment_pdf, tracks_distance, samples_distant_product)
+        out[i] = integrator.single_scatter(scene, o[i], d[i], seg, u[i], wp.vec2(-1.0, -1.0), 0, rng, segment_distance, segment_pdf, tracks_distance, samples_distant_product)
 
     return estimate
 

@@ -234,16 +234,19 @@ def base_transmittance(g: wp.ref[GridDevice], length: float) -> wp.vec3:
 
 
 @wp.func
-def marched_transmittance(g: wp.ref[GridDevice], o: wp.vec3, d: wp.vec3, s0: float, s1: float, k: int, rng: wp.ref[wp.uint32]) -> wp.vec3:
+def marched_transmittance(g: wp.ref[GridDevice], o: wp.vec3, d: wp.vec3, s0: float, s1: float, k: int, u_offset: float, rng: wp.ref[wp.uint32]) -> wp.vec3:
     """An unbiased estimate of exp(-sigma_t * integral of the density over [s0, s1]): a telescoping series.
 
     T_m is exp(-depth) marched at m points a step apart from one random offset. With an order j of
     probability P(j) and n = 2^j, the n k points give n interleaved k-point marches, their mean T_k, two
     interleaved (n k / 2)-point marches, their mean T_half, and the full march T_full; the estimate is
     T_k + (T_full - T_half) / P(j) (T_k alone for j = 0), whose mean telescopes to the limit of T_m.
+    ``u_offset`` in [0, 1): the offset (a Sobol' number); negative: from the stream.
     """
     order, p_order = debias_order(uniform(rng))
-    offset = uniform(rng)
+    offset = u_offset
+    if u_offset < 0.0:
+        offset = uniform(rng)
     n = int(1)
     for i in range(order):
         n = n * 2
@@ -278,7 +281,7 @@ def roulette_survival(m: float) -> float:
 
 @wp.func
 def grid_transmittance(
-    g: wp.ref[GridDevice], majorants: wp.array(dtype=wp.float32), o: wp.vec3, d: wp.vec3, t0: float, t1: float, rng: wp.ref[wp.uint32]
+    g: wp.ref[GridDevice], majorants: wp.array(dtype=wp.float32), o: wp.vec3, d: wp.vec3, t0: float, t1: float, u_offset: float, rng: wp.ref[wp.uint32]
 ) -> wp.vec3:
     """An unbiased estimate of the RGB transmittance over [t0, t1]: a telescoping march per merged segment.
 
@@ -286,8 +289,11 @@ def grid_transmittance(
     optical depth points (``marched_transmittance``). Once every channel's magnitude is below
     RATIO_TRACKING_ROULETTE, Russian roulette (survival = the largest) decides whether to go on.
     A global medium in the box multiplies it by its own closed form over the part of [t0, t1] in the box.
+    ``u_offset`` in [0, 1) is the first marched segment's offset (a Sobol' number: only one segment's,
+    since the segments' estimates multiply and must stay independent); negative: every number from the stream.
     """
     tr = wp.vec3(1.0, 1.0, 1.0)
+    offset = u_offset
     st_max = max3(g.sigma_t)
     w = majorant_begin(g, o, d, t0, t1)
     if w.alive != 0:
@@ -299,7 +305,8 @@ def grid_transmittance(
             residual = st_max * (dmax - dmin) * (s1 - s0)
             if residual > 0.0:
                 k = int(wp.min(wp.ceil(residual), float(MARCH_MAX_POINTS)))
-                tr = wp.cw_mul(tr, marched_transmittance(g, o, d, s0, s1, k, rng))
+                tr = wp.cw_mul(tr, marched_transmittance(g, o, d, s0, s1, k, offset, rng))
+                offset = -1.0
             else:
                 tr = wp.cw_mul(tr, optical_transmittance(g.sigma_t, dmin * (s1 - s0)))
             m = wp.max(wp.max(wp.abs(tr[0]), wp.abs(tr[1])), wp.abs(tr[2]))

@@ -66,11 +66,13 @@ from .medium import (
     grid_of,
     segment_transmittance,
     shadow_transmittance,
+    stratified_shadow_transmittance,
+    stratified_transmittance,
     transmittance_over,
     walk_begin,
     walk_next_segment,
 )
-from .qmc import PixelSample, continuous_mixture_u, segment_numbers, surface_numbers
+from .qmc import PixelSample, continuous_mixture_u, segment_numbers, surface_numbers, transmittance_numbers
 from .bsdf import LOBE_NONE, Bsdf, BsdfSample, eval_bsdf, is_broad, pdf_bsdf, sample_bsdf
 from .rgb import max3, mean3
 from .rng import skip_draws, uniform, uniform3
@@ -493,7 +495,16 @@ def lit_interval(o: wp.vec3, d: wp.vec3, light: wp.ref[Light], ls: wp.ref[LightS
 
 @wp.func(inline=True)
 def in_scattered(
-    scene: wp.ref[SceneData], o: wp.vec3, d: wp.vec3, seg: wp.ref[MediumSegment], ls: wp.ref[LightSample], pick: float, t: float, geometry: float, rng: wp.ref[wp.uint32]
+    scene: wp.ref[SceneData],
+    o: wp.vec3,
+    d: wp.vec3,
+    seg: wp.ref[MediumSegment],
+    ls: wp.ref[LightSample],
+    pick: float,
+    t: float,
+    geometry: float,
+    u_tr: wp.vec2,
+    rng: wp.ref[wp.uint32],
 ) -> wp.vec3:
     """The single-scattering estimate at o + t d: light from ``ls`` through its shadow ray, then to the camera.
 
@@ -505,7 +516,8 @@ def in_scattered(
     sample there would weigh 1e9 times its pixel). The spot's cone is applied here. In a grid medium both
     transmittances are ratio-tracking estimates and sigma_s is the density's at x: unbiased for any
     distance pdf that is positive where the integrand is. sigma_s and the phase are ``seg.scatterer``'s,
-    the transmittances ``seg.medium``'s.
+    the transmittances ``seg.medium``'s. ``u_tr``: the first march offsets of the camera's and the shadow
+    ray's grid transmittance estimates (Sobol' numbers), negative for the stream's.
     """
     zero = wp.vec3(0.0, 0.0, 0.0)
     m = scene.media[seg.scatterer]
@@ -520,8 +532,8 @@ def in_scattered(
         sigma_s = sigma_s * grid_density(scene.grids[gi], x)
         if not (mean3(sigma_s) > 0.0):
             return zero
-    tr_light = shadow_transmittance(scene, x, seg.medium, to_light, dist, rng)
-    tr_camera = transmittance_over(scene, seg.medium, o, d, seg.t0, t, t - seg.t0, rng)
+    tr_light = stratified_shadow_transmittance(scene, x, seg.medium, to_light, dist, u_tr[1], rng)
+    tr_camera = stratified_transmittance(scene, seg.medium, o, d, seg.t0, t, t - seg.t0, u_tr[0], rng)
     weight = g * phase_value(scene, seg.scatterer, to_light, -d) / pick
     return wp.cw_mul(wp.cw_mul(wp.cw_mul(tr_camera, sigma_s), tr_light), ls.radiance) * weight
 
@@ -638,6 +650,7 @@ def near_light_scatter(
     near: wp.ref[NearLight],
     params: ws.MediumParams,
     u: wp.vec4,
+    u_tr: wp.vec2,
     sobol: int,
     rng: wp.ref[wp.uint32],
     segment_distance: wp.Function,
@@ -716,7 +729,7 @@ def near_light_scatter(
                 first = share * reference_point_pdf(light, near, s.position) * segment_pdf(scene, ray, params, s.position, s.normal, t) / g
     if not (first + second > 0.0):
         return zero
-    return in_scattered(scene, o, d, seg, ls, pick, t, 1.0 / (first + second), rng)
+    return in_scattered(scene, o, d, seg, ls, pick, t, 1.0 / (first + second), u_tr, rng)
 
 
 @wp.func
@@ -729,7 +742,16 @@ def point_after_distance(light: wp.ref[Light]) -> wp.bool:
 
 @wp.func
 def in_scattered_tracked(
-    scene: wp.ref[SceneData], o: wp.vec3, d: wp.vec3, seg: wp.ref[MediumSegment], ls: wp.ref[LightSample], pick: float, t: float, weight: wp.vec3, rng: wp.ref[wp.uint32]
+    scene: wp.ref[SceneData],
+    o: wp.vec3,
+    d: wp.vec3,
+    seg: wp.ref[MediumSegment],
+    ls: wp.ref[LightSample],
+    pick: float,
+    t: float,
+    weight: wp.vec3,
+    u_shadow: float,
+    rng: wp.ref[wp.uint32],
 ) -> wp.vec3:
     """The single-scattering estimate at a point o + t d that delta tracking drew in a grid, with its weight.
 
@@ -742,7 +764,7 @@ def in_scattered_tracked(
     geometry = light_geometry(ls, to_light, dist)
     if geometry <= 0.0:
         return zero
-    tr_light = shadow_transmittance(scene, x, seg.medium, to_light, dist, rng)
+    tr_light = stratified_shadow_transmittance(scene, x, seg.medium, to_light, dist, u_shadow, rng)
     return wp.cw_mul(wp.cw_mul(weight, tr_light), ls.radiance) * (geometry * phase_value(scene, seg.scatterer, to_light, -d) / pick)
 
 
@@ -890,6 +912,7 @@ def segment_scatter(
     d: wp.vec3,
     seg: wp.ref[MediumSegment],
     u: wp.vec4,
+    u_tr: wp.vec2,
     sobol: int,
     rng: wp.ref[wp.uint32],
     segment_distance: wp.Function,
@@ -935,7 +958,7 @@ def segment_scatter(
         if point_after_distance(light):
             # the distance did not depend on the point: draw it as next-event estimation does, by solid angle from x
             ls = sample_light_from(light, o + d * t, u[1], u[2])
-        return in_scattered_tracked(scene, o, d, seg, ls, pick, t, wp.cw_mul(before, w), rng)
+        return in_scattered_tracked(scene, o, d, seg, ls, pick, t, wp.cw_mul(before, w), u_tr[1], rng)
     if gi >= 0 and light.kind == LIGHT_SPHERE and point_after_distance(light):
         # a sphere lamp in a grid: the distance first, from the block sampler toward its centre (point-free), then
         # the point in its cone from x, so that G / pdf is the cone's solid angle (near_light_scatter's second order)
@@ -949,13 +972,13 @@ def segment_scatter(
         if not (s.pdf > 0.0):
             return zero  # x on or inside the sphere, whose outward emission it does not see
         point = from_solid_angle(ls, s)
-        return in_scattered(scene, o, d, seg, point, pick, dv.t, s.solid_angle / dv.pdf, rng)
+        return in_scattered(scene, o, d, seg, point, pick, dv.t, s.solid_angle / dv.pdf, u_tr, rng)
     if gi < 0:
         # near an area light, in a homogeneous medium: the two orders of point and distance by MIS (the block
         # sampler of a grid has no density for a given light point, which the second order's weight needs)
         is_near, near = near_light(light, o, d, seg.t0, seg.t1, params.g, NEAR_SEGMENT)
         if is_near:
-            return near_light_scatter(scene, o, d, seg, light, pick, near, params, u, sobol, rng, segment_distance, segment_pdf)
+            return near_light_scatter(scene, o, d, seg, light, pick, near, params, u, u_tr, sobol, rng, segment_distance, segment_pdf)
     ds = ws.DistanceSample()
     if gi >= 0:
         # a grid: a block by its share of the product, then the technique in its control medium (grid_sampling.py)
@@ -964,7 +987,7 @@ def segment_scatter(
         ds = segment_distance(scene, ray, params, ls, seg, u[3], sobol)
     if not (ds.pdf > 0.0):
         return zero
-    return in_scattered(scene, o, d, seg, ls, pick, ds.t, ds.weight / ls.pdf, rng)
+    return in_scattered(scene, o, d, seg, ls, pick, ds.t, ds.weight / ls.pdf, u_tr, rng)
 
 
 @wp.func(inline=True)
@@ -974,6 +997,7 @@ def single_scatter(
     d: wp.vec3,
     seg: wp.ref[MediumSegment],
     u: wp.vec4,
+    u_tr: wp.vec2,
     sobol: int,
     rng: wp.ref[wp.uint32],
     segment_distance: wp.Function,
@@ -983,11 +1007,11 @@ def single_scatter(
 ) -> wp.vec3:
     """One estimate of the light scattered once toward the camera on [seg.t0, seg.t1] of the camera ray o + t d.
 
-    The segment's medium's part (``segment_scatter``, numbers ``u``); in a grid's box that a global medium
+    The segment's medium's part (``segment_scatter``, numbers ``u`` and ``u_tr``); in a grid's box that a global medium
     fills too, plus the global medium's part, estimated as in a homogeneous medium with its own numbers from
     the stream and the transmittances of the two together (single scattering is a sum over the two).
     """
-    total = segment_scatter(scene, o, d, seg, u, sobol, rng, segment_distance, segment_pdf, tracks_distance, samples_distant_product)
+    total = segment_scatter(scene, o, d, seg, u, u_tr, sobol, rng, segment_distance, segment_pdf, tracks_distance, samples_distant_product)
     gi = grid_of(scene, seg.medium)
     if gi >= 0:
         base = scene.grids[gi].base_medium
@@ -998,7 +1022,8 @@ def single_scatter(
             u1 = uniform(rng)
             u2 = uniform(rng)
             u_base = wp.vec4(u_pick, u1, u2, uniform(rng))
-            total = total + segment_scatter(scene, o, d, base_seg, u_base, 0, rng, segment_distance, segment_pdf, tracks_distance, samples_distant_product)
+            stream = wp.vec2(-1.0, -1.0)
+            total = total + segment_scatter(scene, o, d, base_seg, u_base, stream, 0, rng, segment_distance, segment_pdf, tracks_distance, samples_distant_product)
     return total
 
 
@@ -1052,7 +1077,10 @@ def camera_sample(
         seg, light_index = clip_to_seen_light(scene, seg, d)
         if seg.medium >= 0:
             u = segment_numbers_of(qs, crossing, first_numbers, sobol, rng)
-            ss = single_scatter(scene, o, d, seg, u, sobol, rng, segment_distance, segment_pdf, tracks_distance, samples_distant_product)
+            u_tr = wp.vec2(-1.0, -1.0)
+            if sobol != 0 and grid_of(scene, seg.medium) >= 0:
+                u_tr = transmittance_numbers(qs, crossing)
+            ss = single_scatter(scene, o, d, seg, u, u_tr, sobol, rng, segment_distance, segment_pdf, tracks_distance, samples_distant_product)
             radiance = radiance + wp.cw_mul(beta, ss)
             length = seg.t1 - seg.t0
             gi = grid_of(scene, seg.medium)

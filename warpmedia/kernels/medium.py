@@ -166,40 +166,63 @@ def grid_of(scene: wp.ref[SceneData], medium: wp.int32) -> wp.int32:
 
 
 @wp.func(inline=True)
-def transmittance_over(
-    scene: wp.ref[SceneData], medium: wp.int32, o: wp.vec3, d: wp.vec3, t0: float, t1: float, length: float, rng: wp.ref[wp.uint32]
+def stratified_transmittance(
+    scene: wp.ref[SceneData], medium: wp.int32, o: wp.vec3, d: wp.vec3, t0: float, t1: float, length: float, u_offset: float, rng: wp.ref[wp.uint32]
 ) -> wp.vec3:
     """The RGB transmittance over [t0, t1] of the ray o + t d in ``medium``.
 
     Homogeneous media: ``segment_transmittance`` over ``length`` (no random numbers drawn).
-    Grid media: ratio tracking (kernels/grid.py), an unbiased estimate.
+    Grid media: the telescoping estimate (kernels/grid.py), unbiased; ``u_offset`` in [0, 1) is its first
+    march's offset (a Sobol' number), negative for the stream's.
     """
     gi = grid_of(scene, medium)
     if gi >= 0:
-        return grid_transmittance(scene.grids[gi], scene.majorants, o, d, t0, t1, rng)
+        return grid_transmittance(scene.grids[gi], scene.majorants, o, d, t0, t1, u_offset, rng)
     return segment_transmittance(scene, medium, length)
 
 
 @wp.func(inline=True)
-def shadow_transmittance(scene: wp.ref[SceneData], x: wp.vec3, medium: wp.int32, d: wp.vec3, dist: float, rng: wp.ref[wp.uint32]) -> wp.vec3:
-    """RGB transmittance from x toward d over dist (inf for a distant light), 0 if an opaque surface blocks it."""
+def transmittance_over(
+    scene: wp.ref[SceneData], medium: wp.int32, o: wp.vec3, d: wp.vec3, t0: float, t1: float, length: float, rng: wp.ref[wp.uint32]
+) -> wp.vec3:
+    """``stratified_transmittance`` with every number from the stream."""
+    return stratified_transmittance(scene, medium, o, d, t0, t1, length, -1.0, rng)
+
+
+@wp.func(inline=True)
+def stratified_shadow_transmittance(
+    scene: wp.ref[SceneData], x: wp.vec3, medium: wp.int32, d: wp.vec3, dist: float, u_offset: float, rng: wp.ref[wp.uint32]
+) -> wp.vec3:
+    """RGB transmittance from x toward d over dist (inf for a distant light), 0 if an opaque surface blocks it.
+
+    ``u_offset``: the first grid segment's first march offset (``stratified_transmittance``), negative for the stream's.
+    """
     zero = wp.vec3(0.0, 0.0, 0.0)
     reach = dist * (1.0 - 2.0 * scene.epsilon)  # stop short of the light's own surface
     if occluded(scene, x, d, reach):
         return zero
     if scene.has_boundaries == 0:
         # one medium all the way: the walk below would make one segment of it, [0, reach]
-        return transmittance_over(scene, medium, x, d, 0.0, reach, reach, rng)
+        return stratified_transmittance(scene, medium, x, d, 0.0, reach, reach, u_offset, rng)
     tr = wp.vec3(1.0, 1.0, 1.0)
+    offset = u_offset
     walk = walk_begin(x, d, 0.0, reach, medium, 1)
     for crossing in range(MAX_CROSSINGS):
         seg, walk = walk_next_segment(scene, walk)
-        seg_tr = transmittance_over(scene, seg.medium, x, d, seg.t0, seg.t1, seg.gap + seg.reach, rng)
+        seg_tr = stratified_transmittance(scene, seg.medium, x, d, seg.t0, seg.t1, seg.gap + seg.reach, offset, rng)
+        if grid_of(scene, seg.medium) >= 0:
+            offset = -1.0  # the segments' estimates multiply: the one number stratifies one of them
         tr = wp.cw_mul(tr, seg_tr)
         if seg.kind != SEGMENT_BOUNDARY:
             return tr
     wp.atomic_add(scene.counters, COUNTER_CROSSINGS, 1)  # given up: counted, and the renderer warns
     return zero
+
+
+@wp.func(inline=True)
+def shadow_transmittance(scene: wp.ref[SceneData], x: wp.vec3, medium: wp.int32, d: wp.vec3, dist: float, rng: wp.ref[wp.uint32]) -> wp.vec3:
+    """``stratified_shadow_transmittance`` with every number from the stream."""
+    return stratified_shadow_transmittance(scene, x, medium, d, dist, -1.0, rng)
 
 
 @wp.struct

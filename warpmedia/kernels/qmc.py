@@ -6,9 +6,10 @@ jitter (2D); on each camera segment the light choice with the distance (one 2D
 set, so that each light's distances are stratified too) and the point on the
 light (2D); where the camera ray ends on a surface, next-event estimation's
 light choice (1D) and light point (2D); for a thin lens the point on the lens
-(2D), and for a moving camera the time in the shutter interval (1D).
-Everything else (the path past its first vertex, delta and ratio tracking,
-Russian roulette) keeps the PCG stream of ``sample_stream``.
+(2D), and for a moving camera the time in the shutter interval (1D); on a camera
+segment in a grid, the first march offsets of the camera's and the shadow ray's
+transmittance estimates (2D). Everything else (the path past its first vertex,
+the rest of tracking, Russian roulette) keeps the PCG stream of ``sample_stream``.
 
 Each decision draws from its own copy of the first two Sobol' dimensions (van
 der Corput and its (0,2)-sequence partner), with its own nested uniform (Owen)
@@ -52,6 +53,9 @@ DECISIONS_PER_SEGMENT = wp.constant(2)
 # them only where they matter (kernels/camera.py), so a still pinhole's points are what they always were
 DECISION_LENS = wp.constant(-1)  # 2D: the point on the lens
 DECISION_TIME = wp.constant(-2)  # 1D: the time in the shutter interval
+# 2D, for camera segment c in a grid: DECISION_TRANSMITTANCE - c, the first march offsets of the camera's and
+# the shadow ray's transmittance estimates (numbered down, past the camera's, so that neither set moves)
+DECISION_TRANSMITTANCE = wp.constant(-3)
 
 # 24 bits of a point make a float32 in [0, 1) exactly, the largest being ONE_MINUS_EPSILON
 UNIT_24 = wp.constant(1.0 / 16777216.0)
@@ -214,6 +218,12 @@ def segment_numbers(p: PixelSample, crossing: int) -> wp.vec4:
     pick_distance = sobol_2d(p, first)
     point = sobol_2d(p, first + 1)
     return wp.vec4(pick_distance[0], point[0], point[1], pick_distance[1])
+
+
+@wp.func
+def transmittance_numbers(p: PixelSample, crossing: int) -> wp.vec2:
+    """(camera's, shadow ray's) first march offset of the grid transmittance estimates of camera segment ``crossing``."""
+    return sobol_2d(p, DECISION_TRANSMITTANCE - crossing)
 
 
 @wp.func
