@@ -64,7 +64,7 @@ def probe_kernel(technique, steps):
                     total = total + wp.vec3(seg.t1, float(seen), 0.0)
                     if wp.static(steps >= 9) and seg.kind == SEGMENT_SURFACE:
                         u_hit = uniform3(rng)
-                        total = shade_camera_hit(scene, seg, wp.vec3(1.0, 1.0, 1.0), total, u_hit, rng)
+                        total = shade_camera_hit(scene, seg, d, wp.vec3(1.0, 1.0, 1.0), total, u_hit, wp.vec3(-1.0, -1.0, -1.0), rng)
                     if wp.static(steps >= 4) and seg.medium >= 0:
                         u_pick = uniform(rng)
                         u1 = uniform(rng)

@@ -29,6 +29,7 @@ import warpmedia.sampling as ws
 from reference import is_lit
 from samplerstats import chi_square_pvalue, estimate, float32_bias_bound, reference
 from test_distance_samplers import ONE_PER_KIND
+from test_light_choice import _stage as light_choice_stage
 from test_render_correctness import mixed_scene, open_medium_reference, open_medium_scene
 from warpmedia.kernels.qmc import SAMPLERS, continuous_mixture_u, sobol_points
 
@@ -256,6 +257,14 @@ def test_sobol_and_independent_renders_converge_to_the_same_image(device):
     sobol = seed_images(scene, range(16), 16, sampler="sobol", max_depth=3, device=device)
     independent = seed_images(scene, range(100, 116), 32, sampler="independent", max_depth=3, device=device)
     assert_unbiased(sobol, None, ref_images=independent, what="sobol vs independent, mixed scene")
+
+
+def test_sobol_and_independent_renders_of_a_layered_floor_under_a_dome_converge_to_the_same_image(device):
+    """The camera hit's BSDF sample of MIS (a dome is there) takes Sobol' points for its lobe and direction."""
+    scene = light_choice_stage(medium="layered")
+    sobol = seed_images(scene, range(16), 16, sampler="sobol", device=device)
+    independent = seed_images(scene, range(100, 116), 32, sampler="independent", device=device)
+    assert_unbiased(sobol, None, ref_images=independent, what="sobol vs independent, layered floor under a dome")
 
 
 def test_sobol_furnace_is_unbiased_at_max_depth_200(device):

@@ -72,7 +72,7 @@ from .medium import (
     walk_begin,
     walk_next_segment,
 )
-from .qmc import PixelSample, continuous_mixture_u, segment_numbers, surface_numbers, transmittance_numbers
+from .qmc import PixelSample, continuous_mixture_u, segment_numbers, surface_bsdf_numbers, surface_numbers, transmittance_numbers
 from .bsdf import LOBE_NONE, Bsdf, BsdfSample, eval_bsdf, is_broad, pdf_bsdf, sample_bsdf
 from .rgb import max3, mean3
 from .rng import skip_draws, uniform, uniform3
@@ -770,13 +770,21 @@ def in_scattered_tracked(
 
 @wp.func
 def shade_camera_hit(
-    scene: wp.ref[SceneData], seg: wp.ref[MediumSegment], d: wp.vec3, beta: wp.vec3, radiance: wp.vec3, u: wp.vec3, rng: wp.ref[wp.uint32]
+    scene: wp.ref[SceneData],
+    seg: wp.ref[MediumSegment],
+    d: wp.vec3,
+    beta: wp.vec3,
+    radiance: wp.vec3,
+    u: wp.vec3,
+    u_bsdf: wp.vec3,
+    rng: wp.ref[wp.uint32],
 ) -> wp.vec3:
     """The radiance with the camera ray's (direction d) opaque hit added: its emission (front side) and its direct light (numbers ``u``).
 
     Lambert surfaces and, without a dome, broad layered ones (``bsdf.is_broad``: rough and weak specular)
     take next-event estimation alone, which is unbiased as every emitter is a light it samples; other
-    layered surfaces MIS between a light sample and a BSDF sample (three more numbers from the stream).
+    layered surfaces MIS between a light sample and a BSDF sample (numbers ``u_bsdf``: Sobol' points, or
+    negative for three more from the stream).
     """
     total = radiance
     h = seg.hit
@@ -797,7 +805,10 @@ def shade_camera_hit(
     mis = scene.dome.present != 0 or not is_broad(b)
     direct = direct_at_layered(scene, seg.end_point, n, ns, wo, b, seg.medium, mis, u, rng)
     if mis:
-        s = sample_bsdf(scene.ggx_albedo, b, n, ns, wo, uniform3(rng))
+        ub = u_bsdf
+        if u_bsdf[0] < 0.0:
+            ub = uniform3(rng)
+        s = sample_bsdf(scene.ggx_albedo, b, n, ns, wo, ub)
         if s.lobe != LOBE_NONE:
             direct = direct + emitter_seen(scene, seg.end_point, n, s, seg.medium, rng)
     return total + wp.cw_mul(beta, direct)
@@ -1123,9 +1134,12 @@ def camera_sample(
             break
         if seg.kind == SEGMENT_SURFACE:
             u_hit = hit_numbers
+            u_bsdf = wp.vec3(-1.0, -1.0, -1.0)
             if sobol == 0:
                 u_hit = uniform3(rng)
-            radiance = shade_camera_hit(scene, seg, d, beta, radiance, u_hit, rng)
+            else:
+                u_bsdf = surface_bsdf_numbers(qs)
+            radiance = shade_camera_hit(scene, seg, d, beta, radiance, u_hit, u_bsdf, rng)
             if track:
                 first = surface_vertex(scene, seg, d, flight_tr)
                 first.weight = wp.cw_mul(first.weight, grid_w)

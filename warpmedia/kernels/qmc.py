@@ -5,7 +5,8 @@ take their numbers from here instead of the pixel's PCG stream: the pixel
 jitter (2D); on each camera segment the light choice with the distance (one 2D
 set, so that each light's distances are stratified too) and the point on the
 light (2D); where the camera ray ends on a surface, next-event estimation's
-light choice (1D) and light point (2D); for a thin lens the point on the lens
+light choice (1D) and light point (2D), and where MIS shades it, the BSDF
+sample's lobe (1D) and direction (2D); for a thin lens the point on the lens
 (2D), and for a moving camera the time in the shutter interval (1D); on a camera
 segment in a grid, the first march offsets of the camera's and the shadow ray's
 transmittance estimates (2D). Everything else (the path past its first vertex,
@@ -42,20 +43,21 @@ DEFAULT_SAMPLER = SOBOL
 # the render kernel's ``sobol`` launch parameter for each sampler
 SAMPLER_CODES = {SOBOL: 1, INDEPENDENT: 0}
 
-# the decisions of a camera sample; camera segment c uses DECISION_SEGMENT + DECISIONS_PER_SEGMENT * c + 0, 1
+# the decisions of a camera sample; camera segment c uses DECISION_SEGMENT + DECISIONS_PER_SEGMENT * c + 0, 1, 2
 DECISION_CAMERA = wp.constant(0)  # 2D: the jitter in the pixel
 DECISION_SURFACE_LIGHT = wp.constant(1)  # 1D: the light picked for the camera ray's surface hit
 DECISION_SURFACE_POINT = wp.constant(2)  # 2D: the point on that light
-# 2D (light choice, distance): one set, so that each light's distances are stratified; then 2D light point
+# 2D (light choice, distance): one set, so that each light's distances are stratified; then 2D light point;
+# then, in a grid, 2D: the first march offsets of the camera's and the shadow ray's transmittance estimates
 DECISION_SEGMENT = wp.constant(3)
-DECISIONS_PER_SEGMENT = wp.constant(2)
+DECISIONS_PER_SEGMENT = wp.constant(3)
 # the camera's own decisions, numbered down from -1 so that the segments' can grow without bound; a camera draws
 # them only where they matter (kernels/camera.py), so a still pinhole's points are what they always were
 DECISION_LENS = wp.constant(-1)  # 2D: the point on the lens
 DECISION_TIME = wp.constant(-2)  # 1D: the time in the shutter interval
-# 2D, for camera segment c in a grid: DECISION_TRANSMITTANCE - c, the first march offsets of the camera's and
-# the shadow ray's transmittance estimates (numbered down, past the camera's, so that neither set moves)
-DECISION_TRANSMITTANCE = wp.constant(-3)
+# where the camera ray ends on a layered surface that MIS shades: its BSDF sample's lobe (1D) and direction (2D)
+DECISION_SURFACE_LOBE = wp.constant(-3)
+DECISION_SURFACE_DIRECTION = wp.constant(-4)
 
 # 24 bits of a point make a float32 in [0, 1) exactly, the largest being ONE_MINUS_EPSILON
 UNIT_24 = wp.constant(1.0 / 16777216.0)
@@ -223,7 +225,7 @@ def segment_numbers(p: PixelSample, crossing: int) -> wp.vec4:
 @wp.func
 def transmittance_numbers(p: PixelSample, crossing: int) -> wp.vec2:
     """(camera's, shadow ray's) first march offset of the grid transmittance estimates of camera segment ``crossing``."""
-    return sobol_2d(p, DECISION_TRANSMITTANCE - crossing)
+    return sobol_2d(p, DECISION_SEGMENT + DECISIONS_PER_SEGMENT * crossing + 2)
 
 
 @wp.func
@@ -231,6 +233,13 @@ def surface_numbers(p: PixelSample) -> wp.vec3:
     """(light choice, light point u1, u2) of next-event estimation where the camera ray ends on a surface."""
     point = sobol_2d(p, DECISION_SURFACE_POINT)
     return wp.vec3(sobol_1d(p, DECISION_SURFACE_LIGHT), point[0], point[1])
+
+
+@wp.func
+def surface_bsdf_numbers(p: PixelSample) -> wp.vec3:
+    """(lobe, direction u1, u2) of the BSDF sample where the camera ray ends on a surface that MIS shades."""
+    direction = sobol_2d(p, DECISION_SURFACE_DIRECTION)
+    return wp.vec3(sobol_1d(p, DECISION_SURFACE_LOBE), direction[0], direction[1])
 
 
 @wp.func
