@@ -1,6 +1,6 @@
 """Write the grid stages of the Cycles comparison: third-party .vdb volumes under one light (issue 31).
 
-    python benchmarks/grid_stages.py      # benchmarks/stages/vdb_smoke_lamp.usda, vdb_cloud_sun.usda
+    python benchmarks/grid_stages.py      # benchmarks/stages/vdb_smoke_lamp.usda, vdb_cloud_sun.usda, vdb_smoke_rect.usda
 
 Each stage is a ``UsdVol.Volume`` over one of the .vdb files in
 ``scenes/third_party`` (referenced by a relative path, not copied; their
@@ -66,6 +66,29 @@ def smoke_lamp(path):
     return stage
 
 
+def smoke_rect(path):
+    """The Houdini smoke plume, 2 m tall, beside a rect lamp (0.3 x 0.2 m) that faces into it from the camera's left.
+
+    A softbox lighting smoke: camera rays pass within a few of its extents, where the point by area and the
+    distance for it leave G / pdf large; the lamp itself faces away from the camera, which sees its back.
+    """
+    stage, settings = mg.new_stage(path, *RESOLUTION)
+    lo, hi = grid_volume(stage, mv.SMOKE, 2.0, (4.0, 4.0, 4.0), (16.0, 16.0, 16.0), 0.3)
+    centre = 0.5 * (lo + hi)
+    mg.camera(stage, settings, eye=(centre[0], 0.95, hi[2] + 2.1), target=(centre[0], 0.95, centre[2]), focal=35.0)
+    lambert_floor(stage, (0.4, 0.4, 0.4))
+    lamp = UsdLux.RectLight.Define(stage, "/World/Softbox")
+    lamp.CreateWidthAttr(0.3)
+    lamp.CreateHeightAttr(0.2)
+    lamp.CreateIntensityAttr(300.0)
+    lamp.CreateColorAttr(Gf.Vec3f(1.0, 0.85, 0.7))
+    # a RectLight emits along its -Z: turned about +Y by -60 degrees, it faces +X and away from the camera
+    place = Gf.Matrix4d(1.0).SetRotate(Gf.Rotation(Gf.Vec3d(0.0, 1.0, 0.0), -60.0))
+    place.SetTranslateOnly(Gf.Vec3d(lo[0] - 0.05, 0.7, centre[2]))
+    mg.set_transform(lamp.GetPrim(), place)
+    return stage
+
+
 def cloud_sun(path):
     """The WDAS cloud (1/16), 2.4 m tall, under one small sun from the side and above, on a floor."""
     stage, settings = mg.new_stage(path, *RESOLUTION)
@@ -77,7 +100,7 @@ def cloud_sun(path):
     return stage
 
 
-GRID_STAGES = {"vdb_smoke_lamp": smoke_lamp, "vdb_cloud_sun": cloud_sun}
+GRID_STAGES = {"vdb_smoke_lamp": smoke_lamp, "vdb_cloud_sun": cloud_sun, "vdb_smoke_rect": smoke_rect}
 
 
 def main():

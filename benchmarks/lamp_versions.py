@@ -48,6 +48,7 @@ STAGES = {
     "cloud_sun": os.path.join(ROOT, "scenes", "cloud_sun.usda"),
     "lamp_through_fog": os.path.join(ROOT, "scenes", "lamp_through_fog.usda"),
     "vdb_smoke_lamp": os.path.join(HERE, "stages", "vdb_smoke_lamp.usda"),
+    "vdb_smoke_rect": os.path.join(HERE, "stages", "vdb_smoke_rect.usda"),
     "wdas_cloud": os.path.join(ROOT, "scenes", "wdas_cloud.usda"),
     "houdini_smoke": os.path.join(ROOT, "scenes", "houdini_smoke.usda"),
 }

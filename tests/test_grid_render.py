@@ -53,7 +53,7 @@ def summed(a, b):
 
 
 def lit_box_scene(grid, haze=HAZE, box=None):
-    """The smoke box inside the global ``haze``, lit by a rect, a point and a sphere lamp and a sun.
+    """The smoke box inside the global ``haze``, lit by a rect, a point, a sphere and a disk lamp and a sun.
 
     A grid's box holds the haze too (the renderer adds the two); a homogeneous box holds only its own
     coefficients, ``box`` (the sum of smoke and haze unless given).
@@ -67,6 +67,8 @@ def lit_box_scene(grid, haze=HAZE, box=None):
         wm.PointLight([-0.1, 0.5, -0.3], [0.8, 0.9, 1.0]),  # inside the box
         wm.SphereLight([0.15, 0.35, -0.45], 0.08, [4.0, 4.0, 4.0]),  # inside the box: its point drawn after the distance
         wm.DistantLight([0.3, -1.0, -0.4], [1.0, 1.0, 1.0], angle_deg=3.0),
+        # beside the box, facing into it: near segments draw the distance first and then its point by solid angle
+        wm.DiskLight(np.array([-0.75, 0.6, -0.3]), np.array([1.0, 0.0, 0.0]), 0.12, np.array([6.0, 6.0, 6.0])),
     ]
     return wm.Scene(camera=cam, meshes=[floor, fog_box], lights=lights, media=media, global_medium=0)
 

@@ -970,20 +970,40 @@ def segment_scatter(
             # the distance did not depend on the point: draw it as next-event estimation does, by solid angle from x
             ls = sample_light_from(light, o + d * t, u[1], u[2])
         return in_scattered_tracked(scene, o, d, seg, ls, pick, t, wp.cw_mul(before, w), u_tr[1], rng)
-    if gi >= 0 and light.kind == LIGHT_SPHERE and point_after_distance(light):
-        # a sphere lamp in a grid: the distance first, from the block sampler toward its centre (point-free), then
-        # the point in its cone from x, so that G / pdf is the cone's solid angle (near_light_scatter's second order)
+    if gi >= 0 and point_after_distance(light) and (light.kind == LIGHT_SPHERE or light.kind == LIGHT_RECT or light.kind == LIGHT_DISK):
+        # an area lamp in a grid: the distance first, from the block sampler toward a point-free virtual point
+        # (a sphere's centre; behind a rect or disk, on segments near it), then the point by solid angle from x,
+        # so that G / pdf is the solid angle there (near_light_scatter's second order, without its MIS)
         virtual = ls
         virtual.position = light.position
         virtual.normal = wp.vec3(0.0, 0.0, 0.0)
-        dv = sample_grid_distance(scene, gi, index, o, d, lit[0], lit[1], virtual, params, seg, u[3], sobol, segment_distance)
-        if not (dv.pdf > 0.0):
-            return zero
-        s = ws.sample_sphere_solid_angle(light.position, light.radius, o + d * dv.t, u[1], u[2])
-        if not (s.pdf > 0.0):
-            return zero  # x on or inside the sphere, whose outward emission it does not see
-        point = from_solid_angle(ls, s)
-        return in_scattered(scene, o, d, seg, point, pick, dv.t, s.solid_angle / dv.pdf, u_tr, rng)
+        t_begin = lit[0]
+        t_end = lit[1]
+        after = light.kind == LIGHT_SPHERE
+        if not after:
+            is_near, near = near_light(light, o, d, lit[0], lit[1], params.g, NEAR_SEGMENT)
+            if is_near:
+                after = True
+                virtual.position = near.virtual_point
+                virtual.normal = near.virtual_normal
+                t_begin = near.t_begin
+                t_end = near.t_end
+        if after:
+            dv = sample_grid_distance(scene, gi, index, o, d, t_begin, t_end, virtual, params, seg, u[3], sobol, segment_distance)
+            if not (dv.pdf > 0.0):
+                return zero
+            x = o + d * dv.t
+            s = ws.SolidAngleSample()
+            if light.kind == LIGHT_RECT:
+                s = ws.sample_rect_solid_angle(light.position, light.axis_u, light.axis_v, light.normal, x, u[1], u[2])
+            elif light.kind == LIGHT_DISK:
+                s = ws.sample_disk_solid_angle(light.position, light.normal, light.radius, x, u[1], u[2])
+            else:
+                s = ws.sample_sphere_solid_angle(light.position, light.radius, x, u[1], u[2])
+            if not (s.pdf > 0.0):
+                return zero  # x inside a sphere, or a disk's square sampled past the disk
+            point = from_solid_angle(ls, s)
+            return in_scattered(scene, o, d, seg, point, pick, dv.t, s.solid_angle / dv.pdf, u_tr, rng)
     if gi < 0:
         # near an area light, in a homogeneous medium: the two orders of point and distance by MIS (the block
         # sampler of a grid has no density for a given light point, which the second order's weight needs)
