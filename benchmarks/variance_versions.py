@@ -6,7 +6,8 @@
 For a change that should lower the variance per sample and leave the cost alone (more Sobol'
 dimensions, say), equal spp is the sharper measurement: no timing noise, and many seeds for the
 price of the few that an equal-time run affords. Each version renders each stage in a process of its
-own interpreter (both cores, the default technique and sampler, max_depth 1, 96x64), with seeds
+own interpreter (both cores, the default technique and sampler, max_depth 1, 96x64; a stage of scenes/ or
+of benchmarks/stages/), with seeds
 1000, 1001, ...; the figure is the ratio of the mean over pixels of Var[luminance] / (mean^2 + 0.01),
 this over older, with a 95% bootstrap interval over the seeds. The image means, with their standard
 errors, show that the two converge to the same image. Writes the table to --out.
@@ -45,6 +46,8 @@ def render(python, stage, spp, seeds, resolution, folder, tag, env=None):
     """(images, seconds) of one version's renders of ``stage``."""
     out = os.path.join(folder, f"{tag}_{stage}.npy")
     path = os.path.join(ROOT, "scenes", f"{stage}.usda")
+    if not os.path.exists(path):
+        path = os.path.join(HERE, "stages", f"{stage}.usda")  # the benchmarks' own stages
     done = subprocess.run(
         [python, "-c", PROBE, out, str(spp), str(seeds), path, str(resolution[0]), str(resolution[1])],
         cwd=folder, env=env, capture_output=True, text=True, check=True,
