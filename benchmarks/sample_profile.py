@@ -22,6 +22,7 @@ import warpmedia.sampling as ws
 from warpmedia.device.structs import SceneData
 from warpmedia.kernels.camera import CameraSample, camera_ray
 from warpmedia.kernels.integrator import clip_to_seen_light, lit_interval, shade_camera_hit
+from warpmedia.kernels.qmc import PixelSample
 from warpmedia.kernels.lights import choose_light, direction_to_light, light_geometry, reads_maps, sample_light, sample_mapped_light, segment_query
 from warpmedia.kernels.rng import sample_stream, uniform, uniform3
 from warpmedia.kernels.scattering import medium_params, phase_value
@@ -64,7 +65,7 @@ def probe_kernel(technique, steps):
                     total = total + wp.vec3(seg.t1, float(seen), 0.0)
                     if wp.static(steps >= 9) and seg.kind == SEGMENT_SURFACE:
                         u_hit = uniform3(rng)
-                        total = shade_camera_hit(scene, seg, d, wp.vec3(1.0, 1.0, 1.0), total, u_hit, wp.vec3(-1.0, -1.0, -1.0), rng)
+                        total = shade_camera_hit(scene, seg, d, wp.vec3(1.0, 1.0, 1.0), total, u_hit, PixelSample(), 0, rng)
                     if wp.static(steps >= 4) and seg.medium >= 0:
                         u_pick = uniform(rng)
                         u1 = uniform(rng)

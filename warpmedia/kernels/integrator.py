@@ -776,15 +776,16 @@ def shade_camera_hit(
     beta: wp.vec3,
     radiance: wp.vec3,
     u: wp.vec3,
-    u_bsdf: wp.vec3,
+    qs: PixelSample,
+    sobol: int,
     rng: wp.ref[wp.uint32],
 ) -> wp.vec3:
     """The radiance with the camera ray's (direction d) opaque hit added: its emission (front side) and its direct light (numbers ``u``).
 
     Lambert surfaces and, without a dome, broad layered ones (``bsdf.is_broad``: rough and weak specular)
     take next-event estimation alone, which is unbiased as every emitter is a light it samples; other
-    layered surfaces MIS between a light sample and a BSDF sample (numbers ``u_bsdf``: Sobol' points, or
-    negative for three more from the stream).
+    layered surfaces MIS between a light sample and a BSDF sample (its numbers Sobol' points of ``qs``
+    where ``sobol``, else three more from the stream).
     """
     total = radiance
     h = seg.hit
@@ -805,8 +806,10 @@ def shade_camera_hit(
     mis = scene.dome.present != 0 or not is_broad(b)
     direct = direct_at_layered(scene, seg.end_point, n, ns, wo, b, seg.medium, mis, u, rng)
     if mis:
-        ub = u_bsdf
-        if u_bsdf[0] < 0.0:
+        ub = wp.vec3()
+        if sobol != 0:
+            ub = surface_bsdf_numbers(qs)
+        else:
             ub = uniform3(rng)
         s = sample_bsdf(scene.ggx_albedo, b, n, ns, wo, ub)
         if s.lobe != LOBE_NONE:
@@ -916,7 +919,7 @@ def segment_numbers_of(qs: PixelSample, crossing: int, first_numbers: wp.vec4, s
     return wp.vec4(u_pick, u1, u2, u_dist)
 
 
-@wp.func(inline=True)
+@wp.func
 def segment_scatter(
     scene: wp.ref[SceneData],
     o: wp.vec3,
@@ -1154,12 +1157,9 @@ def camera_sample(
             break
         if seg.kind == SEGMENT_SURFACE:
             u_hit = hit_numbers
-            u_bsdf = wp.vec3(-1.0, -1.0, -1.0)
             if sobol == 0:
                 u_hit = uniform3(rng)
-            else:
-                u_bsdf = surface_bsdf_numbers(qs)
-            radiance = shade_camera_hit(scene, seg, d, beta, radiance, u_hit, u_bsdf, rng)
+            radiance = shade_camera_hit(scene, seg, d, beta, radiance, u_hit, qs, sobol, rng)
             if track:
                 first = surface_vertex(scene, seg, d, flight_tr)
                 first.weight = wp.cw_mul(first.weight, grid_w)
