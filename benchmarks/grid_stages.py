@@ -47,17 +47,23 @@ def lambert_floor(stage, albedo):
     return floor
 
 
+def smoke_stage(path):
+    """(stage, box low and high corners, box centre): the Houdini smoke plume, 2 m tall, on a floor, before a camera."""
+    stage, settings = mg.new_stage(path, *RESOLUTION)
+    lo, hi = grid_volume(stage, mv.SMOKE, 2.0, (4.0, 4.0, 4.0), (16.0, 16.0, 16.0), 0.3)
+    centre = 0.5 * (lo + hi)
+    mg.camera(stage, settings, eye=(centre[0], 0.95, hi[2] + 2.1), target=(centre[0], 0.95, centre[2]), focal=35.0)
+    lambert_floor(stage, (0.4, 0.4, 0.4))
+    return stage, lo, hi, centre
+
+
 def smoke_lamp(path):
     """The Houdini smoke plume, 2 m tall, with a warm sphere lamp inside it, low, in a pocket of thin smoke behind its dense core.
 
     Seen through the core (optical depth about 13), the lamp adds little to the pixels that see it: a lamp seen
     through thinner smoke made those few pixels 98% of the image mean's variance (its transmittance's noise).
     """
-    stage, settings = mg.new_stage(path, *RESOLUTION)
-    lo, hi = grid_volume(stage, mv.SMOKE, 2.0, (4.0, 4.0, 4.0), (16.0, 16.0, 16.0), 0.3)
-    centre = 0.5 * (lo + hi)
-    mg.camera(stage, settings, eye=(centre[0], 0.95, hi[2] + 2.1), target=(centre[0], 0.95, centre[2]), focal=35.0)
-    lambert_floor(stage, (0.4, 0.4, 0.4))
+    stage, lo, hi, centre = smoke_stage(path)
     lamp = UsdLux.SphereLight.Define(stage, "/World/Lamp")
     lamp.CreateRadiusAttr(0.05)
     lamp.CreateIntensityAttr(1000.0)
@@ -72,11 +78,7 @@ def smoke_rect(path):
     A softbox lighting smoke: camera rays pass within a few of its extents, where the point by area and the
     distance for it leave G / pdf large; the lamp itself faces away from the camera, which sees its back.
     """
-    stage, settings = mg.new_stage(path, *RESOLUTION)
-    lo, hi = grid_volume(stage, mv.SMOKE, 2.0, (4.0, 4.0, 4.0), (16.0, 16.0, 16.0), 0.3)
-    centre = 0.5 * (lo + hi)
-    mg.camera(stage, settings, eye=(centre[0], 0.95, hi[2] + 2.1), target=(centre[0], 0.95, centre[2]), focal=35.0)
-    lambert_floor(stage, (0.4, 0.4, 0.4))
+    stage, lo, hi, centre = smoke_stage(path)
     lamp = UsdLux.RectLight.Define(stage, "/World/Softbox")
     lamp.CreateWidthAttr(0.3)
     lamp.CreateHeightAttr(0.2)
