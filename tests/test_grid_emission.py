@@ -152,7 +152,14 @@ def test_emission_furnace_of_a_scattering_grid_at_depth_64():
 
 @pytest.mark.slow
 def test_emission_furnace_of_a_scattering_grid_in_a_scattering_haze_of_another_phase_at_depth_64():
-    """The haze's collisions in the box and out, by its own phase (g -0.5 against the grid's 0.3): still radiance 1."""
+    """The haze's collisions in the box and out, by its own phase (g -0.5 against the grid's 0.3): still radiance 1.
+
+    Per pixel the estimates are heavy-tailed (paths through the grid's box carry ratio-tracking weights): over
+    64 other seeds the pixels' means spread from 0.92 to 1.07 with the image's mean at 1.000-1.005, so a pixel
+    gets 6 standard errors, as the depth-256 furnace of test_grid_render does, and the image's mean 4.
+    """
     haze = wm.Medium(0.0, [0.8, 1.2, 0.5], -0.5, "haze")
     mean, se = furnace(np.array([1.0, 0.5, 2.0]), 64, range(16), 64, haze=haze)
-    assert_within(mean, np.ones_like(mean), se, sigmas=4.0, rel=0.0, absolute=1e-6, what="scattering furnace in a haze")
+    assert_within(mean, np.ones_like(mean), se, sigmas=6.0, rel=0.0, absolute=1e-6, what="scattering furnace in a haze")
+    image_se = np.sqrt(np.sum(se**2, axis=(0, 1))) / (se.shape[0] * se.shape[1])
+    assert_within(mean.mean(axis=(0, 1)), np.ones(3), image_se, sigmas=4.0, rel=0.0, absolute=1e-6, what="scattering furnace in a haze, whole image")

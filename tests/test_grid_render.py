@@ -96,8 +96,17 @@ def homogeneous_images():
 def test_a_constant_grid_in_the_global_medium_renders_like_their_sum(technique, max_depth, homogeneous_images):
     """The grid's box holds the global haze too: like one homogeneous box of the two's summed coefficients."""
     ref, ref_se = homogeneous_images[max_depth]
-    mean, se = seeds_mean_and_error(lit_box_scene(True), range(200, 216), 16, technique=technique, max_depth=max_depth)
-    assert_within(mean, ref, np.sqrt(se**2 + ref_se**2), sigmas=4.0, rel=0.0, absolute=1e-6, what=f"{technique}, max_depth {max_depth}")
+    images = np.array([wm.render(lit_box_scene(True), spp=16, seed=s, technique=technique, max_depth=max_depth) for s in range(200, 216)], dtype=np.float64)
+    mean, se = images.mean(axis=0), images.std(axis=0, ddof=1) / 4.0
+    # delta tracking's pixel beside the point lamp in the box is heavy-tailed (its 1/r^2 along the camera ray is
+    # what free-flight distances do not follow): over 256 seeds its 16-seed means ranged from 0.46 to 0.91, its
+    # largest sample 8 times its median, so 16 seeds' spread understates its error; per pixel it gets 6 SE, and
+    # the image's sum, which that one pixel does not dominate, keeps 4
+    sigmas = 6.0 if technique == "transmittance" else 4.0
+    assert_within(mean, ref, np.sqrt(se**2 + ref_se**2), sigmas=sigmas, rel=0.0, absolute=1e-6, what=f"{technique}, max_depth {max_depth}")
+    sums = images.sum(axis=(1, 2, 3))
+    total_se = np.hypot(sums.std(ddof=1) / 4.0, np.sqrt(np.sum(ref_se**2)))
+    assert abs(sums.mean() - ref.sum()) <= 4.0 * total_se, f"{technique}: image sum {sums.mean():.6g} vs {ref.sum():.6g} (se {total_se:.3g})"
     assert ref.max() > 0
 
 
