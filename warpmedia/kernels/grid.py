@@ -24,12 +24,8 @@ In the grid's box coordinates q (index space, shifted so that the box is
   their techniques sample against (any choice that depends on the ray alone
   keeps their pdf exact).
 
-A global medium fills the box too and adds to the grid there (``GridDevice.base_*``, zero without one):
-the transmittance multiplies by its closed form, the emission estimate's points by theirs, and delta
-tracking tracks the sum, its real collisions scattering by the global medium's phase or the grid's.
-
-The grids and their (max, min, mean) blocks are built on upload (``device/grids.py``);
-``docs/volumes.md`` derives the estimators.
+The grids and their (max, min, mean) blocks are built on upload (``device/grids.py``), with the global
+medium that adds to a grid in its box (``GridDevice.base_*``); ``docs/volumes.md`` derives the estimators.
 """
 
 import warp as wp
