@@ -194,10 +194,12 @@ def spherical_rect(center: wp.vec3, axis_u: wp.vec3, axis_v: wp.vec3, x: wp.vec3
     c3 = wp.vec2d(-x0 * y0, h * wp.sqrt(x0 * x0 + y0 * y0 + zz))
     last = complex_mul(c2, c3)
     whole = complex_mul(complex_mul(c0, c1), last)
-    sa = wp.atan2(whole[1], whole[0])
-    if sa < wp.float64(0.0):
-        sa = sa + wp.float64(TWO_PI)
-    q.solid_angle = float(sa)
+    # the argument in float32, of the product scaled to at most 1: each component keeps its relative digits
+    scale = wp.max(wp.abs(whole[0]), wp.abs(whole[1]))
+    sa = wp.atan2(float(whole[1] / scale), float(whole[0] / scale))
+    if sa < 0.0:
+        sa = sa + TWO_PI
+    q.solid_angle = sa
     # k = 2 pi - g2 - g3
     norm = wp.sqrt(last[0] * last[0] + last[1] * last[1])
     q.cos_k = float(last[0] / norm)
@@ -212,28 +214,30 @@ def spherical_rect(center: wp.vec3, axis_u: wp.vec3, axis_v: wp.vec3, x: wp.vec3
 def spherical_rect_point(q: SphericalRect, u1: float, u2: float) -> wp.vec3:
     """The point of the rectangle whose direction from q.origin is (u1, u2) under the area-preserving map.
 
-    cos and sin of the paper's angle u1 S + k by the angle sum, so that a small S keeps its digits.
+    cos and sin of the paper's angle u1 S + k by the angle sum, so that a small S keeps its digits. The
+    paper's x_u = -c_u z0 / sqrt(1 - c_u^2), c_u = sign(f_u) / sqrt(f_u^2 + b0^2), f_u = n / sin(a_u), is
+    taken as -sign(n) sin(a_u) z0 / sqrt(n^2 - (1 - b0^2) sin^2(a_u)), the same number with one square
+    root and one division instead of three of each in a row (n^2 below (1 - b0^2) sin^2 where c_u's
+    magnitude passes 1: x_u at the edge on f_u's side).
     """
     phi = u1 * q.solid_angle
     cos_phi = wp.cos(phi)
     sin_phi = wp.sin(phi)
     cos_au = q.cos_k * cos_phi - q.sin_k * sin_phi
     sin_au = q.sin_k * cos_phi + q.cos_k * sin_phi
-    fu = (cos_au * q.b0 - q.b1) / sin_au
-    cu = 1.0 / wp.sqrt(fu * fu + q.b0 * q.b0)
-    if fu <= 0.0:
-        cu = -cu
-    cu = wp.clamp(cu, -1.0, 1.0)
-    xu = -(cu * q.z0) / wp.sqrt(wp.max(1.0 - cu * cu, 1.0e-30))
+    n = cos_au * q.b0 - q.b1
+    along = wp.where(n * sin_au > 0.0, wp.abs(sin_au), -wp.abs(sin_au))  # sign(f_u) |sin(a_u)|, f_u = 0 negative
+    rest = n * n - (1.0 - q.b0 * q.b0) * (sin_au * sin_au)
+    xu = -(along * q.z0) / wp.sqrt(wp.max(rest, 1.0e-30))
     xu = wp.clamp(xu, q.x0, q.x1)
-    dd = wp.sqrt(xu * xu + q.z0 * q.z0)
-    h0 = q.y0 / wp.sqrt(dd * dd + q.y0 * q.y0)
-    h1 = q.y1 / wp.sqrt(dd * dd + q.y1 * q.y1)
+    dd2 = xu * xu + q.z0 * q.z0
+    h0 = q.y0 / wp.sqrt(dd2 + q.y0 * q.y0)
+    h1 = q.y1 / wp.sqrt(dd2 + q.y1 * q.y1)
     hv = h0 + u2 * (h1 - h0)
     hv2 = hv * hv
     yv = q.y1
     if hv2 < 1.0 - 1.0e-6:
-        yv = wp.clamp(hv * dd / wp.sqrt(1.0 - hv2), q.y0, q.y1)
+        yv = wp.clamp(hv * wp.sqrt(dd2 / (1.0 - hv2)), q.y0, q.y1)
     return q.origin + q.ex * xu + q.ey * yv + q.ez * q.z0
 
 
