@@ -13,7 +13,8 @@ mean, the mean over its samples); per distance, the median over rays. The ways:
 - ``point first``: the point by solid angle from the segment's reference point, then the technique;
 - ``distance first``: the distance from the point-free Cauchy density, then the point by solid angle from it;
 - ``MIS c``: one-sample MIS of the two orders, point first with probability c (balance heuristic);
-- ``the renderer's rule``: the share ``near_light`` gives the segment (NEAR_FIRST_LOW, by distance).
+- ``the renderer's rule``: within ``near_reach`` of the light the share ``near_light`` gives the segment
+  (NEAR_FIRST_LOW, by distance), beyond it the area way.
 
 Also the time per sample of each way (CPU seconds of a launch, the machine's
 load included: relative figures only). This is what chose NEAR_SEGMENT and
@@ -68,7 +69,12 @@ def estimate_kernel(technique):
         for k in range(samples):
             u = wp.vec4(wp.randf(rng), wp.randf(rng), wp.randf(rng), wp.randf(rng))
             value = wp.vec3(0.0, 0.0, 0.0)
-            if share == -1.0:
+            use_area = share == -1.0
+            if share == -2.0:
+                # the renderer's rule: near_light_scatter within its reach of the light, the area way beyond
+                rule_near, rule = integrator.near_light(light, o[i], d[i], seg.t0, seg.t1, params.g, integrator.near_reach(light))
+                use_area = not rule_near
+            if use_area:
                 ls = sample_light(light, u[1], u[2])
                 ray = wm.sampling.RaySegment(origin=o[i], direction=d[i], tmin=seg.t0, tmax=seg.t1)
                 ds = segment_distance(scene, ray, params, ls, seg, u[3], 0)

@@ -546,6 +546,9 @@ def in_scattered(
 # is estimated by near_light_scatter; farther, the point by area and the distance by the technique. A sphere's
 # segments are near at every distance: its cone beats its area everywhere (benchmarks/results/near_light_orders.md)
 NEAR_SEGMENT = wp.constant(8.0)
+# a disk's segments within this many radii only: beyond, its square's rejected corners cost more variance than
+# the solid angle saves, and area sampling wins (benchmarks/results/near_light_orders.md, between 1 and 2 radii)
+NEAR_DISK_SEGMENT = wp.constant(1.5)
 # the point-free distance density of the second order is the technique's own for a virtual point this many
 # extents behind a planar light's centre (a sphere's centre, isotropic): T, the phase and the cosine toward
 # the light, and 1 / r^2 softened where the light's solid angle stops growing as 1 / r^2
@@ -591,11 +594,17 @@ def light_solid_angle(light: wp.ref[Light], x: wp.vec3) -> float:
 
 
 @wp.func
+def near_reach(light: wp.ref[Light]) -> float:
+    """How near a rect's or disk's centre, in extents, a camera segment takes ``near_light_scatter``: NEAR_SEGMENT, a disk's NEAR_DISK_SEGMENT."""
+    return wp.where(light.kind == LIGHT_DISK, NEAR_DISK_SEGMENT, NEAR_SEGMENT)
+
+
+@wp.func
 def near_light(light: wp.ref[Light], o: wp.vec3, d: wp.vec3, t0: float, t1: float, g: float, reach: float):
     """Whether [t0, t1] of o + t d is estimated by ``near_light_scatter`` for this light, and its NearLight.
 
     Rect and disk lights without a spot cone, where the segment's emitting side passes within ``reach``
-    extents of the centre; sphere lights without a spot cone, at any distance. ``g``: the medium's anisotropy.
+    extents of the centre (the renderer's: ``near_reach``); sphere lights without a spot cone, at any distance. ``g``: the medium's anisotropy.
     """
     near = NearLight()
     if not is_area_light(light) or light.cone_angle >= 0.0:
@@ -984,7 +993,7 @@ def segment_scatter(
         t_end = lit[1]
         after = light.kind == LIGHT_SPHERE
         if not after:
-            is_near, near = near_light(light, o, d, lit[0], lit[1], params.g, NEAR_SEGMENT)
+            is_near, near = near_light(light, o, d, lit[0], lit[1], params.g, near_reach(light))
             if is_near:
                 after = True
                 virtual.position = near.virtual_point
@@ -1010,7 +1019,7 @@ def segment_scatter(
     if gi < 0:
         # near an area light, in a homogeneous medium: the two orders of point and distance by MIS (the block
         # sampler of a grid has no density for a given light point, which the second order's weight needs)
-        is_near, near = near_light(light, o, d, seg.t0, seg.t1, params.g, NEAR_SEGMENT)
+        is_near, near = near_light(light, o, d, seg.t0, seg.t1, params.g, near_reach(light))
         if is_near:
             return near_light_scatter(scene, o, d, seg, light, pick, near, params, u, u_tr, sobol, rng, segment_distance, segment_pdf)
     ds = ws.DistanceSample()

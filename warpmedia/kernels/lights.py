@@ -32,6 +32,10 @@ SPOT_CLIP_MAX_ANGLE = wp.constant(1.5)
 # centre than this many times its extent (half-diagonal, radius): there its cosine and r^2 vary over it, and
 # area sampling's weight with them; farther, area sampling is as good and costs nothing (docs/decisions.md)
 SOLID_ANGLE_NEAR = wp.constant(8.0)
+# but a disk's within this many radii only: its solid angle is sampled through its circumscribed square, whose
+# corners' directions give no point (1 - p of them, p -> pi/4 far off), a relative variance (1 - p) / p that
+# area sampling's falls below from about one radius off its centre (docs/decisions.md)
+DISK_SOLID_ANGLE_NEAR = wp.constant(1.0)
 
 
 @wp.struct
@@ -494,7 +498,7 @@ def solid_angle_pays(light: wp.ref[Light], x: wp.vec3) -> wp.bool:
     if light.kind != LIGHT_RECT and light.kind != LIGHT_DISK:
         return False
     w = x - light.position
-    near = SOLID_ANGLE_NEAR * light_extent(light)
+    near = wp.where(light.kind == LIGHT_DISK, DISK_SOLID_ANGLE_NEAR, SOLID_ANGLE_NEAR) * light_extent(light)
     return wp.dot(w, light.normal) > 0.0 and wp.dot(w, w) < near * near
 
 
