@@ -66,6 +66,9 @@ from .integrator import (
     grid_scattering_vertex,
     lit_interval,
     mis_weight,
+    near_light,
+    near_light_sample,
+    near_reach,
     sample_density,
     power_heuristic,
     scatter_density,
@@ -843,7 +846,7 @@ def in_scattered_g(
     ls: wp.ref[LightSample],
     pick: float,
     t: float,
-    technique_weight: float,
+    geometry: float,
     before: wp.vec3,
     adj: wp.vec3,
     scatter: wp.bool,
@@ -851,18 +854,17 @@ def in_scattered_g(
 ) -> wp.vec3:
     """``integrator.in_scattered`` at o + t d, and with ``scatter`` the gradient of every factor.
 
-    ``technique_weight``: the technique's G / pdf at t (``DistanceSample.weight``, formed where its factors
-    cancel, as the forward pass uses it), or 0 for a point delta tracking drew (G at t, its density in
-    ``before``). ``before`` multiplies the estimate (1 on the technique's path). sigma_s(x) is a factor of
+    ``geometry``: G over the density of (t, the light point), formed where its factors cancel, as the
+    forward pass takes it (the technique's ``DistanceSample.weight`` over the point's density, or
+    ``near_light_sample``'s), or 0 for a point delta tracking drew (G at t, its density in ``before``). ``before`` multiplies the estimate (1 on the technique's path). sigma_s(x) is a factor of
     its own, so that a medium or voxel of zero sigma_s still gets its gradient.
     """
     zero = wp.vec3(0.0, 0.0, 0.0)
     m = scene.media[seg_medium]
     x = o + d * t
     to_light, dist = direction_to_light(ls, x)
-    geometry = float(0.0)  # G / (pdf_t pdf_light)
-    if technique_weight > 0.0:
-        geometry = technique_weight * cone_factor(ls.spot_axis, ls.cone_angle, ls.cone_start, -to_light) / ls.pdf
+    if geometry > 0.0:
+        geometry = geometry * cone_factor(ls.spot_axis, ls.cone_angle, ls.cone_start, -to_light)
     else:
         geometry = light_geometry(ls, to_light, dist)
     if not (geometry > 0.0):
@@ -913,6 +915,7 @@ def single_scatter_g(
     scatter: wp.bool,
     rng: wp.ref[wp.uint32],
     segment_distance: wp.Function,
+    segment_pdf: wp.Function,
     tracks_distance: wp.Function,
 ) -> wp.vec3:
     """``integrator.single_scatter``, and with ``scatter`` its gradient; ``adj`` is dL/dI times the camera's throughput.
@@ -961,11 +964,19 @@ def single_scatter_g(
         if not (depth > 0.0):
             return zero
         params.sigma_t = params.sigma_t * depth / (lit[1] - lit[0])
+    else:
+        # near an area light, the forward pass's two orders of point and distance (its samples, its weights)
+        is_near, near = near_light(light, o, d, seg.t0, seg.t1, params.g, near_reach(light))
+        if is_near:
+            near_ls, t, geometry = near_light_sample(scene, o, d, seg, light, near, params, u, sobol, segment_distance, segment_pdf)
+            if not (geometry > 0.0):
+                return zero
+            return in_scattered_g(scene, grads, o, d, seg_medium, seg_t0, index, near_ls, pick, t, geometry, wp.vec3(1.0, 1.0, 1.0), adj, scatter, rng)
     ds = ws.DistanceSample()
     ds = segment_distance(scene, ray, params, ls, seg, u[3], sobol)
     if not (ds.pdf > 0.0):
         return zero
-    return in_scattered_g(scene, grads, o, d, seg_medium, seg_t0, index, ls, pick, ds.t, ds.weight, wp.vec3(1.0, 1.0, 1.0), adj, scatter, rng)
+    return in_scattered_g(scene, grads, o, d, seg_medium, seg_t0, index, ls, pick, ds.t, ds.weight / ls.pdf, wp.vec3(1.0, 1.0, 1.0), adj, scatter, rng)
 
 
 # ---------------------------------------------------------------------------
@@ -1074,6 +1085,7 @@ def camera_sample_g(
     scatter: wp.bool,
     rng: wp.ref[wp.uint32],
     segment_distance: wp.Function,
+    segment_pdf: wp.Function,
     tracks_distance: wp.Function,
 ):
     """``integrator.camera_sample`` at the backward pass's rates: (the camera walk's radiance, the continued path's).
@@ -1111,7 +1123,7 @@ def camera_sample_g(
         seg, light_index = clip_to_seen_light(scene, seg, d)
         if seg.medium >= 0:
             u = segment_numbers_of(qs, crossing, first_numbers, sobol, rng)
-            ss = single_scatter_g(scene, grads, o, d, seg, u, sobol, wp.cw_mul(w, beta), scatter, rng, segment_distance, tracks_distance)
+            ss = single_scatter_g(scene, grads, o, d, seg, u, sobol, wp.cw_mul(w, beta), scatter, rng, segment_distance, segment_pdf, tracks_distance)
             radiance = radiance + wp.cw_mul(beta, ss)
             length = seg.t1 - seg.t0
             gi = grid_of(scene, seg.medium)
@@ -1210,7 +1222,7 @@ def gradient_kernel(iso_technique, aniso_technique, mis=False):
     if key in _CACHE:
         return _CACHE[key]
     choice = distance_choice(iso_technique, aniso_technique, mis)
-    segment_distance, tracks_distance = choice.segment_distance, choice.tracks_distance
+    segment_distance, segment_pdf, tracks_distance = choice.segment_distance, choice.segment_pdf, choice.tracks_distance
 
     @wp.kernel(enable_backward=False, module="unique")
     def gradient(
@@ -1239,12 +1251,12 @@ def gradient_kernel(iso_technique, aniso_technique, mis=False):
                 for s in range(sample_count):
                     rng, qs = sample_state(seed, pixel, sample_start + s, sobol)
                     cs = camera_numbers(scene, px, py, qs, sobol, rng)
-                    camera, path = camera_sample_g(scene, grads, cs, max_depth, qs, sobol, zero, zero, zero, False, rng, segment_distance, tracks_distance)
+                    camera, path = camera_sample_g(scene, grads, cs, max_depth, qs, sobol, zero, zero, zero, False, rng, segment_distance, segment_pdf, tracks_distance)
                     if all_finite(camera) and all_finite(path):
                         # the adjoint run replays the same numbers: the stream again, the camera's draws again
                         rng, qs = sample_state(seed, pixel, sample_start + s, sobol)
                         cs = camera_numbers(scene, px, py, qs, sobol, rng)
-                        camera_sample_g(scene, grads, cs, max_depth, qs, sobol, w, camera, path, True, rng, segment_distance, tracks_distance)
+                        camera_sample_g(scene, grads, cs, max_depth, qs, sobol, w, camera, path, True, rng, segment_distance, segment_pdf, tracks_distance)
                     else:
                         wp.atomic_add(scene.counters, COUNTER_NONFINITE, 1)
 

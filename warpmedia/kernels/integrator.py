@@ -649,23 +649,20 @@ def reference_point_pdf(light: wp.ref[Light], near: wp.ref[NearLight], y: wp.vec
 
 
 @wp.func
-def near_light_scatter(
+def near_light_sample(
     scene: wp.ref[SceneData],
     o: wp.vec3,
     d: wp.vec3,
     seg: wp.ref[MediumSegment],
     light: wp.ref[Light],
-    pick: float,
     near: wp.ref[NearLight],
     params: ws.MediumParams,
     u: wp.vec4,
-    u_tr: wp.vec2,
     sobol: int,
-    rng: wp.ref[wp.uint32],
     segment_distance: wp.Function,
     segment_pdf: wp.Function,
-) -> wp.vec3:
-    """Single scattering on a camera segment near an area light: two orders of (light point, distance), one-sample MIS.
+):
+    """(light sample, t, G over their density) on a camera segment near an area light: two orders, one-sample MIS.
 
     Point first (the paper's order): the point by solid angle from the reference point, a point of the
     segment (``near_light``), else by area; then the distance from the technique for that point. Distance
@@ -674,9 +671,10 @@ def near_light_scatter(
     point by solid angle from the scattering point, which makes G / pdf the light's solid angle there.
     The order is drawn with probability ``share_point_first`` from the distance's number (each piece
     keeps a stratum of it), and the sample is weighed by the balance heuristic, f / (c_A p_A + c_B p_B),
-    with both densities divided by G, so that no weight has a G of its own to cancel.
+    with both densities divided by G, so that no weight has a G of its own to cancel. G over the
+    density is 0 where there is no sample. The forward pass (``near_light_scatter``) and the backward
+    pass (``kernels/gradient.py``) share it, so that both estimate with the same samples.
     """
-    zero = wp.vec3(0.0, 0.0, 0.0)
     share = near.share_point_first
     u_t = u[3]
     if sobol != 0:
@@ -693,22 +691,22 @@ def near_light_scatter(
             y = ws.spherical_rect_point(near.reference, u[1], u[2])
             off = y - light.position
             if light.kind == LIGHT_DISK and wp.dot(off, off) > light.radius * light.radius:
-                return zero  # the disk's square sampled past the disk
+                return ls, t, 0.0  # the disk's square sampled past the disk
             ls.position = y
             ls.pdf = ws.solid_angle_area_pdf(near.reference.origin, y, light.normal, near.reference.solid_angle)
         ds = segment_distance(scene, ray, params, ls, seg, wp.min(u_t / share, ws.ONE_MINUS_EPSILON), sobol)
         if not (ds.pdf > 0.0 and ds.weight > 0.0 and ls.pdf > 0.0):
-            return zero
+            return ls, t, 0.0
         t = ds.t
         first = share * ls.pdf / ds.weight
         if share < 1.0:
             if t < near.t_begin or t > near.t_end:
                 # off the light's emitting side, where the integrand is 0 but for rounding at its plane: there
                 # the second order's density is unbounded (the solid angle vanishes) and the MIS weight 0
-                return zero
+                return ls, t, 0.0
             solid_angle = light_solid_angle(light, o + d * t)
             if not (solid_angle > 0.0):
-                return zero
+                return ls, t, 0.0
             second = (1.0 - share) * segment_pdf(scene, lit_ray, params, near.virtual_point, near.virtual_normal, t) / solid_angle
     else:
         virtual = ls
@@ -716,7 +714,7 @@ def near_light_scatter(
         virtual.normal = near.virtual_normal
         dv = segment_distance(scene, lit_ray, params, virtual, seg, wp.min((u_t - share) / (1.0 - share), ws.ONE_MINUS_EPSILON), sobol)
         if not (dv.pdf > 0.0):
-            return zero
+            return ls, t, 0.0
         t = dv.t
         x = o + d * t
         s = ws.SolidAngleSample()
@@ -727,7 +725,7 @@ def near_light_scatter(
         else:
             s = ws.sample_sphere_solid_angle(light.position, light.radius, x, u[1], u[2])
         if not (s.pdf > 0.0):
-            return zero
+            return ls, t, 0.0
         ls = from_solid_angle(ls, s)
         second = (1.0 - share) * dv.pdf / s.solid_angle
         if share > 0.0:
@@ -737,8 +735,32 @@ def near_light_scatter(
             if g > 0.0:
                 first = share * reference_point_pdf(light, near, s.position) * segment_pdf(scene, ray, params, s.position, s.normal, t) / g
     if not (first + second > 0.0):
-        return zero
-    return in_scattered(scene, o, d, seg, ls, pick, t, 1.0 / (first + second), u_tr, rng)
+        return ls, t, 0.0
+    return ls, t, 1.0 / (first + second)
+
+
+@wp.func
+def near_light_scatter(
+    scene: wp.ref[SceneData],
+    o: wp.vec3,
+    d: wp.vec3,
+    seg: wp.ref[MediumSegment],
+    light: wp.ref[Light],
+    pick: float,
+    near: wp.ref[NearLight],
+    params: ws.MediumParams,
+    u: wp.vec4,
+    u_tr: wp.vec2,
+    sobol: int,
+    rng: wp.ref[wp.uint32],
+    segment_distance: wp.Function,
+    segment_pdf: wp.Function,
+) -> wp.vec3:
+    """Single scattering on a camera segment near an area light, from ``near_light_sample``'s (point, distance)."""
+    ls, t, geometry = near_light_sample(scene, o, d, seg, light, near, params, u, sobol, segment_distance, segment_pdf)
+    if not (geometry > 0.0):
+        return wp.vec3(0.0, 0.0, 0.0)
+    return in_scattered(scene, o, d, seg, ls, pick, t, geometry, u_tr, rng)
 
 
 @wp.func
