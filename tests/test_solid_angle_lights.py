@@ -13,7 +13,11 @@ import pytest
 import warp as wp
 from scipy import stats
 
+import warpmedia as wm
 import warpmedia.sampling as ws
+from warpmedia.device.lights import upload_disk
+from warpmedia.device.structs import Light
+from warpmedia.kernels.lights import direction_to_light, light_geometry, sample_light_from
 
 KIND_RECT, KIND_DISK, KIND_SPHERE = 0, 1, 2
 CENTER = np.array([0.3, 1.2, -0.4])
@@ -241,3 +245,39 @@ def test_sphere_is_uniform_in_its_cone(where, device):
 def test_sphere_from_inside_gives_no_point(device):
     _, _, pdf, sa = run(KIND_SPHERE, CENTER + np.array([0.0, RADIUS * 0.5, 0.0]), uniform_numbers(8, 2), device)
     assert np.all(pdf == 0.0)
+
+
+# ---------------------------------------------------------------------------
+# the renderer's rule: next-event estimation samples a disk by its square's solid angle only where that pays
+# ---------------------------------------------------------------------------
+
+
+@wp.kernel(enable_backward=False)
+def nee_geometry_kernel(light: Light, x: wp.vec3, us: wp.array(dtype=wp.vec2), out: wp.array(dtype=float)):
+    i = wp.tid()
+    ls = sample_light_from(light, x, us[i][0], us[i][1])
+    d, dist = direction_to_light(ls, x)
+    out[i] = light_geometry(ls, d, dist)  # G / pdf, no cosine at x (a medium point)
+
+
+@pytest.mark.parametrize("height", [0.3, 0.7, 1.5, 3.0, 6.0])
+def test_disk_next_event_is_never_much_noisier_than_area_sampling(height, device):
+    """On the disk's axis, ``height`` radii below it: G / pdf has the disk's solid angle for mean, and a relative
+    variance at most area sampling's (computed here) plus 10%; within one radius it is lower than area sampling's."""
+    light = upload_disk(wm.DiskLight(CENTER, NORMAL, RADIUS, [1.0, 1.0, 1.0]), 10.0)[0]
+    x = CENTER + height * RADIUS * NORMAL
+    n = 200_000
+    out = wp.zeros(n, dtype=float, device=device)
+    us = wp.array(uniform_numbers(n, 11).astype(np.float32), dtype=wp.vec2, device=device)
+    wp.launch(nee_geometry_kernel, dim=n, inputs=[light, wp.vec3(*x), us, out], device=device)
+    g = out.numpy().astype(np.float64)
+    h = height * RADIUS
+    solid_angle = 2.0 * np.pi * (1.0 - h / np.hypot(h, RADIUS))
+    assert abs(g.mean() - solid_angle) <= 5.0 * g.std() / np.sqrt(n) + 1e-6 * solid_angle
+    # area sampling's G / pdf = A cos / r^2 on the axis, for points uniform on the disk (rho^2 uniform)
+    rho2 = RADIUS**2 * np.random.default_rng(12).random(n)
+    area_g = np.pi * RADIUS**2 * h / (h * h + rho2) ** 1.5
+    relvar, area_relvar = g.var() / g.mean() ** 2, area_g.var() / area_g.mean() ** 2
+    assert relvar <= 1.1 * area_relvar + 1e-3, f"{relvar:.4f} against area sampling's {area_relvar:.4f}"
+    if height < 1.0:
+        assert relvar < area_relvar
