@@ -14,7 +14,7 @@ import warp as wp
 from scipy.ndimage import map_coordinates
 
 import warpmedia as wm
-from warpmedia.device.grids import light_cache_nodes, majorant_grid
+from warpmedia.device.grids import MAJORANT_BLOCK, light_cache_nodes, majorant_grid
 from warpmedia.device.structs import SceneData
 from warpmedia.device.upload import DeviceScene
 from warpmedia.io.vdb import DenseGrid
@@ -101,7 +101,7 @@ def dense_mask(m, o, d, t):
     q = (np.c_[o + np.outer(t, d), np.ones(len(t))] @ np.linalg.inv(m.box_to_world))[:, :3]
     inside = np.all((q >= 0) & (q <= np.array(m.density.values.shape) - 1), axis=1)
     grid = majorant_grid(m)
-    b = np.clip((q // 8).astype(int), 0, np.array(grid.shape) - 1)
+    b = np.clip((q // MAJORANT_BLOCK).astype(int), 0, np.array(grid.shape) - 1)
     return inside & (grid[b[:, 0], b[:, 1], b[:, 2]] > 0)
 
 
@@ -171,7 +171,7 @@ def test_an_empty_grid_gives_no_sample(device):
     assert np.all(pdf == 0) and np.all(w == 0)
 
 
-def block_means(m, block=8):
+def block_means(m, block=MAJORANT_BLOCK):
     """Each 8^3-cell block's mean density, from the voxels: a trilinear cell's mean is its 8 corners' mean."""
     v = m.density.values.astype(np.float64)
     cell = (v[:-1, :-1, :-1] + v[1:, :-1, :-1] + v[:-1, 1:, :-1] + v[:-1, :-1, 1:] + v[1:, 1:, :-1] + v[1:, :-1, 1:] + v[:-1, 1:, 1:] + v[1:, 1:, 1:]) / 8
@@ -197,7 +197,7 @@ def control_transmittance_by_quadrature(m, points, target, distant, sigma):
         s = np.linspace(0.0, reach, 8001)
         q = (np.c_[p + np.outer(s, direction), np.ones(len(s))] @ w)[:, :3]
         inside = np.all((q >= 0) & (q <= box_max), axis=1)
-        b = np.clip((q // 8).astype(int), 0, np.array(means.shape) - 1)
+        b = np.clip((q // MAJORANT_BLOCK).astype(int), 0, np.array(means.shape) - 1)
         out.append(np.exp(-sigma * np.trapezoid(np.where(inside, means[b[:, 0], b[:, 1], b[:, 2]], 0.0), s)))
     return np.array(out)
 

@@ -12,7 +12,7 @@ import warp as wp
 from scipy.ndimage import map_coordinates
 
 from warpmedia.io.vdb import DenseGrid
-from warpmedia.device.grids import grid_device, majorant_grid, minorant_grid
+from warpmedia.device.grids import MAJORANT_BLOCK, grid_device, majorant_grid, minorant_grid
 from warpmedia.device.structs import GridDevice
 from warpmedia.kernels.grid import DEBIAS_MAX_ORDER, DEBIAS_RATIO, RATIO_TRACKING_ROULETTE, debias_order, grid_density, grid_flight, grid_transmittance, segment_control_depth
 from warpmedia.scene import GridMedium
@@ -143,7 +143,7 @@ def test_majorant_and_minorant_bound_every_point_and_give_the_control_depth(devi
         q = (np.c_[o + np.outer(t, d), np.ones(len(t))] @ np.linalg.inv(m.box_to_world))[:, :3]
         inside = np.all((q >= 0) & (q <= np.array(m.density.values.shape) - 1), axis=1)
         grid = majorant_grid(m)
-        blocks = np.clip((q // 8).astype(int), 0, np.array(grid.shape) - 1)
+        blocks = np.clip((q // MAJORANT_BLOCK).astype(int), 0, np.array(grid.shape) - 1)
         bound = np.where(inside, grid[blocks[:, 0], blocks[:, 1], blocks[:, 2]], 0.0)
         floor = np.where(inside, minorant_grid(m)[blocks[:, 0], blocks[:, 1], blocks[:, 2]], 0.0)
         density = reference_density(m, o + np.outer(t, d))

@@ -24,8 +24,10 @@ CACHE_MAX_LIGHTS = 16
 # floats per block in the shared block array: (max, min, mean) density and the largest emitted luminance
 BLOCK_FLOATS = 4
 # cells per majorant block along each axis (pbrt-v4 uses a 16^3 majorant grid over the whole medium;
-# fixed-size blocks keep the bound tight for large grids too)
-MAJORANT_BLOCK = 8
+# fixed-size blocks keep the bound tight for large grids too). The point techniques sample a block's mean
+# density as a homogeneous control, so a block's spread of densities is their variance: 4^3 blocks gave
+# them 0.53x-0.83x the variance of 8^3 at equal spp for 1.1x-1.3x the time (docs/decisions.md)
+MAJORANT_BLOCK = 4
 
 
 def majorant_grid(medium, block=MAJORANT_BLOCK):
