@@ -32,37 +32,44 @@ LE = 4.0
 SIGMA_S, SIGMA_A, G = 0.3, 0.2, 0.5
 
 
-def open_medium_scene():
-    light = wm.rect_light(LIGHT_CENTER, 0.5, 0.5, LIGHT_NORMAL, radiance=[LE, LE, LE], name="lamp")
+def open_medium_scene(size=0.5):
+    light = wm.rect_light(LIGHT_CENTER, size, size, LIGHT_NORMAL, radiance=[LE, LE, LE], name="lamp")
     cam = wm.Camera.look_at(EYE, TARGET, fov_x_deg=FOV, resolution=(W, H))
     return wm.Scene(camera=cam, lights=[light], media=[wm.Medium(SIGMA_A, SIGMA_S, G, name="fog")], global_medium=0)
 
 
-def quadrature(sigma_s, sigma_a, g, le=LE):
+def quadrature(sigma_s, sigma_a, g, le=LE, size=0.5):
     """The image (H, W) of the open medium by quadrature (tests/render_reference.py), grey."""
-    light = open_medium_scene().lights[0]
+    light = open_medium_scene(size).lights[0]
     dirs, pw = pixel_rays(EYE, TARGET, FOV, W, H, n=3)
     lp, lw = rect_points(light.center, light.axis_u, light.axis_v, 8)
     per_ray = single_scatter_open_ray(EYE, dirs.reshape(-1, 3), lp, LIGHT_NORMAL, sigma_s + sigma_a, sigma_s, g) @ lw
     return le * (per_ray.reshape(H, W, -1) @ pw)
 
 
-def quadrature_derivatives(w, h=1e-4):
+def quadrature_derivatives(w, h=1e-4, size=0.5):
     """dL/d each fog parameter and dL/dLe for L = sum(w I), by central differences of the quadrature itself."""
     wsum = lambda img: np.einsum("hw,hwc->c", img, w)  # noqa: E731  (the loss per channel of a grey image)
+    q = lambda s, a, g: quadrature(s, a, g, size=size)  # noqa: E731
     return {
-        "fog.inputs:scattering": wsum((quadrature(SIGMA_S + h, SIGMA_A, G) - quadrature(SIGMA_S - h, SIGMA_A, G)) / (2 * h)),
-        "fog.inputs:absorption": wsum((quadrature(SIGMA_S, SIGMA_A + h, G) - quadrature(SIGMA_S, SIGMA_A - h, G)) / (2 * h)),
-        "fog.inputs:anisotropy": wsum((quadrature(SIGMA_S, SIGMA_A, G + h) - quadrature(SIGMA_S, SIGMA_A, G - h)) / (2 * h)).sum(),
-        "lamp.inputs:color": wsum(quadrature(SIGMA_S, SIGMA_A, G) / LE),
+        "fog.inputs:scattering": wsum((q(SIGMA_S + h, SIGMA_A, G) - q(SIGMA_S - h, SIGMA_A, G)) / (2 * h)),
+        "fog.inputs:absorption": wsum((q(SIGMA_S, SIGMA_A + h, G) - q(SIGMA_S, SIGMA_A - h, G)) / (2 * h)),
+        "fog.inputs:anisotropy": wsum((q(SIGMA_S, SIGMA_A, G + h) - q(SIGMA_S, SIGMA_A, G - h)) / (2 * h)).sum(),
+        "lamp.inputs:color": wsum(q(SIGMA_S, SIGMA_A, G) / LE),
     }
 
 
-def test_homogeneous_gradients_match_the_derivative_of_quadrature(device):
+# a lamp of 0.5 m lies within the near-light reach of every pixel's ray (the solid-angle orders); one of
+# 0.05 m lies beyond it (the point first, then one distance on each side of d log HG / dg's sign change)
+LAMP_SIZES = (0.5, 0.05)
+
+
+@pytest.mark.parametrize("size", LAMP_SIZES)
+def test_homogeneous_gradients_match_the_derivative_of_quadrature(size, device):
     """dL/dsigma_s, dL/dsigma_a (per channel), dL/dg and dL/dLe against central differences of the quadrature."""
     w = np.random.default_rng(7).random((H, W, 3))
-    ref = quadrature_derivatives(w)
-    grads = gradient_samples(open_medium_scene, list(ref), w, range(8), 64, device=device)
+    ref = quadrature_derivatives(w, size=size)
+    grads = gradient_samples(lambda: open_medium_scene(size), list(ref), w, range(8), 64, device=device)
     for path, expected in ref.items():
         g = np.array([np.atleast_1d(x[path]) for x in grads])
         mean, se = g.mean(axis=0), g.std(axis=0, ddof=1) / np.sqrt(len(g))

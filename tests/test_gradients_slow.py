@@ -7,26 +7,48 @@ medium, the lamp's cone sampling has no 1/r^2 singularity), so finite difference
 with the same random numbers stay precise. Tolerances in standard errors.
 """
 
+import os
+
 import numpy as np
 import pytest
 
 import warpmedia as wm
 from gradient_checks import check_directional, gradient_samples
-from test_gradients import H, W, emission_check, emitting_grid_scene, grid_check, grid_scene, open_medium_scene, quadrature_derivatives
+from test_gradients import LAMP_SIZES, H, W, emission_check, emitting_grid_scene, grid_check, grid_scene, open_medium_scene, quadrature_derivatives
 
 pytestmark = pytest.mark.slow
 
+FOG = os.path.join(os.path.dirname(__file__), "..", "examples", "fog.usda")
 
+
+@pytest.mark.parametrize("size", LAMP_SIZES)
 @pytest.mark.parametrize("technique", ["product", "transmittance", "mis:point_normal", "equiangular"])
-def test_every_technique_gives_the_quadrature_derivative(technique, device):
+def test_every_technique_gives_the_quadrature_derivative(technique, size, device):
     """Sampling is held, whatever the technique: each one's gradient is the same derivative."""
     w = np.random.default_rng(17).random((H, W, 3))
-    ref = quadrature_derivatives(w)
-    grads = gradient_samples(open_medium_scene, list(ref), w, range(16), 64, technique=technique, device=device)
+    ref = quadrature_derivatives(w, size=size)
+    grads = gradient_samples(lambda: open_medium_scene(size), list(ref), w, range(16), 64, technique=technique, device=device)
     for path, expected in ref.items():
         g = np.array([np.atleast_1d(x[path]) for x in grads])
         mean, se = g.mean(axis=0), g.std(axis=0, ddof=1) / np.sqrt(len(g))
         assert np.all(np.abs(mean - np.atleast_1d(expected)) <= 5.0 * se + 1e-4 * np.abs(expected)), f"{technique} {path}: {mean} vs {expected} (se {se})"
+
+
+def test_the_anisotropy_gradient_is_stratified_at_its_sign_change(device):
+    """g's gradient on examples/fog.usda: at equal spp, at most 0.17x free flight's variance over 48 seeds.
+
+    d log HG / dg changes sign along a camera ray. One distance for the whole segment gave 0.36x here;
+    one on each side of that point (the default technique) gives 0.08x. The bound is their geometric mean.
+    """
+    path = "/World/Materials/FogMedium/Medium.inputs:anisotropy"
+    w = np.random.default_rng(5).random((12, 16, 3))
+    variances = {}
+    for technique in ("fitted_product_adaptive", "transmittance"):
+        grads = gradient_samples(lambda: wm.load_usd(FOG), [path], w, range(48), 16, technique=technique, resolution=(16, 12), device=device)
+        g = np.array([float(x[path]) for x in grads])
+        variances[technique] = g.var(ddof=1)
+    ratio = variances["fitted_product_adaptive"] / variances["transmittance"]
+    assert ratio <= 0.17, f"g's gradient variance {ratio:.3f}x free flight's"
 
 
 def infinite_fog():

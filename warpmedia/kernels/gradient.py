@@ -136,6 +136,15 @@ def hg_dlog_g(cos_theta: float, g: float) -> float:
 
 
 @wp.func
+def phase_score_root(o: wp.vec3, d: wp.vec3, y: wp.vec3, g: float) -> float:
+    """The t past which d log HG / dg, seen from o + t d toward y, changes sign: where cos = g (5 - g^2) / (3 + g^2)."""
+    along = wp.dot(y - o, d)
+    h = wp.length(y - (o + d * along))
+    c = g * (5.0 - g * g) / (3.0 + g * g)
+    return along - h * c / wp.sqrt(1.0 - c * c)
+
+
+@wp.func
 def is_zero(v: wp.vec3) -> wp.bool:
     return v[0] == 0.0 and v[1] == 0.0 and v[2] == 0.0
 
@@ -921,6 +930,7 @@ def single_scatter_g(
     """``integrator.single_scatter``, and with ``scatter`` its gradient; ``adj`` is dL/dI times the camera's throughput.
 
     It does not stop where sigma_s is 0: the estimate is 0 there, its derivative in sigma_s is not.
+    Where the light point comes first, one distance on each side of d log HG / dg's sign change.
     A trainable grid's control extinction has its floor, so that the technique samples its empty parts too.
     """
     zero = wp.vec3(0.0, 0.0, 0.0)
@@ -972,11 +982,22 @@ def single_scatter_g(
             if not (geometry > 0.0):
                 return zero
             return in_scattered_g(scene, grads, o, d, seg_medium, seg_t0, index, near_ls, pick, t, geometry, wp.vec3(1.0, 1.0, 1.0), adj, scatter, rng)
-    ds = ws.DistanceSample()
-    ds = segment_distance(scene, ray, params, ls, seg, u[3], sobol)
-    if not (ds.pdf > 0.0):
-        return zero
-    return in_scattered_g(scene, grads, o, d, seg_medium, seg_t0, index, ls, pick, ds.t, ds.weight / ls.pdf, wp.vec3(1.0, 1.0, 1.0), adj, scatter, rng)
+    split = phase_score_root(o, d, ls.position, params.g)
+    sides = 1
+    if gi < 0 and ls.distant == 0 and not tracks_distance(params) and split > lit[0] and split < lit[1]:
+        sides = 2
+    value = zero
+    for side in range(sides):
+        part = ray
+        if sides == 2:
+            # one distance on each side of d log HG / dg's sign change (stratified by it): the sign's
+            # flips along the segment were most of g's gradient variance; free flight stays Mitsuba's estimator
+            part = ws.RaySegment(origin=o, direction=d, tmin=wp.where(side == 0, lit[0], split), tmax=wp.where(side == 0, split, lit[1]))
+        ds = ws.DistanceSample()
+        ds = segment_distance(scene, part, params, ls, seg, u[3], sobol)
+        if ds.pdf > 0.0:
+            value += in_scattered_g(scene, grads, o, d, seg_medium, seg_t0, index, ls, pick, ds.t, ds.weight / ls.pdf, wp.vec3(1.0, 1.0, 1.0), adj, scatter, rng)
+    return value
 
 
 # ---------------------------------------------------------------------------
