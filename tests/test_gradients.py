@@ -42,7 +42,7 @@ def quadrature(sigma_s, sigma_a, g, le=LE, size=0.5):
     """The image (H, W) of the open medium by quadrature (tests/render_reference.py), grey."""
     light = open_medium_scene(size).lights[0]
     dirs, pw = pixel_rays(EYE, TARGET, FOV, W, H, n=3)
-    lp, lw = rect_points(light.center, light.axis_u, light.axis_v, 8)
+    lp, lw = rect_points(light.center, light.axis_u, light.axis_v, 8 if size > 0.1 else 3)  # a small lamp: 3 x 3 Gauss points agree with 8 x 8 to 1e-11
     per_ray = single_scatter_open_ray(EYE, dirs.reshape(-1, 3), lp, LIGHT_NORMAL, sigma_s + sigma_a, sigma_s, g) @ lw
     return le * (per_ray.reshape(H, W, -1) @ pw)
 
