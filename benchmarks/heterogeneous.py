@@ -84,7 +84,7 @@ def main(argv=None):
     p.add_argument("--seeds", type=int, default=3)
     p.add_argument("--chunks", type=int, default=6, help="independent seeds per technique for the agreement and the reference")
     # the reference's noise must sit well below the best technique's at equal time, or every SMAPE ratio
-    # is pulled toward 1: at 128 spp cloud_sun's default read 0.73x delta tracking's, at 1024 0.57x
+    # is pulled toward 1 (docs/decisions.md, "heterogeneous.md's reference")
     p.add_argument("--chunk-spp", type=int, default=1024)
     p.add_argument("--resolution", default="96x64")
     p.add_argument("--quick", action="store_true", help="a smoke test: 48x32, 1 s, 2 seeds, 3 chunks of 16 spp")

@@ -172,7 +172,7 @@ def test_an_empty_grid_gives_no_sample(device):
 
 
 def block_means(m, block=MAJORANT_BLOCK):
-    """Each 8^3-cell block's mean density, from the voxels: a trilinear cell's mean is its 8 corners' mean."""
+    """Each block's mean density (MAJORANT_BLOCK^3 cells), from the voxels: a trilinear cell's mean is its 8 corners' mean."""
     v = m.density.values.astype(np.float64)
     cell = (v[:-1, :-1, :-1] + v[1:, :-1, :-1] + v[:-1, 1:, :-1] + v[:-1, :-1, 1:] + v[1:, 1:, :-1] + v[1:, :-1, 1:] + v[:-1, 1:, 1:] + v[1:, 1:, 1:]) / 8
     res = -(-np.array(cell.shape) // block)

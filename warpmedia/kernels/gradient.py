@@ -982,10 +982,12 @@ def single_scatter_g(
             if not (geometry > 0.0):
                 return zero
             return in_scattered_g(scene, grads, o, d, seg_medium, seg_t0, index, near_ls, pick, t, geometry, wp.vec3(1.0, 1.0, 1.0), adj, scatter, rng)
-    split = phase_score_root(o, d, ls.position, params.g)
     sides = 1
-    if gi < 0 and ls.distant == 0 and not tracks_distance(params) and split > lit[0] and split < lit[1]:
-        sides = 2
+    split = lit[1]
+    if gi < 0 and ls.distant == 0 and not tracks_distance(params):
+        split = phase_score_root(o, d, ls.position, params.g)
+        if split > lit[0] and split < lit[1]:
+            sides = 2
     value = zero
     for side in range(sides):
         part = ray
